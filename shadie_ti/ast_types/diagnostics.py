@@ -1,0 +1,107 @@
+"""Diagnostics as values: what a pass reports, how it is collected and rendered.
+
+Each pass is handed a `Sink` and appends to it; the pipeline raises one
+`CompileError` at the end, so users see every mistake of a file at once.
+Rendering follows SPEC 8:
+
+    shaders/mip.py:9:5: error[assign-type]: cannot assign float3 to 'm', a float since line 4
+        m = P
+        ^~~~~
+
+Columns are characters (spans are converted from the AST's UTF-8 byte offsets
+by `parse`), tabs are shown as spaces so the caret lines up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .messages import Code
+from .nodes import Span
+
+
+@dataclass(frozen=True, slots=True)
+class Diagnostic:
+    code: str
+    severity: str
+    message: str
+    span: Span
+    notes: tuple[str, ...] = ()
+
+    def to_json(self) -> dict:
+        return {
+            "code": self.code, "severity": self.severity, "message": self.message,
+            "file": self.span.file, "line": self.span.line, "col": self.span.col,
+            "end_line": self.span.end_line, "end_col": self.span.end_col,
+            "notes": list(self.notes),
+        }
+
+
+@dataclass
+class Sink:
+    """Collects diagnostics of one compilation, in the order they were found."""
+
+    diagnostics: list[Diagnostic] = field(default_factory=list)
+
+    def report(self, code: Code, span: Span, notes: tuple[str, ...] | list[str] = (),
+               **fields: object) -> None:
+        message = code.template.format(**fields)
+        self.diagnostics.append(Diagnostic(code.name, code.severity, message, span, tuple(notes)))
+
+    @property
+    def errors(self) -> list[Diagnostic]:
+        return [d for d in self.diagnostics if d.severity == "error"]
+
+    @property
+    def has_errors(self) -> bool:
+        return any(d.severity == "error" for d in self.diagnostics)
+
+    def sorted(self) -> list[Diagnostic]:
+        """By position; stable, so diagnostics at one place keep the order they were found."""
+        return sorted(self.diagnostics, key=lambda d: (d.span.file, d.span.line, d.span.col))
+
+
+class CompileError(Exception):
+    """A shader with errors. `diagnostics` holds all of them (and the warnings)."""
+
+    def __init__(self, diagnostics: list[Diagnostic], source: str | None = None):
+        self.diagnostics = diagnostics
+        self.source = source
+        first = next((d for d in diagnostics if d.severity == "error"), diagnostics[0])
+        super().__init__(render(first, source) if source is not None else
+                         f"{first.span}: {first.severity}[{first.code}]: {first.message}")
+
+
+def render(diag: Diagnostic, source: str | None) -> str:
+    """The diagnostic as users see it: header, source line, caret underline, notes."""
+    span = diag.span
+    lines = [f"{span.file}:{span.line}:{span.col}: {diag.severity}[{diag.code}]: {diag.message}"]
+    text = _source_line(source, span.line)
+    if text is not None and text.strip():
+        shown = text.expandtabs(8) if "\t" in text else text
+        # columns are in the unexpanded line; expand the prefix the same way
+        start = len(text[: span.col - 1].expandtabs(8))
+        if span.end_line == span.line:
+            stop = len(text[: max(span.end_col - 1, span.col)].expandtabs(8))
+        else:
+            stop = len(shown.rstrip())
+        indent = len(shown) - len(shown.lstrip())
+        start = max(start, indent)
+        width = max(stop - start, 1)
+        lines.append("    " + shown[indent:].rstrip())
+        lines.append("    " + " " * (start - indent) + "^" + "~" * (width - 1))
+    lines.extend(f"    note: {note}" for note in diag.notes)
+    return "\n".join(lines)
+
+
+def render_all(diagnostics: list[Diagnostic], source: str | None) -> str:
+    return "\n".join(render(d, source) for d in diagnostics)
+
+
+def _source_line(source: str | None, line: int) -> str | None:
+    if source is None:
+        return None
+    lines = source.splitlines()
+    if 1 <= line <= len(lines):
+        return lines[line - 1]
+    return None

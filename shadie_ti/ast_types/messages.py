@@ -1,0 +1,205 @@
+"""The registry of diagnostic codes: every message the compiler can print.
+
+Each `Code` has a stable name (the `[code]` users see and may search for), a
+severity, a message template filled with `str.format`, a one-line summary and
+an example shader that triggers it. The docs page of diagnostics is generated
+from this table and a test checks that every example really produces its code,
+so the two cannot drift. Codes are never renamed; retire one by leaving it here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class Code:
+    name: str
+    severity: str  # 'error' or 'warning'
+    template: str
+    summary: str
+    example: str
+
+
+CODES: dict[str, Code] = {}
+
+
+def _code(name: str, severity: str, template: str, summary: str, example: str) -> Code:
+    code = Code(name, severity, template, summary, example)
+    assert name not in CODES, name
+    CODES[name] = code
+    return code
+
+
+SYNTAX = _code(
+    "syntax", "error", "{message}",
+    "The file is not valid Python syntax.",
+    "tf_query = (density - tf_pos + tf_width)\n    / (2 * tf_width)\n",
+)
+UNSUPPORTED = _code(
+    "unsupported", "error", "{what} is not part of the Shadie language",
+    "Python syntax outside the Shadie subset (import, lambda, class, strings, ...).",
+    "import numpy\n",
+)
+UNDEFINED_NAME = _code(
+    "undefined-name", "error", "undefined name '{name}'",
+    "A name that is neither a variable, a declaration nor predefined.",
+    "for t in linspace(0, 1, 10):\n    P = (1 - t) * S + t * E\nreturn pos\n",
+)
+BLOCK_LOCAL = _code(
+    "block-local", "error",
+    "'{name}' is local to the {block} on line {line} and does not exist here",
+    "A variable first assigned inside a block is used after the block (SPEC 3, rule 2).",
+    "if T > 1:\n    c = 1.0\nreturn c\n",
+)
+ASSIGN_TYPE = _code(
+    "assign-type", "error", "cannot assign {got} to '{name}', a {want} since line {line}",
+    "An assignment that does not coerce to the variable's type (SPEC 3, rule 1).",
+    "m = 0.0\nm = S\nreturn m\n",
+)
+READ_ONLY = _code(
+    "read-only", "error", "cannot assign to '{name}': {what} is read-only",
+    "Assigning to a predefined name, a parameter, a dataset or a function.",
+    "S = float3(0)\nreturn 0\n",
+)
+OPERAND_TYPE = _code(
+    "operand-type", "error", "'{op}' cannot combine {left} and {right}",
+    "An operator whose two operands are not comparable (neither coerces to the other).",
+    "v = float3(1, 2, 3) + float4(0)\nreturn v\n",
+)
+VECTOR_ORDER = _code(
+    "vector-order", "error", "'{op}' orders numbers only, not {left} and {right}",
+    "Ordering comparisons (< <= > >=) on vectors or booleans.",
+    "if S < E:\n    return 1\nreturn 0\n",
+)
+ARG_TYPE = _code(
+    "arg-type", "error", "argument {index} of '{func}' must be {want}, not {got}",
+    "A function argument that does not coerce to the function's signature.",
+    "x = length(True)\nreturn x\n",
+)
+ARG_COUNT = _code(
+    "arg-count", "error", "'{func}' takes {want}, got {got}",
+    "A call with the wrong number of arguments.",
+    "x = dot(S)\nreturn x\n",
+)
+KEYWORD_ARG = _code(
+    "keyword-arg", "error", "'{func}' takes no keyword arguments",
+    "Keyword arguments outside declarations.",
+    "x = clamp(T, lo=0, hi=1)\nreturn x\n",
+)
+CONDITION_TYPE = _code(
+    "condition-type", "error", "a condition must be a boolean, not {got}",
+    "`if`, `while`, `and`, `or`, `not` and `a if c else b` need booleans: no truthiness.",
+    "x = T\nif x:\n    return 1\nreturn 0\n",
+)
+NOT_NUMERIC = _code(
+    "not-numeric", "error", "'{op}' needs numbers, not {got}",
+    "Arithmetic on booleans or datasets.",
+    "x = -True\nreturn 0\n",
+)
+SWIZZLE = _code(
+    "swizzle", "error", "{message}",
+    "A swizzle with letters the type does not have, mixed sets, or a repeat in a store.",
+    "c = float2(1, 2)\nreturn c.z\n",
+)
+INDEX = _code(
+    "index", "error", "{message}",
+    "Indexing that is not a constant in range on a vector.",
+    "c = float3(1, 2, 3)\nreturn c[3]\n",
+)
+RESULT_TYPE = _code(
+    "result-type", "error", "{message}",
+    "The shader's return types do not join to float, float3 or float4 (SPEC 3).",
+    "if T > 1:\n    return float3(1)\nreturn float4(1)\n",
+)
+RETURN_VALUE = _code(
+    "return-value", "error", "'return' needs a value",
+    "A bare `return` (the shader and every function return a value).",
+    "return\n",
+)
+NO_RETURN = _code(
+    "no-return", "error", "function '{name}' never returns a value",
+    "A user function without any `return expr`.",
+    "def f(x):\n    y = x\nreturn f(1)\n",
+)
+RECURSION = _code(
+    "recursion", "error", "'{name}' calls itself ({chain}); functions are inlined, so recursion is not possible",
+    "A user function that calls itself, directly or through others.",
+    "def f(x):\n    return f(x - 1)\nreturn f(1)\n",
+)
+NOT_CALLABLE = _code(
+    "not-callable", "error", "'{name}' is {what}, not a function",
+    "Calling a variable, a parameter or a dataset.",
+    "step = float_param(0.005, 0.001, 0.01, 'S')\nreturn step(1, 2)\n",
+)
+UNKNOWN_FUNCTION = _code(
+    "unknown-function", "error", "unknown function '{name}'",
+    "A call of a name that is not a builtin or a user function.",
+    "return sqr(T)\n",
+)
+DATA_VALUE = _code(
+    "data-value", "error", "dataset '{name}' can only be passed to queries and functions",
+    "A dataset used as a value (assigned, added, returned).",
+    "ct = data3d('ct')\nv = ct\nreturn 0\n",
+)
+DECL_PLACE = _code(
+    "decl-place", "error", "'{func}' declares a {what}: write it at top level as `name = {func}(...)`",
+    "A dataset or parameter declaration inside the body, a function or an expression.",
+    "if T > 1:\n    thr = float_param(1, 0, 2, 'T')\nreturn 0\n",
+)
+DECL_ARGS = _code(
+    "decl-args", "error", "{message}",
+    "Wrong arguments in a declaration: not literals, missing, or of the wrong kind.",
+    "thr = float_param(T, 0, 1, 'T')\nreturn thr\n",
+)
+DECL_OPTION = _code(
+    "decl-option", "error", "{message}",
+    "An unknown dataset option, or an option value of the wrong kind.",
+    "ct = data3d('ct', scale=2, smooth=True)\nreturn 0\n",
+)
+DECL_KEY = _code(
+    "decl-key", "error", "{message}",
+    "A parameter key that is not one character, or that another parameter already uses.",
+    "a = float_param(1, 0, 2, 'A')\nb = float_param(1, 0, 2, 'A')\nreturn a + b\n",
+)
+DUPLICATE = _code(
+    "duplicate", "error", "'{name}' is already defined on line {line}",
+    "Two declarations or functions with the same name.",
+    "a = float_param(1, 0, 2)\na = float_param(2, 0, 2)\nreturn a\n",
+)
+PARAM_RANGE = _code(
+    "param-range", "warning", "{func} range widened to [{lo}, {hi}]",
+    "A parameter whose default lies outside [min, max], or min > max: the range is widened.",
+    "step = float_param(0.002, 0.01, 0.005, 'S')\nreturn step\n",
+)
+LOOP_CONTROL = _code(
+    "loop-control", "error", "'{what}' outside a loop",
+    "`break` or `continue` that is not inside a `for` or `while` loop.",
+    "break\n",
+)
+LOOP_VAR = _code(
+    "loop-var", "error",
+    "loop variable '{name}' is already a variable (line {line}); a loop variable is local to its loop",
+    "A loop variable that reuses the name of a variable of an enclosing block.",
+    "t = 0.5\nfor t in linspace(0, 1, 10):\n    pass\nreturn t\n",
+)
+LOOP_FORM = _code(
+    "loop-form", "error", "{message}",
+    "A `for` loop over anything but `linspace(a, b, n)` or `range(...)`.",
+    "for t in [0, 1]:\n    pass\nreturn 0\n",
+)
+INT_RANGE = _code(
+    "int-range", "error", "int literal {value} does not fit in 32 bits",
+    "An integer literal outside the 32-bit range the kernels use.",
+    "return 10000000000\n",
+)
+UNUSED_VALUE = _code(
+    "unused-value", "warning", "this expression's value is not used",
+    "An expression statement: it computes a value and drops it.",
+    "length(S)\nreturn 0\n",
+)
+UNREACHABLE = _code(
+    "unreachable", "warning", "this code is never run: it follows a '{after}'",
+    "Statements after `return`, `break` or `continue` in the same block.",
+    "return 1\nx = 2\n",
+)
