@@ -93,6 +93,7 @@ class _Body:
     function: str | None = None
     loops: int = 0
     returns: list[tuple[Type, Span]] = field(default_factory=list)
+    saw_return: bool = False  # a `return` was met, even one whose value had an error
     data_args: dict[str, str] = field(default_factory=dict)  # arg name -> dataset name
 
 
@@ -224,6 +225,7 @@ class _Inferrer:
                 return None
             return stmt
         if isinstance(stmt, Return):
+            self.body.saw_return = True
             value = self.expr(stmt.value)
             if value is None or value.type is None:
                 return None
@@ -435,7 +437,7 @@ class _Inferrer:
         if node.id in PREDEFINED:
             return replace(node, type=PREDEFINED[node.id][0], ref="predefined")
         if node.id in self.functions:
-            self.sink.report(m.UNSUPPORTED, node.span, what="A function used as a value",
+            self.sink.report(m.UNSUPPORTED, node.span, what="a function used as a value",
                              notes=(f"call it: {node.id}(...)",))
             return None
         expired = self.body.scope.expired_info(node.id)
@@ -559,11 +561,11 @@ class _Inferrer:
             self.sink.report(m.UNKNOWN_FUNCTION, node.func_span, name=name,
                              notes=_did_you_mean(name, CALLABLE | self.functions.keys()))
             return None
-        if builtin.kind != "query":
-            for a in args:
-                if isinstance(a.type, DataType):  # type: ignore[union-attr]
-                    self.sink.report(m.DATA_VALUE, a.span, name=a.id)  # type: ignore[union-attr]
-                    return None
+        for i, a in enumerate(args):
+            wanted = builtin.params[i][1] if i < builtin.arity else None
+            if isinstance(a.type, DataType) and not isinstance(wanted, DataType):  # type: ignore[union-attr]
+                self.sink.report(m.DATA_VALUE, a.span, name=a.id)  # type: ignore[union-attr]
+                return None
         if builtin.kind == "operator":
             return self.call_operator(node, builtin, args)  # type: ignore[arg-type]
         if builtin.kind == "elementwise":
@@ -687,8 +689,10 @@ class _Inferrer:
         self.stack.append(fdef.name)
         body = self.block(list(fdef.body))
         self.stack.pop()
-        returns = self.body.returns
+        returns, saw_return = self.body.returns, self.body.saw_return
         self.body = outer
+        if not returns and saw_return:
+            return None  # every return had an error, already reported
         if not returns:
             self.sink.report(m.NO_RETURN, fdef.span, name=fdef.name,
                              notes=("end it with 'return <value>'",))

@@ -48,22 +48,22 @@ _CONTINUATION = re.compile(r"^(\*\*|//|[-+*/%@]|and\b|or\b|if\b|else\b|\.)")
 
 # What to call the Python constructs the language leaves out, for `unsupported`.
 _CONSTRUCT_NAMES: dict[type, str] = {
-    ast.Import: "import", ast.ImportFrom: "import", ast.ClassDef: "a class definition",
-    ast.With: "a with statement", ast.AsyncWith: "async with", ast.Try: "try/except",
-    ast.Raise: "raise", ast.Assert: "assert", ast.Global: "global", ast.Nonlocal: "nonlocal",
-    ast.Delete: "del", ast.AsyncFunctionDef: "async def", ast.AsyncFor: "async for",
-    ast.Lambda: "lambda", ast.ListComp: "a list comprehension",
+    ast.Import: "'import'", ast.ImportFrom: "'import'", ast.ClassDef: "a class definition",
+    ast.With: "a 'with' statement", ast.AsyncWith: "'async with'", ast.Try: "'try'",
+    ast.Raise: "'raise'", ast.Assert: "'assert'", ast.Global: "'global'",
+    ast.Nonlocal: "'nonlocal'", ast.Delete: "'del'", ast.AsyncFunctionDef: "'async def'",
+    ast.AsyncFor: "'async for'", ast.Lambda: "'lambda'", ast.ListComp: "a list comprehension",
     ast.SetComp: "a set comprehension", ast.DictComp: "a dict comprehension",
     ast.GeneratorExp: "a generator expression", ast.Starred: "a starred expression",
-    ast.NamedExpr: "the walrus operator ':='", ast.Await: "await", ast.Yield: "yield",
-    ast.YieldFrom: "yield from", ast.JoinedStr: "an f-string", ast.FormattedValue: "an f-string",
+    ast.NamedExpr: "the walrus operator ':='", ast.Await: "'await'", ast.Yield: "'yield'",
+    ast.YieldFrom: "'yield from'", ast.JoinedStr: "an f-string", ast.FormattedValue: "an f-string",
     ast.List: "a list", ast.Tuple: "a tuple", ast.Dict: "a dict", ast.Set: "a set",
     ast.Slice: "a slice", ast.AnnAssign: "an annotated assignment",
 }
 if hasattr(ast, "Match"):
-    _CONSTRUCT_NAMES[ast.Match] = "match"
+    _CONSTRUCT_NAMES[ast.Match] = "'match'"
 if hasattr(ast, "TryStar"):
-    _CONSTRUCT_NAMES[ast.TryStar] = "try/except*"
+    _CONSTRUCT_NAMES[ast.TryStar] = "'try'"
 if hasattr(ast, "TypeAlias"):
     _CONSTRUCT_NAMES[ast.TypeAlias] = "a type alias"
 
@@ -74,6 +74,9 @@ def parse(source: str, path: str, sink: Sink) -> Module | None:
         tree = ast.parse(source, filename=path)
     except SyntaxError as err:
         _report_syntax_error(err, source, path, sink)
+        return None
+    except ValueError as err:  # a NUL byte, on Pythons that do not call it a SyntaxError
+        sink.report(m.SYNTAX, Span(path, 1, 1, 1, 2), message=str(err))
         return None
     return _Converter(source, path, sink).module(tree)
 
@@ -151,7 +154,6 @@ class _Converter:
                     notes: tuple[str, ...] = ()) -> None:
         if what is None:
             what = _CONSTRUCT_NAMES.get(type(node), f"'{type(node).__name__}'")
-        what = what[0].upper() + what[1:]
         self.sink.report(m.UNSUPPORTED, self.span(node), notes, what=what)
 
     # ------------------------------------------------------------------ top level
@@ -186,44 +188,36 @@ class _Converter:
         return True
 
     def function(self, node: ast.FunctionDef) -> FunctionDef | None:
-        ok = True
         for decorator in node.decorator_list:
             self.unsupported(decorator, "a decorator")
-            ok = False
         args = node.args
         for extra, what in ((args.vararg, "*args"), (args.kwarg, "**kwargs")):
             if extra is not None:
                 self.unsupported(extra, what)
-                ok = False
         for arg in args.posonlyargs + args.kwonlyargs:
             self.unsupported(arg, "a positional-only or keyword-only parameter")
-            ok = False
         for default in args.defaults + [d for d in args.kw_defaults if d is not None]:
             self.unsupported(default, "a default parameter value")
-            ok = False
         for arg in args.args:
             if arg.annotation is not None:
                 self.unsupported(arg.annotation, "a type annotation")
-                ok = False
         if node.returns is not None:
             self.unsupported(node.returns, "a return type annotation")
-            ok = False
         if getattr(node, "type_params", None):
             self.unsupported(node, "a generic function")
-            ok = False
         names = [a.arg for a in args.args]
         for i, name in enumerate(names):
             if name in names[:i]:
                 self.sink.report(m.DUPLICATE, self.span(args.args[i]), name=name,
                                  line=node.lineno)
-                ok = False
-        if not self._claim_name(node.name, node):
-            ok = False
+        claimed = self._claim_name(node.name, node)
         self.function_depth += 1
         body = self.statements(node.body)
         self.function_depth -= 1
-        if not ok:
+        if not claimed:
             return None
+        # A function with errors in its head is still returned (they are reported, so the
+        # compile fails), so its calls are checked instead of reported as unknown.
         return FunctionDef(node.name, tuple(names), tuple(body), self.head_span(node))
 
     def declaration(self, node: ast.Assign, kind: str) -> DatasetDecl | ParamDecl | None:
@@ -422,6 +416,8 @@ class _Converter:
                 self.unsupported(node, "assigning to several targets at once")
                 return None
             target = self.target(node.targets[0])
+            if isinstance(node.targets[0], (ast.Tuple, ast.List)):
+                return None  # `a, b = 1, 2`: one error is enough, not another for the tuple
             value = self.expr(node.value)
             if target is None or value is None:
                 return None

@@ -1,0 +1,33 @@
+# An unobstructed view into the lungs: skip the chest wall by rendering only after
+# the ray has crossed above tau1 (soft tissue) and then below tau2 (lung)
+# (paper, section 5.3). Shown at one breathing phase.
+ct = data4d('../data/thorax_4dct')
+tf = data1d_rgba('../data/tf/bone.png')
+
+phase_index = float_param(0, 0, 9, 'F')
+tau1 = float_param(-300, -1000, 500, 'A')
+tau2 = float_param(-600, -1000, 500, 'B')
+step = float_param(0.004, 0.001, 0.01, 'S')
+tf_pos = float_param(-450, -1000, 1000, 'P')
+tf_width = float_param(250, 10, 1000, 'W')
+
+steps = length(E - S) / step
+phase = 0
+result = float3(0)
+see_through = 1.0
+
+for t in linspace(0.0, 1.0, steps):
+    P = (1 - t) * S + t * E
+    density = cubic_query_4d(ct, P, phase_index)
+    if phase == 0 and density > tau1: phase = 1
+    if phase == 1 and density < tau2: phase = 2
+    if phase == 2:
+        x = (density - tf_pos + tf_width) / (2 * tf_width)
+        if x > 0:
+            rgba = linear_query_1d_rgba(tf, x)
+            result += see_through * rgba.a * rgba.rgb
+            see_through *= 1 - rgba.a
+            if see_through < 0.01:
+                break
+
+return result

@@ -1,0 +1,29 @@
+# The tumour volume (ITV) volume-rendered, with a MIP of the CT around it, so the
+# tumour can be found at a glance (paper, section 5.2).
+ct = data3d('../data/thorax_ct')
+itv = data3d('../data/thorax_itv', outside=0)
+tf = data1d_rgba('../data/tf/hot.png')
+
+step = float_param(0.004, 0.001, 0.01, 'S')
+exposure = float_param(-1, -4, 2, 'X')
+tumour_opacity = float_param(0.2, 0, 1, 'O')
+
+steps = length(E - S) / step
+m = 0.0
+result = float3(0)
+see_through = 1.0
+
+for t in linspace(0.0, 1.0, steps):
+    P = (1 - t) * S + t * E
+    density = cubic_query_3d(ct, P)
+    if linear_query_3d(itv, P) < 0.5:
+        m = max(m, (density + 1000) / 3000)
+        continue
+    rgba = linear_query_1d_rgba(tf, (density + 200) / 400)
+    alpha = tumour_opacity * rgba.a
+    result += see_through * alpha * rgba.rgb
+    see_through *= 1 - alpha
+
+if result == float3(0):
+    return m * pow(2, exposure)
+return result + see_through * m * pow(2, exposure)

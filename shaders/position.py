@@ -1,0 +1,14 @@
+# First hit of a density threshold, shown as its position in RGB (paper, section 4.2).
+ct = data3d('../data/head_ct')
+
+thr = float_param(300, -1000, 2000, 'T')
+step = float_param(0.004, 0.001, 0.01, 'S')
+
+steps = length(E - S) / step
+
+for t in linspace(0.0, 1.0, steps):
+    P = (1 - t) * S + t * E
+    if cubic_query_3d(ct, P) > thr:
+        return P
+
+return 0

@@ -1,0 +1,12 @@
+ct = data3d('ct', smooth=True)  # E:19 decl-option: unknown option 'smooth' for data3d
+dose = data3d('dose', units='gray')  # E:29 decl-option: option 'units' must be one of 'raw', 'normalized', not 'gray'
+thr = float_param(T, 0, 1, 'T')  # E:19 decl-args: arguments of float_param must be literals (numbers, strings, True or False)
+k1 = float_param(1, 0, 2, 'K')
+k2 = float_param(1, 0, 2, 'K')  # E:6 decl-key: key 'K' is already used by parameter 'k1'
+k1 = float_param(1, 0, 2)  # E:1 duplicate: 'k1' is already defined on line 4
+step = float_param(0.002, 0.01, 0.005, 'S')  # W:8 param-range: float_param range widened to [0.002, 0.01]
+n = int_param(2.5, 0, 10)  # E:5 decl-args: default of int_param must be an int, not 2.5
+if T > 1:
+    p = float_param(1, 0, 2)  # E:5 decl-place: 'float_param' declares a parameter: write it at top level as `name = float_param(...)`
+k1 = 2  # E:1 read-only: cannot assign to 'k1': a parameter (it changes from the viewer, not from the shader) is read-only
+return k1 + step
