@@ -47,33 +47,23 @@ _MARKER = re.compile(
 # The order and headings of the builtins tables, with the rule each kind follows
 # (the same rules `infer` applies; see the `builtins` module docstring).
 _KINDS = {
-    "operator": (
-        "Operators",
+    "operator": ("Operators", (
         "Two *comparable* arguments (one coerces to the other); the result is the higher "
-        "type, elementwise on vectors. `/` always gives a float; `==` and `!=` give one "
-        "boolean.",
-    ),
-    "function": (
-        "Functions",
+        "type, elementwise on vectors. `/` always gives floats; `==` and `!=` give one "
+        "boolean.")),
+    "function": ("Functions", (
         "One fixed signature: every argument is coerced to its parameter's type, "
-        "so `length(1)` is `length(float3(1))`.",
-    ),
-    "elementwise": (
-        "Elementwise maths",
+        "so `length(1)` is `length(float3(1))`.")),
+    "elementwise": ("Elementwise maths", (
         "`T` is `float`, `float2`, `float3` or `float4`: the join of the argument types, "
-        "ints lifted to floats. Scalars broadcast, so `clamp(rgb, 0, 1)` is a `float3`.",
-    ),
-    "query": (
-        "Queries",
+        "ints lifted to floats. Scalars broadcast, so `clamp(rgb, 0, 1)` is a `float3`.")),
+    "query": ("Queries", (
         "The first argument is a dataset. `P` is a point in scene units (the unit cube), "
         "`x` and `uv` are positions in [0, 1] along a table or image, `frame` is a float "
-        "frame number of a 4D dataset.",
-    ),
-    "constructor": (
-        "Constructors",
+        "frame number of a 4D dataset.")),
+    "constructor": ("Constructors", (
         "Build a value of the named type from numbers, vectors and (for `float` and "
-        "`int`) booleans.",
-    ),
+        "`int`) booleans.")),
 }
 
 _NOTE = ("_Generated from `shadie_ti/ast_types/{source}` by `python -m shadie_ti.docs "
@@ -175,12 +165,44 @@ def _check_markers(text: str) -> None:
         raise ValueError("unmatched BEGIN GENERATED / END GENERATED markers")
 
 
+def _refresh_outputs(text: str) -> str:
+    """Rebuild every ```text output block that follows a ```python shader block (the
+    output of checking that shader), so shown outputs are generated and cannot drift."""
+    lines = text.split("\n")
+    out: list[str] = []
+    i = 0
+    shader: list[str] | None = None  # the source of the last shader block, if it just ended
+    while i < len(lines):
+        line = lines[i]
+        if line.startswith("```python shader"):
+            end = lines.index("```", i + 1)
+            out.extend(lines[i:end + 1])
+            shader = lines[i + 1:end]
+            i = end + 1
+            continue
+        if line == "```text output" and shader is not None:
+            end = lines.index("```", i + 1)
+            out.append(line)
+            out.extend(example_output("\n".join(shader) + "\n").split("\n"))
+            out.append("```")
+            i = end + 1
+            shader = None
+            continue
+        if line.strip():
+            shader = None
+        out.append(line)
+        i += 1
+    return "\n".join(out)
+
+
 def update(text: str) -> str:
-    """`text` with every generated section rebuilt; everything else unchanged."""
+    """`text` with every generated section and every example's output block rebuilt;
+    everything else unchanged."""
     _check_markers(text)
-    return _MARKER.sub(
+    text = _MARKER.sub(
         lambda match: match.group("begin") + SECTIONS[match.group("name")]()
         + match.group("end"), text)
+    return _refresh_outputs(text)
 
 
 def hand_written(text: str) -> str:

@@ -74,11 +74,14 @@ def test_render_assign_type_as_in_the_spec():
             m = P
         return m
         """)
-    assert text == textwrap.dedent("""\
-        shaders/demo.py:5:5: error[assign-type]: cannot assign float3 to 'm', a float since line 2
-            m = P
-            ^~~~~
-            note: a variable keeps the type of its first assignment; start it as float3(0) or assign a component such as .x""")
+    assert text.splitlines() == [
+        "shaders/demo.py:5:5: error[assign-type]: "
+        "cannot assign float3 to 'm', a float since line 2",
+        "    m = P",
+        "    ^~~~~",
+        "    note: a variable keeps the type of its first assignment; start it as float3(0) or "
+        "assign a component such as .x",
+    ]
 
 
 def test_render_param_range_warning_underlines_the_call():
@@ -166,7 +169,8 @@ def test_all_errors_of_a_file_in_one_run_in_line_order():
 def test_render_without_source_is_the_header_and_notes():
     first = diagnostics_of(ERRORS / "three_mistakes.py")[0]
     lines = render(first, None).splitlines()
-    assert lines[0].endswith("error[assign-type]: cannot assign float3 to 'm', a float since line 3")
+    assert lines[0].endswith(
+        "error[assign-type]: cannot assign float3 to 'm', a float since line 3")
     assert len(lines) == 1 + len(first.notes)
 
 

@@ -5,8 +5,21 @@ from itertools import product
 import pytest
 
 from shadie_ti.ast_types.types import (
-    ALL_TYPES, BOOLEAN, COERCIONS, FLOAT, FLOAT2, FLOAT3, FLOAT4, INT, INT2, INT3, INT4,
-    VALUE_TYPES, coerces, comparable, join,
+    ALL_TYPES,
+    BOOLEAN,
+    COERCIONS,
+    FLOAT,
+    FLOAT2,
+    FLOAT3,
+    FLOAT4,
+    INT,
+    INT2,
+    INT3,
+    INT4,
+    VALUE_TYPES,
+    coerces,
+    comparable,
+    join,
 )
 
 # SPEC 3 written out by hand, every pair a ⊑ b with a != b: the table must be exactly this.
@@ -55,7 +68,8 @@ def test_join_is_the_least_upper_bound():
 
 @pytest.mark.parametrize("a, b, expected", [
     (INT, FLOAT, FLOAT), (INT, FLOAT3, FLOAT3), (INT3, FLOAT3, FLOAT3), (FLOAT, FLOAT4, FLOAT4),
-    (INT2, FLOAT, FLOAT2), (FLOAT3, FLOAT4, None), (BOOLEAN, INT, None), (BOOLEAN, BOOLEAN, BOOLEAN),
+    (INT2, FLOAT, FLOAT2), (FLOAT3, FLOAT4, None), (BOOLEAN, INT, None),
+    (BOOLEAN, BOOLEAN, BOOLEAN),
 ])
 def test_join_examples(a, b, expected):
     assert join(a, b) == expected

@@ -21,8 +21,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .types import (
-    BOOLEAN, DATA1D, DATA1D_RGBA, DATA2D, DATA2D_RGBA, DATA3D, DATA4D, FLOAT, FLOAT2, FLOAT3,
-    FLOAT4, INT, Type, Vec,
+    BOOLEAN,
+    DATA1D,
+    DATA1D_RGBA,
+    DATA2D,
+    DATA2D_RGBA,
+    DATA3D,
+    DATA4D,
+    FLOAT,
+    FLOAT2,
+    FLOAT3,
+    FLOAT4,
+    INT,
+    Type,
+    Vec,
 )
 
 
@@ -56,6 +68,8 @@ class Builtin:
         if self.kind == "constructor":
             return f"{self.name}(...) -> {self.name}"
         args = ", ".join(f"{n}: {t}" for n, t in self.params)
+        if self.name == "not":
+            return f"not a -> {self.result}"
         if self.name in ORDERING or self.name in LOGIC:
             a, b = (n for n, _ in self.params)
             return f"{a} {self.name} {b} -> {self.result}"

@@ -46,7 +46,11 @@ class Sink:
     def report(self, code: Code, span: Span, notes: tuple[str, ...] | list[str] = (),
                **fields: object) -> None:
         message = code.template.format(**fields)
-        self.diagnostics.append(Diagnostic(code.name, code.severity, message, span, tuple(notes)))
+        diagnostic = Diagnostic(code.name, code.severity, message, span, tuple(notes))
+        # a function inlined at several call sites can meet the same mistake more than once
+        if not any(d.code == diagnostic.code and d.span == span and d.message == message
+                   for d in self.diagnostics):
+            self.diagnostics.append(diagnostic)
 
     @property
     def errors(self) -> list[Diagnostic]:

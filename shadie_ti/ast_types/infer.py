@@ -27,13 +27,54 @@ from . import messages as m
 from .builtins import BUILTINS, CALLABLE, PREDEFINED, Builtin
 from .diagnostics import Sink
 from .nodes import (
-    Assign, AugAssign, BinOp, BoolOp, Break, Call, Cast, Compare, Const, Continue, Expr,
-    ExprStmt, ForLinspace, ForRange, FunctionDef, FunctionInstance, If, IfExp, Index, Module,
-    Name, Pass, Return, Span, Stmt, Swizzle, TypedModule, UnaryOp, While,
+    Assign,
+    AugAssign,
+    BinOp,
+    BoolOp,
+    Break,
+    Call,
+    Cast,
+    Compare,
+    Const,
+    Continue,
+    Expr,
+    ExprStmt,
+    ForLinspace,
+    ForRange,
+    FunctionDef,
+    FunctionInstance,
+    If,
+    IfExp,
+    Index,
+    Module,
+    Name,
+    Pass,
+    Return,
+    Span,
+    Stmt,
+    Swizzle,
+    TypedModule,
+    UnaryOp,
+    While,
 )
 from .types import (
-    BOOLEAN, BY_NAME, FLOAT, FLOAT3, FLOAT4, INT, DataType, Scalar, Type, Vec, coerces,
-    comparable, components, element, float_of, is_numeric, join,
+    BOOLEAN,
+    BY_NAME,
+    FLOAT,
+    FLOAT3,
+    FLOAT4,
+    INT,
+    DataType,
+    Scalar,
+    Type,
+    Vec,
+    coerces,
+    comparable,
+    components,
+    element,
+    float_of,
+    is_numeric,
+    join,
 )
 
 RESULT_TYPES = (FLOAT, FLOAT3, FLOAT4)
@@ -107,17 +148,47 @@ class _Inferrer:
         self.instances: dict[str, FunctionInstance] = {}
         self.instance_results: dict[str, Type | None] = {}
         self.stack: list[str] = []  # user functions being instantiated
+        self.calls: list[str] = []  # "f(int) called on line 7", for notes on errors inside
         self.body: _Body = _Body(_Scope("shader", 1, None))
+
+    def report(self, code: m.Code, span: Span, notes: tuple[str, ...] | list[str] = (),
+               **fields: object) -> None:
+        """Report into the sink; inside a function instance, say which call it is."""
+        if self.calls and code.severity == "error":
+            notes = tuple(notes) + (f"in {self.calls[-1]}",)
+        self.sink.report(code, span, notes, **fields)
 
     # ------------------------------------------------------------------ driver
 
     def run(self) -> TypedModule:
         body = self.block(list(self.module.body))
         result = self.shader_result()
+        self.check_uncalled_functions()
         body = tuple(_cast_returns(body, result)) if result is not None else tuple(body)
         variables = tuple((n, v.type) for n, v in self.body.scope.vars.items()
                           if v.type is not None)
         return TypedModule(self.module, body, result or FLOAT, dict(self.instances), variables)
+
+    def check_uncalled_functions(self) -> None:
+        """Check the functions no call instantiated, with arguments of unknown type.
+
+        Unknown values keep every type rule silent, so what is reported is what is wrong
+        whatever the arguments: undefined names, unsupported calls, read-only names.
+        """
+        called = {instance.name for instance in self.instances.values()} | {
+            key.split("(")[0] for key in self.instance_results}
+        for fdef in self.module.functions:
+            if fdef.name in called:
+                continue
+            outer = self.body
+            scope = _Scope(f"function '{fdef.name}'", fdef.span.line, None)
+            for pname in fdef.params:
+                scope.vars[pname] = _Var(None, fdef.span.line, ref="arg")
+            self.body = _Body(scope, function=fdef.name)
+            self.stack.append(fdef.name)
+            self.block(list(fdef.body))
+            self.stack.pop()
+            self.body = outer
 
     def shader_result(self) -> Type | None:
         # The least of float, float3, float4 above every return type (SPEC 3); the
@@ -125,7 +196,7 @@ class _Inferrer:
         returns = self.body.returns
         for rtype, span in returns:
             if not any(coerces(rtype, r) for r in RESULT_TYPES):
-                self.sink.report(m.RESULT_TYPE, span, message=(
+                self.report(m.RESULT_TYPE, span, message=(
                     f"a shader returns float (grey), float3 (RGB) or float4 (RGBA), not {rtype}"),
                     notes=_result_hint(rtype))
                 return None
@@ -136,7 +207,7 @@ class _Inferrer:
                 first = next(s for t, s in returns[:i] if not coerces(rtype, t)
                              and not coerces(t, rtype))
                 other = next(t for t, s in returns[:i] if s == first)
-                self.sink.report(m.RESULT_TYPE, span, message=(
+                self.report(m.RESULT_TYPE, span, message=(
                     f"the shader returns {other} on line {first.line} and {rtype} here; "
                     "all returns must join to one of float, float3 or float4"),
                     notes=("make both the same: float4(rgb, 1.0) turns an RGB colour into RGBA",))
@@ -175,9 +246,9 @@ class _Inferrer:
         out: list[Stmt] = []
         ended_by: str | None = None
         for stmt in stmts:
-            if ended_by is not None:
-                self.sink.report(m.UNREACHABLE, stmt.span, after=ended_by)
-                ended_by = "reported"
+            if ended_by is not None and ended_by != "reported":
+                self.report(m.UNREACHABLE, stmt.span, after=ended_by)
+                ended_by = "reported"  # once per block is enough
             typed = self.statement(stmt)
             if typed is not None:
                 out.append(typed)
@@ -193,8 +264,7 @@ class _Inferrer:
         if isinstance(stmt, If):
             test = self.condition(stmt.test)
             body = self.scoped_block(stmt.body, "if block", stmt.span.line)
-            orelse_line = stmt.orelse[0].span.line if stmt.orelse else stmt.span.line
-            orelse = self.scoped_block(stmt.orelse, "else block", orelse_line)
+            orelse = self.scoped_block(stmt.orelse, "else block of the if", stmt.span.line)
             return If(test, body, orelse, stmt.span) if test is not None else None
         if isinstance(stmt, ForLinspace):
             start = self.coerced(stmt.start, FLOAT, "linspace", 1)
@@ -220,7 +290,7 @@ class _Inferrer:
             return While(test, body, stmt.span) if test is not None else None
         if isinstance(stmt, (Break, Continue)):
             if not self.body.loops:
-                self.sink.report(m.LOOP_CONTROL, stmt.span,
+                self.report(m.LOOP_CONTROL, stmt.span,
                                  what="break" if isinstance(stmt, Break) else "continue")
                 return None
             return stmt
@@ -236,7 +306,7 @@ class _Inferrer:
         assert isinstance(stmt, ExprStmt), stmt
         value = self.expr(stmt.value)
         if value is not None:
-            self.sink.report(m.UNUSED_VALUE, stmt.span)
+            self.report(m.UNUSED_VALUE, stmt.span)
             return ExprStmt(value, stmt.span)
         return None
 
@@ -245,7 +315,7 @@ class _Inferrer:
         ok = self.check_writable(var.id, var.span)
         existing = self.body.scope.lookup(var.id)
         if ok and existing is not None:
-            self.sink.report(m.LOOP_VAR, var.span, name=var.id, line=existing.line)
+            self.report(m.LOOP_VAR, var.span, name=var.id, line=existing.line)
             ok = False
         self.body.loops += 1
         body = self.scoped_block(stmt.body, "for loop", stmt.span.line, (var, vtype))
@@ -257,8 +327,10 @@ class _Inferrer:
         if self.body.scope.lookup(name) is not None:
             return True
         what = None
+        notes = ["assign to a new variable instead"]
         if name in PREDEFINED:
-            what = f"the predefined name {name} ({PREDEFINED[name][1]})"
+            what = f"the predefined name {name}"
+            notes.insert(0, f"{name} is {PREDEFINED[name][1]}")
         elif name in self.params:
             what = "a parameter (it changes from the viewer, not from the shader)"
         elif name in self.datasets or name in self.body.data_args:
@@ -267,8 +339,7 @@ class _Inferrer:
             what = "a function"
         if what is None:
             return True
-        self.sink.report(m.READ_ONLY, span, name=name, what=what,
-                         notes=("assign to a new variable instead",))
+        self.report(m.READ_ONLY, span, notes, name=name, what=what)
         return False
 
     def assign(self, stmt: Assign) -> Stmt | None:
@@ -289,8 +360,8 @@ class _Inferrer:
             if value is None or var.type is None:
                 return None
             if not coerces(value.type, var.type):  # type: ignore[arg-type]
-                self.sink.report(m.ASSIGN_TYPE, stmt.span, name=target.id, got=value.type,
-                                 want=var.type, line=var.line,
+                self.report(m.ASSIGN_TYPE, stmt.span, name=target.id, got=value.type,
+                                 want=_article(var.type), line=var.line,
                                  notes=_assign_hint(value.type, var.type))
                 return None
             return Assign(replace(target, type=var.type, ref=var.ref),
@@ -302,8 +373,8 @@ class _Inferrer:
         if not coerces(value.type, typed_target.type):  # type: ignore[arg-type]
             base = _target_name(target)
             var = self.body.scope.lookup(base.id)
-            self.sink.report(m.ASSIGN_TYPE, stmt.span, name=_target_text(target),
-                             got=value.type, want=typed_target.type,
+            self.report(m.ASSIGN_TYPE, stmt.span, name=_target_text(target),
+                             got=value.type, want=_article(typed_target.type),
                              line=var.line if var else stmt.span.line)
             return None
         return Assign(typed_target, _cast(value, typed_target.type), stmt.span)
@@ -314,7 +385,7 @@ class _Inferrer:
         if not self.check_writable(base.id, base.span):
             return None
         if isinstance(target, Swizzle) and len(set(target.components)) != len(target.components):
-            self.sink.report(m.SWIZZLE, target.span, message=(
+            self.report(m.SWIZZLE, target.span, message=(
                 f"'.{target.components}' repeats a component, so it cannot be assigned to"))
             return None
         return self.expr(target)
@@ -335,8 +406,8 @@ class _Inferrer:
         if combined.type != ttype:
             base = _target_name(target)
             var = self.body.scope.lookup(base.id)
-            self.sink.report(m.ASSIGN_TYPE, stmt.span, name=_target_text(target),
-                             got=combined.type, want=ttype,
+            self.report(m.ASSIGN_TYPE, stmt.span, name=_target_text(target),
+                             got=combined.type, want=_article(ttype),
                              line=var.line if var else stmt.span.line,
                              notes=_assign_hint(combined.type, ttype))  # type: ignore[arg-type]
             return None
@@ -349,7 +420,7 @@ class _Inferrer:
         if typed is None or typed.type is None:
             return None
         if typed.type != BOOLEAN:
-            self.sink.report(m.CONDITION_TYPE, node.span, got=typed.type,
+            self.report(m.CONDITION_TYPE, node.span, got=typed.type,
                              notes=_condition_hint(node, typed.type))
             return None
         return typed
@@ -359,7 +430,7 @@ class _Inferrer:
         if typed is None:
             return None
         if not coerces(typed.type, want):  # type: ignore[arg-type]
-            self.sink.report(m.ARG_TYPE, node.span, index=index, func=func, want=want,
+            self.report(m.ARG_TYPE, node.span, index=index, func=func, want=want,
                              got=typed.type, notes=_coerce_hint(typed.type, want))
             return None
         return _cast(typed, want)
@@ -383,12 +454,12 @@ class _Inferrer:
                 return None
             if node.op == "not":
                 if operand.type != BOOLEAN:
-                    self.sink.report(m.CONDITION_TYPE, node.operand.span, got=operand.type,
+                    self.report(m.CONDITION_TYPE, node.operand.span, got=operand.type,
                                      notes=_condition_hint(node.operand, operand.type))
                     return None
                 return replace(node, operand=operand, type=BOOLEAN)
             if not is_numeric(operand.type):  # type: ignore[arg-type]
-                self.sink.report(m.NOT_NUMERIC, node.span, op=node.op, got=operand.type)
+                self.report(m.NOT_NUMERIC, node.span, op=node.op, got=operand.type)
                 return None
             return replace(node, operand=operand, type=operand.type)
         if isinstance(node, BoolOp):
@@ -405,7 +476,7 @@ class _Inferrer:
                 return None
             rtype = join(body.type, orelse.type)  # type: ignore[arg-type]
             if rtype is None or isinstance(rtype, DataType):
-                self.sink.report(m.OPERAND_TYPE, node.span, op="a if c else b", left=body.type,
+                self.report(m.OPERAND_TYPE, node.span, op="a if c else b", left=body.type,
                                  right=orelse.type)
                 return None
             return replace(node, test=test, body=_cast(body, rtype),
@@ -431,25 +502,27 @@ class _Inferrer:
             return replace(node, type=self.params[node.id].type, ref="param")
         if node.id in self.datasets:
             if not allow_data:
-                self.sink.report(m.DATA_VALUE, node.span, name=node.id)
+                self.report(m.DATA_VALUE, node.span, name=node.id)
                 return None
             return replace(node, type=BY_NAME[self.datasets[node.id].kind], ref="data")
         if node.id in PREDEFINED:
             return replace(node, type=PREDEFINED[node.id][0], ref="predefined")
+        if node.id in self.module.poisoned:
+            return None  # its own statement had the error, reported by parse
         if node.id in self.functions:
-            self.sink.report(m.UNSUPPORTED, node.span, what="a function used as a value",
+            self.report(m.UNSUPPORTED, node.span, what="a function used as a value",
                              notes=(f"call it: {node.id}(...)",))
             return None
         expired = self.body.scope.expired_info(node.id)
         if expired is not None:
             block, line = expired
-            self.sink.report(m.BLOCK_LOCAL, node.span, name=node.id, block=block, line=line,
+            self.report(m.BLOCK_LOCAL, node.span, name=node.id, block=block, line=line,
                              notes=(f"a variable first assigned inside a block is local to it; "
-                                    f"assign '{node.id}' before line {line} to use it here",))
+                                    f"assign '{node.id}' before that block to use it here",))
             return None
         candidates = (self.body.scope.visible() | self.params.keys() | self.datasets.keys()
                       | PREDEFINED.keys())
-        self.sink.report(m.UNDEFINED_NAME, node.span, name=node.id,
+        self.report(m.UNDEFINED_NAME, node.span, name=node.id,
                          notes=_did_you_mean(node.id, candidates))
         return None
 
@@ -460,10 +533,10 @@ class _Inferrer:
             return None
         for operand in (left, right):
             if not is_numeric(operand.type):
-                self.sink.report(m.NOT_NUMERIC, operand.span, op=node.op, got=operand.type)
+                self.report(m.NOT_NUMERIC, operand.span, op=node.op, got=operand.type)
                 return None
         if not comparable(left.type, right.type):
-            self.sink.report(m.OPERAND_TYPE, node.span, op=node.op, left=left.type,
+            self.report(m.OPERAND_TYPE, node.span, op=node.op, left=left.type,
                              right=right.type, notes=_operand_hint(left.type, right.type))
             return None
         rtype = join(left.type, right.type)
@@ -481,7 +554,7 @@ class _Inferrer:
             # (2) equality is an operator: comparable operands, one boolean result
             # (datasets never get here: `name` refuses them outside call arguments)
             if not comparable(left.type, right.type):  # type: ignore[arg-type]
-                self.sink.report(m.OPERAND_TYPE, node.span, op=node.op, left=left.type,
+                self.report(m.OPERAND_TYPE, node.span, op=node.op, left=left.type,
                                  right=right.type, notes=_operand_hint(left.type, right.type))  # type: ignore[arg-type]
                 return None
             common = join(left.type, right.type)  # type: ignore[arg-type]
@@ -489,7 +562,7 @@ class _Inferrer:
                            type=BOOLEAN)
         # (3) ordering is a function of two floats; ints coerce, nothing else does
         if not (coerces(left.type, FLOAT) and coerces(right.type, FLOAT)):  # type: ignore[arg-type]
-            self.sink.report(m.VECTOR_ORDER, node.span, op=node.op, left=left.type,
+            self.report(m.VECTOR_ORDER, node.span, op=node.op, left=left.type,
                              right=right.type, notes=(
                                  "compare components (v.x < 1) or lengths (length(v) < 1)",))
             return None
@@ -503,7 +576,7 @@ class _Inferrer:
             return None
         vtype = value.type
         if not isinstance(vtype, Vec):
-            self.sink.report(m.SWIZZLE, node.span, message=(
+            self.report(m.SWIZZLE, node.span, message=(
                 f"'.{node.components}' needs a vector, and this is {vtype}"),
                 notes=("a float has no components",) if vtype in (INT, FLOAT) else ())
             return None
@@ -511,7 +584,7 @@ class _Inferrer:
         have = letters[: vtype.size]
         bad = [c for c in node.components if c not in have]
         if bad:
-            self.sink.report(m.SWIZZLE, node.span, message=(
+            self.report(m.SWIZZLE, node.span, message=(
                 f"{vtype} has no component '{bad[0]}' (it has "
                 + " ".join("." + c for c in have) + ")"))
             return None
@@ -525,11 +598,11 @@ class _Inferrer:
             return None
         vtype = value.type
         if not isinstance(vtype, Vec):
-            self.sink.report(m.INDEX, node.span, message=f"{vtype} cannot be indexed")
+            self.report(m.INDEX, node.span, message=f"{vtype} cannot be indexed")
             return None
         i = node.index + vtype.size if node.index < 0 else node.index
         if not 0 <= i < vtype.size:
-            self.sink.report(m.INDEX, node.span, message=(
+            self.report(m.INDEX, node.span, message=(
                 f"index {node.index} is out of range for {vtype} (0 to {vtype.size - 1})"))
             return None
         return replace(node, value=value, index=i, type=Scalar(vtype.elem))
@@ -541,13 +614,13 @@ class _Inferrer:
         var = self.body.scope.lookup(name)
         if var is not None or name in self.params or name in self.datasets \
                 or name in PREDEFINED or name in self.body.data_args:
-            what = (f"a {var.type} variable" if var is not None and var.type else
-                    f"a {self.params[name].type} parameter" if name in self.params else
+            what = (f"{_article(var.type)} variable" if var is not None and var.type else
+                    f"{_article(self.params[name].type)} parameter" if name in self.params else
                     "a dataset" if name in self.datasets or name in self.body.data_args else
                     "a predefined name" if name in PREDEFINED else "a variable")
             notes = ((f"the builtin '{name}' is hidden by this name; rename the {what[2:]}",)
                      if name in CALLABLE else ())
-            self.sink.report(m.NOT_CALLABLE, node.func_span, notes, name=name, what=what)
+            self.report(m.NOT_CALLABLE, node.func_span, notes, name=name, what=what)
             for arg in node.args:
                 self.expr(arg, allow_data=True)
             return None
@@ -558,13 +631,13 @@ class _Inferrer:
             return self.user_call(node, self.functions[name], args)  # type: ignore[arg-type]
         builtin = BUILTINS.get(name)
         if builtin is None or name not in CALLABLE:
-            self.sink.report(m.UNKNOWN_FUNCTION, node.func_span, name=name,
+            self.report(m.UNKNOWN_FUNCTION, node.func_span, name=name,
                              notes=_did_you_mean(name, CALLABLE | self.functions.keys()))
             return None
         for i, a in enumerate(args):
             wanted = builtin.params[i][1] if i < builtin.arity else None
             if isinstance(a.type, DataType) and not isinstance(wanted, DataType):  # type: ignore[union-attr]
-                self.sink.report(m.DATA_VALUE, a.span, name=a.id)  # type: ignore[union-attr]
+                self.report(m.DATA_VALUE, a.span, name=a.id)  # type: ignore[union-attr]
                 return None
         if builtin.kind == "operator":
             return self.call_operator(node, builtin, args)  # type: ignore[arg-type]
@@ -576,7 +649,7 @@ class _Inferrer:
 
     def check_arity(self, node: Call, name: str, args: list, want: int) -> bool:
         if len(args) != want:
-            self.sink.report(m.ARG_COUNT, node.span, func=name, want=_plural(want, "argument"),
+            self.report(m.ARG_COUNT, node.span, func=name, want=_plural(want, "argument"),
                              got=len(args))
             return False
         return True
@@ -600,7 +673,7 @@ class _Inferrer:
         for i, (arg, (pname, want)) in enumerate(zip(args, builtin.params), 1):
             assert want is not None and arg.type is not None
             if not coerces(arg.type, want):
-                self.sink.report(m.ARG_TYPE, arg.span, index=i, func=builtin.name,
+                self.report(m.ARG_TYPE, arg.span, index=i, func=builtin.name,
                                  want=f"{want} ({pname})", got=arg.type,
                                  notes=_coerce_hint(arg.type, want))
                 return None
@@ -616,12 +689,12 @@ class _Inferrer:
             assert arg.type is not None
             lifted = float_of(arg.type)
             if not (lifted == FLOAT or (isinstance(lifted, Vec) and lifted.elem == "float")):
-                self.sink.report(m.ARG_TYPE, arg.span, index=i, func=builtin.name,
+                self.report(m.ARG_TYPE, arg.span, index=i, func=builtin.name,
                                  want="float or floatN", got=arg.type)
                 return None
             joined = lifted if common is None else join(common, lifted)
             if joined is None:
-                self.sink.report(m.ARG_TYPE, arg.span, index=i, func=builtin.name,
+                self.report(m.ARG_TYPE, arg.span, index=i, func=builtin.name,
                                  want=f"{common} like the arguments before it", got=arg.type)
                 return None
             common = joined
@@ -640,7 +713,7 @@ class _Inferrer:
             if not ok:
                 want = "a number or a boolean" if isinstance(target, Scalar) else \
                     "numbers or vectors"
-                self.sink.report(m.ARG_TYPE, arg.span, index=i, func=builtin.name, want=want,
+                self.report(m.ARG_TYPE, arg.span, index=i, func=builtin.name, want=want,
                                  got=arg.type)
                 return None
         if isinstance(target, Scalar):
@@ -649,7 +722,7 @@ class _Inferrer:
             return replace(node, args=tuple(args), type=target)
         total = sum(components(a.type) for a in args)  # type: ignore[arg-type]
         if not ((len(args) == 1 and total in (1, target.size)) or total == target.size):
-            self.sink.report(m.ARG_COUNT, node.span, func=builtin.name, want=(
+            self.report(m.ARG_COUNT, node.span, func=builtin.name, want=(
                 f"1 or {target.size} components"), got=f"{total}")
             return None
         cast_args = []
@@ -664,7 +737,7 @@ class _Inferrer:
             return None
         if fdef.name in self.stack:
             chain = " -> ".join(self.stack[self.stack.index(fdef.name):] + [fdef.name])
-            self.sink.report(m.RECURSION, node.span, name=fdef.name, chain=chain)
+            self.report(m.RECURSION, node.span, name=fdef.name, chain=chain)
             return None
         types = tuple(a.type for a in args)
         bound = tuple((p, a.id) for p, a in zip(fdef.params, args)  # type: ignore[union-attr]
@@ -672,7 +745,9 @@ class _Inferrer:
         key = f"{fdef.name}({', '.join(map(str, types))})" + "".join(
             f"[{p}={d}]" for p, d in bound)
         if key not in self.instance_results:
+            self.calls.append(f"{key} called on line {node.span.line}")
             self.instance_results[key] = self.instantiate(key, fdef, types, bound)  # type: ignore[arg-type]
+            self.calls.pop()
         result = self.instance_results[key]
         if result is None:
             return None
@@ -694,14 +769,14 @@ class _Inferrer:
         if not returns and saw_return:
             return None  # every return had an error, already reported
         if not returns:
-            self.sink.report(m.NO_RETURN, fdef.span, name=fdef.name,
+            self.report(m.NO_RETURN, fdef.span, name=fdef.name,
                              notes=("end it with 'return <value>'",))
             return None
         result: Type | None = returns[0][0]
         for rtype, span in returns[1:]:
             joined = join(result, rtype)  # type: ignore[arg-type]
             if joined is None:
-                self.sink.report(m.RESULT_TYPE, span, message=(
+                self.report(m.RESULT_TYPE, span, message=(
                     f"function '{fdef.name}' returns {result} on line {returns[0][1].line} "
                     f"and {rtype} here; its returns must join to one type"))
                 return None
@@ -753,6 +828,11 @@ def _target_text(target: Expr) -> str:
     return target.id
 
 
+def _article(t: Type | None) -> str:
+    """'a float', 'an int3'."""
+    return f"{'an' if str(t)[0] in 'aeiou' else 'a'} {t}"
+
+
 def _plural(n: int, word: str) -> str:
     return f"{n} {word}" + ("" if n == 1 else "s")
 
@@ -763,10 +843,11 @@ def _did_you_mean(name: str, candidates: set[str] | frozenset[str]) -> tuple[str
 
 
 def _condition_hint(node: Expr, got: Type | None) -> tuple[str, ...]:
+    name = node.id if isinstance(node, Name) else ("x" if got in (INT, FLOAT) else "v")
     if got in (INT, FLOAT):
-        return ("Shadie has no truthiness: write the test out, e.g. 'x != 0'",)
+        return (f"Shadie has no truthiness: write the test out, e.g. '{name} != 0'",)
     if isinstance(got, Vec):
-        return (f"write the test out, e.g. 'v != {got}(0)'",)
+        return (f"write the test out, e.g. '{name} != {got}(0)'",)
     return ()
 
 

@@ -49,12 +49,12 @@ UNDEFINED_NAME = _code(
 BLOCK_LOCAL = _code(
     "block-local", "error",
     "'{name}' is local to the {block} on line {line} and does not exist here",
-    "A variable first assigned inside a block is used after the block (SPEC 3, rule 2).",
+    "A variable first assigned inside a block (if, loop) is used after that block.",
     "if T > 1:\n    c = 1.0\nreturn c\n",
 )
 ASSIGN_TYPE = _code(
-    "assign-type", "error", "cannot assign {got} to '{name}', a {want} since line {line}",
-    "An assignment that does not coerce to the variable's type (SPEC 3, rule 1).",
+    "assign-type", "error", "cannot assign {got} to '{name}', {want} since line {line}",
+    "An assignment that does not fit the type the variable got at its first assignment.",
     "m = 0.0\nm = S\nreturn m\n",
 )
 READ_ONLY = _code(
@@ -109,7 +109,7 @@ INDEX = _code(
 )
 RESULT_TYPE = _code(
     "result-type", "error", "{message}",
-    "The shader's return types do not join to float, float3 or float4 (SPEC 3).",
+    "The shader's returns do not join to one of float, float3 or float4.",
     "if T > 1:\n    return float3(1)\nreturn float4(1)\n",
 )
 RETURN_VALUE = _code(
@@ -123,7 +123,8 @@ NO_RETURN = _code(
     "def f(x):\n    y = x\nreturn f(1)\n",
 )
 RECURSION = _code(
-    "recursion", "error", "'{name}' calls itself ({chain}); functions are inlined, so recursion is not possible",
+    "recursion", "error",
+    "'{name}' calls itself ({chain}); functions are inlined, so recursion is not possible",
     "A user function that calls itself, directly or through others.",
     "def f(x):\n    return f(x - 1)\nreturn f(1)\n",
 )
@@ -143,7 +144,8 @@ DATA_VALUE = _code(
     "ct = data3d('ct')\nv = ct\nreturn 0\n",
 )
 DECL_PLACE = _code(
-    "decl-place", "error", "'{func}' declares a {what}: write it at top level as `name = {func}(...)`",
+    "decl-place", "error",
+    "'{func}' declares a {what}: write it at top level as `name = {func}(...)`",
     "A dataset or parameter declaration inside the body, a function or an expression.",
     "if T > 1:\n    thr = float_param(1, 0, 2, 'T')\nreturn 0\n",
 )
@@ -179,7 +181,8 @@ LOOP_CONTROL = _code(
 )
 LOOP_VAR = _code(
     "loop-var", "error",
-    "loop variable '{name}' is already a variable (line {line}); a loop variable is local to its loop",
+    "loop variable '{name}' is already a variable (line {line}); "
+    "a loop variable is local to its loop",
     "A loop variable that reuses the name of a variable of an enclosing block.",
     "t = 0.5\nfor t in linspace(0, 1, 10):\n    pass\nreturn t\n",
 )
@@ -197,6 +200,11 @@ UNUSED_VALUE = _code(
     "unused-value", "warning", "this expression's value is not used",
     "An expression statement: it computes a value and drops it.",
     "length(S)\nreturn 0\n",
+)
+BUILTIN_NAME = _code(
+    "builtin-name", "error", "'{name}' is {what}; give the {kind} another name",
+    "A function or declaration that would hide a builtin function or a predefined name.",
+    "def length(v):\n    return 1.0\nreturn length(S)\n",
 )
 UNREACHABLE = _code(
     "unreachable", "warning", "this code is never run: it follows a '{after}'",

@@ -224,7 +224,8 @@ class ExprStmt:
     span: Span
 
 
-Stmt = Assign | AugAssign | If | ForLinspace | ForRange | While | Break | Continue | Return | Pass | ExprStmt
+Stmt = (Assign | AugAssign | If | ForLinspace | ForRange | While | Break | Continue | Return | Pass
+        | ExprStmt)
 
 
 # --------------------------------------------------------------------------- top level
@@ -281,6 +282,8 @@ class Module:
     params: tuple[ParamDecl, ...]
     functions: tuple[FunctionDef, ...]
     body: tuple[Stmt, ...]
+    #: names whose defining statement had an error (reported by parse): uses stay silent
+    poisoned: frozenset[str] = frozenset()
 
 
 @dataclass(frozen=True, slots=True)

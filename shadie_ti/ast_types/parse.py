@@ -25,13 +25,43 @@ import re
 
 from . import messages as m
 from .builtins import (
-    DATASET_KINDS, DATASET_OPTION_VALUES, DATASET_OPTIONS, PARAM_KINDS,
+    CALLABLE,
+    DATASET_KINDS,
+    DATASET_OPTION_VALUES,
+    DATASET_OPTIONS,
+    PARAM_KINDS,
+    PREDEFINED,
 )
 from .diagnostics import Sink
 from .nodes import (
-    Assign, AugAssign, BinOp, BoolOp, Break, Call, Compare, Const, Continue, DatasetDecl, Expr,
-    ExprStmt, ForLinspace, ForRange, FunctionDef, If, IfExp, Index, Module, Name, ParamDecl,
-    Pass, Return, Span, Stmt, Swizzle, UnaryOp, While,
+    Assign,
+    AugAssign,
+    BinOp,
+    BoolOp,
+    Break,
+    Call,
+    Compare,
+    Const,
+    Continue,
+    DatasetDecl,
+    Expr,
+    ExprStmt,
+    ForLinspace,
+    ForRange,
+    FunctionDef,
+    If,
+    IfExp,
+    Index,
+    Module,
+    Name,
+    ParamDecl,
+    Pass,
+    Return,
+    Span,
+    Stmt,
+    Swizzle,
+    UnaryOp,
+    While,
 )
 from .types import BOOLEAN, FLOAT, INT, Vec
 
@@ -125,6 +155,9 @@ class _Converter:
         self.names: dict[str, int] = {}  # declared or def'd name -> line
         self.keys: dict[str, str] = {}  # parameter key -> parameter name
         self.function_depth = 0
+        #: names whose assignment or declaration was dropped for an error: their later
+        #: uses stay silent instead of adding an `undefined-name` to the real mistake
+        self.poisoned: set[str] = set()
 
     # ------------------------------------------------------------------ spans
 
@@ -167,6 +200,9 @@ class _Converter:
             kind = _declaration_kind(node)
             if kind is not None:
                 decl = self.declaration(node, kind)  # type: ignore[arg-type]
+                if decl is None:
+                    self.poisoned.update(t.id for t in node.targets  # type: ignore[union-attr]
+                                         if isinstance(t, ast.Name))
                 if isinstance(decl, DatasetDecl):
                     datasets.append(decl)
                 elif isinstance(decl, ParamDecl):
@@ -178,9 +214,18 @@ class _Converter:
             else:
                 body.extend(self.statements([node]))
         return Module(self.path, self.source, tuple(datasets), tuple(params), tuple(functions),
-                      tuple(body))
+                      tuple(body), frozenset(self.poisoned))
 
-    def _claim_name(self, name: str, node: ast.AST) -> bool:
+    def _claim_name(self, name: str, node: ast.AST, kind: str) -> bool:
+        if name in PREDEFINED:
+            self.sink.report(m.BUILTIN_NAME, self.span(node), name=name, kind=kind,
+                             what=f"the predefined name {name} ({PREDEFINED[name][1]})")
+            self.poisoned.add(name)
+            return False
+        if kind == "function" and name in CALLABLE:
+            self.sink.report(m.BUILTIN_NAME, self.span(node), name=name, kind=kind,
+                             what="a builtin function")
+            return False
         if name in self.names:
             self.sink.report(m.DUPLICATE, self.span(node), name=name, line=self.names[name])
             return False
@@ -210,7 +255,7 @@ class _Converter:
             if name in names[:i]:
                 self.sink.report(m.DUPLICATE, self.span(args.args[i]), name=name,
                                  line=node.lineno)
-        claimed = self._claim_name(node.name, node)
+        claimed = self._claim_name(node.name, node, "function")
         self.function_depth += 1
         body = self.statements(node.body)
         self.function_depth -= 1
@@ -238,7 +283,7 @@ class _Converter:
         if any(isinstance(a, _Bad) for a in args) or any(
                 isinstance(v, _Bad) for v, _ in kwargs.values()):
             return None
-        if not self._claim_name(name, node.targets[0]):
+        if not self._claim_name(name, node.targets[0], what):
             return None
         if kind in DATASET_KINDS:
             return self.dataset(node, name, kind, args, kwargs)
@@ -411,6 +456,7 @@ class _Converter:
                     "dataset" if kind in DATASET_KINDS else "parameter"),
                     notes=("declarations belong at the top level of the file, "
                            "outside any block or function",))
+                self.poisoned.update(t.id for t in node.targets if isinstance(t, ast.Name))
                 return None
             if len(node.targets) != 1:
                 self.unsupported(node, "assigning to several targets at once")
@@ -420,6 +466,8 @@ class _Converter:
                 return None  # `a, b = 1, 2`: one error is enough, not another for the tuple
             value = self.expr(node.value)
             if target is None or value is None:
+                if isinstance(node.targets[0], ast.Name):
+                    self.poisoned.add(node.targets[0].id)
                 return None
             return Assign(target, value, span)
         if isinstance(node, ast.AugAssign):

@@ -9,4 +9,7 @@ n = int_param(2.5, 0, 10)  # E:5 decl-args: default of int_param must be an int,
 if T > 1:
     p = float_param(1, 0, 2)  # E:5 decl-place: 'float_param' declares a parameter: write it at top level as `name = float_param(...)`
 k1 = 2  # E:1 read-only: cannot assign to 'k1': a parameter (it changes from the viewer, not from the shader) is read-only
-return k1 + step
+S = float_param(1, 0, 2)  # E:1 builtin-name: 'S' is the predefined name S (where the ray enters the scene box (scene units)); give the parameter another name
+bad = float_param(1, 0, 2, 'KK')  # E:7 decl-key: the key of 'bad' must be one character, as in 'T', not 'KK'
+x = clamp(T, lo=0, hi=1)  # E:14 keyword-arg: 'clamp' takes no keyword arguments
+return k1 + step + bad + x

@@ -13,4 +13,12 @@ for i in range(3):
     def inner(x):  # E:5 unsupported: a function inside a block is not part of the Shadie language
         return x
 break  # E:1 loop-control: 'break' outside a loop
+def unused(x):
+    return x + nonsense  # E:16 undefined-name: undefined name 'nonsense'
+def float(x):  # E:1 builtin-name: 'float' is a builtin function; give the function another name
+    return 2.0
+def halve(x):
+    x = x * 0.5  # E:5 assign-type: cannot assign float to 'x', an int since line 20
+    return x
+h = halve(1) + halve(2)
 return d

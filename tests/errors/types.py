@@ -9,6 +9,6 @@ f = dot(S)  # E:5 arg-count: 'dot' takes 2 arguments, got 1
 if T > 1:
     g = 1.0
 h = g * 2  # E:5 block-local: 'g' is local to the if block on line 9 and does not exist here
-S = E  # E:1 read-only: cannot assign to 'S': the predefined name S (where the ray enters the scene box (scene units)) is read-only
+S = E  # E:1 read-only: cannot assign to 'S': the predefined name S is read-only
 length(S)  # W:1 unused-value: this expression's value is not used
 return T > 1  # E:1 result-type: a shader returns float (grey), float3 (RGB) or float4 (RGBA), not boolean
