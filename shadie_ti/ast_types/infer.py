@@ -729,7 +729,7 @@ class _Inferrer:
         for arg in args:
             size = components(arg.type)  # type: ignore[arg-type]
             want = elem if size == 1 else Vec(elem.name, size)
-            cast_args.append(arg if arg.type == want else Cast(arg, arg.span, want))
+            cast_args.append(_cast(arg, want))
         return replace(node, args=tuple(cast_args), type=target)
 
     def user_call(self, node: Call, fdef: FunctionDef, args: list[Expr]) -> Expr | None:

@@ -206,6 +206,12 @@ BUILTIN_NAME = _code(
     "A function or declaration that would hide a builtin function or a predefined name.",
     "def length(v):\n    return 1.0\nreturn length(S)\n",
 )
+TOO_DEEP = _code(
+    "too-deep", "error",
+    "this expression is nested more than {limit} levels deep",
+    "An expression too deeply nested to compile; split it over several assignments.",
+    "x = " + "-" * 201 + "T\nreturn x\n",
+)
 UNREACHABLE = _code(
     "unreachable", "warning", "this code is never run: it follows a '{after}'",
     "Statements after `return`, `break` or `continue` in the same block.",

@@ -22,6 +22,7 @@ from __future__ import annotations
 import ast
 import difflib
 import re
+import warnings
 
 from . import messages as m
 from .builtins import (
@@ -66,6 +67,8 @@ from .nodes import (
 from .types import BOOLEAN, FLOAT, INT, Vec
 
 INT_MIN, INT_MAX = -(2**31), 2**31 - 1
+#: deepest expression nesting accepted; every later pass recurses over expressions
+MAX_DEPTH = 200
 
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.FloorDiv: "//",
            ast.Mod: "%", ast.Pow: "**"}
@@ -74,6 +77,8 @@ _BITOPS = {ast.BitOr: "|", ast.BitAnd: "&", ast.BitXor: "^", ast.LShift: "<<",
 _CMPOPS = {ast.Eq: "==", ast.NotEq: "!=", ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">",
            ast.GtE: ">="}
 _SWIZZLE_SETS = ("xyzw", "rgba")
+#: names a user function may not take besides the builtins: the loop forms and declarations
+RESERVED_CALLS = frozenset(("linspace", "range") + DATASET_KINDS + PARAM_KINDS)
 _CONTINUATION = re.compile(r"^(\*\*|//|[-+*/%@]|and\b|or\b|if\b|else\b|\.)")
 
 # What to call the Python constructs the language leaves out, for `unsupported`.
@@ -101,7 +106,13 @@ if hasattr(ast, "TypeAlias"):
 def parse(source: str, path: str, sink: Sink) -> Module | None:
     """Parse shader `source` (read from `path`); None if Python cannot parse it."""
     try:
-        tree = ast.parse(source, filename=path)
+        with warnings.catch_warnings():
+            # Python's own SyntaxWarnings (`1if`, '\c' in a path) are not the user's concern
+            warnings.simplefilter("ignore")
+            tree = ast.parse(source, filename=path)
+    except RecursionError:
+        sink.report(m.TOO_DEEP, Span(path, 1, 1, 1, 2), limit=MAX_DEPTH)
+        return None
     except SyntaxError as err:
         _report_syntax_error(err, source, path, sink)
         return None
@@ -155,6 +166,8 @@ class _Converter:
         self.names: dict[str, int] = {}  # declared or def'd name -> line
         self.keys: dict[str, str] = {}  # parameter key -> parameter name
         self.function_depth = 0
+        self.depth = 0  # nesting of the expression being converted
+        self.too_deep_reported = False
         #: names whose assignment or declaration was dropped for an error: their later
         #: uses stay silent instead of adding an `undefined-name` to the real mistake
         self.poisoned: set[str] = set()
@@ -222,7 +235,7 @@ class _Converter:
                              what=f"the predefined name {name} ({PREDEFINED[name][1]})")
             self.poisoned.add(name)
             return False
-        if kind == "function" and name in CALLABLE:
+        if kind == "function" and (name in CALLABLE or name in RESERVED_CALLS):
             self.sink.report(m.BUILTIN_NAME, self.span(node), name=name, kind=kind,
                              what="a builtin function")
             return False
@@ -585,6 +598,20 @@ class _Converter:
 
     def expr(self, node: ast.expr) -> Expr | None:
         """Convert one expression; None (after reporting) if it leaves the language."""
+        self.depth += 1
+        try:
+            if self.depth > MAX_DEPTH:
+                if not self.too_deep_reported:
+                    self.sink.report(m.TOO_DEEP, self.span(node), limit=MAX_DEPTH)
+                    self.too_deep_reported = True
+                return None
+            return self._expr(node)
+        finally:
+            self.depth -= 1
+            if self.depth == 0:
+                self.too_deep_reported = False
+
+    def _expr(self, node: ast.expr) -> Expr | None:
         span = self.span(node)
         if isinstance(node, ast.Constant):
             value = node.value
@@ -713,7 +740,11 @@ class _Converter:
         func = node.func
         if not isinstance(func, ast.Name):
             if isinstance(func, ast.Attribute):
-                self.expr(func)  # reports the attribute access
+                modules = ("math", "np", "numpy", "ti", "taichi", "scipy")
+                hint = (f"call '{func.attr}(...)' directly: Shadie has no modules"
+                        if isinstance(func.value, ast.Name) and func.value.id in modules
+                        else "Shadie values have no methods; call a builtin function instead")
+                self.unsupported(func, f"calling '.{func.attr}(...)'", notes=(hint,))
             else:
                 self.unsupported(func, "calling the result of an expression")
             return None

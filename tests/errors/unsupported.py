@@ -3,7 +3,7 @@ from math import sqrt  # E:1 unsupported: 'import' is not part of the Shadie lan
 f = lambda x: x  # E:5 unsupported: 'lambda' is not part of the Shadie language
 xs = [t * 2 for t in range(3)]  # E:6 unsupported: a list comprehension is not part of the Shadie language
 label = 'lung'  # E:9 unsupported: a string is not part of the Shadie language
-y = np.sin(T)  # E:5 unsupported: attribute access '.sin' is not part of the Shadie language
+y = np.sin(T)  # E:5 unsupported: calling '.sin(...)' is not part of the Shadie language
 class Beam:  # E:1 unsupported: a class definition is not part of the Shadie language
     pass
 with T:  # E:1 unsupported: a 'with' statement is not part of the Shadie language
@@ -27,4 +27,6 @@ assert T > 0  # E:1 unsupported: 'assert' is not part of the Shadie language
 q = f"{T}"  # E:5 unsupported: an f-string is not part of the Shadie language
 r = {1: 2}  # E:5 unsupported: a dict is not part of the Shadie language
 """a docstring"""  # E:1 unsupported: a string is not part of the Shadie language
+w = S.x()  # E:5 unsupported: calling '.x(...)' is not part of the Shadie language
+v = S.norm  # E:5 unsupported: attribute access '.norm' is not part of the Shadie language
 return 0
