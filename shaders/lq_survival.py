@@ -1,6 +1,8 @@
 # Tumour-cell survival under the linear-quadratic model (paper, section 5.4):
 # after n fractions of dose d, the surviving fraction is exp(-n (alpha d + beta d^2)).
-# The planned dose is split evenly over the fractions; survival is shown as a colormap.
+# The planned dose is split evenly over the fractions; survival is shown as a colormap
+# inside the ITV, over a faint MIP of the CT for orientation.
+ct = data3d('../data/thorax_ct')
 dose = data3d('../data/thorax_dose', outside=0)
 itv = data3d('../data/thorax_itv', outside=0)
 colormap = data1d_rgba('../data/tf/jet.png')
@@ -20,9 +22,11 @@ def log10_survival(total_dose, n):
 steps = length(E - S) / step
 result = float3(0)
 see_through = 1.0
+m = 0.0
 
 for t in linspace(0.0, 1.0, steps):
     P = (1 - t) * S + t * E
+    m = max(m, (linear_query_3d(ct, P) + 1000) / 2500)
     if linear_query_3d(itv, P) < 0.5:
         continue
     # map log10 survival from 0 (all survive) to -12 (none) across the colormap
@@ -30,7 +34,5 @@ for t in linspace(0.0, 1.0, steps):
     color = linear_query_1d_rgba(colormap, clamp(-s / 12, 0, 1)).rgb
     result += see_through * opacity * color
     see_through *= 1 - opacity
-    if see_through < 0.01:
-        break
 
-return result
+return result + see_through * 0.3 * float3(m)

@@ -28,11 +28,155 @@ def main(argv: list[str] | None = None) -> int:
                        help="print declarations, result type and diagnostics as JSON on stdout")
     check.add_argument("--summary", action="store_true",
                        help="print each shader's declarations and result type on stdout")
+    render = sub.add_parser("render", help="render one frame to PNG or EXR",
+                            description="Render one frame offscreen. PNG is 8-bit and clamped; "
+                                        "EXR keeps float32 RGBA, unclamped.")
+    render.add_argument("file", metavar="FILE", help="a shader (.py) or a compiled module (.ti.py)")
+    render.add_argument("-o", "--output", required=True, metavar="OUT",
+                        help="the image to write (.png or .exr)")
+    render.add_argument("--size", type=_size, default=(512, 512), metavar="WxH",
+                        help="image size in pixels (default 512x512)")
+    render.add_argument("--yaw", type=float, default=0.0, help="degrees about +z (default 0)")
+    render.add_argument("--pitch", type=float, default=0.0,
+                        help="degrees above the horizon (default 0)")
+    render.add_argument("--distance", type=float, default=None,
+                        help="camera distance from the box centre, scene units (default 2.5)")
+    render.add_argument("--fov", type=float, default=None,
+                        help="vertical field of view in degrees (default 40)")
+    render.add_argument("--view", choices=("x", "y", "z", "-x", "-y", "-z"),
+                        help="an orthographic view along an axis instead of the orbit camera")
+    render.add_argument("--time", type=float, default=0.0, help="T, in seconds (default 0)")
+    render.add_argument("--background", type=_rgb, default=(0.0, 0.0, 0.0), metavar="R,G,B",
+                        help="colour of rays that miss the box (default 0,0,0)")
+    render.add_argument("--set", action="append", default=[], type=_assignment,
+                        metavar="NAME=VALUE", help="set a parameter (repeatable)")
+    render.add_argument("--data", action="append", default=[], type=_assignment,
+                        metavar="NAME=PATH", help="read a dataset from PATH (repeatable)")
+    render.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu",
+                        help="where kernels run (default cpu; auto: CUDA, else Vulkan, else CPU)")
+    comp = sub.add_parser("compile", help="print the generated Taichi module",
+                          description="Print (or write) the Taichi module a shader compiles to. "
+                                      "It runs with `shadie render` like the shader itself.")
+    comp.add_argument("file", metavar="FILE")
+    comp.add_argument("-o", "--output", metavar="OUT.ti.py", help="write it here instead")
+    sample = sub.add_parser("sample-data", help="write the demo datasets (phantoms)",
+                            description="Write the deterministic demo phantoms: a head-and-neck "
+                                        "CT, a 10-phase 4D thorax CT, its dose, an ITV mask and "
+                                        "transfer-function PNGs.")
+    sample.add_argument("folder", metavar="DIR")
+    sample.add_argument("--small", action="store_true", help="tiny sizes, for tests")
     args = parser.parse_args(argv)
+    if args.command == "sample-data":
+        from .volumes4d.sample_data import write_sample_data
+
+        print(f"writing sample data to {args.folder}")
+        write_sample_data(args.folder, small=args.small)
+        return 0
     if args.command is None:
         parser.print_help(sys.stderr)
         return 2
+    if args.command == "render":
+        return render_command(args, parser)
+    if args.command == "compile":
+        return compile_command(args.file, args.output)
     return check_command(args.files, as_json=args.json, summary=args.summary)
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH such as 512x512, not {text!r}") from None
+    if w < 1 or h < 1:
+        raise argparse.ArgumentTypeError(f"the size must be at least 1x1, not {text!r}")
+    return w, h
+
+
+def _rgb(text: str) -> tuple[float, float, float]:
+    try:
+        r, g, b = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected R,G,B such as 0,0,0.1, not {text!r}") from None
+    return r, g, b
+
+
+def _assignment(text: str) -> tuple[str, str]:
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, not {text!r}")
+    return name.strip(), value.strip()
+
+
+def _parse_value(text: str) -> object:
+    """A --set value: a number, a comma-separated vector, or true/false."""
+    if "," in text:
+        return [float(v) for v in text.split(",")]
+    if text.lower() in ("true", "false", "yes", "no", "on", "off"):
+        return text
+    return float(text)
+
+
+def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from .volumes4d import DataError
+
+    try:
+        params = {name: _parse_value(value) for name, value in args.set}
+    except ValueError as err:
+        parser.error(f"--set: {err}")
+    try:
+        from .runtime import DEFAULT_DISTANCE, DEFAULT_FOV, ShaderRuntimeError, load
+
+        shader = load(args.file, arch=args.arch, datasets=dict(args.data))
+        _print_warnings(shader.warnings, args.file)
+        width, height = args.size
+        frame = shader.render(
+            width, height, yaw=args.yaw, pitch=args.pitch, view=args.view, time=args.time,
+            distance=args.distance if args.distance is not None else DEFAULT_DISTANCE,
+            fov=args.fov if args.fov is not None else DEFAULT_FOV,
+            params=params, background=args.background)
+        frame.save(args.output)
+    except CompileError as err:
+        print(render_all(err.diagnostics, err.source), file=sys.stderr)
+        return 1
+    except (ShaderFileError, DataError, ShaderRuntimeError) as err:
+        print(err, file=sys.stderr)
+        return 1
+    except ValueError as err:  # a parameter or camera value the shader cannot take
+        print(f"shadie render: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _print_warnings(warnings: list, path: str) -> None:
+    if warnings:
+        from .pipeline import read_source
+
+        print(render_all(warnings, read_source(path)), file=sys.stderr)
+
+
+def compile_command(path: str, output: str | None) -> int:
+    from .to_taichi import emit
+
+    try:
+        compiled = compile(path)
+    except ShaderFileError as err:
+        print(err, file=sys.stderr)
+        return 1
+    except CompileError as err:
+        print(render_all(err.diagnostics, err.source), file=sys.stderr)
+        return 1
+    _print_warnings(compiled.warnings, path)
+    assert compiled.typed is not None
+    source = emit(compiled.typed)
+    if output is None:
+        sys.stdout.write(source)
+    else:
+        from pathlib import Path
+
+        from .to_taichi.loader import write_atomic
+
+        write_atomic(Path(output), source)
+    return 0
 
 
 def check_command(files: list[str], *, as_json: bool = False, summary: bool = False) -> int:

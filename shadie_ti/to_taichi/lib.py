@@ -20,10 +20,10 @@ for any data. Conventions, shared with the NumPy oracles of the tests:
 - 4D queries interpolate linearly between frames floor(f) and the next, modulo
   the frame count when periodic, clamped otherwise.
 
-This module imports Taichi and nothing of the compiler.
+This module imports Taichi and nothing of the compiler. It must not use
+`from __future__ import annotations`: Taichi reads the annotations as objects.
 """
 
-from __future__ import annotations
 
 import taichi as ti
 
@@ -212,7 +212,7 @@ def _frames(vol: ti.template(), frame):
 @ti.func
 def query_3d(vol: ti.template(), P, method: ti.template()):
     u = to_voxel(vol, P)
-    value = ti.static(vol.outside)
+    value = ti.cast(vol.outside, ti.f32)
     if inside_box(vol, u):
         value = _sample(vol, 0, u, method)
     return value
@@ -221,7 +221,7 @@ def query_3d(vol: ti.template(), P, method: ti.template()):
 @ti.func
 def query_4d(vol: ti.template(), P, frame, method: ti.template()):
     u = to_voxel(vol, P)
-    value = ti.static(vol.outside)
+    value = ti.cast(vol.outside, ti.f32)
     if inside_box(vol, u):
         f0, f1, w = _frames(vol, frame)
         value = (1.0 - w) * _sample(vol, f0, u, method) + w * _sample(vol, f1, u, method)
@@ -250,7 +250,7 @@ def gradient_4d(vol: ti.template(), P, frame, method: ti.template()):
 
 @ti.func
 def query_3d_cut(vol: ti.template(), P, N, d, method: ti.template()):
-    value = ti.static(vol.outside)
+    value = ti.cast(vol.outside, ti.f32)
     if not cut_away(P, N, d):
         value = query_3d(vol, P, method)
     return value
@@ -258,7 +258,7 @@ def query_3d_cut(vol: ti.template(), P, N, d, method: ti.template()):
 
 @ti.func
 def query_4d_cut(vol: ti.template(), P, N, d, frame, method: ti.template()):
-    value = ti.static(vol.outside)
+    value = ti.cast(vol.outside, ti.f32)
     if not cut_away(P, N, d):
         value = query_4d(vol, P, frame, method)
     return value
@@ -344,12 +344,15 @@ def frame_count(vol: ti.template()):
 
 
 @ti.func
-def _table_fetch(tab: ti.template(), i, j):
+def _fetch_1d(tab: ti.template(), i):
+    n = ti.static(tab.grid_shape[0])
+    return tab.values[ti.min(ti.max(i, 0), n - 1)]
+
+
+@ti.func
+def _fetch_2d(tab: ti.template(), i, j):
     n = ti.static(tab.grid_shape)
-    ci = ti.min(ti.max(i, 0), n[0] - 1)
-    value = tab.values[ci] if ti.static(len(n) == 1) else \
-        tab.values[ci, ti.min(ti.max(j, 0), n[1] - 1)]
-    return value
+    return tab.values[ti.min(ti.max(i, 0), n[0] - 1), ti.min(ti.max(j, 0), n[1] - 1)]
 
 
 @ti.func
@@ -358,7 +361,7 @@ def _table_1d(tab: ti.template(), x):
     u = ti.min(ti.max(x * n - 0.5, 0.0), n - 1.0)
     i = ti.cast(ti.floor(u), ti.i32)
     f = u - i
-    return (1.0 - f) * _table_fetch(tab, i, 0) + f * _table_fetch(tab, i + 1, 0)
+    return (1.0 - f) * _fetch_1d(tab, i) + f * _fetch_1d(tab, i + 1)
 
 
 @ti.func
@@ -368,9 +371,8 @@ def _table_2d(tab: ti.template(), uv):
     v = ti.min(ti.max(uv[1] * n[1] - 0.5, 0.0), n[1] - 1.0)
     i, j = ti.cast(ti.floor(u), ti.i32), ti.cast(ti.floor(v), ti.i32)
     fu, fv = u - i, v - j
-    return ((1.0 - fv) * ((1.0 - fu) * _table_fetch(tab, i, j) + fu * _table_fetch(tab, i + 1, j))
-            + fv * ((1.0 - fu) * _table_fetch(tab, i, j + 1)
-                    + fu * _table_fetch(tab, i + 1, j + 1)))
+    return ((1.0 - fv) * ((1.0 - fu) * _fetch_2d(tab, i, j) + fu * _fetch_2d(tab, i + 1, j))
+            + fv * ((1.0 - fu) * _fetch_2d(tab, i, j + 1) + fu * _fetch_2d(tab, i + 1, j + 1)))
 
 
 @ti.func
@@ -506,6 +508,15 @@ def linspace_step(a, b, n):
     if n > 1.0:
         step_size = (b - a) / (n - 1.0)
     return step_size
+
+
+@ti.func
+def linspace_at(a, b, n, step_size, k):
+    """t_k = a + k*step; the last point of a whole n is b exactly, as numpy.linspace."""
+    t = a + k * step_size
+    if k > 0 and ti.cast(k, ti.f32) == n - 1.0:
+        t = b
+    return t
 
 
 @ti.func

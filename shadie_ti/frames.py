@@ -1,0 +1,67 @@
+"""Writing frames: PNG (8-bit, clamped to [0, 1]) or EXR (float32 RGBA), by suffix.
+
+A PNG is what the screen shows: the colour over the background, opaque (RGB). An
+EXR keeps everything: unclamped colour and the alpha channel (0 where rays missed
+the box, the shader's alpha for float4 results, else 1), for compositing.
+
+Every write goes to a temporary file beside the target and is renamed over it, so
+an interrupted render never leaves a truncated image under the final name.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+SUFFIXES = (".png", ".exr")
+
+
+def save_image(rgba: np.ndarray, path: Path) -> Path:
+    suffix = path.suffix.lower()
+    if suffix not in SUFFIXES:
+        raise ValueError(f"{path}: cannot write {suffix or 'files without a suffix'}; "
+                         "use .png or .exr")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    os.close(handle)
+    try:
+        if suffix == ".png":
+            _write_png(rgba, tmp)
+        else:
+            _write_exr(rgba, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def to_8bit(rgba: np.ndarray) -> np.ndarray:
+    """Clamp to [0, 1] and round to 8 bits (NaN shows as 0)."""
+    clean = np.nan_to_num(rgba, nan=0.0, posinf=1.0, neginf=0.0)
+    return (np.clip(clean, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+
+
+def _write_png(rgba: np.ndarray, path: str) -> None:
+    from PIL import Image
+
+    Image.fromarray(to_8bit(rgba[..., :3]), mode="RGB").save(path, format="PNG")
+
+
+def _write_exr(rgba: np.ndarray, path: str) -> None:
+    import OpenEXR
+
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with OpenEXR.File(header, {"RGBA": np.ascontiguousarray(rgba, dtype=np.float32)}) as f:
+        f.write(path)
+
+
+def read_exr(path: str | Path) -> np.ndarray:
+    """The RGBA pixels of an EXR written by `save_image` (for tests and tools)."""
+    import OpenEXR
+
+    with OpenEXR.File(str(path)) as f:
+        return np.array(f.channels()["RGBA"].pixels, dtype=np.float32)

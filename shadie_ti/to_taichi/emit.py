@@ -1,0 +1,516 @@
+"""Emit: a typed Shadie module -> the Python source of a Taichi module.
+
+Steps:
+1. Lay out the parameters in two uniform fields (`_u`: f32, slot 0 is the time
+   T, then float parameters component by component; `_i`: i32, int and bool
+   parameters) and record the layout in the module's `SHADIE` table.
+2. Translate each function instance and the shader body into a `@ti.func`,
+   statement by statement, as `ast` nodes:
+   - returns are lowered (Taichi 1.7 rejects `return` inside non-static
+     control flow): `_s_result` / `_s_done`, a `break` out of loops, and the
+     statements after a returning statement guarded by `if _s_done == 0`;
+   - `linspace` runs on an integer counter (SPEC 2), `range` likewise, and
+     `while` is capped at 2^20 iterations;
+   - every coercion is already an explicit `Cast` node and becomes `ti.cast`
+     or a vector constructor; swizzle stores become component stores.
+3. Wrap them in `build(_ctx)`, which binds datasets and uniforms from the
+   runtime context and returns the one `@ti.kernel` over the image; the
+   kernel calls the package's footer (camera, clipping, result -> RGBA).
+4. `ast.unparse`, then append to every generated line of a function the
+   comment `# shader line N` naming the line it came from, so a Taichi error
+   can be reported at the user's line.
+
+User names are mangled with `u_`, compiler names use `_s_`, `_f<n>_`, `_d_`;
+strings only enter as constants. The output depends only on the typed module,
+so it is deterministic (golden files in tests/golden). No Taichi import here.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+from dataclasses import dataclass
+
+from .. import __version__
+from ..ast_types import nodes as n
+from ..ast_types.types import FLOAT, INT, DataType, Scalar, Type, Vec
+
+WHILE_CAP = 2**20
+LINE_TAG = "shadie_line"
+FORMAT_VERSION = 1
+
+_ELEMENTWISE = {
+    "abs": "ti.abs", "floor": "ti.floor", "ceil": "ti.ceil", "sqrt": "ti.sqrt", "exp": "ti.exp",
+    "log": "ti.log", "sin": "ti.sin", "cos": "ti.cos", "tan": "ti.tan", "asin": "ti.asin",
+    "acos": "ti.acos", "fract": "_sl.fract", "atan": "_sl.atan", "sign": "_sl.sign",
+    "clamp": "_sl.clamp", "mix": "_sl.mix", "step": "_sl.step", "smoothstep": "_sl.smoothstep",
+    "fmod": "_sl.fmod",
+}
+_BINOPS = {"+": ast.Add, "-": ast.Sub, "*": ast.Mult, "/": ast.Div, "//": ast.FloorDiv,
+           "%": ast.Mod, "**": ast.Pow}
+_CMPOPS = {"==": ast.Eq, "!=": ast.NotEq, "<": ast.Lt, "<=": ast.LtE, ">": ast.Gt, ">=": ast.GtE}
+
+
+@dataclass(frozen=True)
+class ParamSlot:
+    name: str
+    field: str  # '_u' (f32) or '_i' (i32)
+    slot: int
+    size: int
+
+
+def layout_params(module: n.Module) -> dict[str, ParamSlot]:
+    """Slots of the parameters in the two uniform fields; `_u[0]` is the time T."""
+    slots: dict[str, ParamSlot] = {}
+    next_float, next_int = 1, 0
+    for p in module.params:
+        if p.kind in ("int_param", "bool_param"):
+            slots[p.name] = ParamSlot(p.name, "_i", next_int, 1)
+            next_int += 1
+        else:
+            size = len(p.default) if isinstance(p.default, tuple) else 1
+            slots[p.name] = ParamSlot(p.name, "_u", next_float, size)
+            next_float += size
+    return slots
+
+
+def emit(typed: n.TypedModule) -> str:
+    """The generated module's source for a typed shader."""
+    return _Emitter(typed).module()
+
+
+# ---------------------------------------------------------------------- ast helpers
+
+
+def _name(id_: str, ctx: ast.expr_context | None = None) -> ast.Name:
+    return ast.Name(id_, ctx or ast.Load())
+
+
+def _attr(dotted: str) -> ast.expr:
+    head, *rest = dotted.split(".")
+    node: ast.expr = _name(head)
+    for part in rest:
+        node = ast.Attribute(node, part, ast.Load())
+    return node
+
+
+def _call(func: str, *args: ast.expr) -> ast.Call:
+    return ast.Call(_attr(func), list(args), [])
+
+
+def _const(value: object) -> ast.Constant:
+    return ast.Constant(value)
+
+
+def _assign(target: str | ast.expr, value: ast.expr) -> ast.Assign:
+    node = _name(target, ast.Store()) if isinstance(target, str) else target
+    return ast.Assign([node], value, lineno=0)
+
+
+def _tagged(stmt: ast.stmt, line: int) -> ast.stmt:
+    """Tag `stmt`, and the statements inside it that have no line yet, with `line`."""
+    for node in ast.walk(stmt):
+        if isinstance(node, ast.stmt) and (node is stmt or not hasattr(node, LINE_TAG)):
+            setattr(node, LINE_TAG, line)
+    return stmt
+
+
+def _ti_type(t: Type) -> str:
+    if isinstance(t, Vec):
+        return f"ti.math.{'vec' if t.elem == 'float' else 'ivec'}{t.size}"
+    return "ti.f32" if t == FLOAT else "ti.i32"
+
+
+def _zero(t: Type) -> ast.expr:
+    if isinstance(t, Vec):
+        return _call(_ti_type(t), _const(0.0 if t.elem == "float" else 0))
+    return _const(0.0 if t == FLOAT else 0)
+
+
+def _user(id_: str) -> str:
+    return f"u_{id_}"
+
+
+def _contains_return(stmt: n.Stmt) -> bool:
+    if isinstance(stmt, n.Return):
+        return True
+    if isinstance(stmt, n.If):
+        return any(map(_contains_return, stmt.body + stmt.orelse))
+    if isinstance(stmt, (n.ForLinspace, n.ForRange, n.While)):
+        return any(map(_contains_return, stmt.body))
+    return False
+
+
+class _Emitter:
+    def __init__(self, typed: n.TypedModule):
+        self.typed = typed
+        self.module_node = typed.module
+        self.slots = layout_params(typed.module)
+        self.param_decls = {p.name: p for p in typed.module.params}
+        self.instance_names = {key: f"_f{i}_{inst.name}"
+                               for i, (key, inst) in enumerate(sorted(typed.instances.items()))}
+        self.counter = 0
+
+    def fresh(self, stem: str) -> str:
+        self.counter += 1
+        return f"_s_{stem}{self.counter}"
+
+    # ------------------------------------------------------------------ module
+
+    def module(self) -> str:
+        m = self.module_node
+        table = {
+            "format": FORMAT_VERSION,
+            "compiler": f"shadie-ti {__version__}",
+            "result": str(self.typed.result),
+            "datasets": [{"name": d.name, "kind": d.kind, "path": d.path,
+                          "options": d.option_dict} for d in m.datasets],
+            "params": [{"name": p.name, "kind": p.kind, "type": str(p.type),
+                        "default": list(p.default) if isinstance(p.default, tuple) else p.default,
+                        "min": p.min, "max": p.max, "key": p.key,
+                        "field": self.slots[p.name].field, "slot": self.slots[p.name].slot}
+                       for p in m.params],
+        }
+        build_body: list[ast.stmt] = [
+            _assign("_u", _attr("_ctx.uniforms")),
+            _assign("_i", _attr("_ctx.int_uniforms")),
+        ]
+        for d in m.datasets:
+            build_body.append(_assign(f"_d_{d.name}", ast.Subscript(
+                _attr("_ctx.datasets"), _const(d.name), ast.Load())))
+        functions = []
+        for key, inst in sorted(self.typed.instances.items()):
+            functions.append(self.function(self.instance_names[key], inst.params,
+                                           inst.param_types, inst.body, inst.result))
+        functions.append(self.function("_s_shader", (), (), self.typed.body, self.typed.result))
+        build_body.extend(functions)
+        build_body.append(self.kernel())
+        build_body.append(ast.Return(_name("_s_render")))
+        build = ast.FunctionDef("build", ast.arguments([], [ast.arg("_ctx")], None, [], [], None,
+                                                       []), build_body, [], None, lineno=0)
+        tree = ast.Module([
+            ast.Expr(_const(f"Generated by shadie-ti {__version__} from "
+                            f"{_display_path(m.path)}: the `shadie compile` form "
+                            "(docs/compiled.md). Edits are lost when the shader is "
+                            "compiled again.")),
+            ast.Import([ast.alias("taichi", "ti")]),
+            ast.ImportFrom("shadie_ti.to_taichi", [ast.alias("footer", "_sf"),
+                                                   ast.alias("lib", "_sl")], 0),
+            _assign("SHADIE", _literal(table)),
+            build,
+        ], [])
+        ast.fix_missing_locations(tree)
+        return _with_line_comments(tree)
+
+    def kernel(self) -> ast.FunctionDef:
+        """`_s_render(out)`: one launch over the image; the footer does the camera work."""
+        src = (
+            "@ti.kernel\n"
+            "def _s_render(out: ti.types.ndarray(dtype=ti.math.vec4, ndim=2)):\n"
+            "    for row, col in ti.ndrange(out.shape[0], out.shape[1]):\n"
+            f"        out[row, col] = _sf.pixel(_s_shader, _ctx.camera, "
+            f"{str(self.typed.result)!r}, row, col, out.shape[0], out.shape[1])\n")
+        kernel = ast.parse(src).body[0]
+        assert isinstance(kernel, ast.FunctionDef)
+        return kernel
+
+    def function(self, name: str, params: tuple[str, ...], types: tuple[Type, ...],
+                 body: tuple[n.Stmt, ...], result: Type) -> ast.FunctionDef:
+        """One `@ti.func`: the shader body (`_s_shader(u_S, u_E)`) or a function instance."""
+        args = [ast.arg("u_S"), ast.arg("u_E")]
+        prologue: list[ast.stmt] = []
+        for pname, ptype in zip(params, types):
+            if isinstance(ptype, DataType):
+                continue  # bound to a dataset at this call site: inlined by inference
+            args.append(ast.arg(f"_a_{pname}"))
+            # a copy, so assigning to the parameter never touches the caller's variable
+            prologue.append(_assign(_user(pname), self.cast_value(
+                _name(f"_a_{pname}"), ptype, ptype, copy=True)))
+        used = sorted(_params_used(body) & set(self.slots))
+        for pname in used:
+            prologue.append(_assign(_user(pname), self.param_value(pname)))
+        prologue += [_assign("_s_result", _zero(result)), _assign("_s_done", _const(0))]
+        line = body[0].span.line if body else 1
+        for stmt in prologue:
+            _tagged(stmt, line)
+        statements = prologue + self.block(body, loops=0)
+        statements.append(ast.Return(_name("_s_result")))
+        return ast.FunctionDef(name, ast.arguments([], args, None, [], [], None, []),
+                               statements, [_attr("ti.func")], None, lineno=0)
+
+    def param_value(self, name: str) -> ast.expr:
+        slot = self.slots[name]
+        decl = self.param_decls[name]
+        read = [ast.Subscript(_name(slot.field), _const(slot.slot + i), ast.Load())
+                for i in range(slot.size)]
+        if decl.kind == "bool_param":
+            return ast.Compare(read[0], [ast.NotEq()], [_const(0)])
+        if slot.size > 1:
+            return _call(f"ti.math.vec{slot.size}", *read)
+        return read[0]
+
+    # ------------------------------------------------------------------ statements
+
+    def block(self, stmts: tuple[n.Stmt, ...], loops: int) -> list[ast.stmt]:
+        out: list[ast.stmt] = []
+        for i, stmt in enumerate(stmts):
+            out.extend(self.statement(stmt, loops))
+            if isinstance(stmt, n.Return):
+                break  # what follows in this block never runs
+            if not _contains_return(stmt):
+                continue
+            is_loop = isinstance(stmt, (n.ForLinspace, n.ForRange, n.While))
+            if loops and not is_loop:
+                continue  # the return inside already left the loop with `break`
+            rest = self.block(stmts[i + 1:], loops)
+            done = ast.Compare(_name("_s_done"), [ast.NotEq()], [_const(0)])
+            if loops:
+                # a return in an inner loop ends this loop too
+                out.append(_tagged(ast.If(done, [ast.Break()], []), stmt.span.line))
+                out.extend(rest)
+            elif rest:
+                not_done = ast.Compare(_name("_s_done"), [ast.Eq()], [_const(0)])
+                out.append(_tagged(ast.If(not_done, rest, []), stmt.span.line))
+            break
+        return out
+
+    def statement(self, stmt: n.Stmt, loops: int) -> list[ast.stmt]:
+        line = stmt.span.line
+        out: list[ast.stmt]
+        if isinstance(stmt, n.Assign):
+            out = self.assign(stmt.target, self.expr(stmt.value))
+        elif isinstance(stmt, n.AugAssign):
+            target = stmt.target
+            current = self.expr(target)
+            value = ast.BinOp(current, _BINOPS[stmt.op](), self.expr(stmt.value))
+            out = self.assign(target, value)
+        elif isinstance(stmt, n.If):
+            body = self.block(stmt.body, loops) or [ast.Pass()]
+            orelse = self.block(stmt.orelse, loops)
+            out = [ast.If(self.expr(stmt.test), body, orelse)]
+        elif isinstance(stmt, n.ForLinspace):
+            out = self.linspace(stmt, loops)
+        elif isinstance(stmt, n.ForRange):
+            out = self.range_loop(stmt, loops)
+        elif isinstance(stmt, n.While):
+            counter = self.fresh("w")
+            guard = ast.If(ast.UnaryOp(ast.Not(), self.expr(stmt.test)), [ast.Break()], [])
+            step = ast.AugAssign(_name(counter, ast.Store()), ast.Add(), _const(1))
+            body = [_tagged(guard, line), _tagged(step, line)] + self.block(stmt.body, loops + 1)
+            out = [_assign(counter, _const(0)),
+                   ast.While(ast.Compare(_name(counter), [ast.Lt()], [_const(WHILE_CAP)]),
+                             body, [])]
+        elif isinstance(stmt, n.Break):
+            out = [ast.Break()]
+        elif isinstance(stmt, n.Continue):
+            out = [ast.Continue()]
+        elif isinstance(stmt, n.Return):
+            out = [_assign("_s_result", self.expr(stmt.value)), _assign("_s_done", _const(1))]
+            if loops:
+                out.append(ast.Break())
+        else:
+            assert isinstance(stmt, (n.Pass, n.ExprStmt))
+            out = [ast.Pass()]  # an expression statement has no effect: nothing to run
+        return [_tagged(s, line) for s in out]
+
+    def assign(self, target: n.Expr, value: ast.expr) -> list[ast.stmt]:
+        if isinstance(target, n.Name):
+            return [_assign(_user(target.id), value)]
+        if isinstance(target, n.Index):
+            base = _name(_user(_base_name(target).id), ast.Store())
+            return [_assign(ast.Subscript(base, _const(target.index), ast.Store()), value)]
+        assert isinstance(target, n.Swizzle)
+        base_id = _user(_base_name(target).id)
+        indices = target.indices
+        if len(indices) == 1:
+            return [_assign(ast.Subscript(_name(base_id, ast.Store()), _const(indices[0]),
+                                          ast.Store()), value)]
+        tmp = self.fresh("v")
+        out: list[ast.stmt] = [_assign(tmp, value)]
+        for k, i in enumerate(indices):
+            out.append(_assign(ast.Subscript(_name(base_id, ast.Store()), _const(i), ast.Store()),
+                               ast.Subscript(_name(tmp), _const(k), ast.Load())))
+        return out
+
+    def linspace(self, stmt: n.ForLinspace, loops: int) -> list[ast.stmt]:
+        # SPEC 2: K = floor(n) iterations (0 when n < 1 or not finite), t_k = a + k*(b-a)/(n-1),
+        # on an integer counter; for whole n the last t is b exactly, as numpy.linspace.
+        a, b, count, step, k = (self.fresh(s) for s in ("a", "b", "n", "h", "k"))
+        head = [_assign(a, self.expr(stmt.start)), _assign(b, self.expr(stmt.stop)),
+                _assign(count, self.expr(stmt.count)),
+                _assign(step, _call("_sl.linspace_step", _name(a), _name(b), _name(count)))]
+        t = _call("_sl.linspace_at", _name(a), _name(b), _name(count), _name(step), _name(k))
+        body = [_tagged(_assign(_user(stmt.var.id), t), stmt.span.line)]
+        body += self.block(stmt.body, loops + 1)
+        loop = ast.For(_name(k, ast.Store()),
+                       _call("range", _call("_sl.linspace_count", _name(count))), body, [])
+        return head + [loop]
+
+    def range_loop(self, stmt: n.ForRange, loops: int) -> list[ast.stmt]:
+        args = [self.expr(x) for x in stmt.args]
+        start, stop, stride = (
+            (_const(0), args[0], _const(1)) if len(args) == 1 else
+            (args[0], args[1], _const(1)) if len(args) == 2 else tuple(args))
+        s0, s1, s2, j = (self.fresh(x) for x in ("start", "stop", "stride", "j"))
+        head = [_assign(s0, start), _assign(s1, stop), _assign(s2, stride)]
+        value = ast.BinOp(_name(s0), ast.Add(), ast.BinOp(_name(j), ast.Mult(), _name(s2)))
+        body = [_tagged(_assign(_user(stmt.var.id), value), stmt.span.line)]
+        body += self.block(stmt.body, loops + 1)
+        loop = ast.For(_name(j, ast.Store()), _call("range", _call(
+            "_sl.range_count", _name(s0), _name(s1), _name(s2))), body, [])
+        return head + [loop]
+
+    # ------------------------------------------------------------------ expressions
+
+    def expr(self, e: n.Expr) -> ast.expr:
+        if isinstance(e, n.Const):
+            return _const(int(e.value) if isinstance(e.value, bool) else e.value)
+        if isinstance(e, n.Name):
+            return self.name(e)
+        if isinstance(e, n.Cast):
+            assert e.value.type is not None
+            return self.cast_value(self.expr(e.value), e.value.type, e.type)
+        if isinstance(e, n.BinOp):
+            left, right = self.expr(e.left), self.expr(e.right)
+            if e.op in ("min", "max"):
+                return _call(f"ti.{e.op}", left, right)
+            if e.op in ("pow", "**"):
+                return _call("ti.pow", left, right)
+            return ast.BinOp(left, _BINOPS[e.op](), right)
+        if isinstance(e, n.UnaryOp):
+            op = {"-": ast.USub(), "+": ast.UAdd(), "not": ast.Not()}[e.op]
+            return ast.UnaryOp(op, self.expr(e.operand))
+        if isinstance(e, n.BoolOp):
+            return ast.BoolOp(ast.And() if e.op == "and" else ast.Or(),
+                              [self.expr(v) for v in e.values])
+        if isinstance(e, n.Compare):
+            left, right = self.expr(e.left), self.expr(e.right)
+            if isinstance(e.left.type, Vec):
+                equal = _call("_sl.vec_equal", left, right)
+                return equal if e.op == "==" else ast.UnaryOp(ast.Not(), equal)
+            return ast.Compare(left, [_CMPOPS[e.op]()], [right])
+        if isinstance(e, n.IfExp):
+            return ast.IfExp(self.expr(e.test), self.expr(e.body), self.expr(e.orelse))
+        if isinstance(e, n.Call):
+            return self.call(e)
+        if isinstance(e, n.Swizzle):
+            value = self.expr(e.value)
+            if len(e.indices) == 1:
+                return ast.Subscript(value, _const(e.indices[0]), ast.Load())
+            return ast.Attribute(value, "".join("xyzw"[i] for i in e.indices), ast.Load())
+        assert isinstance(e, n.Index), e
+        return ast.Subscript(self.expr(e.value), _const(e.index), ast.Load())
+
+    def name(self, e: n.Name) -> ast.expr:
+        if e.ref == "data":
+            return _name(f"_d_{e.id}")
+        if e.ref == "predefined":
+            if e.id == "T":
+                return ast.Subscript(_name("_u"), _const(0), ast.Load())
+            if e.id == "pi":
+                return _const(3.141592653589793)
+        return _name(_user(e.id))  # variables, arguments, parameters (loaded in the prologue), S, E
+
+    def cast_value(self, value: ast.expr, src: Type, dst: Type, copy: bool = False) -> ast.expr:
+        """`value` of type `src` as a `dst` (the explicit coercions of inference)."""
+        if src == dst:
+            if not copy:
+                return value
+            return _call(_ti_type(dst), value) if isinstance(dst, Vec) else \
+                _call("ti.cast", value, _attr(_ti_type(dst)))
+        if isinstance(dst, Scalar):
+            if dst == INT and src == FLOAT:
+                return _call("_sl.truncate", value)
+            return _call("ti.cast", value, _attr(_ti_type(dst)))
+        assert isinstance(dst, Vec)
+        if isinstance(src, Vec):  # intN <-> floatN of the same size
+            if dst.elem == "int":
+                return _call("_sl.truncate", value)
+            return _call("ti.cast", value, _attr("ti.f32"))
+        elem = Scalar(dst.elem)
+        return _call(_ti_type(dst), self.cast_value(value, src, elem))  # broadcast
+
+    def call(self, e: n.Call) -> ast.expr:
+        if e.instance is not None:
+            args = [_name("u_S"), _name("u_E")] + [
+                self.expr(a) for a in e.args if not isinstance(a.type, DataType)]
+            return ast.Call(_name(self.instance_names[e.instance]), args, [])
+        args = [self.expr(a) for a in e.args]
+        if e.func in _ELEMENTWISE:
+            return _call(_ELEMENTWISE[e.func], *args)
+        if e.func in ("float", "int"):
+            [arg] = e.args
+            assert arg.type is not None and e.type is not None
+            return self.cast_value(args[0], arg.type, e.type, copy=True)
+        if re.fullmatch(r"(float|int)[234]", e.func):
+            assert isinstance(e.type, Vec)
+            if len(e.args) == 1 and e.args[0].type == e.type:
+                return _call(_ti_type(e.type), args[0])
+            return _call(_ti_type(e.type), *args)
+        return _call(f"_sl.{e.func}", *args)
+
+
+def _base_name(e: n.Expr) -> n.Name:
+    while not isinstance(e, n.Name):
+        e = e.value  # type: ignore[union-attr]
+    return e
+
+
+def _params_used(body: tuple[n.Stmt, ...]) -> set[str]:
+    """Names of parameters read anywhere in `body` (so the prologue loads only those)."""
+    found: set[str] = set()
+
+    def visit(node: object) -> None:
+        if isinstance(node, n.Name):
+            if node.ref == "param":
+                found.add(node.id)
+            return
+        if isinstance(node, tuple):
+            for item in node:
+                visit(item)
+            return
+        if hasattr(node, "__dataclass_fields__"):
+            for field_name in node.__dataclass_fields__:  # type: ignore[attr-defined]
+                if field_name != "span":
+                    visit(getattr(node, field_name))
+
+    visit(body)
+    return found
+
+
+def _literal(value: object) -> ast.expr:
+    if isinstance(value, dict):
+        return ast.Dict([_const(k) for k in value], [_literal(v) for v in value.values()])
+    if isinstance(value, list):
+        return ast.List([_literal(v) for v in value], ast.Load())
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and value < 0:
+        return ast.UnaryOp(ast.USub(), _const(-value))
+    return _const(value)
+
+
+def _display_path(path: str) -> str:
+    return path.replace("\\", "/").rsplit("/", 1)[-1]
+
+
+def _with_line_comments(tree: ast.Module) -> str:
+    """Unparse `tree`, appending `# shader line N` to each line made from shader line N."""
+    source = ast.unparse(tree)
+    reparsed = ast.parse(source)
+    lines = source.split("\n")
+    comments: dict[int, int] = {}
+    for original, copy in zip(ast.walk(tree), ast.walk(reparsed)):
+        line = getattr(original, LINE_TAG, None)
+        if line is not None and isinstance(copy, ast.stmt):
+            comments.setdefault(copy.lineno, line)
+    out = []
+    for number, text in enumerate(lines, 1):
+        if number in comments:
+            text = f"{text}  # shader line {comments[number]}"
+        out.append(text)
+    return "\n".join(out) + "\n"
+
+
+# The shader line a generated line came from, for mapping Taichi errors back.
+LINE_COMMENT = re.compile(r"# shader line (\d+)$")
+
+

@@ -1,0 +1,160 @@
+"""The ordered registry of readers. Each has a cheap `sniff(path)` (a suffix, a magic
+number, a folder's first file) and a `read(path)` returning one `Dataset`.
+
+`read_dataset` resolves the path (a declared path may leave out the extension:
+`'../data/head_ct'` finds a `head_ct` folder, or else `head_ct.npy`, ...), asks
+each reader in order, checks the result against the declared kind and applies
+the options. Later readers (DICOM, NIfTI, MHA, ...) are added to `READERS`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from .dataset import DataError, Dataset, Options, apply_value_options
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+class Reader(Protocol):
+    name: str
+    suffixes: tuple[str, ...]
+
+    def sniff(self, path: Path) -> bool: ...
+
+    def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        """The dataset as stored (values float32) and the stored dtype."""
+        ...
+
+
+class NpyReader:
+    """`.npy` arrays (and `.npz` holding one array): no geometry, unit spacing."""
+
+    name = "NumPy"
+    suffixes = (".npy", ".npz")
+
+    def sniff(self, path: Path) -> bool:
+        return path.is_file() and path.suffix.lower() in self.suffixes
+
+    def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        try:
+            loaded = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as err:
+            raise DataError(f"{path}: error: not a readable NumPy file ({err})") from None
+        if isinstance(loaded, np.lib.npyio.NpzFile):
+            names = list(loaded.keys())
+            if len(names) != 1:
+                raise DataError(f"{path}: error: a .npz must hold one array, this one holds "
+                                f"{len(names)} ({', '.join(names)})")
+            loaded = loaded[names[0]]
+        array = np.asarray(loaded)
+        if not (np.issubdtype(array.dtype, np.number) or array.dtype == bool):
+            raise DataError(f"{path}: error: array of {array.dtype} is not numeric")
+        values = array.astype(np.float32)
+        return Dataset(values=values, dims=min(array.ndim, 3), source=f"NumPy array {path}"), \
+            array.dtype
+
+
+class ImageReader:
+    """PNG/JPEG images: 1xN tables (transfer functions, colormaps) and 2D images."""
+
+    name = "image"
+    suffixes = IMAGE_SUFFIXES
+
+    def sniff(self, path: Path) -> bool:
+        return path.is_file() and path.suffix.lower() in self.suffixes
+
+    def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        from PIL import Image, UnidentifiedImageError
+
+        try:
+            with Image.open(path) as image:
+                image.load()
+                rgba = np.asarray(image.convert("RGBA"))
+                grey = np.asarray(image.convert("F")) if image.mode not in ("RGBA", "RGB") \
+                    else None
+                mode = image.mode
+        except (OSError, UnidentifiedImageError) as err:
+            raise DataError(f"{path}: error: not a readable image ({err})") from None
+        dataset = Dataset(values=rgba.astype(np.float32), dims=2,
+                          source=f"{mode} image {path} ({rgba.shape[1]}x{rgba.shape[0]})",
+                          metadata={"grey": grey})
+        return dataset, np.dtype(np.uint8)
+
+
+READERS: list[Reader] = [NpyReader(), ImageReader()]
+
+
+def resolve_path(path: Path) -> Path:
+    """`path` itself, or `path` plus a known suffix when the declaration left it out."""
+    if path.exists():
+        return path
+    for reader in READERS:
+        for suffix in reader.suffixes:
+            candidate = path.with_name(path.name + suffix)
+            if candidate.exists():
+                return candidate
+    raise DataError(f"{path}: error: no such file or folder")
+
+
+def read_dataset(path: str | Path, kind: str, options: dict | Options | None = None) -> Dataset:
+    """The dataset at `path`, checked against the declared `kind` (data1d ... data4d)."""
+    opts = options if isinstance(options, Options) else Options.from_declaration(options or {})
+    resolved = resolve_path(Path(path))
+    for reader in READERS:
+        if reader.sniff(resolved):
+            dataset, stored = reader.read(resolved, opts)
+            break
+    else:
+        raise DataError(f"{resolved}: error: no reader for this file (known: "
+                        + ", ".join(s for r in READERS for s in r.suffixes) + ")")
+    dataset = _as_kind(dataset, kind, resolved)
+    if kind.endswith("_rgba"):
+        return dataset  # colours stay in [0, 1]; scale and units do not apply
+    return apply_value_options(dataset, opts, stored)
+
+
+def _as_kind(dataset: Dataset, kind: str, path: Path) -> Dataset:
+    """Reshape what was read into what the declaration wants, or say why it cannot."""
+    from dataclasses import replace
+
+    values = dataset.values
+    is_image = dataset.source.split(" ", 2)[1:2] == ["image"]
+    if is_image:
+        rgba = values / np.float32(255.0)  # (rows, cols, 4) in [0, 1]
+        grey = dataset.metadata.get("grey")
+        if grey is None:
+            grey = values[..., :3] @ np.array([0.299, 0.587, 0.114], np.float32)
+        if kind in ("data1d", "data1d_rgba"):
+            if 1 not in values.shape[:2]:
+                raise DataError(f"{path}: error: {kind} needs a 1xN (or Nx1) image, this one is "
+                                f"{values.shape[1]}x{values.shape[0]}")
+            table = rgba.reshape(-1, 4) if kind == "data1d_rgba" else grey.reshape(-1)
+            return replace(dataset, values=np.ascontiguousarray(table), dims=1,
+                           rgba=kind == "data1d_rgba")
+        if kind in ("data2d", "data2d_rgba"):
+            # (u, v): u along the columns, v along the rows from the top
+            table = rgba.transpose(1, 0, 2) if kind == "data2d_rgba" else grey.T
+            return replace(dataset, values=np.ascontiguousarray(table), dims=2,
+                           rgba=kind == "data2d_rgba")
+        raise DataError(f"{path}: error: an image can be data1d, data2d or their _rgba forms, "
+                        f"not {kind}")
+    want = {"data1d": 1, "data2d": 2, "data3d": 3, "data4d": 4}
+    if kind in ("data1d_rgba", "data2d_rgba"):
+        dims = 1 if kind == "data1d_rgba" else 2
+        if values.ndim != dims + 1 or values.shape[-1] != 4:
+            raise DataError(f"{path}: error: {kind} needs an array of shape "
+                            f"({'N' if dims == 1 else 'U, V'}, 4), this one is {values.shape}")
+        return replace(dataset, dims=dims, rgba=True)
+    ndim = want[kind]
+    if values.ndim != ndim:
+        raise DataError(f"{path}: error: {kind} needs a {ndim}D array, this one has shape "
+                        f"{values.shape}")
+    if kind == "data4d":
+        if values.shape[0] < 1:
+            raise DataError(f"{path}: error: a 4D dataset needs at least one frame")
+        return replace(dataset, dims=3, frames=values.shape[0])
+    return replace(dataset, dims=ndim)
