@@ -1,8 +1,9 @@
 """The Taichi side of a shader's inputs: datasets as fields, and the uniforms.
 
-A `GpuDataset` holds a dataset's values and its scene-to-voxel matrix as fields,
-and the facts the query library reads at compile time (`grid_shape`, `frames`,
-`periodic`, `outside`). `Context` is what a generated module's `build(ctx)`
+A `GpuDataset` holds a dataset's values as a field, and the facts the query
+library reads at compile time (`grid_shape`, `frames`, `periodic`, `outside`, the
+scene-to-voxel matrix `to_voxel`): a kernel is built for its data, and new data
+means new fields, which means a new kernel anyway. `Context` is what a generated module's `build(ctx)`
 receives: datasets by name, the f32 and i32 uniform fields (time and parameters)
 and the camera field. Changing a parameter, the camera or the time writes these
 fields; it never recompiles.
@@ -35,9 +36,9 @@ class GpuDataset:
             dtype = ti.f16 if values.dtype == np.float16 else ti.f32
             self.values = ti.field(dtype, shape=values.shape)
         self.values.from_numpy(np.ascontiguousarray(values))
-        if to_voxel is not None:
-            self.geometry = ti.Matrix.field(3, 4, ti.f32, shape=())
-            self.geometry.from_numpy(np.asarray(to_voxel, dtype=np.float32))
+        #: scene -> voxel coordinates, 3x4, as Python floats: a compile-time constant
+        self.to_voxel = None if to_voxel is None else tuple(
+            tuple(float(np.float32(v)) for v in row) for row in np.asarray(to_voxel))
 
 
 def bspline_coefficients(values: np.ndarray, frames: int) -> np.ndarray:

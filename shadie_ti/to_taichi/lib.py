@@ -40,23 +40,27 @@ EDGE_TOLERANCE = 1e-3
 
 @ti.func
 def to_voxel(vol: ti.template(), P):
-    g = vol.geometry[None]
-    return vec3(
-        g[0, 0] * P[0] + g[0, 1] * P[1] + g[0, 2] * P[2] + g[0, 3],
-        g[1, 0] * P[0] + g[1, 1] * P[1] + g[1, 2] * P[2] + g[1, 3],
-        g[2, 0] * P[0] + g[2, 1] * P[1] + g[2, 2] * P[2] + g[2, 3],
-    )
+    """Scene point -> voxel coordinates. The matrix is a compile-time constant of the
+    dataset, so an axis-aligned grid costs three multiply-adds, not a matrix product."""
+    u = vec3(0.0)
+    for r in ti.static(range(3)):
+        value = ti.cast(ti.static(vol.to_voxel[r][3]), ti.f32)
+        for c in ti.static(range(3)):
+            if ti.static(vol.to_voxel[r][c] != 0.0):
+                value += ti.static(vol.to_voxel[r][c]) * P[c]
+        u[r] = value
+    return u
 
 
 @ti.func
 def voxel_to_scene_gradient(vol: ti.template(), gu):
     """A gradient in value per voxel -> value per scene unit (the Jacobian's transpose)."""
-    g = vol.geometry[None]
-    return vec3(
-        g[0, 0] * gu[0] + g[1, 0] * gu[1] + g[2, 0] * gu[2],
-        g[0, 1] * gu[0] + g[1, 1] * gu[1] + g[2, 1] * gu[2],
-        g[0, 2] * gu[0] + g[1, 2] * gu[1] + g[2, 2] * gu[2],
-    )
+    g = vec3(0.0)
+    for c in ti.static(range(3)):
+        for r in ti.static(range(3)):
+            if ti.static(vol.to_voxel[r][c] != 0.0):
+                g[c] += ti.static(vol.to_voxel[r][c]) * gu[r]
+    return g
 
 
 @ti.func
