@@ -15,9 +15,23 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-# Until the renderer lands: check every shipped shader and print its declarations.
-demo: $(STAMP)
+DATA_STAMP := data/.sample-data-complete
+DEMO_VIEW := --size 384x384 --yaw 30 --pitch 15 --time 1
+
+$(DATA_STAMP): $(STAMP)
+	$(VENV)/bin/shadie sample-data data
+	touch $(DATA_STAMP)
+
+# Check every shipped shader, write the sample data (once), render each shader to out/.
+demo: $(STAMP) $(DATA_STAMP)
 	$(VENV)/bin/shadie check --summary shaders/*.py
+	mkdir -p out
+	@for shader in shaders/*.py; do \
+		name=$$(basename $$shader .py); \
+		echo "shadie render $$shader -o out/$$name.png $(DEMO_VIEW)"; \
+		$(VENV)/bin/shadie render $$shader -o out/$$name.png $(DEMO_VIEW) || exit 1; \
+	done
+	@echo "the images are in out/"
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -209,10 +209,12 @@ def main(argv: list[str] | None = None) -> int:
         hand[name](reference)
         difference = float(np.abs(frame.rgba[..., :3] - reference[..., :3]).max())
         generated_times, hand_times = [], []
+        run_generated = lambda shader=shader: shader.render(size, size, **view)  # noqa: E731
+        run_hand = lambda kernel=hand[name]: kernel(  # noqa: E731
+            np.zeros((size, size, 4), np.float32))
         for _ in range(args.repeat):  # alternate, so drift affects both alike
-            generated_times.append(median_time(lambda: shader.render(size, size, **view), 1))
-            hand_times.append(median_time(
-                lambda: hand[name](np.zeros((size, size, 4), np.float32)), 1))
+            generated_times.append(median_time(run_generated, 1))
+            hand_times.append(median_time(run_hand, 1))
         g, h = statistics.median(generated_times), statistics.median(hand_times)
         print(f"| {name} | {g:.3f} | {h:.3f} | {g / h:.3f} | {difference:.2e} |")
         if not math.isfinite(difference) or difference > 1e-3:
