@@ -5,8 +5,8 @@ library reads at compile time (`grid_shape`, `frames`, `periodic`, `outside`,
 the scene-to-voxel matrix `to_voxel`): a kernel is built for its data, and new
 data means new fields, which means a new kernel anyway. `Context` is what a
 generated module's `build(ctx)` receives: datasets by name, the f32 and i32
-uniform fields (time and parameters) and the camera field. Changing a parameter, the camera or the time writes these
-fields; it never recompiles.
+uniform fields (time and parameters) and the camera field. Changing a
+parameter, the camera or the time writes these fields; it never recompiles.
 """
 
 from __future__ import annotations
