@@ -1,10 +1,16 @@
-"""The one `Dataset` type every reader returns, and the declaration options."""
+"""The one `Dataset` type every reader returns, the declaration options, and what
+every reader shares: the memory check before allocating, and the progress bar."""
 
 from __future__ import annotations
 
+import os
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field, replace
+from typing import TypeVar
 
 import numpy as np
+
+T = TypeVar("T")
 
 
 class DataError(Exception):
@@ -95,3 +101,68 @@ def apply_value_options(dataset: Dataset, options: Options, stored_dtype: np.dty
         values = values * np.float32(options.scale) + np.float32(options.offset)
     dtype = np.float16 if options.dtype == "float16" else np.float32
     return replace(dataset, values=np.ascontiguousarray(values, dtype=dtype))
+
+
+def available_memory() -> int:
+    """Bytes of memory this process can still use: MemAvailable, or the cgroup limit."""
+    candidates = []
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    candidates.append(int(line.split()[1]) * 1024)
+    except OSError:
+        pass
+    for limit_file in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        try:
+            text = open(limit_file, encoding="ascii").read().strip()
+        except OSError:
+            continue
+        if text.isdigit() and int(text) < 1 << 60:
+            candidates.append(int(text))
+    if not candidates:
+        try:
+            candidates.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+        except (ValueError, OSError):
+            return 1 << 62
+    return min(candidates)
+
+
+def format_bytes(n: float) -> str:
+    for unit in ("bytes", "KiB", "MiB", "GiB", "TiB"):
+        if n < 1024 or unit == "TiB":
+            return f"{n:.0f} {unit}" if unit == "bytes" else f"{n:.1f} {unit}"
+        n /= 1024
+    raise AssertionError
+
+
+def check_memory(path: object, shape: tuple[int, ...], dtype: str = "float32",
+                 available: int | None = None) -> int:
+    """Raise `DataError` before allocating when `shape` in `dtype` does not fit.
+
+    Readers call this with the shape they are about to read, before reading it. The
+    estimate counts the values twice (the array read here and the field it is copied
+    to); the message names both figures and the float16 hint.
+    """
+    itemsize = 2 if dtype == "float16" else 4
+    needed = int(np.prod(shape, dtype=np.float64)) * itemsize * 2
+    have = available_memory() if available is None else available
+    if needed > have:
+        hint = " (try dtype='float16' to halve it)" if dtype != "float16" else ""
+        raise DataError(f"{path}: error: {'x'.join(map(str, shape))} as {dtype} needs about "
+                        f"{format_bytes(needed)}, but only {format_bytes(have)} is available"
+                        f"{hint}")
+    return needed
+
+
+def progress(items: Iterable[T], total: int, description: str) -> Iterator[T]:
+    """A progress bar on stderr for long reads (many slices), silent when stderr is not
+    a terminal unless SHADIE_PROGRESS=1."""
+    forced = os.environ.get("SHADIE_PROGRESS") == "1"
+    if total < 50 and not forced:
+        yield from items
+        return
+    from tqdm import tqdm
+
+    yield from tqdm(items, total=total, desc=description, unit="slice", leave=False,
+                    disable=False if forced else None)

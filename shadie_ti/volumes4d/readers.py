@@ -14,7 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .dataset import DataError, Dataset, Options, apply_value_options
+from .dataset import DataError, Dataset, Options, apply_value_options, check_memory
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 
@@ -41,7 +41,8 @@ class NpyReader:
 
     def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
         try:
-            loaded = np.load(path, allow_pickle=False)
+            loaded = np.load(path, allow_pickle=False,
+                             mmap_mode="r" if path.suffix.lower() == ".npy" else None)
         except (OSError, ValueError) as err:
             raise DataError(f"{path}: error: not a readable NumPy file ({err})") from None
         if isinstance(loaded, np.lib.npyio.NpzFile):
@@ -53,6 +54,7 @@ class NpyReader:
         array = np.asarray(loaded)
         if not (np.issubdtype(array.dtype, np.number) or array.dtype == bool):
             raise DataError(f"{path}: error: array of {array.dtype} is not numeric")
+        check_memory(path, array.shape, options.dtype)
         values = array.astype(np.float32)
         return Dataset(values=values, dims=min(array.ndim, 3), source=f"NumPy array {path}"), \
             array.dtype
