@@ -65,7 +65,13 @@ def main(argv: list[str] | None = None) -> int:
                                         "transfer-function PNGs.")
     sample.add_argument("folder", metavar="DIR")
     sample.add_argument("--small", action="store_true", help="tiny sizes, for tests")
+    info = sub.add_parser("info", help="describe a data file or folder",
+                          description="Format, shape, spacing, origin, orientation, frames, "
+                                      "value range and memory of a dataset.")
+    info.add_argument("paths", nargs="+", metavar="PATH")
     args = parser.parse_args(argv)
+    if args.command == "info":
+        return info_command(args.paths)
     if args.command == "sample-data":
         from .volumes4d.sample_data import write_sample_data
 
@@ -152,6 +158,20 @@ def _print_warnings(warnings: list, path: str) -> None:
         from .pipeline import read_source
 
         print(render_all(warnings, read_source(path)), file=sys.stderr)
+
+
+def info_command(paths: list[str]) -> int:
+    from .volumes4d import DataError
+    from .volumes4d.info import describe
+
+    status = 0
+    for path in paths:
+        try:
+            print(describe(path))
+        except DataError as err:
+            print(err, file=sys.stderr)
+            status = 1
+    return status
 
 
 def compile_command(path: str, output: str | None) -> int:

@@ -78,6 +78,5 @@ def test_sample_data_small(tmp_path):
                             timeout=120)
     assert result.returncode == 0, result.stderr
     names = sorted(p.name for p in (tmp_path / "d").iterdir())
-    assert names == ["head_ct.npy", "tf", "thorax_4dct.npy", "thorax_ct.npy",
-                     "thorax_dose.npy", "thorax_dose4d.npy", "thorax_itv.npy"]
-    assert (np.load(tmp_path / "d" / "thorax_4dct.npy").shape[0]) == 10
+    assert names == ["head_ct", "tf", "thorax_4dct.mha", "thorax_ct", "thorax_dose.dcm",
+                     "thorax_dose4d.mha", "thorax_itv.nii.gz"]

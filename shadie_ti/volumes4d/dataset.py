@@ -141,11 +141,12 @@ def check_memory(path: object, shape: tuple[int, ...], dtype: str = "float32",
     """Raise `DataError` before allocating when `shape` in `dtype` does not fit.
 
     Readers call this with the shape they are about to read, before reading it. The
-    estimate counts the values twice (the array read here and the field it is copied
-    to); the message names both figures and the float16 hint.
+    estimate is the peak: the float32 array read here plus the field of the chosen
+    dtype it is copied to; the message names both figures and the float16 hint.
     """
     itemsize = 2 if dtype == "float16" else 4
-    needed = int(np.prod(shape, dtype=np.float64)) * itemsize * 2
+    # readers build float32, then the requested dtype is copied into the field
+    needed = int(np.prod(shape, dtype=np.float64)) * (4 + itemsize)
     have = available_memory() if available is None else available
     if needed > have:
         hint = " (try dtype='float16' to halve it)" if dtype != "float16" else ""

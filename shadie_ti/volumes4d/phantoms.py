@@ -60,14 +60,24 @@ def _ellipse(x, y, centre, radii) -> np.ndarray:
     return ((x - centre[0]) / radii[0]) ** 2 + ((y - centre[1]) / radii[1]) ** 2
 
 
-def _tube(x, y, z, start, end, radius) -> np.ndarray:
-    """Points within `radius` of the segment start-end."""
-    p0, d = np.asarray(start, np.float32), np.asarray(end, np.float32) - np.asarray(start)
-    length2 = float(d @ d)
-    t = ((x - p0[0]) * d[0] + (y - p0[1]) * d[1] + (z - p0[2]) * d[2]) / length2
+def _tube(x, y, z, start, end, radius) -> tuple[tuple[slice, ...], np.ndarray]:
+    """Points within `radius` of the segment start-end, evaluated only in the segment's
+    bounding box: (the box as index slices, the mask inside it)."""
+    p0 = np.asarray(start, np.float32)
+    p1 = np.asarray(end, np.float32)
+    box = []
+    for axis, coords in enumerate((x.ravel(), y.ravel(), z.ravel())):
+        lo = min(p0[axis], p1[axis]) - radius
+        hi = max(p0[axis], p1[axis]) + radius
+        box.append(slice(int(np.searchsorted(coords, lo)), int(np.searchsorted(coords, hi))))
+    bx, by, bz = box
+    x, y, z = x[bx], y[:, by], z[:, :, bz]
+    d = p1 - p0
+    t = ((x - p0[0]) * d[0] + (y - p0[1]) * d[1] + (z - p0[2]) * d[2]) / float(d @ d)
     t = np.clip(t, 0.0, 1.0)
-    return ((x - p0[0] - t * d[0]) ** 2 + (y - p0[1] - t * d[1]) ** 2
-            + (z - p0[2] - t * d[2]) ** 2) < radius ** 2
+    inside = ((x - p0[0] - t * d[0]) ** 2 + (y - p0[1] - t * d[1]) ** 2
+              + (z - p0[2] - t * d[2]) ** 2) < radius ** 2
+    return tuple(box), inside
 
 
 def _noise(shape, seed: int, sigma: float) -> np.ndarray:
@@ -138,6 +148,7 @@ def tumour_centre(phase: float) -> tuple[float, float, float]:
 
 
 TUMOUR_RADIUS = 16.0
+TUMOUR_HU = 38.0  # soft tissue, distinct from blood (45) and muscle (50)
 
 
 def _vessels(seed: int) -> list[tuple[tuple[float, ...], tuple[float, ...], float]]:
@@ -182,7 +193,8 @@ def thorax_ct(grid: Grid, phase: float, noise: float = 8.0) -> np.ndarray:
     hu[lungs] = LUNG - 40.0 * s
     hu[below & (body < 0.8)] = LIVER
     for start, end, radius in _vessels(seed=7):
-        hu[_tube(x, y, z, start, end, radius) & lungs] = BLOOD
+        box, inside = _tube(x, y, z, start, end, radius)
+        hu[box][inside & lungs[box]] = BLOOD
     # mediastinum: heart, aorta
     heart = _ellipsoid(x, y, z, (15, -25, -10 - 6 * s), (52, 45, 55)) < 1
     hu[heart] = MUSCLE
@@ -202,7 +214,7 @@ def thorax_ct(grid: Grid, phase: float, noise: float = 8.0) -> np.ndarray:
         rib = (np.abs(ring - 1.0) < 0.06) & (np.abs(z - rib_z - 0.15 * y) < 5.0) & (y > -95)
         hu[rib] = CORTICAL
     # the tumour: soft tissue in the right lower lobe
-    hu[_ellipsoid(x, y, z, tumour_centre(phase), (TUMOUR_RADIUS,) * 3) < 1] = 45.0
+    hu[_ellipsoid(x, y, z, tumour_centre(phase), (TUMOUR_RADIUS,) * 3) < 1] = TUMOUR_HU
     hu += _noise(grid.shape, seed=100 + int(phase), sigma=noise) * (hu > AIR + 1)
     return hu
 

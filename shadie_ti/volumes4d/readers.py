@@ -83,11 +83,20 @@ class ImageReader:
             raise DataError(f"{path}: error: not a readable image ({err})") from None
         dataset = Dataset(values=rgba.astype(np.float32), dims=2,
                           source=f"{mode} image {path} ({rgba.shape[1]}x{rgba.shape[0]})",
-                          metadata={"grey": grey})
+                          metadata={"grey": grey, "image": True})
         return dataset, np.dtype(np.uint8)
 
 
-READERS: list[Reader] = [NpyReader(), ImageReader()]
+# imported here, not at the top: the frame-folder reader reads this module's registry
+from .dicom import DicomFileReader, DicomSeriesReader  # noqa: E402
+from .frame_folders import FrameFolderReader  # noqa: E402
+from .itk import ItkReader  # noqa: E402
+from .nifti import NiftiReader  # noqa: E402
+
+# folder readers: a DICOM folder reader goes before FrameFolderReader, which is the last
+READERS: list[Reader] = [DicomSeriesReader(), DicomFileReader(), NpyReader(), ImageReader(),
+                         ItkReader(), NiftiReader(),
+                         FrameFolderReader()]
 
 
 def resolve_path(path: Path) -> Path:
@@ -111,7 +120,7 @@ def read_dataset(path: str | Path, kind: str, options: dict | Options | None = N
             dataset, stored = reader.read(resolved, opts)
             break
     else:
-        raise DataError(f"{resolved}: error: no reader for this file (known: "
+        raise DataError(f"{resolved}: error: no reader for this file or folder (known: "
                         + ", ".join(s for r in READERS for s in r.suffixes) + ")")
     dataset = _as_kind(dataset, kind, resolved)
     if kind.endswith("_rgba"):
@@ -124,8 +133,7 @@ def _as_kind(dataset: Dataset, kind: str, path: Path) -> Dataset:
     from dataclasses import replace
 
     values = dataset.values
-    is_image = dataset.source.split(" ", 2)[1:2] == ["image"]
-    if is_image:
+    if dataset.metadata.get("image"):
         rgba = values / np.float32(255.0)  # (rows, cols, 4) in [0, 1]
         grey = dataset.metadata.get("grey")
         if grey is None:
@@ -152,6 +160,12 @@ def _as_kind(dataset: Dataset, kind: str, path: Path) -> Dataset:
                             f"({'N' if dims == 1 else 'U, V'}, 4), this one is {values.shape}")
         return replace(dataset, dims=dims, rgba=True)
     ndim = want[kind]
+    if kind == "data3d" and dataset.frames:
+        raise DataError(f"{path}: error: this holds {dataset.frames} frames of "
+                        f"{'x'.join(map(str, dataset.grid_shape))}: declare it data4d")
+    if kind == "data4d" and values.ndim == 3:
+        raise DataError(f"{path}: error: this is one 3D volume "
+                        f"({'x'.join(map(str, values.shape))}): declare it data3d")
     if values.ndim != ndim:
         raise DataError(f"{path}: error: {kind} needs a {ndim}D array, this one has shape "
                         f"{values.shape}")

@@ -1,0 +1,719 @@
+"""DICOM volumes (SPEC 4, 6): series folders of classic slices (CT, MR, PET; 3D, or 4D
+when a series has several temporal positions), RT Dose files, enhanced multi-frame
+CT/MR files, and a single classic slice (a one-slice volume).
+
+Both readers run one pipeline:
+
+1. find the files: the regular files of the folder (not its subfolders, not hidden
+   ones) whose bytes 128:132 are b"DICM"; others are skipped silently.
+2. read headers only (`stop_before_pixels`): a DICM file pydicom cannot read, whose
+   header stops short, or whose pixel data is shorter than its header says, is an
+   error naming it; objects that are not images (RT Structure Set, RT Plan, SR, SEG,
+   DICOMDIR) are skipped.
+3. turn every image into slices: a classic file is one slice; an enhanced file one
+   slice per frame (PerFrame/SharedFunctionalGroupsSequence: PlanePosition,
+   PlaneOrientation, PixelMeasures, PixelValueTransformation, FrameContent); an RT
+   Dose one slice per GridFrameOffsetVector entry, scaled by DoseGridScaling.
+4. group by SeriesInstanceUID; `series='...'` picks one when a folder has several.
+5. check the slices share size, orientation and pixel spacing.
+6. split into frames when positions repeat: by TemporalPositionIdentifier (enhanced:
+   TemporalPositionIndex), else TriggerTime, else AcquisitionNumber, the first that
+   leaves each frame with one slice per position; frames ordered by that key.
+7. sort each frame by position along the normal cross(row, column direction), never
+   by file name; check for missing slices, uneven spacing and positions off a line,
+   and that every frame lies on the grid of the first.
+8. check memory for the final shape, then read the pixels slice by slice, each with
+   its own RescaleSlope/RescaleIntercept (or DoseGridScaling).
+
+Voxel [i, j, k] is column i, row j, slice k, so pixel_array[row, col] lands at
+values[col, row, k]. The affine's columns: row direction * column spacing, column
+direction * row spacing, the step between consecutive slice positions, and the
+position of slice 0 (patient LPS millimetres).
+
+Thresholds, chosen to pass the rounding real scanners write (positions with two
+decimals) and to catch what would misplace anatomy:
+- positions closer than POSITION_TOLERANCE_MM along the normal are the same position;
+- a step over GAP_FACTOR x the (lower) median step is a missing slice;
+- a step more than UNEVEN_RELATIVE of the median and more than UNEVEN_ABSOLUTE_MM off
+  it is uneven spacing, as is any slice more than DRIFT_FRACTION of a step away from
+  the uniform grid through the first and last slice;
+- direction cosines may differ by ORIENTATION_TOLERANCE, pixel spacings by
+  SPACING_TOLERANCE (relative), slice positions may leave the line through the first
+  and last by LATERAL_FRACTION of the smallest pixel spacing.
+
+Imports numpy and pydicom only; knows nothing of shaders or Taichi.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from itertools import islice
+from pathlib import Path
+
+import numpy as np
+
+from .dataset import DataError, Dataset, Options, check_memory, progress
+
+POSITION_TOLERANCE_MM = 1e-3
+GAP_FACTOR = 1.5
+UNEVEN_RELATIVE = 0.02
+UNEVEN_ABSOLUTE_MM = 0.02
+DRIFT_FRACTION = 0.1
+ORIENTATION_TOLERANCE = 1e-3
+SPACING_TOLERANCE = 1e-3
+LATERAL_FRACTION = 0.1
+SNIFF_FILES = 16  # a folder is DICOM when one of its first files is
+
+TEMPORAL_KEYS = ("TemporalPositionIdentifier", "TemporalPositionIndex", "TriggerTime",
+                 "AcquisitionNumber")
+RT_DOSE_STORAGE = "1.2.840.10008.5.1.4.1.1.481.2"
+
+
+def _pydicom_errors() -> tuple[type[BaseException], ...]:
+    from pydicom.errors import BytesLengthException, InvalidDicomError
+
+    return (InvalidDicomError, BytesLengthException, OSError, EOFError, ValueError, TypeError,
+            KeyError, AttributeError, IndexError, RuntimeError, NotImplementedError, struct.error)
+
+
+def _reason(err: BaseException) -> str:
+    text = str(err).strip().splitlines()
+    return text[0][:200] if text else type(err).__name__
+
+
+def has_preamble(path: Path) -> bool:
+    """Whether bytes 128:132 of the file are b"DICM" (the DICOM Part 10 preamble)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(132)
+    except OSError:
+        return False
+    return head[128:132] == b"DICM"
+
+
+@dataclass(frozen=True)
+class _Slice:
+    """One 2D image: a classic file, or one frame of a multi-frame file."""
+
+    path: Path
+    frame: int | None  # frame of a multi-frame file (0-based); None for a classic file
+    rows: int
+    columns: int
+    orientation: np.ndarray  # (6,) ImageOrientationPatient
+    position: np.ndarray  # (3,) ImagePositionPatient, mm
+    pixel_spacing: tuple[float, float]  # (between rows, between columns), mm
+    thickness: float | None
+    slope: float
+    intercept: float
+    temporal: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return self.path.name if self.frame is None else f"{self.path.name} frame {self.frame + 1}"
+
+
+@dataclass(frozen=True)
+class _Image:
+    """One image file's header: which series it belongs to and its slices."""
+
+    path: Path
+    series_uid: str
+    sop_uid: str
+    modality: str
+    description: str
+    multi_frame: bool
+    slices: list[_Slice]
+    stored: np.dtype
+    units: str
+    metadata: dict
+
+
+# 1-2. files and headers ---------------------------------------------------------------
+
+
+def _folder_files(folder: Path) -> list[Path]:
+    try:
+        entries = sorted(e.path for e in os.scandir(folder)
+                         if not e.name.startswith(".") and e.is_file())
+    except OSError as err:
+        raise DataError(f"{folder}: error: cannot list the folder ({_reason(err)})") from None
+    return [Path(p) for p in entries]
+
+
+def _read_header(path: Path, force: bool = False) -> _Image | None:
+    """The image in the file at `path`, or None for a DICOM object that is no image."""
+    import pydicom
+    from pydicom.errors import BytesLengthException
+
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as f:
+            ds = pydicom.dcmread(f, stop_before_pixels=True, force=force)
+            pixel_offset = f.tell()  # pydicom stops in front of the Pixel Data tag
+    except _pydicom_errors() as err:
+        raise DataError(f"{path}: error: not a readable DICOM file, perhaps truncated "
+                        f"({_reason(err)})") from None
+    try:
+        return _interpret_header(ds, path, force, size, pixel_offset)
+    except (BytesLengthException, struct.error, UnicodeDecodeError) as err:
+        # pydicom converts values when they are first used: a value cut short fails here
+        raise DataError(f"{path}: error: not a readable DICOM file, perhaps truncated "
+                        f"({_reason(err)})") from None
+
+
+def _interpret_header(ds, path: Path, force: bool, size: int, pixel_offset: int
+                      ) -> _Image | None:
+    from pydicom.uid import UID
+
+    meta = getattr(ds, "file_meta", None)
+    syntax = meta.get("TransferSyntaxUID") if meta is not None else None
+    sop_class = ds.get("SOPClassUID")
+    if sop_class is None or (syntax is None and not force):
+        missing = "SOPClassUID" if sop_class is None else "TransferSyntaxUID"
+        raise DataError(f"{path}: error: not a readable DICOM file, perhaps truncated (its "
+                        f"header has no {missing})")
+    sop_class = UID(str(sop_class))
+    declared = str(meta.get("MediaStorageSOPClassUID", "")) if meta is not None else ""
+    if declared != sop_class and declared.startswith(sop_class):  # cut inside the UID
+        raise DataError(f"{path}: error: not a readable DICOM file, perhaps truncated (its "
+                        f"SOPClassUID stops at {sop_class!r})")
+    is_dose = sop_class == RT_DOSE_STORAGE or ds.get("Modality") == "RTDOSE"
+    if not (is_dose or "Image Storage" in sop_class.name
+            or ("Rows" in ds and "ImagePositionPatient" in ds)):
+        return None
+    for keyword in ("Rows", "Columns", "BitsAllocated", "SeriesInstanceUID"):
+        if ds.get(keyword) in (None, ""):
+            raise DataError(f"{path}: error: truncated or incomplete DICOM image: no {keyword}")
+    rows, columns = _integer(ds, "Rows", path, 0), _integer(ds, "Columns", path, 0)
+    frames = _integer(ds, "NumberOfFrames", path, default=1)
+    samples = _integer(ds, "SamplesPerPixel", path, default=1)
+    bits = _integer(ds, "BitsAllocated", path, 0)
+    if min(rows, columns, frames) < 1 or bits not in (1, 8, 16, 32):
+        raise DataError(f"{path}: error: an image of {columns}x{rows} pixels, {frames} frames, "
+                        f"{bits} bits allocated")
+    if samples != 1:
+        raise DataError(f"{path}: error: colour images ({samples} samples per pixel) cannot be "
+                        f"a volume")
+    if syntax is not None and not UID(str(syntax)).is_compressed:
+        needed = (rows * columns * frames * bits + 7) // 8
+        tag_bytes = 8 if UID(str(syntax)).is_implicit_VR else 12
+        if pixel_offset + tag_bytes + needed > size:
+            raise DataError(f"{path}: error: truncated DICOM file: {size} bytes, but its "
+                            f"{columns}x{rows}x{frames} pixels need "
+                            f"{needed} after a {pixel_offset}-byte header")
+    signed = _integer(ds, "PixelRepresentation", path, default=0) == 1
+    stored = np.dtype(f"{'i' if signed else 'u'}{max(bits // 8, 1)}")
+    modality = str(ds.get("Modality", "") or "")
+    if is_dose:
+        slices = _dose_slices(ds, path, frames)
+        units = {"GY": "Gy", "RELATIVE": "relative"}.get(str(ds.get("DoseUnits", "")).upper(), "")
+    elif "PerFrameFunctionalGroupsSequence" in ds:
+        slices = _enhanced_slices(ds, path, frames)
+        units = "HU" if modality == "CT" else ""
+    elif frames > 1:
+        raise DataError(f"{path}: error: a {sop_class.name} of {frames} frames without per-frame "
+                        f"positions cannot be placed as a volume")
+    else:
+        slices = [_classic_slice(ds, path)]
+        units = "HU" if modality == "CT" else ""
+    metadata = {"modality": modality, "series_uid": str(ds.SeriesInstanceUID),
+                "series_description": str(ds.get("SeriesDescription", "") or ""),
+                "frame_of_reference_uid": str(ds.get("FrameOfReferenceUID", "") or ""),
+                "patient_position": str(ds.get("PatientPosition", "") or ""),
+                "sop_class": sop_class.name}
+    return _Image(path=path, series_uid=str(ds.SeriesInstanceUID),
+                  sop_uid=str(ds.get("SOPInstanceUID", "") or ""), modality=modality,
+                  description=metadata["series_description"],
+                  multi_frame=is_dose or "PerFrameFunctionalGroupsSequence" in ds,
+                  slices=slices, stored=stored, units=units, metadata=metadata)
+
+
+def _integer(ds, keyword: str, path: Path, default: int) -> int:
+    value = ds.get(keyword)
+    if value is None or value == "":
+        return default
+    try:
+        return int(value)
+    except (TypeError, ValueError):
+        raise DataError(f"{path}: error: {keyword} {value!r} is not a whole number") from None
+
+
+def _numbers(ds, keyword: str, count: int, path: Path, where: str = "") -> np.ndarray:
+    value = ds.get(keyword) if ds is not None else None
+    if value is None or value == "":
+        raise DataError(f"{path}: error: no {keyword}{where} (needed to place the image)")
+    items = value if isinstance(value, Sequence) and not isinstance(value, str) else [value]
+    try:
+        numbers = np.array([float(v) for v in items], dtype=np.float64)
+    except (TypeError, ValueError):
+        numbers = np.array([])
+    if numbers.size != count or not np.all(np.isfinite(numbers)):
+        raise DataError(f"{path}: error: {keyword}{where} {value!r} is not {count} numbers")
+    return numbers
+
+
+def _number(ds, keyword: str, path: Path, default: float | None) -> float | None:
+    value = ds.get(keyword) if ds is not None else None
+    if value is None or value == "":
+        return default
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = float("nan")
+    if not np.isfinite(number):
+        raise DataError(f"{path}: error: {keyword} {value!r} is not a number")
+    return number
+
+
+def _temporal(ds, path: Path) -> dict[str, float]:
+    keys = {}
+    for keyword in ("TemporalPositionIdentifier", "TriggerTime", "AcquisitionNumber"):
+        number = _number(ds, keyword, path, None)
+        if number is not None:
+            keys[keyword] = number
+    return keys
+
+
+# 3. slices of each kind of file -------------------------------------------------------
+
+
+def _classic_slice(ds, path: Path) -> _Slice:
+    spacing = _numbers(ds, "PixelSpacing", 2, path)
+    return _Slice(path=path, frame=None, rows=int(ds.Rows), columns=int(ds.Columns),
+                  orientation=_numbers(ds, "ImageOrientationPatient", 6, path),
+                  position=_numbers(ds, "ImagePositionPatient", 3, path),
+                  pixel_spacing=(float(spacing[0]), float(spacing[1])),
+                  thickness=_number(ds, "SpacingBetweenSlices", path, None)
+                  or _number(ds, "SliceThickness", path, None),
+                  slope=_number(ds, "RescaleSlope", path, 1.0),
+                  intercept=_number(ds, "RescaleIntercept", path, 0.0),
+                  temporal=_temporal(ds, path))
+
+
+def _dose_slices(ds, path: Path, frames: int) -> list[_Slice]:
+    """GridFrameOffsetVector: offsets along the normal from ImagePositionPatient, or
+    (first entry equal to its z, axial grids only) absolute z positions."""
+    orientation = _numbers(ds, "ImageOrientationPatient", 6, path)
+    origin = _numbers(ds, "ImagePositionPatient", 3, path)
+    spacing = _numbers(ds, "PixelSpacing", 2, path)
+    scaling = _number(ds, "DoseGridScaling", path, None)
+    if scaling is None:
+        raise DataError(f"{path}: error: an RT Dose without DoseGridScaling")
+    if frames == 1 and "GridFrameOffsetVector" not in ds:
+        offsets = np.zeros(1)
+    else:
+        vector = ds.GridFrameOffsetVector
+        offsets = _numbers(ds, "GridFrameOffsetVector",
+                           len(vector) if isinstance(vector, Sequence) else 1, path)
+        if offsets.size < frames:
+            raise DataError(f"{path}: error: GridFrameOffsetVector has {offsets.size} entries "
+                            f"for {frames} frames")
+    # the slice step of a one-frame dose still comes from the vector when it has more
+    step = float(np.abs(np.diff(offsets)).min()) if offsets.size > 1 else None
+    offsets = offsets[:frames]
+    axial = np.allclose(orientation, [1, 0, 0, 0, 1, 0], atol=ORIENTATION_TOLERANCE)
+    if offsets[0] != 0 and axial and abs(offsets[0] - origin[2]) < POSITION_TOLERANCE_MM:
+        offsets = offsets - origin[2]
+    normal = np.cross(orientation[:3], orientation[3:])
+    return [_Slice(path=path, frame=n, rows=int(ds.Rows), columns=int(ds.Columns),
+                   orientation=orientation, position=origin + normal * offset,
+                   pixel_spacing=(float(spacing[0]), float(spacing[1])),
+                   thickness=step or _number(ds, "SliceThickness", path, None),
+                   slope=scaling, intercept=0.0)
+            for n, offset in enumerate(offsets)]
+
+
+def _functional_group(per_frame, shared, sequence: str):
+    """The first item of `sequence` in this frame's functional groups, else the shared."""
+    for groups in (per_frame, shared):
+        items = groups.get(sequence) if groups is not None else None
+        if items:
+            return items[0]
+    return None
+
+
+def _enhanced_slices(ds, path: Path, frames: int) -> list[_Slice]:
+    per_frame = ds.PerFrameFunctionalGroupsSequence
+    if len(per_frame) != frames:
+        raise DataError(f"{path}: error: PerFrameFunctionalGroupsSequence has {len(per_frame)} "
+                        f"items for {frames} frames")
+    shared_seq = ds.get("SharedFunctionalGroupsSequence")
+    shared = shared_seq[0] if shared_seq is not None and len(shared_seq) > 0 else None
+    slices = []
+    for n, groups in enumerate(per_frame):
+        where = f" of frame {n + 1}"
+        measures = _functional_group(groups, shared, "PixelMeasuresSequence")
+        plane = _functional_group(groups, shared, "PlaneOrientationSequence")
+        position = _functional_group(groups, shared, "PlanePositionSequence")
+        rescale = _functional_group(groups, shared, "PixelValueTransformationSequence")
+        content = _functional_group(groups, shared, "FrameContentSequence")
+        cardiac = _functional_group(groups, shared, "CardiacSynchronizationSequence")
+        spacing = _numbers(measures, "PixelSpacing", 2, path, where)
+        temporal = {}
+        index = _number(content, "TemporalPositionIndex", path, None)
+        if index is not None:
+            temporal["TemporalPositionIndex"] = index
+        trigger = _number(cardiac, "NominalCardiacTriggerDelayTime", path, None)
+        if trigger is not None:
+            temporal["TriggerTime"] = trigger
+        slices.append(_Slice(
+            path=path, frame=n, rows=int(ds.Rows), columns=int(ds.Columns),
+            orientation=_numbers(plane, "ImageOrientationPatient", 6, path, where),
+            position=_numbers(position, "ImagePositionPatient", 3, path, where),
+            pixel_spacing=(float(spacing[0]), float(spacing[1])),
+            thickness=_number(measures, "SpacingBetweenSlices", path, None)
+            or _number(measures, "SliceThickness", path, None),
+            slope=_number(rescale if rescale is not None else ds, "RescaleSlope", path, 1.0),
+            intercept=_number(rescale if rescale is not None else ds, "RescaleIntercept", path,
+                              0.0),
+            temporal=temporal))
+    return slices
+
+
+# 4. series ----------------------------------------------------------------------------
+
+
+def _describe(uid: str, images: list[_Image]) -> str:
+    first = images[0]
+    count = sum(len(image.slices) for image in images)
+    what = f"{count} slices" + (" in one file" if len(images) == 1 and first.multi_frame else "")
+    description = f" '{first.description}'" if first.description else ""
+    return f"{uid} ({first.modality or '?'}{description}, {what})"
+
+
+def _pick_series(images: list[_Image], where: Path, series: str | None) -> list[_Image]:
+    by_uid: dict[str, list[_Image]] = {}
+    for image in images:
+        by_uid.setdefault(image.series_uid, []).append(image)
+    listing = "; ".join(_describe(uid, by_uid[uid]) for uid in sorted(by_uid))
+    if series is not None:
+        if series not in by_uid:
+            raise DataError(f"{where}: error: no series '{series}' here; the series are: "
+                            f"{listing}")
+        return by_uid[series]
+    if len(by_uid) > 1:
+        raise DataError(f"{where}: error: {len(by_uid)} series here: {listing}; choose one "
+                        f"with series='...'")
+    return images
+
+
+# 5-7. geometry -------------------------------------------------------------------------
+
+
+def _check_alike(slices: list[_Slice], where: Path) -> np.ndarray:
+    """Same size, orientation and pixel spacing everywhere; the unit row, column and
+    normal directions as a 3x3 matrix of columns."""
+    first = slices[0]
+    for other in slices[1:]:
+        if (other.rows, other.columns) != (first.rows, first.columns):
+            raise DataError(f"{where}: error: slices of different sizes: {first.name} is "
+                            f"{first.columns}x{first.rows} and {other.name} is "
+                            f"{other.columns}x{other.rows} (columns x rows)")
+        if np.abs(other.orientation - first.orientation).max() > ORIENTATION_TOLERANCE:
+            raise DataError(f"{where}: error: slices of different orientations: {first.name} "
+                            f"has ImageOrientationPatient {_fmt(first.orientation)} and "
+                            f"{other.name} {_fmt(other.orientation)}")
+        if not np.allclose(other.pixel_spacing, first.pixel_spacing, rtol=SPACING_TOLERANCE,
+                           atol=0):
+            raise DataError(f"{where}: error: slices of different pixel spacings: {first.name} "
+                            f"has {_fmt(first.pixel_spacing)} mm and {other.name} "
+                            f"{_fmt(other.pixel_spacing)} mm")
+    row, column = first.orientation[:3], first.orientation[3:]
+    if (abs(np.linalg.norm(row) - 1) > ORIENTATION_TOLERANCE
+            or abs(np.linalg.norm(column) - 1) > ORIENTATION_TOLERANCE
+            or abs(row @ column) > ORIENTATION_TOLERANCE):
+        raise DataError(f"{where}: error: ImageOrientationPatient {_fmt(first.orientation)} of "
+                        f"{first.name} is not two orthogonal unit vectors")
+    if min(first.pixel_spacing) <= 0:
+        raise DataError(f"{where}: error: PixelSpacing {_fmt(first.pixel_spacing)} of "
+                        f"{first.name} is not positive")
+    row, column = row / np.linalg.norm(row), column / np.linalg.norm(column)
+    return np.column_stack([row, column, np.cross(row, column)])
+
+
+def _fmt(values) -> str:
+    return "\\".join(f"{float(v):g}" for v in values)
+
+
+def _split_frames(slices: list[_Slice], normal: np.ndarray, where: Path
+                  ) -> tuple[list[list[_Slice]], str | None]:
+    """The slices as frames of one position each, and the key that told them apart: the
+    first key that makes as many frames as the most slices found at one position."""
+    repeats = _most_at_one_position(slices, normal)
+    if repeats == 1:
+        return [slices], None
+    for key in TEMPORAL_KEYS:
+        if not all(key in s.temporal for s in slices):
+            continue
+        groups: dict[float, list[_Slice]] = {}
+        for s in slices:
+            groups.setdefault(s.temporal[key], []).append(s)
+        if len(groups) == repeats and all(_most_at_one_position(group, normal) == 1
+                                          for group in groups.values()):
+            return [groups[value] for value in sorted(groups)], key
+    positions = sorted(slices, key=lambda s: float(s.position @ normal))
+    a, b = next((a, b) for a, b in zip(positions, positions[1:])
+                if abs(float((b.position - a.position) @ normal)) < POSITION_TOLERANCE_MM)
+    raise DataError(f"{where}: error: {a.name} and {b.name} are both at "
+                    f"{float(a.position @ normal):.2f} mm along the slice normal, and no "
+                    f"TemporalPositionIdentifier, TriggerTime or AcquisitionNumber tells "
+                    f"them apart as frames")
+
+
+def _most_at_one_position(slices: list[_Slice], normal: np.ndarray) -> int:
+    positions = np.sort([float(s.position @ normal) for s in slices])
+    starts = np.flatnonzero(np.diff(positions) >= POSITION_TOLERANCE_MM) + 1
+    return int(np.diff([0, *starts, len(positions)]).max())
+
+
+def _sort_and_check(slices: list[_Slice], normal: np.ndarray, where: Path) -> list[_Slice]:
+    """The slices in order along the normal, after the spacing checks."""
+    ordered = sorted(slices, key=lambda s: float(s.position @ normal))
+    if len(ordered) < 2:
+        return ordered
+    along = np.array([float(s.position @ normal) for s in ordered])
+    steps = np.diff(along)
+    # the lower median: with an even count of steps, half of them may be gaps
+    median = float(np.sort(steps)[(len(steps) - 1) // 2])
+    for n, step in enumerate(steps):
+        a, b = ordered[n], ordered[n + 1]
+        if step > GAP_FACTOR * median:
+            missing = max(int(round(step / median)) - 1, 1)
+            gap = f"nothing at {along[n] + median:.2f} mm" if missing == 1 else \
+                f"{missing} slices missing from {along[n] + median:.2f} to " \
+                f"{along[n + 1] - median:.2f} mm"
+            raise DataError(
+                f"{where}: error: missing slice{'s' if missing > 1 else ''}: {gap} along the "
+                f"slice normal, between {a.name} ({along[n]:.2f} mm) and {b.name} "
+                f"({along[n + 1]:.2f} mm); the spacing elsewhere is {median:.4g} mm")
+        if abs(step - median) > max(UNEVEN_RELATIVE * median, UNEVEN_ABSOLUTE_MM):
+            raise DataError(f"{where}: error: uneven slice spacing: {step:.4g} mm between "
+                            f"{a.name} and {b.name}, {median:.4g} mm elsewhere (median)")
+    uniform = along[0] + np.arange(len(along)) * (along[-1] - along[0]) / (len(along) - 1)
+    drift = np.abs(along - uniform)
+    if drift.max() > DRIFT_FRACTION * median:
+        worst = int(drift.argmax())
+        raise DataError(f"{where}: error: uneven slice spacing: {ordered[worst].name} is "
+                        f"{drift[worst]:.3g} mm off a uniform grid of {median:.4g} mm steps")
+    first, last = ordered[0].position, ordered[-1].position
+    line = first + np.arange(len(ordered))[:, None] * (last - first) / (len(ordered) - 1)
+    off = np.linalg.norm(np.array([s.position for s in ordered]) - line, axis=1)
+    if off.max() > LATERAL_FRACTION * min(ordered[0].pixel_spacing) + UNEVEN_ABSOLUTE_MM:
+        worst = int(off.argmax())
+        raise DataError(f"{where}: error: slice positions are not on one line: "
+                        f"{ordered[worst].name} is {off[worst]:.3g} mm off the line from "
+                        f"{ordered[0].name} to {ordered[-1].name}")
+    return ordered
+
+
+def _frame_label(key: str | None, frame: list[_Slice], number: int) -> str:
+    if key is None:
+        return f"frame {number + 1}"
+    value = frame[0].temporal[key]
+    return f"frame {number + 1} ({key} {value:g}{' ms' if key == 'TriggerTime' else ''})"
+
+
+def _check_same_grid(frames: list[list[_Slice]], key: str | None, where: Path) -> None:
+    reference = np.array([s.position for s in frames[0]])
+    tolerance = LATERAL_FRACTION * min(frames[0][0].pixel_spacing) + UNEVEN_ABSOLUTE_MM
+    for number, frame in enumerate(frames[1:], start=1):
+        label, first = _frame_label(key, frame, number), _frame_label(key, frames[0], 0)
+        if len(frame) != len(frames[0]):
+            raise DataError(f"{where}: error: frames on different grids: {label} has "
+                            f"{len(frame)} slices, {first} has {len(frames[0])}")
+        off = np.linalg.norm(np.array([s.position for s in frame]) - reference, axis=1)
+        if off.max() > tolerance:
+            k = int(off.argmax())
+            raise DataError(f"{where}: error: frames on different grids: slice {k} of {label} "
+                            f"({frame[k].name}) is {off[k]:.3g} mm from slice {k} of {first} "
+                            f"({frames[0][k].name})")
+
+
+def _affine(ordered: list[_Slice], directions: np.ndarray) -> np.ndarray:
+    first = ordered[0]
+    affine = np.eye(4)
+    affine[:3, 0] = directions[:, 0] * first.pixel_spacing[1]
+    affine[:3, 1] = directions[:, 1] * first.pixel_spacing[0]
+    if len(ordered) > 1:
+        affine[:3, 2] = (ordered[-1].position - first.position) / (len(ordered) - 1)
+    else:
+        affine[:3, 2] = directions[:, 2] * (first.thickness or 1.0)
+    affine[:3, 3] = first.position
+    return affine
+
+
+def _frame_times(frames: list[list[_Slice]]) -> tuple[float, ...] | None:
+    if len(frames) < 2 or not all("TriggerTime" in s.temporal for f in frames for s in f):
+        return None
+    return tuple(min(s.temporal["TriggerTime"] for s in frame) / 1000.0 for frame in frames)
+
+
+# 8. pixels -----------------------------------------------------------------------------
+
+
+def _pixel_array(path: Path, force: bool) -> np.ndarray:
+    import pydicom
+    from pydicom import uid
+
+    try:
+        ds = pydicom.dcmread(path, force=force)
+        if force and "TransferSyntaxUID" not in ds.file_meta:
+            implicit, little = ds.original_encoding
+            ds.file_meta.TransferSyntaxUID = (
+                uid.ImplicitVRLittleEndian if implicit else
+                uid.ExplicitVRLittleEndian if little else uid.ExplicitVRBigEndian)
+        return ds.pixel_array
+    except _pydicom_errors() as err:
+        raise DataError(f"{path}: error: cannot read the pixel data ({_reason(err)})") from None
+
+
+def _read_pixels(frames: list[list[_Slice]], shape: tuple[int, ...], where: Path,
+                 force: bool) -> np.ndarray:
+    values = np.empty(shape, dtype=np.float32)
+    volumes = values if len(shape) == 4 else values[None]
+    jobs = [(f, k, s) for f, frame in enumerate(frames) for k, s in enumerate(frame)]
+    loaded_path, loaded = None, None
+    for f, k, s in progress(jobs, len(jobs), f"reading {where.name}"):
+        if s.path != loaded_path:  # a multi-frame file is decoded once for all its frames
+            loaded_path, loaded = s.path, _pixel_array(s.path, force)
+        pixels = loaded if s.frame is None else loaded.reshape(-1, *loaded.shape[-2:])[s.frame]
+        if pixels.shape != (s.rows, s.columns):
+            raise DataError(f"{s.path}: error: pixel data of shape {pixels.shape} for "
+                            f"{s.columns}x{s.rows} pixels")
+        volumes[f, :, :, k] = pixels.T.astype(np.float32) * np.float32(s.slope) \
+            + np.float32(s.intercept)
+    return values
+
+
+def _assemble(images: list[_Image], where: Path, options: Options, kind: str,
+              force: bool = False) -> tuple[Dataset, np.dtype]:
+    """Steps 4-8: one Dataset from the image headers found at `where`."""
+    images = _pick_series(images, where, options.series)
+    if len(images) > 1 and any(image.multi_frame for image in images):
+        names = ", ".join(image.path.name for image in images if image.multi_frame)
+        raise DataError(f"{where}: error: a series of {len(images)} files with multi-frame "
+                        f"files among them ({names}); read each multi-frame file on its own")
+    seen: dict[str, Path] = {}
+    for image in images:
+        if image.sop_uid and image.sop_uid in seen:
+            raise DataError(f"{where}: error: the same image twice: {seen[image.sop_uid].name} "
+                            f"and {image.path.name} (SOPInstanceUID {image.sop_uid})")
+        seen[image.sop_uid] = image.path
+    slices = [s for image in images for s in image.slices]
+    directions = _check_alike(slices, where)
+    frames, key = _split_frames(slices, directions[:, 2], where)
+    frames = [_sort_and_check(frame, directions[:, 2], where) for frame in frames]
+    _check_same_grid(frames, key, where)
+    first = frames[0][0]
+    grid = (first.columns, first.rows, len(frames[0]))
+    shape = (len(frames), *grid) if len(frames) > 1 else grid
+    check_memory(where, shape, options.dtype)
+    values = _read_pixels(frames, shape, where, force)
+    affine = _affine(frames[0], directions)
+    head = images[0]
+    count = f"{len(frames)} frames of {grid[2]} slices" if len(frames) > 1 else \
+        f"{grid[2]} slice{'s' if grid[2] != 1 else ''}"
+    source = f"DICOM {head.modality or 'image'} {kind} {head.series_uid} ({count}) in {where}"
+    metadata = dict(head.metadata, temporal_key=key, files=len(images))
+    dataset = Dataset(values=values, dims=3, frames=len(frames) if len(frames) > 1 else 0,
+                      spacing=tuple(float(v) for v in np.linalg.norm(affine[:3, :3], axis=0)),
+                      affine=affine, frame_times=_frame_times(frames), units=head.units,
+                      source=source, metadata=metadata)
+    stored = np.result_type(*{image.stored for image in images})
+    return dataset, stored
+
+
+# readers -------------------------------------------------------------------------------
+
+
+class DicomSeriesReader:
+    """A folder of DICOM files (one series, or `series=` to pick one), or one classic
+    single-frame DICOM file as a one-slice volume."""
+
+    name = "DICOM series"
+    suffixes: tuple[str, ...] = ()
+
+    def sniff(self, path: Path) -> bool:
+        if path.is_dir():
+            try:
+                with os.scandir(path) as entries:
+                    files = (e.path for e in entries if e.is_file() and not e.name.startswith("."))
+                    return any(has_preamble(Path(p)) for p in islice(files, SNIFF_FILES))
+            except OSError:
+                return False
+        if not (path.is_file() and has_preamble(path)):
+            return False
+        import pydicom
+
+        try:
+            ds = pydicom.dcmread(path, stop_before_pixels=True, specific_tags=[
+                "SOPClassUID", "Modality", "NumberOfFrames", "Rows"])
+        except _pydicom_errors():
+            return False  # the file reader will say what is wrong with it
+        try:
+            frames = int(ds.get("NumberOfFrames") or 1)
+        except (TypeError, ValueError):
+            return False
+        return ("Rows" in ds and frames == 1 and ds.get("Modality") != "RTDOSE"
+                and str(ds.get("SOPClassUID", "")) != RT_DOSE_STORAGE)
+
+    def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        if path.is_file():
+            return _read_file(path, options)
+        files = _folder_files(path)
+        if not files:
+            raise DataError(f"{path}: error: the folder is empty")
+        images, others, skipped = [], [], 0
+        for file in files:
+            if not has_preamble(file):
+                skipped += 1
+                continue
+            image = _read_header(file)
+            if image is None:
+                others.append(file)
+            else:
+                images.append(image)
+        if not images:
+            if others:
+                raise DataError(f"{path}: error: no DICOM images here, only {len(others)} other "
+                                f"DICOM object{'s' if len(others) > 1 else ''} "
+                                f"({', '.join(_sop_name(f) for f in others[:3])})")
+            raise DataError(f"{path}: error: no DICOM files here ({skipped} file"
+                            f"{'s' if skipped != 1 else ''}, none with the DICM preamble)")
+        return _assemble(images, path, options, "series")
+
+
+def _sop_name(path: Path, force: bool = False) -> str:
+    import pydicom
+    from pydicom.uid import UID
+
+    try:
+        ds = pydicom.dcmread(path, stop_before_pixels=True, specific_tags=["SOPClassUID"],
+                             force=force)
+        return f"{path.name}: {UID(str(ds.SOPClassUID)).name}"
+    except _pydicom_errors():
+        return path.name
+
+
+def _read_file(path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+    force = not has_preamble(path)
+    image = _read_header(path, force=force)
+    if image is None:
+        raise DataError(f"{path}: error: this DICOM file holds no image ({_sop_name(path, force)})")
+    return _assemble([image], path, options, "file", force=force)
+
+
+class DicomFileReader:
+    """One DICOM file: an RT Dose, an enhanced multi-frame CT/MR, or a classic slice."""
+
+    name = "DICOM file"
+    suffixes = (".dcm",)
+
+    def sniff(self, path: Path) -> bool:
+        return path.is_file() and (path.suffix.lower() in self.suffixes or has_preamble(path))
+
+    def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        return _read_file(path, options)

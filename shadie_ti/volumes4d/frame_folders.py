@@ -1,0 +1,157 @@
+"""A folder of 3D frames as one 4D dataset: `thorax_4dct/phase1.nii.gz ... phase10.nii.gz`.
+
+Steps of `FrameFolderReader.read`:
+1. list the folder: hidden files (`.DS_Store`, `._f1.mha`) and sub-folders are skipped,
+   a file is a frame when a file reader of the registry claims it (`.npy`, `.mha`,
+   `.nii.gz`, ...; images are not volumes), anything else (README, .txt, .json) is
+   ignored; the `.img` of an Analyze `.hdr`/`.img` pair is part of its `.hdr` frame;
+2. sort the frames naturally by name: `f2` before `f10`;
+3. read the first frame, check the memory for all of them, then read the others
+   one by one into the (F, X, Y, Z) array;
+4. check that every frame lies on the first frame's grid: the same shape, and an
+   affine whose grid corners are within GRID_TOLERANCE_VOXELS of the first's.
+
+A folder holding DICOM files is not claimed (`sniff` is False), so the DICOM folder
+reader, asked earlier, reads it. Knows nothing of shaders or Taichi.
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from .dataset import DataError, Dataset, Options, check_memory, progress
+
+# frames written by different tools round the geometry differently: a hundredth of a
+# voxel is far below anything a rendering shows, a real misregistration is far above it
+GRID_TOLERANCE_VOXELS = 0.01
+_DIGITS = re.compile(r"(\d+)")
+
+
+def natural_key(name: str) -> tuple:
+    """Sort key putting `f2` before `f10`: digit runs compare as numbers, text without
+    case; ties (`f01` and `f1`, `F3` and `f3`) are broken by the name itself, so the
+    order is total."""
+    parts = _DIGITS.split(name)  # text, digits, text, ...: always text at even indices
+    return tuple(int(part) if i % 2 else part.casefold() for i, part in enumerate(parts)), name
+
+
+class FrameFolderReader:
+    """A folder of 3D volume files, one per frame, as a 4D dataset."""
+
+    name = "frame folder"
+    suffixes = ()  # a folder is found by its own name
+
+    def sniff(self, path: Path) -> bool:
+        # any other folder is claimed, so that a folder without frames gets read's clear
+        # error ("no volume files in ...") rather than "no reader for this file"
+        return path.is_dir() and not any(_is_dicom(f) for f in _visible_files(path))
+
+    def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        frames = self.frame_files(path)
+        if not frames:
+            ignored = [f.name for f in _visible_files(path)]
+            listed = (f" (ignored: {', '.join(ignored[:5])}{', ...' if len(ignored) > 5 else ''})"
+                      if ignored else " (it is empty)")
+            raise DataError(f"{path}: error: no volume files in this folder; a 4D folder holds "
+                            f"one 3D file per frame (.npy, .mha, .nii.gz, ...){listed}")
+        (first_file, first_reader), rest = frames[0], frames[1:]
+        first, first_dtype = first_reader.read(first_file, options)
+        _check_is_volume(first_file, first)
+        shape = first.values.shape
+        check_memory(path, (len(frames),) + shape, options.dtype)
+        values = np.empty((len(frames),) + shape, dtype=np.float32)
+        values[0] = first.values
+        first = replace(first, values=values[0])  # keep its geometry, not a second copy
+        for index, (file, reader) in enumerate(
+                progress(rest, len(rest), f"reading {path.name}"), start=1):
+            frame, dtype = reader.read(file, options)
+            _check_is_volume(file, frame)
+            if frame.values.shape != shape:
+                raise DataError(f"{file}: error: frame {file.name} is "
+                                f"{_shape_text(frame.values.shape)} but the first frame "
+                                f"{first_file.name} is {_shape_text(shape)}; every frame of a "
+                                f"4D folder must have the same grid")
+            _check_same_grid(file, frame, first, first_file.name)
+            if dtype != first_dtype and options.units == "normalized":
+                raise DataError(f"{file}: error: frame {file.name} stores {dtype} but the first "
+                                f"frame {first_file.name} stores {first_dtype}; "
+                                f"units='normalized' needs one stored type")
+            values[index] = frame.values
+        count = len(frames)
+        dataset = Dataset(values=values, dims=3, frames=count, spacing=first.spacing,
+                          affine=first.affine, units=first.units,
+                          source=f"Frame folder {path} ({_shape_text(shape)}, {count} frames "
+                                 f"of {first_reader.name})",
+                          metadata={"frame_files": [f.name for f, _ in frames]})
+        return dataset, first_dtype
+
+    def frame_files(self, path: Path) -> list[tuple[Path, object]]:
+        """The frames of folder `path`, in natural order, each with the reader for it."""
+        from . import readers  # the registry imports this module
+
+        files = sorted(_visible_files(path), key=lambda f: natural_key(f.name))
+        names = {f.name.lower() for f in files}
+        frames = []
+        for file in files:
+            lower = file.name.lower()
+            if lower.endswith(".img") and lower[:-4] + ".hdr" in names:
+                continue  # the data half of an Analyze pair: read through its .hdr
+            reader = next((r for r in readers.READERS
+                           if r is not self and not isinstance(r, readers.ImageReader)
+                           and r.sniff(file)), None)
+            if reader is not None:
+                frames.append((file, reader))
+        return frames
+
+
+def _visible_files(folder: Path) -> list[Path]:
+    try:
+        entries = list(folder.iterdir())
+    except OSError as err:
+        raise DataError(f"{folder}: error: cannot list this folder ({err.strerror})") from None
+    return [f for f in entries if not f.name.startswith(".") and f.is_file()]
+
+
+def _is_dicom(file: Path) -> bool:
+    """A DICOM file: the `.dcm` suffix, or `DICM` after the 128-byte preamble."""
+    if file.suffix.lower() == ".dcm":
+        return True
+    try:
+        with open(file, "rb") as f:
+            return f.read(132)[128:132] == b"DICM"
+    except OSError:
+        return False
+
+
+def _check_is_volume(file: Path, frame: Dataset) -> None:
+    if frame.values.ndim != 3 or frame.rgba:
+        raise DataError(f"{file}: error: a frame of a 4D folder must be one 3D volume, this "
+                        f"one has shape {_shape_text(frame.values.shape)}")
+
+
+def _check_same_grid(file: Path, frame: Dataset, first: Dataset, first_name: str) -> None:
+    if (frame.affine is None) != (first.affine is None):
+        has, lacks = (file.name, first_name) if first.affine is None else (first_name, file.name)
+        raise DataError(f"{file}: error: frame {has} has a position in patient space but "
+                        f"frame {lacks} has none; every frame of a 4D folder must have the "
+                        f"same grid")
+    if first.affine is None:
+        return  # both without geometry: the shapes, checked already, are the grid
+    shape = frame.values.shape
+    corners = np.array([(i, j, k, 1.0) for i, j, k in itertools.product(
+        (0, shape[0] - 1), (0, shape[1] - 1), (0, shape[2] - 1))]).T
+    gap = np.abs((np.asarray(frame.affine) - np.asarray(first.affine)) @ corners).max()
+    voxel = min(first.spacing[:3])
+    if gap > GRID_TOLERANCE_VOXELS * voxel:
+        raise DataError(f"{file}: error: frame {file.name} lies on another grid than the "
+                        f"first frame {first_name} (its corners are up to {gap:.3g} mm away); "
+                        f"every frame of a 4D folder must have the same grid")
+
+
+def _shape_text(shape: tuple[int, ...]) -> str:
+    return "x".join(str(n) for n in shape)

@@ -1,0 +1,75 @@
+"""`shadie info PATH`: what a file or folder holds, as the renderer will see it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .dataset import Dataset, Options, format_bytes
+from .readers import READERS, resolve_path
+
+
+def read_any(path: str | Path) -> tuple[Dataset, str]:
+    """The dataset at `path` as its reader returns it (no declared kind), and the reader."""
+    from .dataset import DataError
+
+    resolved = resolve_path(Path(path))
+    for reader in READERS:
+        if reader.sniff(resolved):
+            dataset, _ = reader.read(resolved, Options())
+            return dataset, reader.name
+    raise DataError(f"{resolved}: error: no reader for this file")
+
+
+def orientation_code(affine: np.ndarray) -> str:
+    """The patient direction each voxel axis runs towards, e.g. 'LPS' for an axial CT."""
+    letters = (("L", "R"), ("P", "A"), ("S", "I"))
+    code = ""
+    for column in affine[:3, :3].T:
+        axis = int(np.argmax(np.abs(column)))
+        code += letters[axis][0 if column[axis] > 0 else 1]
+    return code
+
+
+def describe(path: str | Path) -> str:
+    dataset, reader = read_any(path)
+    lines = [f"{path}", f"  format       {reader}: {dataset.source}"]
+    if reader == "image":
+        rows, cols = dataset.values.shape[:2]
+        table = "a 1D table (data1d, data1d_rgba)" if 1 in (rows, cols) else \
+            "a 2D image (data2d, data2d_rgba)"
+        lines.append(f"  shape        {cols} x {rows} pixels: {table}")
+        lines.append("  values       colours in [0, 1] as _rgba; 0-255 grey otherwise")
+        return "\n".join(lines)
+    shape = dataset.grid_shape
+    lines.append(f"  shape        {' x '.join(map(str, shape))}"
+                 + (f" x {dataset.frames} frames" if dataset.frames else "")
+                 + (" (RGBA)" if dataset.rgba else ""))
+    if dataset.dims == 3:
+        affine = dataset.voxel_to_patient()
+        spacing = np.linalg.norm(affine[:3, :3], axis=0)
+        direction = affine[:3, :3] / spacing
+        lines.append("  spacing      " + " x ".join(f"{s:g}" for s in spacing) + " mm"
+                     + ("" if dataset.affine is not None else " (no geometry: unit spacing)"))
+        lines.append("  origin       (" + ", ".join(f"{o:.2f}" for o in affine[:3, 3])
+                     + ") mm, LPS")
+        oblique = not np.allclose(np.abs(direction), np.eye(3)[:, np.argmax(np.abs(direction),
+                                                                            axis=0)], atol=1e-4)
+        lines.append(f"  orientation  {orientation_code(affine)}"
+                     + (" (oblique)" if oblique else "")
+                     + "  rows of the direction matrix: "
+                     + "; ".join(" ".join(f"{v:.3f}" for v in row) for row in direction))
+        extent = spacing * np.array(shape)
+        lines.append("  extent       " + " x ".join(f"{e:.1f}" for e in extent) + " mm")
+    if dataset.frames:
+        times = dataset.frame_times
+        lines.append(f"  frames       {dataset.frames}"
+                     + (", times " + ", ".join(f"{t:g}" for t in times) + " s" if times else ""))
+    lo, hi = dataset.value_range
+    lines.append(f"  values       {lo:g} to {hi:g}" + (f" {dataset.units}" if dataset.units
+                                                       else ""))
+    count = int(np.prod(dataset.values.shape))
+    lines.append(f"  memory       {format_bytes(count * 4)} as float32, "
+                 f"{format_bytes(count * 2)} as float16")
+    return "\n".join(lines)

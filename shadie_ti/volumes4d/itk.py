@@ -1,0 +1,128 @@
+"""MetaImage (`.mha`, `.mhd`) and NRRD (`.nrrd`, `.nhdr`) volumes, 3D or 4D, through
+SimpleITK.
+
+Steps of `ItkReader.read`:
+1. read the header only (`ImageFileReader.ReadImageInformation`) and check it: one
+   scalar component, 3 or 4 axes once trailing axes of size 1 are dropped;
+2. `check_memory` with the final shape, before any pixel is read;
+3. read the pixels and transpose SimpleITK's [t, z, y, x] array to (F, X, Y, Z);
+4. the affine: SimpleITK's origin, spacing and direction are already DICOM LPS, so
+   affine[:3, :3] = direction @ diag(spacing) and affine[:3, 3] = origin; a 4D image's
+   4th spacing is the frame interval.
+
+`.nii` is left to the NIfTI reader (nibabel), although SimpleITK could read it too.
+May import SimpleITK and NumPy; knows nothing of shaders or Taichi.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .dataset import DataError, Dataset, Options, check_memory
+
+FORMAT_OF_SUFFIX = {".mha": "MetaImage", ".mhd": "MetaImage", ".nrrd": "NRRD", ".nhdr": "NRRD"}
+DETACHED = (".mhd", ".nhdr")  # headers whose voxels are in another file
+# a 4D direction may carry rounding in its time row and column; more is a real mix
+TIME_AXIS_TOLERANCE = 1e-6
+
+
+class ItkReader:
+    """MetaImage and NRRD files, read by SimpleITK."""
+
+    name = "MetaImage/NRRD"
+    suffixes = tuple(FORMAT_OF_SUFFIX)
+
+    def sniff(self, path: Path) -> bool:
+        return path.is_file() and path.suffix.lower() in FORMAT_OF_SUFFIX
+
+    def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        import SimpleITK as sitk
+
+        file_reader = sitk.ImageFileReader()
+        file_reader.SetFileName(str(path))
+        try:
+            file_reader.ReadImageInformation()
+        except RuntimeError as err:
+            raise DataError(f"{path}: error: not a readable image ({_itk_reason(err)})") from None
+
+        pixel_type = sitk.GetPixelIDValueAsString(file_reader.GetPixelID())
+        if "complex" in pixel_type:
+            raise DataError(f"{path}: error: an image of {pixel_type} values; a volume needs "
+                            f"real values")
+        components = file_reader.GetNumberOfComponents()
+        if components != 1:
+            raise DataError(f"{path}: error: an image of {components} components per voxel "
+                            f"(a vector or colour image); a volume needs one value per voxel")
+        size = tuple(file_reader.GetSize())
+        ndim = _volume_ndim(size)
+        if ndim not in (3, 4):
+            raise DataError(f"{path}: error: a {len(size)}D image ({_shape_text(size)}); a "
+                            f"volume has 3 axes, a 4D dataset 4")
+        grid = size[:3]
+        shape = grid if ndim == 3 else (size[3],) + grid
+        check_memory(path, shape, options.dtype)
+
+        d = file_reader.GetDimension()
+        direction = np.array(file_reader.GetDirection(), dtype=np.float64).reshape(d, d)
+        spacing = np.array(file_reader.GetSpacing(), dtype=np.float64)
+        origin = np.array(file_reader.GetOrigin(), dtype=np.float64)
+        if ndim == 4 and (np.abs(direction[3, :3]).max() > TIME_AXIS_TOLERANCE
+                          or np.abs(direction[:3, 3]).max() > TIME_AXIS_TOLERANCE):
+            raise DataError(f"{path}: error: the direction matrix mixes the 4th (time) axis "
+                            f"with the spatial axes")
+
+        try:
+            image = file_reader.Execute()
+        except RuntimeError as err:
+            # a detached header (.mhd, .nhdr) names a data file that may be missing
+            what = ("its data file missing or truncated" if path.suffix.lower() in DETACHED
+                    else "the file truncated")
+            raise DataError(f"{path}: error: cannot read the image data, is {what}? "
+                            f"({_itk_reason(err)})") from None
+        stored = sitk.GetArrayViewFromImage(image)  # [.., t, z, y, x], no copy
+        stored_dtype = stored.dtype
+        # drop the trailing axes of size 1 (leading in NumPy order), then reverse the rest
+        stored = stored.reshape(stored.shape[len(size) - ndim:])
+        order = (2, 1, 0) if ndim == 3 else (0, 3, 2, 1)
+        values = np.ascontiguousarray(stored.transpose(order), dtype=np.float32)
+        del stored, image
+
+        affine = np.eye(4)
+        affine[:3, :3] = direction[:3, :3] @ np.diag(spacing[:3])
+        affine[:3, 3] = origin[:3]
+        frames = values.shape[0] if ndim == 4 else 0
+        frame_times = (tuple(float(t * spacing[3]) for t in range(frames)) if frames else None)
+        counted = f", {frames} frames" if frames else ""
+        source = (f"{FORMAT_OF_SUFFIX[path.suffix.lower()]} {path} "
+                  f"({_shape_text(grid)}{counted})")
+        dataset = Dataset(values=values, dims=3, frames=frames,
+                          spacing=tuple(float(s) for s in np.linalg.norm(affine[:3, :3], axis=0)),
+                          affine=affine, frame_times=frame_times, source=source)
+        return dataset, stored_dtype
+
+
+def _volume_ndim(size: tuple[int, ...]) -> int:
+    """The number of axes once trailing axes of size 1 beyond the third are dropped."""
+    ndim = len(size)
+    while ndim > 3 and size[ndim - 1] == 1:
+        ndim -= 1
+    return ndim
+
+
+def _shape_text(shape: tuple[int, ...]) -> str:
+    return "x".join(str(n) for n in shape)
+
+
+def _itk_reason(err: RuntimeError) -> str:
+    """SimpleITK's several-line message as one short clause, without source locations."""
+    import re
+
+    lines = [line.strip() for line in str(err).splitlines()]
+    # "Reason:" is the C library's last errno, often stale ("No such file" for a short file)
+    lines = [line for line in lines
+             if line and not line.startswith(("Exception thrown in", "Reason:"))]
+    text = "; ".join(lines) or "unknown SimpleITK error"
+    text = re.sub(r"(ITK ERROR|sitk::ERROR):\s*", "", text)
+    return re.sub(r"\w+\(0x[0-9a-fA-F]+\):\s*", "", text)

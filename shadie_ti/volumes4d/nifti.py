@@ -1,0 +1,186 @@
+"""NIfTI-1 and NIfTI-2 volumes (`.nii`, `.nii.gz`, and `.hdr`/`.img` pairs, Analyze 7.5
+included), 3D or 4D, through nibabel.
+
+Steps of `NiftiReader.read`:
+1. `nibabel.load`, which reads the header only; check it: real scalar voxels, 3 or 4
+   axes once trailing axes of size 1 are dropped;
+2. `check_memory` with the final shape, before any voxel is read;
+3. read slab by slab (a k-slice of a volume, a frame of a 4D file) into the (X, Y, Z)
+   or (F, X, Y, Z) float32 array, so no second full-size copy is made; nibabel's
+   array proxy applies scl_slope and scl_inter, and takes a slope of 0 or NaN as no
+   scaling, as the NIfTI standard says;
+4. the affine: nibabel's `img.affine`, which is the sform when sform_code > 0, else the
+   qform when qform_code > 0, else (both 0, and Analyze files) nibabel's fallback from
+   pixdim alone (x flipped, centred on the grid: no real geometry); converted from
+   NIfTI's RAS+ to DICOM LPS by diag(-1, -1, 1, 1), and from metres or micrometres
+   to millimetres when xyzt_units says so;
+5. frame times of a 4D file: t * pixdim[4], in seconds (xyzt_units ms and us
+   converted); none when the 4th axis is not time (Hz, ppm, rad/s) or pixdim[4] <= 0.
+
+May import nibabel and NumPy; knows nothing of shaders or Taichi.
+"""
+
+from __future__ import annotations
+
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from .dataset import DataError, Dataset, Options, check_memory, progress
+
+RAS_TO_LPS = np.diag([-1.0, -1.0, 1.0, 1.0])
+MM_PER_SPACE_UNIT = {"mm": 1.0, "meter": 1000.0, "micron": 0.001, "unknown": 1.0}
+SECONDS_PER_TIME_UNIT = {"sec": 1.0, "msec": 1e-3, "usec": 1e-6, "unknown": 1.0}
+# sizeof_hdr, the first int32 of an Analyze / NIfTI-1 (348) or NIfTI-2 (540) header
+HEADER_SIZES = (348, 540)
+
+
+class NiftiReader:
+    """NIfTI files (and Analyze-style pairs), read by nibabel."""
+
+    name = "NIfTI"
+    suffixes = (".nii", ".nii.gz", ".hdr", ".img")
+
+    def sniff(self, path: Path) -> bool:
+        if not path.is_file():
+            return False
+        name = path.name.lower()
+        if name.endswith((".nii", ".nii.gz")):
+            return True
+        # .hdr and .img are common names elsewhere too: ask for the header's size field
+        if name.endswith(".hdr"):
+            return _has_analyze_header(path)
+        if name.endswith(".img"):
+            return _has_analyze_header(path.with_suffix(".hdr")) or \
+                _has_analyze_header(path.with_suffix(".HDR"))
+        return False
+
+    def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        import nibabel as nib
+        from nibabel.filebasedimages import ImageFileError
+        from nibabel.spatialimages import HeaderDataError
+
+        unreadable = (ImageFileError, HeaderDataError, OSError, EOFError, ValueError,
+                      zlib.error)
+        try:
+            # keep the (gzip) file open between slabs: reopening would decompress from the
+            # start for each one
+            image = nib.load(path, keep_file_open=True)
+        except unreadable as err:
+            raise DataError(f"{path}: error: not a readable NIfTI file ({_one_line(err)})"
+                            ) from None
+        if not isinstance(image, nib.analyze.AnalyzeImage):
+            raise DataError(f"{path}: error: not a NIfTI or Analyze image (nibabel read it "
+                            f"as {type(image).__name__})")
+        header = image.header
+        stored_dtype = image.get_data_dtype()
+        if stored_dtype.fields is not None or not (np.issubdtype(stored_dtype, np.integer)
+                                                   or np.issubdtype(stored_dtype, np.floating)):
+            raise DataError(f"{path}: error: voxels of type {_describe_dtype(stored_dtype)}; a "
+                            f"volume needs one real value per voxel")
+        size = tuple(int(n) for n in image.shape)
+        ndim = len(size)
+        while ndim > 3 and size[ndim - 1] == 1:
+            ndim -= 1
+        if ndim not in (3, 4):
+            raise DataError(f"{path}: error: a {len(size)}D image ({_shape_text(size)}); a "
+                            f"volume has 3 axes, a 4D dataset 4 (more is a vector or "
+                            f"multi-component image)")
+        grid = size[:3]
+        frames = size[3] if ndim == 4 else 0
+        shape = (frames,) + grid if frames else grid
+        check_memory(path, shape, options.dtype)
+
+        values = np.empty(shape, dtype=np.float32)
+        trailing = (0,) * (len(size) - ndim)  # the dropped axes of size 1
+        proxy = image.dataobj
+        try:
+            if frames:
+                for t in progress(range(frames), frames, f"reading {path.name}"):
+                    values[t] = proxy[(slice(None),) * 3 + (t,) + trailing]
+            else:
+                for k in progress(range(grid[2]), grid[2], f"reading {path.name}"):
+                    values[:, :, k] = proxy[(slice(None),) * 2 + (k,) + trailing]
+        except unreadable as err:
+            raise DataError(f"{path}: error: cannot read the voxel data, is the file "
+                            f"truncated? ({_one_line(err)})") from None
+
+        space_unit, time_unit = _units(header)
+        affine = RAS_TO_LPS @ np.asarray(image.affine, dtype=np.float64)
+        affine[:3, :] *= MM_PER_SPACE_UNIT.get(space_unit, 1.0)
+        affine[3] = (0.0, 0.0, 0.0, 1.0)
+        frame_times = None
+        if frames:
+            dt = float(header.get_zooms()[3]) if len(header.get_zooms()) > 3 else 0.0
+            if time_unit in SECONDS_PER_TIME_UNIT and np.isfinite(dt) and dt > 0:
+                dt *= SECONDS_PER_TIME_UNIT[time_unit]
+                frame_times = tuple(float(t * dt) for t in range(frames))
+
+        kind = _format_name(image)
+        counted = f", {frames} frames" if frames else ""
+        slope, inter = getattr(proxy, "slope", 1.0), getattr(proxy, "inter", 0.0)
+        dataset = Dataset(
+            values=values, dims=3, frames=frames,
+            spacing=tuple(float(s) for s in np.linalg.norm(affine[:3, :3], axis=0)),
+            affine=affine, frame_times=frame_times,
+            source=f"{kind} {path} ({_shape_text(grid)}{counted})",
+            metadata={"affine_from": _affine_origin(header), "scl_slope": float(slope),
+                      "scl_inter": float(inter)})
+        return dataset, stored_dtype
+
+
+def _has_analyze_header(path: Path) -> bool:
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4)
+    except OSError:
+        return False
+    return len(head) == 4 and (int.from_bytes(head, "little") in HEADER_SIZES
+                               or int.from_bytes(head, "big") in HEADER_SIZES)
+
+
+def _units(header) -> tuple[str, str]:
+    try:
+        return header.get_xyzt_units()
+    except AttributeError:  # Analyze 7.5 has no unit field: millimetres
+        return "mm", "unknown"
+    except KeyError:  # a code the standard does not define: as if unknown
+        return "unknown", "unknown"
+
+
+def _affine_origin(header) -> str:
+    """Which of the header's transforms nibabel's `affine` is (its `get_best_affine`)."""
+    try:
+        sform_code, qform_code = int(header["sform_code"]), int(header["qform_code"])
+    except (KeyError, ValueError):
+        return "pixdim (Analyze: no orientation)"
+    if sform_code != 0:
+        return f"sform (code {sform_code})"
+    if qform_code != 0:
+        return f"qform (code {qform_code})"
+    return "pixdim (sform and qform codes 0: no orientation)"
+
+
+def _format_name(image) -> str:
+    import nibabel as nib
+
+    for cls, name in ((nib.Nifti2Image, "NIfTI-2"), (nib.Nifti2Pair, "NIfTI-2 pair"),
+                      (nib.Nifti1Image, "NIfTI-1"), (nib.Nifti1Pair, "NIfTI-1 pair")):
+        if isinstance(image, cls):
+            return name
+    return "Analyze 7.5"
+
+
+def _describe_dtype(dtype: np.dtype) -> str:
+    if dtype.fields is not None:
+        return "RGB" if len(dtype.fields) == 3 else f"{len(dtype.fields)}-component records"
+    return str(dtype)
+
+
+def _shape_text(shape: tuple[int, ...]) -> str:
+    return "x".join(str(n) for n in shape)
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__

@@ -1,0 +1,210 @@
+"""Writing volumes in the formats users bring from the clinic, for the sample data and
+the tests: a DICOM CT series, a DICOM RT Dose, MHA (3D and 4D) and NIfTI.
+
+Geometry comes from a `phantoms.Grid` (axis-aligned, LPS millimetres) or any 4x4
+voxel-to-patient affine. Every file is written to a temporary name and renamed, so
+an interrupted run never leaves a half-written file under its final name.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+CT_IMAGE_STORAGE = "1.2.840.10008.5.1.4.1.1.2"
+RT_DOSE_STORAGE = "1.2.840.10008.5.1.4.1.1.481.2"
+# A fixed root under the UUID-derived arc (2.25), so the sample data is byte-stable.
+UID_ROOT = "2.25.1971"
+
+
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
+def uid(*parts: int) -> str:
+    return ".".join([UID_ROOT] + [str(p) for p in parts])
+
+
+def atomic(path: Path, write: Callable[[str], None], suffix: str = "") -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    os.close(handle)
+    try:
+        write(tmp)
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; data files are for sharing
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _axes(affine: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Unit row and column directions, spacings (i, j, k) and the origin of an affine."""
+    columns = affine[:3, :3]
+    spacing = np.linalg.norm(columns, axis=0)
+    return columns[:, 0] / spacing[0], columns[:, 1] / spacing[1], spacing, affine[:3, 3]
+
+
+def _base_dataset(sop_class: str, sop_instance: str, modality: str, study: str, series: str,
+                  frame_of_reference: str, description: str):
+    from pydicom.dataset import Dataset, FileMetaDataset
+    from pydicom.uid import ExplicitVRLittleEndian
+
+    meta = FileMetaDataset()
+    meta.MediaStorageSOPClassUID = sop_class
+    meta.MediaStorageSOPInstanceUID = sop_instance
+    meta.TransferSyntaxUID = ExplicitVRLittleEndian
+    meta.ImplementationClassUID = uid(0, 1)
+    ds = Dataset()
+    ds.file_meta = meta
+    ds.SOPClassUID = sop_class
+    ds.SOPInstanceUID = sop_instance
+    ds.Modality = modality
+    ds.PatientName = "SHADIE^PHANTOM"
+    ds.PatientID = "SHADIE-0001"
+    ds.PatientBirthDate = ""
+    ds.PatientSex = "O"
+    ds.StudyInstanceUID = study
+    ds.SeriesInstanceUID = series
+    ds.FrameOfReferenceUID = frame_of_reference
+    ds.StudyDate = ds.SeriesDate = ds.ContentDate = "20261214"
+    ds.StudyTime = ds.SeriesTime = ds.ContentTime = "120000"
+    ds.StudyID = "1"
+    ds.SeriesNumber = 1
+    ds.SeriesDescription = description
+    ds.Manufacturer = "Shadie-Ti sample data"
+    ds.PositionReferenceIndicator = ""
+    return ds
+
+
+def write_dicom_series(folder: Path, hu: np.ndarray, affine: np.ndarray, *, study: str,
+                       series: str, frame_of_reference: str, description: str,
+                       progress=None) -> list[Path]:
+    """A CT series, one file per slice, values stored as int16 with intercept -1024.
+
+    `hu` is (X, Y, Z); slice k is the plane at origin + k * affine[:3, 2]; the pixel
+    array of a slice is [row j, column i].
+    """
+    from pydicom import dcmwrite
+
+    row_dir, col_dir, spacing, origin = _axes(affine)
+    stored = np.clip(np.round(hu + 1024.0), -32768, 32767).astype(np.int16)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for k in range(hu.shape[2]):
+        instance = uid(2, int(series.rsplit(".", 1)[-1]), k + 1)
+        ds = _base_dataset(CT_IMAGE_STORAGE, instance, "CT", study, series, frame_of_reference,
+                           description)
+        ds.ImageType = ["ORIGINAL", "PRIMARY", "AXIAL"]
+        ds.PatientPosition = "HFS"
+        ds.InstanceNumber = k + 1
+        position = origin + k * affine[:3, 2]
+        ds.ImagePositionPatient = [f"{v:.6f}".rstrip("0").rstrip(".") for v in position]
+        ds.ImageOrientationPatient = [f"{v:.6f}".rstrip("0").rstrip(".")
+                                      for v in (*row_dir, *col_dir)]
+        ds.SliceLocation = f"{float(position @ np.cross(row_dir, col_dir)):.6f}"
+        ds.PixelSpacing = [f"{spacing[1]:.6f}", f"{spacing[0]:.6f}"]  # row, column spacing
+        ds.SliceThickness = f"{spacing[2]:.6f}"
+        ds.SamplesPerPixel = 1
+        ds.PhotometricInterpretation = "MONOCHROME2"
+        ds.Rows, ds.Columns = hu.shape[1], hu.shape[0]
+        ds.BitsAllocated = ds.BitsStored = 16
+        ds.HighBit = 15
+        ds.PixelRepresentation = 1
+        ds.RescaleIntercept = "-1024"
+        ds.RescaleSlope = "1"
+        ds.RescaleType = "HU"
+        ds.WindowCenter, ds.WindowWidth = "40", "400"
+        ds.KVP = "120"
+        ds.PixelData = np.ascontiguousarray(stored[:, :, k].T).tobytes()
+        path = folder / f"CT{k + 1:04d}.dcm"
+        atomic(path, lambda tmp, ds=ds: dcmwrite(tmp, ds, enforce_file_format=True), ".dcm")
+        paths.append(path)
+        if progress is not None:
+            progress()
+    return paths
+
+
+def write_rt_dose(path: Path, gy: np.ndarray, affine: np.ndarray, *, study: str, series: str,
+                  frame_of_reference: str, description: str = "planned dose") -> Path:
+    """An RT Dose: one multi-frame file, frames along k at GridFrameOffsetVector, values
+    stored as uint32 times DoseGridScaling, in Gy."""
+    from pydicom import dcmwrite
+
+    row_dir, col_dir, spacing, origin = _axes(affine)
+    scaling = float(gy.max()) / 4_000_000_000 if gy.max() > 0 else 1e-9
+    stored = np.round(np.clip(gy, 0, None) / scaling).astype(np.uint32)
+    ds = _base_dataset(RT_DOSE_STORAGE, uid(3, int(series.rsplit(".", 1)[-1])), "RTDOSE", study,
+                       series, frame_of_reference, description)
+    ds.InstanceNumber = 1
+    ds.ImagePositionPatient = [f"{v:.6f}" for v in origin]
+    ds.ImageOrientationPatient = [f"{v:.6f}" for v in (*row_dir, *col_dir)]
+    ds.PixelSpacing = [f"{spacing[1]:.6f}", f"{spacing[0]:.6f}"]
+    ds.SliceThickness = f"{spacing[2]:.6f}"
+    ds.GridFrameOffsetVector = [f"{k * spacing[2]:.6f}" for k in range(gy.shape[2])]
+    ds.NumberOfFrames = gy.shape[2]
+    ds.FrameIncrementPointer = 0x3004000C
+    ds.SamplesPerPixel = 1
+    ds.PhotometricInterpretation = "MONOCHROME2"
+    ds.Rows, ds.Columns = gy.shape[1], gy.shape[0]
+    ds.BitsAllocated = ds.BitsStored = 32
+    ds.HighBit = 31
+    ds.PixelRepresentation = 0
+    ds.DoseUnits = "GY"
+    ds.DoseType = "PHYSICAL"
+    ds.DoseSummationType = "PLAN"
+    ds.DoseGridScaling = f"{scaling:.10e}"
+    ds.PixelData = np.ascontiguousarray(stored.transpose(2, 1, 0)).tobytes()
+    atomic(path, lambda tmp: dcmwrite(tmp, ds, enforce_file_format=True), ".dcm")
+    return path
+
+
+def _sitk_image(values: np.ndarray, affine: np.ndarray, frame_interval: float | None):
+    import SimpleITK as sitk
+
+    row_dir, col_dir, spacing, origin = _axes(affine)
+    direction = affine[:3, :3] / spacing
+    if frame_interval is None:
+        image = sitk.GetImageFromArray(np.ascontiguousarray(values.transpose(2, 1, 0)))
+        image.SetSpacing(tuple(float(s) for s in spacing))
+        image.SetOrigin(tuple(float(o) for o in origin))
+        image.SetDirection(tuple(float(d) for d in direction.ravel()))
+        return image
+    frames = [_sitk_image(frame, affine, None) for frame in values]
+    return sitk.JoinSeries(frames, 0.0, float(frame_interval))
+
+
+def write_mha(path: Path, values: np.ndarray, affine: np.ndarray,
+              frame_interval: float | None = None, compress: bool = False) -> Path:
+    """MHA through SimpleITK: (X, Y, Z) 3D, or (F, X, Y, Z) 4D with the frame interval (s)
+    as the fourth spacing."""
+    import SimpleITK as sitk
+
+    image = _sitk_image(values, affine, frame_interval)
+    atomic(path, lambda tmp: sitk.WriteImage(image, tmp, useCompression=compress), ".mha")
+    return path
+
+
+def write_nifti(path: Path, values: np.ndarray, affine: np.ndarray,
+                frame_interval: float | None = None) -> Path:
+    """NIfTI-1 through nibabel: the LPS affine turned into NIfTI's RAS, as qform and sform."""
+    import nibabel as nib
+
+    ras = np.diag([-1.0, -1.0, 1.0, 1.0]) @ affine
+    data = values if frame_interval is None else np.moveaxis(values, 0, -1)
+    image = nib.Nifti1Image(np.ascontiguousarray(data), ras)
+    image.set_qform(ras, code=1)
+    image.set_sform(ras, code=1)
+    if frame_interval is not None:
+        zooms = image.header.get_zooms()
+        image.header.set_zooms(zooms[:3] + (frame_interval,))
+        image.header.set_xyzt_units("mm", "sec")
+    else:
+        image.header.set_xyzt_units("mm")
+    suffix = ".nii.gz" if path.name.endswith(".gz") else ".nii"
+    atomic(path, lambda tmp: nib.save(image, tmp), suffix)
+    return path
