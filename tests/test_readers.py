@@ -646,8 +646,8 @@ def test_normalized_int16(tmp_path, write, suffix):
 
 def test_declared_kind_is_checked(tmp_path):
     path = write_itk(tmp_path / "ct4d.mha", volume4d())
-    with pytest.raises(DataError,
-                       match=r"ct4d\.mha: error: this holds 3 frames of 12x10x8: declare it data4d"):
+    expected = r"ct4d\.mha: error: this holds 3 frames of 12x10x8: declare it data4d"
+    with pytest.raises(DataError, match=expected):
         read_dataset(path, "data3d")
 
 
