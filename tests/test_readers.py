@@ -123,6 +123,9 @@ class Written:
     # a bare array does not say that its first axis is time: the declaration does
     # (`read_dataset(..., "data4d")`), so the NumPy reader itself leaves frames at 0
     reader_knows_frames: bool = True
+    units: str = ""
+    # stored as scaled integers (RT Dose): equal to this relative precision
+    tolerance: float = 0.0
 
     @property
     def frames(self) -> int:
@@ -189,17 +192,34 @@ def frame_folder_npy(tmp: Path) -> Written:
     return Written(folder, "frame folder", volume4d(), None, np.dtype(np.int16))
 
 
-# The hook for other readers: a factory takes tmp_path and returns `Written`. The DICOM
-# tests can join the contract by appending theirs, e.g.
-#     from tests.test_readers import CONTRACT_FACTORIES
-#     CONTRACT_FACTORIES += [dicom_ct_series, dicom_rt_dose]
-# (in a conftest or at the top of this file), or by subclassing `ReaderContract` with their
-# own `written` fixture.
+def dicom_ct_series(tmp: Path) -> Written:
+    from shadie_ti.volumes4d.writers import uid, write_dicom_series
+
+    folder = tmp / "ct"
+    write_dicom_series(folder, volume().astype(np.float32), lps_affine(), study=uid(9),
+                       series=uid(9, 1), frame_of_reference=uid(9, 2), description="contract")
+    return Written(folder, "DICOM series", volume(), lps_affine(), np.dtype(np.int16),
+                   units="HU")
+
+
+def dicom_rt_dose(tmp: Path) -> Written:
+    from shadie_ti.volumes4d.writers import uid, write_rt_dose
+
+    gy = np.abs(volume()).astype(np.float32) / 40.0
+    path = write_rt_dose(tmp / "dose.dcm", gy, lps_affine(), study=uid(9), series=uid(9, 3),
+                         frame_of_reference=uid(9, 2))
+    return Written(path, "DICOM file", gy, lps_affine(), np.dtype(np.uint32), units="Gy",
+                   tolerance=1e-6)
+
+
+# Every reader of the registry joins the contract with a factory: it takes tmp_path and
+# returns `Written`.
 CONTRACT_FACTORIES: list[Callable[[Path], Written]] = [
     npy_3d, npy_4d,
     itk_3d(".mha"), itk_3d(".mhd"), itk_3d(".nrrd"), itk_3d(".nhdr"), mha_4d,
     nifti_3d(".nii"), nifti_3d(".nii.gz"), nifti_4d, nifti_pair,
     frame_folder_mha, frame_folder_npy,
+    dicom_ct_series, dicom_rt_dose,
 ]
 
 
@@ -217,7 +237,8 @@ class ReaderContract:
         assert dataset.values.dtype == np.float32
         assert dataset.values.flags.c_contiguous
         assert dataset.values.shape == written.values.shape
-        np.testing.assert_array_equal(dataset.values, written.values.astype(np.float32))
+        np.testing.assert_allclose(dataset.values, written.values.astype(np.float32),
+                                   rtol=written.tolerance, atol=0)
         assert dataset.dims == 3
         if written.reader_knows_frames:
             assert dataset.frames == written.frames
@@ -242,14 +263,15 @@ class ReaderContract:
         else:
             np.testing.assert_allclose(dataset.frame_times, written.frame_times, atol=1e-9)
         assert str(written.path) in dataset.source
-        assert dataset.units == ""
+        assert dataset.units == written.units
 
     def test_through_the_registry(self, written: Written):
         kind = "data4d" if written.frames else "data3d"
         dataset = read_dataset(written.path, kind)
         assert dataset.frames == written.frames
         assert dataset.grid_shape == GRID
-        np.testing.assert_array_equal(dataset.values, written.values.astype(np.float32))
+        np.testing.assert_allclose(dataset.values, written.values.astype(np.float32),
+                                   rtol=written.tolerance, atol=0)
 
 
 class TestReaderContract(ReaderContract):

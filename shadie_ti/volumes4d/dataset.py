@@ -149,7 +149,7 @@ def check_memory(path: object, shape: tuple[int, ...], dtype: str = "float32",
     needed = int(np.prod(shape, dtype=np.float64)) * (4 + itemsize)
     have = available_memory() if available is None else available
     if needed > have:
-        hint = " (try dtype='float16' to halve it)" if dtype != "float16" else ""
+        hint = " (dtype='float16' keeps it in half the memory)" if dtype != "float16" else ""
         raise DataError(f"{path}: error: {'x'.join(map(str, shape))} as {dtype} needs about "
                         f"{format_bytes(needed)}, but only {format_bytes(have)} is available"
                         f"{hint}")
