@@ -125,6 +125,12 @@ class Shader:
                              p["slot"]) for p in table["params"]}
         self.datasets = datasets
         gpu = {}
+        if datasets:
+            from .volumes4d.dataset import check_device_memory
+
+            largest = max(datasets, key=lambda name: datasets[name].values.nbytes)
+            check_device_memory(largest, str(path), sum(d.values.nbytes for d in
+                                                         datasets.values()), arch)
         for decl in table["datasets"]:
             name = decl["name"]
             data = datasets[name]

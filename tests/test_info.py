@@ -62,3 +62,15 @@ def test_too_large_for_memory_names_both_figures_and_the_float16_hint(tmp_path, 
                        "(dtype='float16' keeps it in half the memory)")
     with pytest.raises(DataError, match=r"as float16 needs about 1\.5 MiB, but only"):
         read_dataset(tmp_path / "big.npy", "data3d", {"dtype": "float16"})
+
+
+def test_device_memory_is_checked_on_cuda_only():
+    from shadie_ti.volumes4d.dataset import check_device_memory
+
+    check_device_memory("ct", "s.py", 10 * 2**30, "cpu", free=2**30)  # the CPU: not a GPU
+    check_device_memory("ct", "s.py", 2**20, "cuda", free=2**30)
+    with pytest.raises(DataError) as err:
+        check_device_memory("ct", "s.py", 10 * 2**30, "cuda", free=2**30)
+    assert str(err.value) == ("s.py: error: the datasets need about 10.0 GiB on the GPU, but "
+                              "only 1.0 GiB is free (dtype='float16' on 'ct' keeps it in half "
+                              "the memory)")
