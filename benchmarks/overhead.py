@@ -19,10 +19,10 @@ import math
 import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from timing import median_seconds
 
 import shadie_ti
 from shadie_ti.runtime import camera_values, init_taichi
@@ -104,9 +104,24 @@ def hand_written_kernels(volume: np.ndarray, table: np.ndarray, box_lo, box_hi):
         d = (forward + sx * right + sy * up).normalized()
         t0 = (lo - eye) / d
         t1 = (hi - eye) / d
-        near = ti.max(ti.max(ti.min(t0, t1).max(), 0.0), 0.0)
+        near = ti.max(ti.min(t0, t1).max(), 0.0)
         far = ti.max(t0, t1).min()
         return eye, d, near, far
+
+    @ti.func
+    def steps(S, E):
+        """SPEC 2's linspace over length(E - S) / step: n, the count and the step in t."""
+        n = (E - S).norm() / step
+        count = ti.cast(ti.floor(n), ti.i32) if n >= 1 else 0
+        h = 1.0 / (n - 1.0) if n > 1 else 0.0
+        return n, count, h
+
+    @ti.func
+    def point(S, E, n, h, k):
+        t = k * h
+        if k > 0 and k == n - 1.0:
+            t = 1.0
+        return (1 - t) * S + t * E
 
     @ti.kernel
     def mip(out: ti.types.ndarray(dtype=ti.math.vec4, ndim=2)):
@@ -115,15 +130,10 @@ def hand_written_kernels(volume: np.ndarray, table: np.ndarray, box_lo, box_hi):
             color = ti.math.vec4(0.0)
             if near < far:
                 S, E = eye + near * d, eye + far * d
-                n = (E - S).norm() / step
-                count = ti.cast(ti.floor(n), ti.i32) if n >= 1 else 0
-                h = 1.0 / (n - 1.0) if n > 1 else 0.0
+                n, count, h = steps(S, E)
                 m = -1000.0
                 for k in range(count):
-                    t = k * h
-                    if k > 0 and k == n - 1.0:
-                        t = 1.0
-                    m = ti.max(m, sample((1 - t) * S + t * E))
+                    m = ti.max(m, sample(point(S, E, n, h, k)))
                 g = (m + 1000.0) / 3000.0
                 color = ti.math.vec4(g, g, g, 1.0)
             out[row, col] = color
@@ -136,16 +146,11 @@ def hand_written_kernels(volume: np.ndarray, table: np.ndarray, box_lo, box_hi):
             color = ti.math.vec4(0.0)
             if near < far:
                 S, E = eye + near * d, eye + far * d
-                n = (E - S).norm() / step
-                count = ti.cast(ti.floor(n), ti.i32) if n >= 1 else 0
-                h = 1.0 / (n - 1.0) if n > 1 else 0.0
+                n, count, h = steps(S, E)
                 result = ti.math.vec3(0.0)
                 see_through = 1.0
                 for k in range(count):
-                    t = k * h
-                    if k > 0 and k == n - 1.0:
-                        t = 1.0
-                    x = (sample((1 - t) * S + t * E) - tf_pos + tf_width) / (2 * tf_width)
+                    x = (sample(point(S, E, n, h, k)) - tf_pos + tf_width) / (2 * tf_width)
                     if x >= 0:
                         u = ti.min(ti.max(x * n_table - 0.5, 0.0), n_table - 1.0)
                         i = ti.cast(ti.floor(u), ti.i32)
@@ -159,15 +164,6 @@ def hand_written_kernels(volume: np.ndarray, table: np.ndarray, box_lo, box_hi):
             out[row, col] = color
 
     return camera, mip, transfer
-
-
-def median_time(run, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        run()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -213,8 +209,8 @@ def main(argv: list[str] | None = None) -> int:
         run_hand = lambda kernel=hand[name]: kernel(  # noqa: E731
             np.zeros((size, size, 4), np.float32))
         for _ in range(args.repeat):  # alternate, so drift affects both alike
-            generated_times.append(median_time(run_generated, 1))
-            hand_times.append(median_time(run_hand, 1))
+            generated_times.append(median_seconds(run_generated, 1))
+            hand_times.append(median_seconds(run_hand, 1))
         g, h = statistics.median(generated_times), statistics.median(hand_times)
         print(f"| {name} | {g:.3f} | {h:.3f} | {g / h:.3f} | {difference:.2e} |")
         if not math.isfinite(difference) or difference > 1e-3:

@@ -81,6 +81,25 @@ def _base_dataset(sop_class: str, sop_instance: str, modality: str, study: str, 
     return ds
 
 
+def _decimal(value: float) -> str:
+    """A DICOM decimal string (DS): at most 16 characters, no trailing zeros."""
+    return f"{float(value):.6f}".rstrip("0").rstrip(".") or "0"
+
+
+def _image_plane(ds, row_dir, col_dir, spacing, shape: tuple[int, ...], bits: int,
+                 signed: bool) -> None:
+    """The image plane and pixel modules shared by CT slices and RT Dose frames."""
+    ds.ImageOrientationPatient = [_decimal(v) for v in (*row_dir, *col_dir)]
+    ds.PixelSpacing = [_decimal(spacing[1]), _decimal(spacing[0])]  # row, column spacing
+    ds.SliceThickness = _decimal(spacing[2])
+    ds.SamplesPerPixel = 1
+    ds.PhotometricInterpretation = "MONOCHROME2"
+    ds.Rows, ds.Columns = shape[1], shape[0]
+    ds.BitsAllocated = ds.BitsStored = bits
+    ds.HighBit = bits - 1
+    ds.PixelRepresentation = 1 if signed else 0
+
+
 def write_dicom_series(folder: Path, hu: np.ndarray, affine: np.ndarray, *, study: str,
                        series: str, frame_of_reference: str, description: str,
                        progress=None) -> list[Path]:
@@ -103,18 +122,9 @@ def write_dicom_series(folder: Path, hu: np.ndarray, affine: np.ndarray, *, stud
         ds.PatientPosition = "HFS"
         ds.InstanceNumber = k + 1
         position = origin + k * affine[:3, 2]
-        ds.ImagePositionPatient = [f"{v:.6f}".rstrip("0").rstrip(".") for v in position]
-        ds.ImageOrientationPatient = [f"{v:.6f}".rstrip("0").rstrip(".")
-                                      for v in (*row_dir, *col_dir)]
-        ds.SliceLocation = f"{float(position @ np.cross(row_dir, col_dir)):.6f}"
-        ds.PixelSpacing = [f"{spacing[1]:.6f}", f"{spacing[0]:.6f}"]  # row, column spacing
-        ds.SliceThickness = f"{spacing[2]:.6f}"
-        ds.SamplesPerPixel = 1
-        ds.PhotometricInterpretation = "MONOCHROME2"
-        ds.Rows, ds.Columns = hu.shape[1], hu.shape[0]
-        ds.BitsAllocated = ds.BitsStored = 16
-        ds.HighBit = 15
-        ds.PixelRepresentation = 1
+        ds.ImagePositionPatient = [_decimal(v) for v in position]
+        ds.SliceLocation = _decimal(position @ np.cross(row_dir, col_dir))
+        _image_plane(ds, row_dir, col_dir, spacing, hu.shape, bits=16, signed=True)
         ds.RescaleIntercept = "-1024"
         ds.RescaleSlope = "1"
         ds.RescaleType = "HU"
@@ -141,19 +151,11 @@ def write_rt_dose(path: Path, gy: np.ndarray, affine: np.ndarray, *, study: str,
     ds = _base_dataset(RT_DOSE_STORAGE, uid(3, int(series.rsplit(".", 1)[-1])), "RTDOSE", study,
                        series, frame_of_reference, description)
     ds.InstanceNumber = 1
-    ds.ImagePositionPatient = [f"{v:.6f}" for v in origin]
-    ds.ImageOrientationPatient = [f"{v:.6f}" for v in (*row_dir, *col_dir)]
-    ds.PixelSpacing = [f"{spacing[1]:.6f}", f"{spacing[0]:.6f}"]
-    ds.SliceThickness = f"{spacing[2]:.6f}"
-    ds.GridFrameOffsetVector = [f"{k * spacing[2]:.6f}" for k in range(gy.shape[2])]
+    ds.ImagePositionPatient = [_decimal(v) for v in origin]
+    _image_plane(ds, row_dir, col_dir, spacing, gy.shape, bits=32, signed=False)
+    ds.GridFrameOffsetVector = [_decimal(k * spacing[2]) for k in range(gy.shape[2])]
     ds.NumberOfFrames = gy.shape[2]
     ds.FrameIncrementPointer = 0x3004000C
-    ds.SamplesPerPixel = 1
-    ds.PhotometricInterpretation = "MONOCHROME2"
-    ds.Rows, ds.Columns = gy.shape[1], gy.shape[0]
-    ds.BitsAllocated = ds.BitsStored = 32
-    ds.HighBit = 31
-    ds.PixelRepresentation = 0
     ds.DoseUnits = "GY"
     ds.DoseType = "PHYSICAL"
     ds.DoseSummationType = "PLAN"
