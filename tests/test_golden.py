@@ -86,3 +86,22 @@ def test_golden_case_runs(case, tmp_path):
     frame = shadie_ti.load(case, datasets=datasets).render(6, 5, yaw=10, pitch=5, time=0.5)
     assert frame.rgba.shape == (5, 6, 4)
     assert np.isfinite(frame.rgba).all()
+
+
+def test_every_builtin_has_an_implementation():
+    """The code generator serves the whole signature table: each callable builtin maps to a
+    Taichi function of the library (or to Taichi itself, or to a constructor)."""
+    from shadie_ti.ast_types.builtins import BUILTINS, CALLABLE
+    from shadie_ti.to_taichi import lib
+    from shadie_ti.to_taichi.emit import _ELEMENTWISE
+
+    for name in sorted(CALLABLE):
+        kind = BUILTINS[name].kind
+        if kind == "elementwise":
+            module, _, function = _ELEMENTWISE[name].partition(".")
+            assert function and hasattr({"ti": __import__("taichi"), "_sl": lib}[module],
+                                        function), name
+        elif kind in ("function", "query"):
+            assert callable(getattr(lib, name, None)), name
+        else:
+            assert kind in ("operator", "constructor"), name

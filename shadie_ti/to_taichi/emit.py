@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 from .. import __version__
 from ..ast_types import nodes as n
+from ..ast_types.builtins import BUILTINS
 from ..ast_types.types import FLOAT, INT, DataType, Scalar, Type, Vec
 
 WHILE_CAP = 2**20
@@ -436,17 +437,20 @@ class _Emitter:
                 self.expr(a) for a in e.args if not isinstance(a.type, DataType)]
             return ast.Call(_name(self.instance_names[e.instance]), args, [])
         args = [self.expr(a) for a in e.args]
-        if e.func in _ELEMENTWISE:
+        kind = BUILTINS[e.func].kind  # the one table inference also typed this call by
+        if kind == "elementwise":
             return _call(_ELEMENTWISE[e.func], *args)
-        if e.func in ("float", "int"):
-            [arg] = e.args
-            assert arg.type is not None and e.type is not None
-            return self.cast_value(args[0], arg.type, e.type, copy=True)
-        if re.fullmatch(r"(float|int)[234]", e.func):
+        if kind == "constructor":
+            assert e.type is not None
+            if isinstance(e.type, Scalar):  # float(x), int(x)
+                [arg] = e.args
+                assert arg.type is not None
+                return self.cast_value(args[0], arg.type, e.type, copy=True)
             assert isinstance(e.type, Vec)
             if len(e.args) == 1 and e.args[0].type == e.type:
                 return _call(_ti_type(e.type), args[0])
             return _call(_ti_type(e.type), *args)
+        assert kind in ("function", "query"), e.func  # operators are BinOp nodes
         return _call(f"_sl.{e.func}", *args)
 
 
