@@ -1,5 +1,5 @@
 # Breathing thorax with its 4D dose as a colormap and a cut plane facing the viewer
-# (paper, section 5.1). Press C and the arrow keys to sweep the cut into the lungs.
+# (paper, section 5.1). Press C and the arrow keys to sweep the cut through the lungs.
 ct = data4d('../data/thorax_4dct')
 dose = data4d('../data/thorax_dose4d', outside=0)
 colormap = data1d_rgba('../data/tf/jet.png')
@@ -9,9 +9,10 @@ step = float_param(0.004, 0.001, 0.01, 'S')
 breaths = float_param(0.25, 0, 2, 'B')          # breathing cycles per second
 dose_threshold = float_param(30, 0, 70, 'D')    # Gy: below this, anatomy colours
 dose_max = float_param(65, 1, 80, 'M')          # Gy at the top of the colormap
-cut = float_param(-1, -1, 1, 'C')
-tf_pos = float_param(100, -1000, 2000, 'P')
-tf_width = float_param(500, 10, 2000, 'W')
+dose_opacity = float_param(0.08, 0, 1, 'O')
+cut = float_param(0, -1, 1, 'C')                # 0 cuts through the centre; -1 keeps all
+tf_pos = float_param(400, -1000, 2000, 'P')
+tf_width = float_param(450, 10, 2000, 'W')
 light = float3_param(2, -2, 2, min=-4, max=4)
 
 frame = T * breaths * frame_count(ct)
@@ -23,18 +24,20 @@ see_through = 1.0
 for t in linspace(0.0, 1.0, steps):
     P = (1 - t) * S + t * E
     density = cubic_query_4d_cut(ct, P, V, cut, frame)
-    x = (density - tf_pos + tf_width) / (2 * tf_width)
-    if x < 0:
-        continue
-    rgba = linear_query_1d_rgba(tf, x)
-    color = rgba.rgb
-    gy = linear_query_4d(dose, P, frame)
+    rgba = linear_query_1d_rgba(tf, (density - tf_pos + tf_width) / (2 * tf_width))
+    color = float3(0)
+    alpha = rgba.a
+    if alpha > 0:
+        # anatomy: the transfer function's colour, lit
+        N = -normalize(cubic_gradient_4d(ct, P, frame))
+        color = phong(normalize(light - P), N, V, rgba.rgb, 1, 50, 0.3)
+    gy = linear_query_4d_cut(dose, P, V, cut, frame)
     if gy > dose_threshold:
+        # dose: the colormap's colour, glowing
         color = linear_query_1d_rgba(colormap, gy / dose_max).rgb
-    N = -normalize(cubic_gradient_4d(ct, P, frame))
-    L = normalize(light - P)
-    result += see_through * rgba.a * phong(L, N, V, color, 1, 50, 0.3)
-    see_through *= 1 - rgba.a
+        alpha = max(alpha, dose_opacity)
+    result += see_through * alpha * color
+    see_through *= 1 - alpha
     if see_through < 0.01:
         break
 
