@@ -353,8 +353,7 @@ def test_empty_and_not_dicom_folders(tmp_path):
 
 def test_folder_of_non_images(tmp_path):
     shutil.copy(get_testdata_file("rtplan.dcm"), tmp_path / "plan.dcm")
-    if not dicom.has_preamble(tmp_path / "plan.dcm"):
-        pytest.skip("pydicom's rtplan.dcm has no preamble")
+    assert dicom.has_preamble(tmp_path / "plan.dcm")  # the premise: a DICOM file, no image
     message = one_line_error(DicomSeriesReader().read, tmp_path, Options())
     assert message.startswith(f"{tmp_path}: error: no DICOM images here, only 1 other DICOM "
                               f"object (plan.dcm: RT Plan Storage)")

@@ -94,13 +94,7 @@ def test_code_example_produces_its_code(name):
 # the broken statement, so a later use of its name is reported too). These are
 # compiler findings, not documentation choices: strict, so a fix makes them fail here
 # and the entry must then be removed.
-KNOWN_FOLLOW_ON_ERRORS: dict[str, str] = {}
-
-
-@pytest.mark.parametrize("name", [
-    pytest.param(name, marks=pytest.mark.xfail(reason=KNOWN_FOLLOW_ON_ERRORS[name], strict=True))
-    if name in KNOWN_FOLLOW_ON_ERRORS else name
-    for name in CODES])
+@pytest.mark.parametrize("name", list(CODES))
 def test_code_example_produces_only_its_code(name):
     code = CODES[name]
     diagnostics = docs.example_diagnostics(code.example)

@@ -23,11 +23,11 @@ class Reader(Protocol):
     name: str
     suffixes: tuple[str, ...]
 
-    def sniff(self, path: Path) -> bool: ...
+    def sniff(self, path: Path) -> bool:
+        """Cheaply: is `path` this reader's (a suffix, a magic number, a folder's files)?"""
 
     def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
         """The dataset as stored (values float32) and the stored dtype."""
-        ...
 
 
 class NpyReader:
