@@ -407,3 +407,30 @@ def test_a_taichi_error_is_reported_at_the_shader_line(tmp_path):
     with pytest.raises(ShaderRuntimeError) as info:
         shader.render(2, 2)
     assert str(info.value).startswith(f"{tmp_path / 's.ti.py'}:2: error[taichi]:")
+
+
+def test_integer_division_by_zero_is_defined_not_a_crash(tmp_path):
+    # x86 traps on an integer division by zero (SIGFPE would stop the viewer): the
+    # library defines it instead, as docs/language.md says
+    shader = load_shader(tmp_path, """\
+        n = int_param(2, -1, 5)
+        m = int_param(7, -100, 100)
+        d = m
+        d //= n
+        v = int2(m, 9) % int2(n, 0)
+        return float4(m // n, m % n, v.y, d)
+        """)
+    for n, m in [(2, 7), (3, -7), (-1, -7), (0, 7), (0, -5)]:
+        got = probe(shader, n=n, m=m)
+        want = [m // n, m % n, 0, m // n] if n else [0, 0, 0, 0]
+        np.testing.assert_array_equal(got, np.array(want, np.float32) + 0.0)
+
+
+def test_integer_power_with_a_negative_exponent_truncates(tmp_path):
+    shader = load_shader(tmp_path, "b = int_param(2, -3, 5)\nn = int_param(2, -3, 5)\n"
+                                   "v = int2(b, -1) ** int2(n, n)\nreturn float3(b ** n, v.y, 0)\n")
+    for b, n in [(2, 3), (2, 0), (2, -1), (1, -3), (-1, -3), (0, -1), (-3, 3), (-1, 2)]:
+        got = probe(shader, b=b, n=n)[:2]
+        exact = float(b) ** n if b or n >= 0 else 0.0
+        want = [math.trunc(exact), math.trunc((-1.0) ** n)]
+        assert list(got) == want, (b, n)

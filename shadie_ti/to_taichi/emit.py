@@ -281,10 +281,10 @@ class _Emitter:
         if isinstance(stmt, n.Assign):
             out = self.assign(stmt.target, self.expr(stmt.value))
         elif isinstance(stmt, n.AugAssign):
-            target = stmt.target
-            current = self.expr(target)
-            value = ast.BinOp(current, _BINOPS[stmt.op](), self.expr(stmt.value))
-            out = self.assign(target, value)
+            # x op= v is x = x op v: one path for the operators, int // and % included
+            combined = n.BinOp(stmt.op, stmt.target, stmt.value, stmt.span,
+                               type=stmt.target.type)
+            out = self.assign(stmt.target, self.expr(combined))
         elif isinstance(stmt, n.If):
             body = self.block(stmt.body, loops) or [ast.Pass()]
             orelse = self.block(stmt.orelse, loops)
@@ -375,8 +375,13 @@ class _Emitter:
             left, right = self.expr(e.left), self.expr(e.right)
             if e.op in ("min", "max"):
                 return _call(f"ti.{e.op}", left, right)
+            is_int = e.type is not None and _element_name(e.type) == "int"
             if e.op in ("pow", "**"):
-                return _call("ti.pow", left, right)
+                return _call("_sl.int_pow" if is_int else "ti.pow", left, right)
+            safe_divisor = isinstance(e.right, n.Const) and e.right.value not in (0, -1)
+            if e.op in ("//", "%") and is_int and not safe_divisor:
+                # integer division by zero traps the CPU: the library defines it instead
+                return _call("_sl.int_floordiv" if e.op == "//" else "_sl.int_mod", left, right)
             return ast.BinOp(left, _BINOPS[e.op](), right)
         if isinstance(e, n.UnaryOp):
             op = {"-": ast.USub(), "+": ast.UAdd(), "not": ast.Not()}[e.op]
@@ -452,6 +457,10 @@ class _Emitter:
             return _call(_ti_type(e.type), *args)
         assert kind in ("function", "query"), e.func  # operators are BinOp nodes
         return _call(f"_sl.{e.func}", *args)
+
+
+def _element_name(t: Type) -> str:
+    return t.elem if isinstance(t, Vec) else str(t)
 
 
 def _base_name(e: n.Expr) -> n.Name:

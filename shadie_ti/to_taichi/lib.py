@@ -492,6 +492,33 @@ def sign(x):
 
 
 @ti.func
+def int_floordiv(a, b):
+    """int // int as in Python, defined where Python raises or the CPU traps: a // 0 is 0,
+    and -2147483648 // -1 wraps to -2147483648 (a SIGFPE would stop the renderer)."""
+    safe = ti.select(b == 0, 1, b)
+    safe = ti.select((a == -2147483648) & (safe == -1), 1, safe)
+    return ti.select(b == 0, 0 * a, a // safe)
+
+
+@ti.func
+def int_mod(a, b):
+    """int % int as in Python (the sign of the divisor); a % 0 is 0."""
+    safe = ti.select((b == 0) | (b == -1), 1, b)
+    return ti.select(safe == b, a % safe, 0 * a)
+
+
+@ti.func
+def int_pow(a, b):
+    """int ** int is an int (SPEC 3): for b < 0 the true value 1 / a**-b truncated towards
+    zero, so 2 ** -1 is 0, 1 ** -3 is 1, (-1) ** -3 is -1 (and 0 ** -1 is 0, not a trap)."""
+    positive = ti.pow(a, ti.max(b, 0))
+    odd = (ti.abs(b) % 2) == 1
+    unit = ti.select(a == 1, 1 + 0 * a, ti.select(a == -1, ti.select(odd, -1 + 0 * a, 1 + 0 * a),
+                                                  0 * a))
+    return ti.select(b >= 0, positive, unit)
+
+
+@ti.func
 def truncate(x):
     """int(x) of a float: towards zero, as SPEC 3 says."""
     return ti.cast(ti.select(x < 0, ti.ceil(x), ti.floor(x)), ti.i32)
