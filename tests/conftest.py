@@ -1,4 +1,17 @@
-"""pytest options: `--update-golden` rewrites the golden generated modules."""
+"""pytest options and the hypothesis profiles.
+
+`--update-golden` rewrites the golden generated modules. Under CI (CI=true)
+hypothesis runs derandomized, so a run is reproducible; locally it explores new
+examples each time.
+"""
+
+import os
+
+from hypothesis import settings
+
+settings.register_profile("ci", derandomize=True, print_blob=True)
+settings.register_profile("dev", print_blob=True)
+settings.load_profile("ci" if os.environ.get("CI") else "dev")
 
 
 def pytest_addoption(parser):
