@@ -91,9 +91,11 @@ CASES = [
 
 @pytest.fixture(scope="module")
 def shader(tmp_path_factory):
-    lines = ["a = float4_param(%s, min=-10, max=10)" % ", ".join(repr(float(v)) for v in A),
-             "b = float4_param(%s, min=-10, max=10)" % ", ".join(repr(float(v)) for v in B),
-             "c = float4_param(%s, min=-10, max=10)" % ", ".join(repr(float(v)) for v in C),
+    def declared(name, values):
+        numbers = ", ".join(repr(float(v)) for v in values)
+        return f"{name} = float4_param({numbers}, min=-10, max=10)"
+
+    lines = [declared("a", A), declared("b", B), declared("c", C),
              f"case = int_param(0, 0, {len(CASES)})"]
     for i, (expression, _) in enumerate(CASES):
         lines.append(f"if case == {i}:\n    return {expression}")
