@@ -89,7 +89,7 @@ def _noise(shape, seed: int, sigma: float) -> np.ndarray:
 
 def head_ct(grid: Grid, noise: float = 8.0) -> np.ndarray:
     """A head-and-neck CT in HU: air, skin, fat, muscle, skull, brain, ventricles,
-    sinuses, teeth, mandible, spine and trachea."""
+    eyes in their orbits, nose, ears, sinuses, teeth, mandible, spine and trachea."""
     x, y, z = grid.mesh()
     hu = np.full(grid.shape, AIR, np.float32)
     # neck: a soft-tissue cylinder below the skull base, with spine and trachea
@@ -103,32 +103,45 @@ def head_ct(grid: Grid, noise: float = 8.0) -> np.ndarray:
     hu[vertebra & (np.sin(z / 4.5) > 0.85)] = 80.0  # intervertebral discs
     hu[(_ellipse(x, y, (0, 50), (6, 6)) < 1) & (z < 0)] = CSF  # spinal canal
     hu[(_ellipse(x, y, (0, -28), (8, 7)) < 1) & (z < -20)] = AIR  # trachea
-    # head: skin, fat, skull (cortical tables around a diploe), brain
-    centre, radii = (0.0, 0.0, 40.0), (74.0, 92.0, 98.0)
+    # face: soft tissue in front of and below the cranium, with skin and fat layers
+    face = _ellipsoid(x, y, z, (0, -42, -8), (52, 54, 50))
+    hu[face < 1] = 30.0
+    hu[face < 0.93] = FAT
+    hu[face < 0.85] = MUSCLE
+    nose = _ellipsoid(x, y, z, (0, -96, 2), (11, 16, 22))
+    hu[nose < 1] = 30.0
+    hu[_ellipsoid(x, y, z, (0, -84, 2), (6, 14, 15)) < 1] = AIR  # nostrils, nasal cavity
+    for side in (-1, 1):
+        hu[_ellipsoid(x, y, z, (side * 74, 6, 22), (6, 13, 22)) < 1] = 30.0  # ears
+    # cranium: skin, fat, skull (cortical tables around a diploe), brain
+    centre, radii = (0.0, 4.0, 45.0), (72.0, 90.0, 72.0)
     r = _ellipsoid(x, y, z, centre, radii)
-    face = _ellipsoid(x, y, z, (0, -35, -15), (55, 60, 55))
-    hu[(face < 1) & (hu == AIR)] = MUSCLE
-    hu[(r < 1)] = 30.0
+    hu[r < 1] = 30.0
     hu[r < 0.95] = FAT
     hu[r < 0.90] = CORTICAL
     hu[r < 0.85] = 650.0
     hu[r < 0.80] = CORTICAL
-    inner = r < 0.76
-    hu[inner] = BRAIN_GREY
-    hu[_ellipsoid(x, y, z, centre, (55, 72, 75)) < 1] = BRAIN_WHITE
+    hu[r < 0.76] = BRAIN_GREY
+    hu[_ellipsoid(x, y, z, centre, (54, 70, 54)) < 1] = BRAIN_WHITE
+    # facial skeleton: a shell of bone under the face's soft tissue, above the jaw
+    bone = _ellipsoid(x, y, z, (0, -40, -2), (44, 46, 38))
+    hu[(bone > 0.78) & (bone < 1) & (z > -30)] = CORTICAL
     for side in (-1, 1):
-        hu[_ellipsoid(x, y, z, (side * 9, 5, 48), (5, 24, 10)) < 1] = CSF  # lateral ventricles
-        # maxillary sinuses and the mandible's two halves
-        hu[_ellipsoid(x, y, z, (side * 24, -52, -12), (14, 17, 15)) < 1] = AIR
-    hu[_ellipsoid(x, y, z, (0, -72, 62), (16, 8, 10)) < 1] = AIR  # frontal sinus
-    hu[_ellipsoid(x, y, z, (0, -30, 8), (9, 12, 9)) < 1] = AIR  # nasal cavity
+        hu[_ellipsoid(x, y, z, (side * 9, 8, 50), (5, 24, 10)) < 1] = CSF  # lateral ventricles
+        # orbits cut through the bone, the eyes inside them
+        hu[_ellipsoid(x, y, z, (side * 30, -70, 20), (17, 20, 15)) < 1] = FAT
+        hu[_ellipsoid(x, y, z, (side * 30, -76, 20), (12, 12, 12)) < 1] = 12.0
+        hu[_ellipsoid(x, y, z, (side * 30, -87, 20), (4, 2, 4)) < 1] = 90.0  # the lens
+        hu[_ellipsoid(x, y, z, (side * 24, -52, -8), (14, 16, 14)) < 1] = AIR  # maxillary
+    hu[_ellipsoid(x, y, z, (0, -74, 58), (16, 7, 9)) < 1] = AIR  # frontal sinus
+    hu[_ellipsoid(x, y, z, (0, -58, 5), (8, 20, 14)) < 1] = AIR  # nasal cavity
     # mandible: a U of bone; teeth: an arc of small dense columns above it
     jaw = _ellipse(x, y, (0, -40), (38, 42))
     arc = (jaw > 0.75) & (jaw < 1.05) & (y < -25)
-    hu[arc & (z > -52) & (z < -40)] = CORTICAL
+    hu[arc & (z > -55) & (z < -42)] = CORTICAL
     for angle in np.linspace(-1.2, 1.2, 14):
         tx, ty = 34 * np.sin(angle), -40 - 38 * np.cos(angle)
-        hu[(_ellipse(x, y, (tx, ty), (3.5, 3.5)) < 1) & (z > -40) & (z < -28)] = TOOTH
+        hu[(_ellipse(x, y, (tx, ty), (3.5, 3.5)) < 1) & (z > -42) & (z < -30)] = TOOTH
     hu += _noise(grid.shape, seed=1, sigma=noise) * (hu > AIR + 1)
     return hu
 
