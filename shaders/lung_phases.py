@@ -1,6 +1,6 @@
 # An unobstructed view into the lungs: skip the chest wall by rendering only after
 # the ray has crossed above tau1 (soft tissue) and then below tau2 (lung)
-# (paper, section 5.3). Shown at one breathing phase.
+# (paper, section 5.3). Shown at one breathing phase, lit so vessels stand out.
 ct = data4d('../data/thorax_4dct')
 tf = data1d_rgba('../data/tf/bone.png')
 
@@ -10,8 +10,10 @@ tau2 = float_param(-600, -1000, 500, 'B')
 step = float_param(0.004, 0.001, 0.01, 'S')
 tf_pos = float_param(-450, -1000, 1000, 'P')
 tf_width = float_param(250, 10, 1000, 'W')
+light = float3_param(2, -2, 2, min=-4, max=4)
 
 steps = length(E - S) / step
+V = normalize(S - E)
 phase = 0
 result = float3(0)
 see_through = 1.0
@@ -25,7 +27,9 @@ for t in linspace(0.0, 1.0, steps):
         x = (density - tf_pos + tf_width) / (2 * tf_width)
         if x > 0:
             rgba = linear_query_1d_rgba(tf, x)
-            result += see_through * rgba.a * rgba.rgb
+            N = -normalize(linear_gradient_4d(ct, P, phase_index))
+            color = phong(normalize(light - P), N, V, rgba.rgb, 0.9, 30, 0.4)
+            result += see_through * rgba.a * color
             see_through *= 1 - rgba.a
             if see_through < 0.01:
                 break
