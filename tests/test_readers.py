@@ -126,6 +126,16 @@ class Written:
     units: str = ""
     # stored as scaled integers (RT Dose): equal to this relative precision
     tolerance: float = 0.0
+    # what the reader returns for a table rather than a volume: its spatial dims and
+    # grid, the kind to declare it as, and the values a declaration of that kind sees
+    dims: int = 3
+    grid: tuple[int, ...] = ()
+    kind: str | None = None
+    declared_values: np.ndarray | None = None
+
+    @property
+    def grid_shape(self) -> tuple[int, ...]:
+        return self.grid or GRID
 
     @property
     def frames(self) -> int:
@@ -212,6 +222,16 @@ def dicom_rt_dose(tmp: Path) -> Written:
                    tolerance=1e-6)
 
 
+def png_table(tmp: Path) -> Written:
+    from PIL import Image
+
+    rgba = np.random.default_rng(4).integers(0, 256, (1, 24, 4), dtype=np.uint8)
+    Image.fromarray(rgba, "RGBA").save(tmp / "tf.png")
+    return Written(tmp / "tf.png", "image", rgba.astype(np.float32), None, np.dtype(np.uint8),
+                   dims=2, grid=(1, 24, 4), kind="data1d_rgba",
+                   declared_values=rgba[0].astype(np.float32) / 255)
+
+
 # Every reader of the registry joins the contract with a factory: it takes tmp_path and
 # returns `Written`.
 CONTRACT_FACTORIES: list[Callable[[Path], Written]] = [
@@ -219,7 +239,7 @@ CONTRACT_FACTORIES: list[Callable[[Path], Written]] = [
     itk_3d(".mha"), itk_3d(".mhd"), itk_3d(".nrrd"), itk_3d(".nhdr"), mha_4d,
     nifti_3d(".nii"), nifti_3d(".nii.gz"), nifti_4d, nifti_pair,
     frame_folder_mha, frame_folder_npy,
-    dicom_ct_series, dicom_rt_dose,
+    dicom_ct_series, dicom_rt_dose, png_table,
 ]
 
 
@@ -239,10 +259,10 @@ class ReaderContract:
         assert dataset.values.shape == written.values.shape
         np.testing.assert_allclose(dataset.values, written.values.astype(np.float32),
                                    rtol=written.tolerance, atol=0)
-        assert dataset.dims == 3
+        assert dataset.dims == written.dims
         if written.reader_knows_frames:
             assert dataset.frames == written.frames
-            assert dataset.grid_shape == GRID
+            assert dataset.grid_shape == written.grid_shape
         assert np.dtype(stored) == written.stored_dtype
 
     def test_geometry(self, written: Written):
@@ -266,12 +286,16 @@ class ReaderContract:
         assert dataset.units == written.units
 
     def test_through_the_registry(self, written: Written):
-        kind = "data4d" if written.frames else "data3d"
+        kind = written.kind or ("data4d" if written.frames else "data3d")
         dataset = read_dataset(written.path, kind)
         assert dataset.frames == written.frames
-        assert dataset.grid_shape == GRID
-        np.testing.assert_allclose(dataset.values, written.values.astype(np.float32),
-                                   rtol=written.tolerance, atol=0)
+        expected = written.values if written.declared_values is None else \
+            written.declared_values
+        if written.declared_values is None:
+            assert dataset.grid_shape == GRID
+        np.testing.assert_allclose(dataset.values, expected.astype(np.float32),
+                                   rtol=written.tolerance,
+                                   atol=0 if written.declared_values is None else 1e-7)
 
 
 class TestReaderContract(ReaderContract):
