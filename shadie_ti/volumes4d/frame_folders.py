@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .dataset import DataError, Dataset, Options, check_memory, progress
+from .dicom import has_preamble
 
 # frames written by different tools round the geometry differently: a hundredth of a
 # voxel is far below anything a rendering shows, a real misregistration is far above it
@@ -119,13 +120,7 @@ def _visible_files(folder: Path) -> list[Path]:
 
 def _is_dicom(file: Path) -> bool:
     """A DICOM file: the `.dcm` suffix, or `DICM` after the 128-byte preamble."""
-    if file.suffix.lower() == ".dcm":
-        return True
-    try:
-        with open(file, "rb") as f:
-            return f.read(132)[128:132] == b"DICM"
-    except OSError:
-        return False
+    return file.suffix.lower() == ".dcm" or has_preamble(file)
 
 
 def _check_is_volume(file: Path, frame: Dataset) -> None:
