@@ -175,8 +175,8 @@ class _Inferrer:
         Unknown values keep every type rule silent, so what is reported is what is wrong
         whatever the arguments: undefined names, unsupported calls, read-only names.
         """
-        called = {instance.name for instance in self.instances.values()} | {
-            key.split("(")[0] for key in self.instance_results}
+        # every call made an entry, instantiated or failed: "name(types)..."
+        called = {key.split("(")[0] for key in self.instance_results}
         for fdef in self.module.functions:
             if fdef.name in called:
                 continue
