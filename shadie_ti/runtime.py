@@ -92,8 +92,10 @@ def init_taichi(arch: str = "cpu") -> str:
     wanted = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan, "auto": ti.gpu}[arch]
     try:
         with contextlib.redirect_stdout(io.StringIO()):  # "[Taichi] Starting on arch=..."
+            # fast_math off: IEEE arithmetic, so NaN tests and the interval bounds of
+            # empty-space skipping hold (it made no measurable difference to speed)
             ti.init(arch=wanted, default_fp=ti.f32, default_ip=ti.i32, offline_cache=True,
-                    log_level=ti.WARN, enable_fallback=arch == "auto")
+                    log_level=ti.WARN, enable_fallback=arch == "auto", fast_math=False)
     except Exception as err:
         raise ShaderRuntimeError(f"error: arch {arch} is not available here ({err})") from None
     got = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
@@ -136,7 +138,7 @@ class Shader:
             data = datasets[name]
             to_voxel = scene.to_voxel(name, data) if data.dims == 3 else None
             gpu[name] = GpuDataset(name, data, Options.from_declaration(decl["options"]),
-                                   to_voxel)
+                                   to_voxel, tuple(decl.get("tables", ())))
         floats = 1 + sum(p.size for p in self.params.values() if p.field == "_u")
         ints = sum(1 for p in self.params.values() if p.field == "_i")
         self.context = Context(gpu, floats, ints)
@@ -289,12 +291,14 @@ def camera_values(width: int, height: int, *, yaw: float, pitch: float, distance
 
 
 def load(path: str | Path, arch: str = "cpu",
-         datasets: Mapping[str, str | Path] | None = None) -> Shader:
+         datasets: Mapping[str, str | Path] | None = None, skip: bool = True) -> Shader:
     """Compile the shader at `path` (or import a `*.ti.py` module) and bind its data.
 
     `datasets` maps declared dataset names to paths that replace the declared ones
     (relative paths in the shader are relative to its folder; these to the caller's).
-    Raises `CompileError` (diagnostics), `DataError` or `ShaderRuntimeError`.
+    `skip=False` compiles without empty-space skipping (the same image, every sample
+    evaluated: for comparison). Raises `CompileError` (diagnostics), `DataError` or
+    `ShaderRuntimeError`.
     """
     from .to_taichi.loader import cached_module, import_module
 
@@ -312,7 +316,7 @@ def load(path: str | Path, arch: str = "cpu",
         compiled = compile_shader(path)
         warnings = compiled.warnings
         assert compiled.typed is not None
-        module_file = cached_module(emit(compiled.typed), path.stem)
+        module_file = cached_module(emit(compiled.typed, skip=skip), path.stem)
     got_arch = init_taichi(arch)
     module = import_module(module_file)
     if not hasattr(module, "SHADIE") or not hasattr(module, "build"):

@@ -35,6 +35,8 @@ from .. import __version__
 from ..ast_types import nodes as n
 from ..ast_types.builtins import BUILTINS
 from ..ast_types.types import FLOAT, INT, DataType, Scalar, Type, Vec
+from . import skipping
+from .rays import LoopFacts, RayFinder, RaySite, parse_query
 
 WHILE_CAP = 2**20
 LINE_TAG = "shadie_line"
@@ -75,9 +77,10 @@ def layout_params(module: n.Module) -> dict[str, ParamSlot]:
     return slots
 
 
-def emit(typed: n.TypedModule) -> str:
-    """The generated module's source for a typed shader."""
-    return _Emitter(typed).module()
+def emit(typed: n.TypedModule, skip: bool = True) -> str:
+    """The generated module's source for a typed shader; `skip=False` leaves out
+    empty-space skipping (every sample is evaluated), for comparison."""
+    return _Emitter(typed, skip).module()
 
 
 # ---------------------------------------------------------------------- ast helpers
@@ -143,8 +146,19 @@ def _contains_return(stmt: n.Stmt) -> bool:
 
 
 class _Emitter:
-    def __init__(self, typed: n.TypedModule):
+    def __init__(self, typed: n.TypedModule, skip: bool = True):
         self.typed = typed
+        self.skip = skip
+        #: query calls of voxel rays: id(call) -> (site, the sample index of its loop)
+        self.sites: dict[int, tuple[RaySite, str]] = {}
+        #: per enclosing loop, the flag its `break` sets (chunked loops) or None
+        self.break_flags: list[str | None] = []
+        #: (dataset, method) of the brick tables the skip plans read
+        self.tables: set[tuple[str, str]] = set()
+        #: lines of the loops that skip empty space
+        self.skipping: list[int] = []
+        #: parameters read by the function being emitted (its prologue loads them)
+        self.params_read: set[str] = set()
         self.module_node = typed.module
         self.slots = layout_params(typed.module)
         self.param_decls = {p.name: p for p in typed.module.params}
@@ -160,17 +174,26 @@ class _Emitter:
 
     def module(self) -> str:
         m = self.module_node
+        functions = []
+        for key, inst in sorted(self.typed.instances.items()):
+            functions.append(self.function(self.instance_names[key], inst.params,
+                                           inst.param_types, inst.body, inst.result))
+        functions.append(self.function("_s_shader", (), (), self.typed.body, self.typed.result))
+        tables = {d.name: sorted(method for name, method in self.tables if name == d.name)
+                  for d in m.datasets}
         table = {
             "format": FORMAT_VERSION,
             "compiler": f"shadie-ti {__version__}",
             "result": str(self.typed.result),
             "datasets": [{"name": d.name, "kind": d.kind, "path": d.path,
-                          "options": d.option_dict} for d in m.datasets],
+                          "options": d.option_dict, "tables": tables[d.name]}
+                         for d in m.datasets],
             "params": [{"name": p.name, "kind": p.kind, "type": str(p.type),
                         "default": list(p.default) if isinstance(p.default, tuple) else p.default,
                         "min": p.min, "max": p.max, "key": p.key,
                         "field": self.slots[p.name].field, "slot": self.slots[p.name].slot}
                        for p in m.params],
+            "skipping": sorted(self.skipping),
         }
         build_body: list[ast.stmt] = [
             _assign("_u", _attr("_ctx.uniforms")),
@@ -179,11 +202,9 @@ class _Emitter:
         for d in m.datasets:
             build_body.append(_assign(f"_d_{d.name}", ast.Subscript(
                 _attr("_ctx.datasets"), _const(d.name), ast.Load())))
-        functions = []
-        for key, inst in sorted(self.typed.instances.items()):
-            functions.append(self.function(self.instance_names[key], inst.params,
-                                           inst.param_types, inst.body, inst.result))
-        functions.append(self.function("_s_shader", (), (), self.typed.body, self.typed.result))
+            for method in tables[d.name]:
+                build_body.append(_assign(f"_t_{d.name}_{method}", ast.Subscript(
+                    _attr(f"_d_{d.name}.tables"), _const(method), ast.Load())))
         build_body.extend(functions)
         build_body.append(self.kernel())
         build_body.append(ast.Return(_name("_s_render")))
@@ -227,14 +248,15 @@ class _Emitter:
             # a copy, so assigning to the parameter never touches the caller's variable
             prologue.append(_assign(_user(pname), self.cast_value(
                 _name(f"_a_{pname}"), ptype, ptype, copy=True)))
-        used = sorted(_params_used(body) & set(self.slots))
-        for pname in used:
+        self.params_read = set()
+        statements = self.block(body, loops=0)
+        for pname in sorted(self.params_read):
             prologue.append(_assign(_user(pname), self.param_value(pname)))
         prologue += [_assign("_s_result", _zero(result)), _assign("_s_done", _const(0))]
         line = body[0].span.line if body else 1
         for stmt in prologue:
             _tagged(stmt, line)
-        statements = prologue + self.block(body, loops=0)
+        statements = prologue + statements
         statements.append(ast.Return(_name("_s_result")))
         return ast.FunctionDef(name, ast.arguments([], args, None, [], [], None, []),
                                statements, [_attr("ti.func")], None, lineno=0)
@@ -267,7 +289,7 @@ class _Emitter:
             done = ast.Compare(_name("_s_done"), [ast.NotEq()], [_const(0)])
             if loops:
                 # a return in an inner loop ends this loop too
-                out.append(_tagged(ast.If(done, [ast.Break()], []), stmt.span.line))
+                out.append(_tagged(ast.If(done, self.breaking(), []), stmt.span.line))
                 out.extend(rest)
             elif rest:
                 not_done = ast.Compare(_name("_s_done"), [ast.Eq()], [_const(0)])
@@ -297,18 +319,18 @@ class _Emitter:
             counter = self.fresh("w")
             guard = ast.If(ast.UnaryOp(ast.Not(), self.expr(stmt.test)), [ast.Break()], [])
             step = ast.AugAssign(_name(counter, ast.Store()), ast.Add(), _const(1))
-            body = [_tagged(guard, line), _tagged(step, line)] + self.block(stmt.body, loops + 1)
+            body = [_tagged(guard, line), _tagged(step, line)] + self.loop_body(stmt.body, loops)
             out = [_assign(counter, _const(0)),
                    ast.While(ast.Compare(_name(counter), [ast.Lt()], [_const(WHILE_CAP)]),
                              body, [])]
         elif isinstance(stmt, n.Break):
-            out = [ast.Break()]
+            out = self.breaking()
         elif isinstance(stmt, n.Continue):
             out = [ast.Continue()]
         elif isinstance(stmt, n.Return):
             out = [_assign("_s_result", self.expr(stmt.value)), _assign("_s_done", _const(1))]
             if loops:
-                out.append(ast.Break())
+                out += self.breaking()
         else:
             assert isinstance(stmt, (n.Pass, n.ExprStmt))
             out = [ast.Pass()]  # an expression statement has no effect: nothing to run
@@ -333,19 +355,70 @@ class _Emitter:
                                ast.Subscript(_name(tmp), _const(k), ast.Load())))
         return out
 
+    def breaking(self) -> list[ast.stmt]:
+        """`break` out of the innermost loop; in a chunked loop, say so to the chunk loop."""
+        flag = self.break_flags[-1] if self.break_flags else None
+        return ([_assign(flag, _const(1))] if flag else []) + [ast.Break()]
+
+    def loop_body(self, body: tuple[n.Stmt, ...], loops: int, flag: str | None = None
+                  ) -> list[ast.stmt]:
+        self.break_flags.append(flag)
+        try:
+            return self.block(body, loops + 1)
+        finally:
+            self.break_flags.pop()
+
     def linspace(self, stmt: n.ForLinspace, loops: int) -> list[ast.stmt]:
-        # SPEC 2: K = floor(n) iterations (0 when n < 1 or not finite), t_k = a + k*(b-a)/(n-1),
-        # on an integer counter; for whole n the last t is b exactly, as numpy.linspace.
-        a, b, count, step, k = (self.fresh(s) for s in ("a", "b", "n", "h", "k"))
+        """SPEC 2's linspace on an integer counter, its moving query points as voxel rays
+        (rays.py), stepped chunk by chunk with empty-space skipping where the body lets
+        it (skipping.py)."""
+        # K = floor(n) iterations (0 when n < 1 or not finite), t_k = a + k*(b-a)/(n-1); for
+        # whole n the last t is b exactly, as numpy.linspace.
+        a, b, count, step, total = (self.fresh(s) for s in ("a", "b", "n", "h", "c"))
+        line = stmt.span.line
         head = [_assign(a, self.expr(stmt.start)), _assign(b, self.expr(stmt.stop)),
                 _assign(count, self.expr(stmt.count)),
-                _assign(step, _call("_sl.linspace_step", _name(a), _name(b), _name(count)))]
-        t = _call("_sl.linspace_at", _name(a), _name(b), _name(count), _name(step), _name(k))
-        body = [_tagged(_assign(_user(stmt.var.id), t), stmt.span.line)]
-        body += self.block(stmt.body, loops + 1)
-        loop = ast.For(_name(k, ast.Store()),
-                       _call("range", _call("_sl.linspace_count", _name(count))), body, [])
-        return head + [loop]
+                _assign(step, _call("_sl.linspace_step", _name(a), _name(b), _name(count))),
+                _assign(total, _call("_sl.linspace_count", _name(count)))]
+        facts = LoopFacts.of(stmt.var.id, stmt.body)
+        rays = RayFinder(self, facts, a, step, total).run(stmt.body)
+        head += rays.hoisted
+        plan = None
+        first, end = self.fresh("k"), self.fresh("end")
+        if self.skip and rays.rays:
+            plan = skipping.plan(self, stmt, facts, rays, (a, b, count, step), first, end,
+                                 self.typed.instances)
+        index = self.fresh("kk") if plan else self.fresh("k")
+        for call_id, site in rays.sites.items():
+            self.sites[call_id] = (site, index)
+        t = _call("_sl.linspace_at", _name(a), _name(b), _name(count), _name(step), _name(index))
+        flag = self.fresh("stop") if plan and _breaks(stmt.body) else None
+        body = [_tagged(_assign(_user(stmt.var.id), t), line)]
+        body += self.loop_body(stmt.body, loops, flag)
+        if plan is None:
+            loop = ast.For(_name(index, ast.Store()), _call("range", _name(total)), body, [])
+            return [_tagged(s, line) for s in head] + [loop]
+        self.skipping.append(line)
+        for dataset, method in plan.tables:
+            self.tables.add((dataset, method))
+        chunk = [_assign(end, _call("_sl.chunk_end", _name(f"_d_{plan.lead.dataset}"),
+                                    _name(plan.lead.start), _name(plan.lead.step), _name(first),
+                                    _name(total)))]
+        chunk += plan.prelude
+        chunk.append(ast.If(plan.condition, [_assign(first, _name(end)), ast.Continue()], []))
+        chunk.append(ast.For(_name(index, ast.Store()), _call("range", _name(first), _name(end)),
+                             body, []))
+        if flag:
+            head.append(_assign(flag, _const(0)))
+            stop = ast.BoolOp(ast.Or(), [ast.Compare(_name(flag), [ast.NotEq()], [_const(0)]),
+                                         ast.Compare(_name("_s_done"), [ast.NotEq()],
+                                                     [_const(0)])])
+            chunk.append(ast.If(stop, [ast.Break()], []))
+        chunk.append(_assign(first, _name(end)))
+        head.append(_assign(first, _const(0)))
+        loop = ast.While(ast.Compare(_name(first), [ast.Lt()], [_name(total)]),
+                         [_tagged(s, line) for s in chunk], [])
+        return [_tagged(s, line) for s in head] + [_tagged(loop, line)]
 
     def range_loop(self, stmt: n.ForRange, loops: int) -> list[ast.stmt]:
         args = [self.expr(x) for x in stmt.args]
@@ -356,7 +429,7 @@ class _Emitter:
         head = [_assign(s0, start), _assign(s1, stop), _assign(s2, stride)]
         value = ast.BinOp(_name(s0), ast.Add(), ast.BinOp(_name(j), ast.Mult(), _name(s2)))
         body = [_tagged(_assign(_user(stmt.var.id), value), stmt.span.line)]
-        body += self.block(stmt.body, loops + 1)
+        body += self.loop_body(stmt.body, loops)
         loop = ast.For(_name(j, ast.Store()), _call("range", _call(
             "_sl.range_count", _name(s0), _name(s1), _name(s2))), body, [])
         return head + [loop]
@@ -415,6 +488,8 @@ class _Emitter:
                 return ast.Subscript(_name("_u"), _const(0), ast.Load())
             if e.id == "pi":
                 return _const(3.141592653589793)
+        if e.ref == "param":
+            self.params_read.add(e.id)
         return _name(_user(e.id))  # variables, arguments, parameters (loaded in the prologue), S, E
 
     def cast_value(self, value: ast.expr, src: Type, dst: Type, copy: bool = False) -> ast.expr:
@@ -441,6 +516,8 @@ class _Emitter:
             args = [_name("u_S"), _name("u_E")] + [
                 self.expr(a) for a in e.args if not isinstance(a.type, DataType)]
             return ast.Call(_name(self.instance_names[e.instance]), args, [])
+        if id(e) in self.sites:
+            return self.ray_call(e, *self.sites[id(e)])
         args = [self.expr(a) for a in e.args]
         kind = BUILTINS[e.func].kind  # the one table inference also typed this call by
         if kind == "elementwise":
@@ -459,6 +536,40 @@ class _Emitter:
         return _call(f"_sl.{e.func}", *args)
 
 
+    def ray_call(self, e: n.Call, site: RaySite, index: str) -> ast.expr:
+        """A query at sample `index` of a voxel ray (lib.ray_query and its kin)."""
+        parsed = parse_query(e.func)
+        assert parsed is not None
+        method, what, is_4d = parsed
+        data = e.args[0]
+        assert isinstance(data, n.Name)
+        dataset = _name(f"_d_{data.id}")
+        point = _call("_sl.ray_point", _name(site.ray.start), _name(site.ray.step), _name(index))
+        if site.pair:
+            pair: ast.expr = _name(site.pair)
+        elif is_4d:
+            pair = _call("_sl.frame_pair", dataset, self.expr(e.args[-1]))
+        else:
+            pair = _call("ti.math.vec3", _const(0.0))
+        ray = [point, _name(site.ray.inside), pair, _const(method)]
+        if what == "cut":
+            scene = [self.expr(a) for a in e.args[1:4]]
+            return _call("_sl.ray_query_cut", dataset, *scene, *ray)
+        return _call("_sl.ray_gradient" if what == "gradient" else "_sl.ray_query", dataset, *ray)
+
+
+def _breaks(body: tuple[n.Stmt, ...]) -> bool:
+    """`body` has a `break` of its own loop or a `return`."""
+    for stmt in body:
+        if isinstance(stmt, (n.Break, n.Return)):
+            return True
+        if isinstance(stmt, n.If) and _breaks(stmt.body + stmt.orelse):
+            return True
+        if isinstance(stmt, (n.ForLinspace, n.ForRange, n.While)) and _contains_return(stmt):
+            return True
+    return False
+
+
 def _element_name(t: Type) -> str:
     return t.elem if isinstance(t, Vec) else str(t)
 
@@ -467,28 +578,6 @@ def _base_name(e: n.Expr) -> n.Name:
     while not isinstance(e, n.Name):
         e = e.value  # type: ignore[union-attr]
     return e
-
-
-def _params_used(body: tuple[n.Stmt, ...]) -> set[str]:
-    """Names of parameters read anywhere in `body` (so the prologue loads only those)."""
-    found: set[str] = set()
-
-    def visit(node: object) -> None:
-        if isinstance(node, n.Name):
-            if node.ref == "param":
-                found.add(node.id)
-            return
-        if isinstance(node, tuple):
-            for item in node:
-                visit(item)
-            return
-        if hasattr(node, "__dataclass_fields__"):
-            for field_name in node.__dataclass_fields__:  # type: ignore[attr-defined]
-                if field_name != "span":
-                    visit(getattr(node, field_name))
-
-    visit(body)
-    return found
 
 
 def _literal(value: object) -> ast.expr:
@@ -505,15 +594,24 @@ def _display_path(path: str) -> str:
     return path.replace("\\", "/").rsplit("/", 1)[-1]
 
 
+def _statements(node: ast.AST):
+    """The statements under `node`, in source order. Unparsing keeps statements as they
+    are (it may print a negative constant as a negation, which parses differently)."""
+    for name in ("body", "orelse"):
+        for stmt in getattr(node, name, ()):
+            yield stmt
+            yield from _statements(stmt)
+
+
 def _with_line_comments(tree: ast.Module) -> str:
     """Unparse `tree`, appending `# shader line N` to each line made from shader line N."""
     source = ast.unparse(tree)
     reparsed = ast.parse(source)
     lines = source.split("\n")
     comments: dict[int, int] = {}
-    for original, copy in zip(ast.walk(tree), ast.walk(reparsed)):
+    for original, copy in zip(_statements(tree), _statements(reparsed), strict=True):
         line = getattr(original, LINE_TAG, None)
-        if line is not None and isinstance(copy, ast.stmt):
+        if line is not None:
             comments.setdefault(copy.lineno, line)
     out = []
     for number, text in enumerate(lines, 1):

@@ -1,15 +1,15 @@
 """The query library: the Taichi functions generated shaders call (SPEC 4).
 
 Every query takes its dataset as a `ti.template()`: a `GpuDataset` (see
-`fields.py`) whose fields and static facts (shape, frame count, outside value,
-periodicity) are read at compile time, so the generated module stays the same
-for any data. Conventions, shared with the NumPy oracles of the tests:
+`fields.py`) whose fields and static facts (shape, padding, strides, frame
+count, outside value, periodicity, the scene-to-voxel matrix) are read at
+compile time, so the generated module stays the same for any data.
+Conventions, shared with the NumPy oracles of the tests:
 
-- `to_voxel(P)` maps a scene point to continuous voxel coordinates in which
-  voxel centres are the integers (cell-centred, as GPU textures and
-  `scipy.ndimage.map_coordinates` are).
-- Inside the dataset's box (voxel coordinates in [-0.5, n - 0.5]) indices are
-  clamped at the edge; outside it a query returns the dataset's `outside` value.
+- Voxel coordinates have the voxel centres at the integers (cell-centred, as GPU
+  textures and `scipy.ndimage.map_coordinates` are).
+- Inside the dataset's box (voxel coordinates in [-0.5, n - 0.5]) values clamp at
+  the edge; outside it a query returns the dataset's `outside` value.
 - Cubic queries are the uniform cubic B-spline over 4^3 taps, equal to
   `map_coordinates(order=3, mode='nearest', prefilter=False)`; with
   `prefilter=True` the stored values are the spline coefficients, so the
@@ -19,6 +19,25 @@ for any data. Conventions, shared with the NumPy oracles of the tests:
   linear gradients are central differences of the linear query one voxel apart.
 - 4D queries interpolate linearly between frames floor(f) and the next, modulo
   the frame count when periodic, clamped otherwise.
+
+How sampling is made cheap (docs/compiled.md, "Lean sampling"):
+
+- Volumes are stored flat, padded by `PAD` voxels of edge copies on every side, so
+  the edge clamp costs nothing: a sample anywhere in the box (and up to 1.5 voxels
+  beyond, for the taps of a cubic or a central difference) reads only real memory,
+  and its 8 (or 64) taps are constant offsets from one base index.
+- A query point that moves along a ray (`P = (1 - t) * S + t * E`) becomes a
+  per-ray start and increment in padded voxel coordinates (`voxel_ray`); sample k
+  is `ray_point(u0, du, k)`, and when both ends of the ray lie inside the box, no
+  sample tests the box again.
+- Padded coordinates of points in the box are positive, so `int()` (truncation) is
+  the floor.
+
+The chunk functions (`chunk_end`, `chunk_range`) and the `iv_*` interval helpers
+serve empty-space skipping (`to_taichi/skipping.py`): the range of values a query
+can return over a run of samples, from each dataset's table of per-brick minima and
+maxima, and interval arithmetic over it, evaluated in the same f32 operations as
+the samples themselves, so a bound holds for the values the samples compute.
 
 This module imports Taichi and nothing of the compiler. It must not use
 `from __future__ import annotations`: Taichi reads the annotations as objects.
@@ -33,22 +52,51 @@ vec4 = ti.math.vec4
 
 # Voxel coordinates may miss the box by rounding when a ray is clipped exactly to it.
 EDGE_TOLERANCE = 1e-3
+#: edge copies stored on every side of a volume (the cubic's and the central difference's
+#: taps reach 1.5 voxels beyond the box)
+PAD = 2
+#: voxels along each side of a brick of the min/max tables (a power of two)
+BRICK_BITS = 3
+BRICK = 1 << BRICK_BITS
+#: how far a brick's range is widened (at load, fields.widen), relative to its magnitude,
+#: to hold every value an interpolation of its voxels can round to (64 taps of f32 with
+#: weights that sum to 1 within a few ulp, and a blend of two frames)
+RANGE_SLACK = 1e-4
+INF = float("inf")
+
+
+@ti.kernel
+def copy_into(dst: ti.template(), src: ti.types.ndarray(), start: ti.i32):
+    """dst[start:start + len(src)] = src: filling a field a frame at a time."""
+    for i in range(src.shape[0]):
+        dst[start + i] = src[i]
 
 
 # ---------------------------------------------------------------------- geometry
 
 
 @ti.func
-def to_voxel(vol: ti.template(), P):
-    """Scene point -> voxel coordinates. The matrix is a compile-time constant of the
-    dataset, so an axis-aligned grid costs three multiply-adds, not a matrix product."""
+def voxel_point(vol: ti.template(), P):
+    """Scene point -> padded voxel coordinates. The matrix is a compile-time constant of
+    the dataset, so an axis-aligned grid costs three multiply-adds, not a matrix product."""
     u = vec3(0.0)
     for r in ti.static(range(3)):
-        value = ti.cast(ti.static(vol.to_voxel[r][3]), ti.f32)
+        value = ti.cast(ti.static(vol.to_padded[r][3]), ti.f32)
         for c in ti.static(range(3)):
-            if ti.static(vol.to_voxel[r][c] != 0.0):
-                value += ti.static(vol.to_voxel[r][c]) * P[c]
+            if ti.static(vol.to_padded[r][c] != 0.0):
+                value += ti.static(vol.to_padded[r][c]) * P[c]
         u[r] = value
+    return u
+
+
+@ti.func
+def voxel_vector(vol: ti.template(), d):
+    """A scene displacement -> voxel units (the matrix without its offset)."""
+    u = vec3(0.0)
+    for r in ti.static(range(3)):
+        for c in ti.static(range(3)):
+            if ti.static(vol.to_padded[r][c] != 0.0):
+                u[r] += ti.static(vol.to_padded[r][c]) * d[c]
     return u
 
 
@@ -58,17 +106,19 @@ def voxel_to_scene_gradient(vol: ti.template(), gu):
     g = vec3(0.0)
     for c in ti.static(range(3)):
         for r in ti.static(range(3)):
-            if ti.static(vol.to_voxel[r][c] != 0.0):
-                g[c] += ti.static(vol.to_voxel[r][c]) * gu[r]
+            if ti.static(vol.to_padded[r][c] != 0.0):
+                g[c] += ti.static(vol.to_padded[r][c]) * gu[r]
     return g
 
 
 @ti.func
-def inside_box(vol: ti.template(), u):
+def inside_box(vol: ti.template(), up):
+    """Padded voxel coordinates `up` lie in the dataset's box (the outer half voxel included)."""
     n = ti.static(vol.grid_shape)
-    return (u[0] >= -0.5 - EDGE_TOLERANCE and u[0] <= n[0] - 0.5 + EDGE_TOLERANCE
-            and u[1] >= -0.5 - EDGE_TOLERANCE and u[1] <= n[1] - 0.5 + EDGE_TOLERANCE
-            and u[2] >= -0.5 - EDGE_TOLERANCE and u[2] <= n[2] - 0.5 + EDGE_TOLERANCE)
+    lo = ti.static(PAD - 0.5 - EDGE_TOLERANCE)
+    return (up[0] >= lo and up[0] <= ti.static(n[0] + PAD - 0.5 + EDGE_TOLERANCE)
+            and up[1] >= lo and up[1] <= ti.static(n[1] + PAD - 0.5 + EDGE_TOLERANCE)
+            and up[2] >= lo and up[2] <= ti.static(n[2] + PAD - 0.5 + EDGE_TOLERANCE))
 
 
 @ti.func
@@ -78,39 +128,61 @@ def cut_away(P, N, d):
     return (P - 0.5).dot(n) > -d
 
 
+@ti.func
+def ray_point(u0, du, k):
+    """Sample k of a voxel ray. Every use of sample k (the sample itself and the bounds
+    of a chunk) goes through here, so all see the same f32 coordinates; they are
+    monotone in k on each axis, which the chunk bounds rely on."""
+    return u0 + ti.cast(k, ti.f32) * du
+
+
+@ti.func
+def voxel_ray(vol: ti.template(), base, slope, count):
+    """The points base + k * slope, k in [0, count), as a padded voxel ray: its start, its
+    increment and whether every sample lies in the box (both ends do: the box is convex
+    and each coordinate is monotone in k)."""
+    u0 = voxel_point(vol, base)
+    du = voxel_vector(vol, slope)
+    inside = inside_box(vol, u0) and inside_box(vol, ray_point(u0, du, ti.max(count - 1, 0)))
+    return u0, du, inside
+
+
 # ---------------------------------------------------------------------- 3D sampling
 
 
 @ti.func
-def _fetch(vol: ti.template(), frame, i, j, k):
-    n = ti.static(vol.grid_shape)
-    ci = ti.min(ti.max(i, 0), n[0] - 1)
-    cj = ti.min(ti.max(j, 0), n[1] - 1)
-    ck = ti.min(ti.max(k, 0), n[2] - 1)
-    value = 0.0
-    if ti.static(vol.frames == 0):
-        value = ti.cast(vol.values[ci, cj, ck], ti.f32)
-    else:
-        value = ti.cast(vol.values[frame, ci, cj, ck], ti.f32)
-    return value
+def _fetch(vol: ti.template(), index):
+    return ti.cast(vol.values[index], ti.f32)
 
 
 @ti.func
-def _nearest(vol: ti.template(), frame, u):
-    i = ti.cast(ti.floor(u + 0.5), ti.i32)
-    return _fetch(vol, frame, i[0], i[1], i[2])
+def _lerp(a, b, t):
+    return a + t * (b - a)
 
 
 @ti.func
-def _linear(vol: ti.template(), frame, u):
-    base = ti.floor(u)
-    f = u - base
-    i = ti.cast(base, ti.i32)
-    result = 0.0
-    for a, b, c in ti.static(ti.ndrange(2, 2, 2)):
-        w = (f[0] if a else 1 - f[0]) * (f[1] if b else 1 - f[1]) * (f[2] if c else 1 - f[2])
-        result += w * _fetch(vol, frame, i[0] + a, i[1] + b, i[2] + c)
-    return result
+def _base_index(vol: ti.template(), offset, b):
+    s = ti.static(vol.strides)
+    return offset + b[0] * s[0] + b[1] * s[1] + b[2]
+
+
+@ti.func
+def _nearest(vol: ti.template(), offset, up):
+    b = ti.cast(up + 0.5, ti.i32)
+    return _fetch(vol, _base_index(vol, offset, b))
+
+
+@ti.func
+def _linear(vol: ti.template(), offset, up):
+    b = ti.cast(up, ti.i32)
+    f = up - ti.cast(b, ti.f32)
+    i = _base_index(vol, offset, b)
+    sx, sy = ti.static(vol.strides[0]), ti.static(vol.strides[1])
+    c00 = _lerp(_fetch(vol, i), _fetch(vol, i + 1), f[2])
+    c01 = _lerp(_fetch(vol, i + sy), _fetch(vol, i + sy + 1), f[2])
+    c10 = _lerp(_fetch(vol, i + sx), _fetch(vol, i + sx + 1), f[2])
+    c11 = _lerp(_fetch(vol, i + sx + sy), _fetch(vol, i + sx + sy + 1), f[2])
+    return _lerp(_lerp(c00, c01, f[1]), _lerp(c10, c11, f[1]), f[0])
 
 
 @ti.func
@@ -128,144 +200,193 @@ def bspline_derivatives(f):
 
 
 @ti.func
-def _cubic(vol: ti.template(), frame, u):
-    base = ti.floor(u)
-    f = u - base
-    i = ti.cast(base, ti.i32) - 1
+def _cubic(vol: ti.template(), offset, up):
+    b = ti.cast(up, ti.i32)
+    f = up - ti.cast(b, ti.f32)
+    i = _base_index(vol, offset, b - 1)
+    sx, sy = ti.static(vol.strides[0]), ti.static(vol.strides[1])
     wx, wy, wz = bspline_weights(f[0]), bspline_weights(f[1]), bspline_weights(f[2])
     result = 0.0
-    for c in ti.static(range(4)):
+    for a in ti.static(range(4)):
         plane = 0.0
-        for b in ti.static(range(4)):
+        for c in ti.static(range(4)):
             row = 0.0
-            for a in ti.static(range(4)):
-                row += wx[a] * _fetch(vol, frame, i[0] + a, i[1] + b, i[2] + c)
-            plane += wy[b] * row
-        result += wz[c] * plane
+            for e in ti.static(range(4)):  # innermost along z: contiguous in memory
+                row += wz[e] * _fetch(vol, i + a * sx + c * sy + e)
+            plane += wy[c] * row
+        result += wx[a] * plane
     return result
 
 
 @ti.func
-def _cubic_gradient(vol: ti.template(), frame, u):
-    base = ti.floor(u)
-    f = u - base
-    i = ti.cast(base, ti.i32) - 1
+def _cubic_gradient(vol: ti.template(), offset, up):
+    """The B-spline's exact derivative, separably: 64 taps, each read once."""
+    b = ti.cast(up, ti.i32)
+    f = up - ti.cast(b, ti.f32)
+    i = _base_index(vol, offset, b - 1)
+    sx, sy = ti.static(vol.strides[0]), ti.static(vol.strides[1])
     wx, wy, wz = bspline_weights(f[0]), bspline_weights(f[1]), bspline_weights(f[2])
     dx, dy, dz = bspline_derivatives(f[0]), bspline_derivatives(f[1]), bspline_derivatives(f[2])
     gu = vec3(0.0)
-    for c in ti.static(range(4)):
-        for b in ti.static(range(4)):
-            for a in ti.static(range(4)):
-                v = _fetch(vol, frame, i[0] + a, i[1] + b, i[2] + c)
-                gu += v * vec3(dx[a] * wy[b] * wz[c], wx[a] * dy[b] * wz[c],
-                               wx[a] * wy[b] * dz[c])
+    for a in ti.static(range(4)):
+        value_y = 0.0  # sum over y and z with value weights
+        slope_y = 0.0  # d/dy
+        slope_z = 0.0  # d/dz
+        for c in ti.static(range(4)):
+            row = 0.0
+            row_dz = 0.0
+            for e in ti.static(range(4)):
+                v = _fetch(vol, i + a * sx + c * sy + e)
+                row += wz[e] * v
+                row_dz += dz[e] * v
+            value_y += wy[c] * row
+            slope_y += dy[c] * row
+            slope_z += wy[c] * row_dz
+        gu += vec3(dx[a] * value_y, wx[a] * slope_y, wx[a] * slope_z)
     return gu
 
 
 @ti.func
-def _linear_gradient(vol: ti.template(), frame, u):
+def _linear_gradient(vol: ti.template(), offset, up):
     gu = vec3(0.0)
     for axis in ti.static(range(3)):
         e = vec3(0.0)
         e[axis] = 1.0
-        gu[axis] = 0.5 * (_linear(vol, frame, u + e) - _linear(vol, frame, u - e))
+        gu[axis] = 0.5 * (_linear(vol, offset, up + e) - _linear(vol, offset, up - e))
     return gu
 
 
 @ti.func
-def _sample(vol: ti.template(), frame, u, method: ti.template()):
+def _sample(vol: ti.template(), offset, up, method: ti.template()):
     value = 0.0
     if ti.static(method == "nearest"):
-        value = _nearest(vol, frame, u)
+        value = _nearest(vol, offset, up)
     elif ti.static(method == "linear"):
-        value = _linear(vol, frame, u)
+        value = _linear(vol, offset, up)
     else:
-        value = _cubic(vol, frame, u)
+        value = _cubic(vol, offset, up)
     return value
 
 
 @ti.func
-def _gradient(vol: ti.template(), frame, u, method: ti.template()):
+def _gradient(vol: ti.template(), offset, up, method: ti.template()):
     gu = vec3(0.0)
     if ti.static(method == "linear"):
-        gu = _linear_gradient(vol, frame, u)
+        gu = _linear_gradient(vol, offset, up)
     else:
-        gu = _cubic_gradient(vol, frame, u)
+        gu = _cubic_gradient(vol, offset, up)
     return gu
 
 
 @ti.func
-def _frames(vol: ti.template(), frame):
-    """The two frames around `frame` and the weight of the second (SPEC 4)."""
-    count = ti.static(vol.frames)
-    f = ti.cast(frame, ti.f32)
-    if ti.static(vol.periodic):
-        f = f - count * ti.floor(f / count)
+def frame_pair(vol: ti.template(), frame):
+    """The two frames around `frame` and the weight of the second (SPEC 4), as a vec3
+    (f0, f1, w); for a 3D dataset (0, 0, 0)."""
+    pair = vec3(0.0)
+    if ti.static(vol.frames > 0):
+        count = ti.static(vol.frames)
+        f = ti.cast(frame, ti.f32)
+        if ti.static(vol.periodic):
+            f = f - count * ti.floor(f / count)
+        else:
+            f = ti.min(ti.max(f, 0.0), count - 1.0)
+        f0 = ti.min(ti.cast(ti.floor(f), ti.i32), count - 1)
+        w = f - f0
+        f1 = f0 + 1
+        if ti.static(vol.periodic):
+            f1 = f1 % count
+        else:
+            f1 = ti.min(f1, count - 1)
+        pair = vec3(f0, f1, w)
+    return pair
+
+
+@ti.func
+def _frame_offset(vol: ti.template(), f):
+    return ti.cast(f, ti.i32) * ti.static(vol.frame_stride)
+
+
+@ti.func
+def _blend(vol: ti.template(), up, pair, method: ti.template(), gradient: ti.template()):
+    """The sample (or voxel gradient) at `up`, blended between the frames of `pair`; the
+    second frame is read only when its weight is not zero."""
+    if ti.static(gradient):
+        value = _gradient(vol, _frame_offset(vol, pair[0]), up, method)
+        if ti.static(vol.frames > 0):
+            if pair[2] != 0.0:
+                value = (1.0 - pair[2]) * value + pair[2] * _gradient(
+                    vol, _frame_offset(vol, pair[1]), up, method)
+        return value
     else:
-        f = ti.min(ti.max(f, 0.0), count - 1.0)
-    f0 = ti.min(ti.cast(ti.floor(f), ti.i32), count - 1)
-    w = f - f0
-    f1 = f0 + 1
-    if ti.static(vol.periodic):
-        f1 = f1 % count
-    else:
-        f1 = ti.min(f1, count - 1)
-    return f0, f1, w
+        value = _sample(vol, _frame_offset(vol, pair[0]), up, method)
+        if ti.static(vol.frames > 0):
+            if pair[2] != 0.0:
+                value = (1.0 - pair[2]) * value + pair[2] * _sample(
+                    vol, _frame_offset(vol, pair[1]), up, method)
+        return value
+
+
+@ti.func
+def ray_query(vol: ti.template(), up, inside, pair, method: ti.template()):
+    """A query at padded voxel point `up` of a voxel ray; `inside` says the whole ray is
+    in the box, so only other rays test the point."""
+    value = ti.cast(ti.static(vol.outside), ti.f32)
+    ok = inside
+    if not ok:
+        ok = inside_box(vol, up)
+    if ok:
+        value = _blend(vol, up, pair, method, False)
+    return value
+
+
+@ti.func
+def ray_gradient(vol: ti.template(), up, inside, pair, method: ti.template()):
+    g = vec3(0.0)
+    ok = inside
+    if not ok:
+        ok = inside_box(vol, up)
+    if ok:
+        g = voxel_to_scene_gradient(vol, _blend(vol, up, pair, method, True))
+    return g
+
+
+@ti.func
+def ray_query_cut(vol: ti.template(), P, N, d, up, inside, pair, method: ti.template()):
+    value = ti.cast(ti.static(vol.outside), ti.f32)
+    if not cut_away(P, N, d):
+        value = ray_query(vol, up, inside, pair, method)
+    return value
 
 
 @ti.func
 def query_3d(vol: ti.template(), P, method: ti.template()):
-    u = to_voxel(vol, P)
-    value = ti.cast(vol.outside, ti.f32)
-    if inside_box(vol, u):
-        value = _sample(vol, 0, u, method)
-    return value
+    return ray_query(vol, voxel_point(vol, P), False, vec3(0.0), method)
 
 
 @ti.func
 def query_4d(vol: ti.template(), P, frame, method: ti.template()):
-    u = to_voxel(vol, P)
-    value = ti.cast(vol.outside, ti.f32)
-    if inside_box(vol, u):
-        f0, f1, w = _frames(vol, frame)
-        value = (1.0 - w) * _sample(vol, f0, u, method) + w * _sample(vol, f1, u, method)
-    return value
+    return ray_query(vol, voxel_point(vol, P), False, frame_pair(vol, frame), method)
 
 
 @ti.func
 def gradient_3d(vol: ti.template(), P, method: ti.template()):
-    u = to_voxel(vol, P)
-    g = vec3(0.0)
-    if inside_box(vol, u):
-        g = voxel_to_scene_gradient(vol, _gradient(vol, 0, u, method))
-    return g
+    return ray_gradient(vol, voxel_point(vol, P), False, vec3(0.0), method)
 
 
 @ti.func
 def gradient_4d(vol: ti.template(), P, frame, method: ti.template()):
-    u = to_voxel(vol, P)
-    g = vec3(0.0)
-    if inside_box(vol, u):
-        f0, f1, w = _frames(vol, frame)
-        gu = (1.0 - w) * _gradient(vol, f0, u, method) + w * _gradient(vol, f1, u, method)
-        g = voxel_to_scene_gradient(vol, gu)
-    return g
+    return ray_gradient(vol, voxel_point(vol, P), False, frame_pair(vol, frame), method)
 
 
 @ti.func
 def query_3d_cut(vol: ti.template(), P, N, d, method: ti.template()):
-    value = ti.cast(vol.outside, ti.f32)
-    if not cut_away(P, N, d):
-        value = query_3d(vol, P, method)
-    return value
+    return ray_query_cut(vol, P, N, d, voxel_point(vol, P), False, vec3(0.0), method)
 
 
 @ti.func
 def query_4d_cut(vol: ti.template(), P, N, d, frame, method: ti.template()):
-    value = ti.cast(vol.outside, ti.f32)
-    if not cut_away(P, N, d):
-        value = query_4d(vol, P, frame, method)
-    return value
+    return ray_query_cut(vol, P, N, d, voxel_point(vol, P), False, frame_pair(vol, frame),
+                         method)
 
 
 # The names of SPEC 4, as the code generator calls them.
@@ -342,6 +463,219 @@ def cubic_gradient_4d(vol: ti.template(), P, frame):
 @ti.func
 def frame_count(vol: ti.template()):
     return ti.static(vol.frames)
+
+
+
+# ---------------------------------------------------------------------- empty-space skipping
+
+
+@ti.func
+def _brick_of(vol: ti.template(), up):
+    """The brick of the voxel a sample at `up` interpolates from (its base voxel, clamped to
+    the grid: samples beyond the edge read edge values, which the edge bricks hold)."""
+    n = ti.static(vol.grid_shape)
+    top = vec3(ti.static(n[0] + PAD - 1.0), ti.static(n[1] + PAD - 1.0),
+               ti.static(n[2] + PAD - 1.0))
+    return (ti.cast(ti.min(ti.max(up, ti.static(PAD + 0.0)), top), ti.i32) - PAD) >> BRICK_BITS
+
+
+@ti.func
+def chunk_end(vol: ti.template(), u0, du, k, count):
+    """The first sample after `k` whose base voxel leaves the brick of sample k's (an
+    estimate: `chunk_range` bounds whatever the chunk really covers)."""
+    up = ray_point(u0, du, k)
+    brick = _brick_of(vol, up)
+    end = ti.cast(count, ti.f32)
+    for a in ti.static(range(3)):
+        # 1 / du is the same for the whole ray: the compiler computes it once
+        if du[a] > 0.0:
+            boundary = ti.cast((brick[a] + 1) * BRICK + PAD, ti.f32)
+            end = ti.min(end, ti.ceil(k + (boundary - up[a]) * (1.0 / du[a])))
+        elif du[a] < 0.0:
+            boundary = ti.cast(brick[a] * BRICK + PAD, ti.f32)
+            end = ti.min(end, ti.floor(k + (boundary - up[a]) * (1.0 / du[a])) + 1.0)
+    return ti.min(ti.max(ti.cast(end, ti.i32), k + 1), count)
+
+
+@ti.func
+def _table_range(table: ti.template(), frame, lo, hi):
+    """Minimum and maximum of `table` over the bricks lo..hi: one brick, the usual case,
+    or a few (at most 2 per axis; more proves nothing)."""
+    nb = ti.static(table.bricks)
+    base = frame * ti.static(nb[0] * nb[1] * nb[2])
+    r = vec2(0.0)
+    if all(lo == hi):
+        r = table.values[base + (lo[0] * nb[1] + lo[1]) * nb[2] + lo[2]]
+    elif (hi - lo).max() > 1:
+        r = vec2(-INF, INF)
+    else:
+        r = vec2(INF, -INF)
+        for a in range(lo[0], hi[0] + 1):
+            for b in range(lo[1], hi[1] + 1):
+                for c in range(lo[2], hi[2] + 1):
+                    entry = table.values[base + (a * nb[1] + b) * nb[2] + c]
+                    r = vec2(ti.min(r[0], entry[0]), ti.max(r[1], entry[1]))
+    return r
+
+
+@ti.func
+def chunk_range(vol: ti.template(), table: ti.template(), u0, du, inside, k0, k1, pair):
+    """Bounds on every value the query of `table`'s footprint returns at samples k0..k1-1
+    of a voxel ray: the table's (widened) range over the bricks between the chunk's two
+    ends (each coordinate is monotone in k), joined with the outside value unless both
+    ends lie in the box."""
+    first = ray_point(u0, du, k0)
+    last = ray_point(u0, du, k1 - 1)
+    b0, b1 = _brick_of(vol, first), _brick_of(vol, last)
+    lo, hi = ti.min(b0, b1), ti.max(b0, b1)
+    r = _table_range(table, ti.cast(pair[0], ti.i32), lo, hi)
+    if ti.static(vol.frames > 0):
+        if pair[2] != 0.0:
+            r2 = _table_range(table, ti.cast(pair[1], ti.i32), lo, hi)
+            r = vec2(ti.min(r[0], r2[0]), ti.max(r[1], r2[1]))
+    all_inside = inside
+    if not all_inside:
+        all_inside = inside_box(vol, first) and inside_box(vol, last)
+    if not all_inside:
+        r = with_outside(vol, r)
+    return r
+
+
+@ti.func
+def with_outside(vol: ti.template(), r):
+    """The interval r joined with the dataset's outside value."""
+    outside = ti.static(vol.outside)
+    return vec2(ti.min(r[0], outside), ti.max(r[1], outside))
+
+
+@ti.func
+def dataset_range(vol: ti.template()):
+    """Bounds on every value any query of the dataset returns (outside value included)."""
+    return vec2(ti.static(vol.range_all[0]), ti.static(vol.range_all[1]))
+
+
+# Interval arithmetic on vec2(lo, hi). Each bound is computed by the same f32 operation
+# as the value it bounds (IEEE operations are monotone), so the bounds hold for the f32
+# values the samples compute. A bound that cannot be had (0 * inf, a divisor interval
+# that holds 0) is the whole line, (-inf, inf), which proves nothing.
+
+@ti.func
+def iv_point(x):
+    v = ti.cast(x, ti.f32)
+    return vec2(v, v)
+
+
+@ti.func
+def iv_whole():
+    return vec2(-INF, INF)
+
+
+@ti.func
+def iv_checked(r):
+    """A NaN bound (inf - inf) becomes the whole line."""
+    out = r
+    if not (r[0] == r[0] and r[1] == r[1]):
+        out = iv_whole()
+    return out
+
+
+@ti.func
+def iv_add(a, b):
+    return iv_checked(vec2(a[0] + b[0], a[1] + b[1]))
+
+
+@ti.func
+def iv_sub(a, b):
+    return iv_checked(vec2(a[0] - b[1], a[1] - b[0]))
+
+
+@ti.func
+def iv_neg(a):
+    return vec2(-a[1], -a[0])
+
+
+@ti.func
+def iv_mul(a, b):
+    p, q, r, s = a[0] * b[0], a[0] * b[1], a[1] * b[0], a[1] * b[1]
+    return iv_checked(vec2(ti.min(ti.min(p, q), ti.min(r, s)),
+                           ti.max(ti.max(p, q), ti.max(r, s))))
+
+
+@ti.func
+def iv_div(a, b):
+    out = iv_whole()
+    if b[0] > 0.0 or b[1] < 0.0:
+        p, q, r, s = a[0] / b[0], a[0] / b[1], a[1] / b[0], a[1] / b[1]
+        out = iv_checked(vec2(ti.min(ti.min(p, q), ti.min(r, s)),
+                              ti.max(ti.max(p, q), ti.max(r, s))))
+    return out
+
+
+@ti.func
+def iv_min(a, b):
+    return vec2(ti.min(a[0], b[0]), ti.min(a[1], b[1]))
+
+
+@ti.func
+def iv_max(a, b):
+    return vec2(ti.max(a[0], b[0]), ti.max(a[1], b[1]))
+
+
+@ti.func
+def iv_abs(a):
+    out = a
+    if a[1] <= 0.0:
+        out = vec2(-a[1], -a[0])
+    elif a[0] < 0.0:
+        out = vec2(0.0, ti.max(-a[0], a[1]))
+    return out
+
+
+@ti.func
+def iv_clamp(x, lo, hi):
+    return iv_min(iv_max(x, lo), hi)
+
+
+@ti.func
+def iv_sqrt(a):
+    out = iv_whole()
+    if a[0] >= 0.0:
+        out = vec2(ti.sqrt(a[0]), ti.sqrt(a[1]))
+    return out
+
+
+@ti.func
+def iv_floor(a):
+    return vec2(ti.floor(a[0]), ti.floor(a[1]))
+
+
+@ti.func
+def iv_ceil(a):
+    return vec2(ti.ceil(a[0]), ti.ceil(a[1]))
+
+
+@ti.func
+def iv_hull(a, b):
+    return vec2(ti.min(a[0], b[0]), ti.max(a[1], b[1]))
+
+
+@ti.func
+def iv_select(always, never, a, b):
+    """`a if c else b` where c is proven true (`always`), proven false (`never`) or neither."""
+    out = iv_hull(a, b)
+    if always:
+        out = a
+    elif never:
+        out = b
+    return out
+
+
+@ti.func
+def iv_linspace(a, b, n, step_size, k0, k1):
+    """Bounds on t over samples k0..k1-1 of a linspace (monotone in k)."""
+    t0 = linspace_at(a, b, n, step_size, k0)
+    t1 = linspace_at(a, b, n, step_size, k1 - 1)
+    return vec2(ti.min(t0, t1), ti.max(t0, t1))
 
 
 # ---------------------------------------------------------------------- 1D and 2D tables

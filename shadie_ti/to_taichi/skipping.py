@@ -1,0 +1,425 @@
+"""Empty-space skipping derived from the shader: which runs of samples can be skipped.
+
+A march loop is stepped in *chunks*: the samples of one voxel ray whose base
+voxels lie in one brick of `lib.BRICK`^3 voxels. Before a chunk, a condition is
+evaluated that is true only when running the loop body for every sample of the
+chunk would change nothing: then the chunk is skipped. The condition is derived
+here, from the loop body, by an abstract interpretation over intervals:
+
+1. Values: a query of a voxel ray is bounded over the chunk by its dataset's
+   brick table (`lib.chunk_range`); other queries by the dataset's whole range;
+   invariant expressions (that read nothing the loop assigns) are points, as are
+   the variables from outside the loop (while no sample has an effect they keep
+   their value, so by induction the point holds for the whole chunk); the loop
+   variable is bounded by the chunk's first and last t. Arithmetic (`+ - * / min
+   max abs floor ceil sqrt clamp`, `a if c else b`, simple user functions) maps
+   intervals to intervals with the `lib.iv_*` helpers, which compute each bound by
+   the same f32 operation as the sample does, so the bounds hold for the f32
+   values the samples compute. Comparisons give two booleans: always, never.
+2. Statements, in order, along each path through the body, with the condition
+   "every sample that takes this path has no effect":
+   - an assignment to an iteration-local variable has no effect; its interval
+     is remembered;
+   - `m = max(m, e)` has none when e's upper bound is at most m (`min`
+     likewise), `x += e` when e is exactly 0, `x *= e` when it is exactly 1;
+     any other assignment to a variable from outside the loop has an effect;
+   - `if c: A else: B` then the rest R: (c never true, or A;R has none) and
+     (c never false, or B;R has none);
+   - `continue`, or the end of the body: nothing happened; `break` and `return`
+     are effects; a nested loop that assigns only iteration-local variables has
+     none (what it assigns is then unknown).
+3. The plan: the condition, the statements that compute its intervals at the
+   start of each chunk, the voxel ray whose bricks define the chunks (the first one
+   the condition reads), and the brick tables it needs. No plan when the condition
+   is never provable, reads no voxel ray, or grows past a budget.
+
+What is proven is exact: a skipped chunk is one whose samples would not have
+changed any variable, so the image is the same with or without skipping (the
+tests render every shipped shader and random shaders both ways). No Taichi here.
+"""
+
+from __future__ import annotations
+
+import ast
+from dataclasses import dataclass, field
+
+from ..ast_types import nodes as n
+from ..ast_types.types import BOOLEAN, FLOAT, INT
+from .rays import (
+    LoopFacts,
+    LoopRays,
+    VoxelRay,
+    parse_query,
+    target_name,
+    walk_expr,
+    walk_statements,
+)
+
+#: interval statements one loop's condition may compute at the start of each chunk
+MAX_PRELUDE = 160
+#: statement visits of the analysis (each `if` analyses what follows it twice)
+MAX_VISITS = 4000
+
+_ELEMENTWISE = {"abs": "iv_abs", "floor": "iv_floor", "ceil": "iv_ceil", "sqrt": "iv_sqrt"}
+_BINARY = {"+": "iv_add", "-": "iv_sub", "*": "iv_mul", "/": "iv_div", "min": "iv_min",
+           "max": "iv_max"}
+
+Cond = bool | ast.expr  # a runtime boolean, or a constant known here
+
+
+@dataclass
+class SkipPlan:
+    lead: VoxelRay
+    prelude: list[ast.stmt]
+    condition: ast.expr
+    tables: set[tuple[str, str]] = field(default_factory=set)  # (dataset, method)
+
+
+class _GiveUp(Exception):
+    pass
+
+
+@dataclass(frozen=True)
+class _Scope:
+    """Abstract values of variables along one path: ast names of vec2 intervals, or
+    (always, never) pairs for booleans, or None for unknown."""
+
+    values: tuple[tuple[str, object], ...] = ()
+    function: bool = False  # inside an inlined user function: only its own names are known
+
+    def get(self, name: str) -> tuple[bool, object]:
+        for key, value in reversed(self.values):
+            if key == name:
+                return True, value
+        return False, None
+
+    def with_(self, name: str, value: object) -> _Scope:
+        return _Scope(self.values + ((name, value),), self.function)
+
+
+def plan(emitter, loop: n.ForLinspace, facts: LoopFacts, rays: LoopRays,
+         linspace: tuple[str, str, str, str], first: str, end: str,
+         instances: dict[str, n.FunctionInstance]) -> SkipPlan | None:
+    """The skip plan of `loop` (its chunk is samples `first`..`end`-1), or None."""
+    analysis = _Analysis(emitter, facts, rays, linspace, first, end, instances)
+    try:
+        condition = analysis.block(loop.body, _Scope())
+    except _GiveUp:
+        return None
+    if isinstance(condition, bool) or analysis.lead is None:
+        return None
+    return SkipPlan(analysis.lead, analysis.prelude, condition, analysis.tables)
+
+
+def _and(a: Cond, b: Cond) -> Cond:
+    if a is False or b is False:
+        return False
+    if a is True:
+        return b
+    if b is True:
+        return a
+    return ast.BoolOp(ast.And(), [a, b])  # type: ignore[list-item]
+
+
+def _or(a: Cond, b: Cond) -> Cond:
+    if a is True or b is True:
+        return True
+    if a is False:
+        return b
+    if b is False:
+        return a
+    return ast.BoolOp(ast.Or(), [a, b])  # type: ignore[list-item]
+
+
+def _not(a: Cond) -> Cond:
+    return (not a) if isinstance(a, bool) else ast.UnaryOp(ast.Not(), a)
+
+
+def _lib(name: str, *args: ast.expr) -> ast.Call:
+    return ast.Call(ast.Attribute(ast.Name("_sl", ast.Load()), name, ast.Load()), list(args), [])
+
+
+def _bound(iv: ast.expr, which: int) -> ast.expr:
+    return ast.Subscript(iv, ast.Constant(which), ast.Load())
+
+
+def _compare(left: ast.expr, op: ast.cmpop, right: ast.expr) -> ast.expr:
+    return ast.Compare(left, [op], [right])
+
+
+class _Analysis:
+    def __init__(self, emitter, facts: LoopFacts, rays: LoopRays,
+                 linspace: tuple[str, str, str, str], first: str, end: str,
+                 instances: dict[str, n.FunctionInstance]):
+        self.emitter = emitter
+        self.facts = facts
+        self.rays = rays
+        self.linspace = linspace
+        self.first, self.end = first, end
+        self.instances = instances
+        self.prelude: list[ast.stmt] = []
+        self.lead: VoxelRay | None = None
+        self.tables: set[tuple[str, str]] = set()
+        self.cache: dict[str, ast.expr] = {}
+        self.visits = 0
+
+    def temp(self, value: ast.expr, stem: str = "iv") -> ast.expr:
+        key = ast.dump(value)
+        if key in self.cache:
+            return self.cache[key]
+        if len(self.prelude) >= MAX_PRELUDE:
+            raise _GiveUp
+        name = self.emitter.fresh(stem)
+        self.prelude.append(ast.Assign([ast.Name(name, ast.Store())], value, lineno=0))
+        self.cache[key] = ast.Name(name, ast.Load())
+        return self.cache[key]
+
+    # ------------------------------------------------------------------ statements (step 2)
+
+    def block(self, stmts: tuple[n.Stmt, ...], scope: _Scope) -> Cond:
+        self.visits += 1
+        if self.visits > MAX_VISITS:
+            raise _GiveUp
+        if not stmts:
+            return True
+        stmt, rest = stmts[0], stmts[1:]
+        if isinstance(stmt, n.Assign):
+            name = target_name(stmt.target)
+            if name in self.facts.declared:
+                value = self.abstract(stmt.value, scope) if isinstance(stmt.target, n.Name) \
+                    else None
+                return self.block(rest, scope.with_(name, value))
+            return _and(self.reduction(stmt, scope), self.block(rest, scope))
+        if isinstance(stmt, n.AugAssign):
+            name = target_name(stmt.target)
+            if name in self.facts.declared:
+                value = None
+                if isinstance(stmt.target, n.Name):
+                    value = self.abstract(n.BinOp(stmt.op, stmt.target, stmt.value, stmt.span,
+                                                  type=stmt.target.type), scope)
+                return self.block(rest, scope.with_(name, value))
+            return _and(self.neutral_update(stmt, scope), self.block(rest, scope))
+        if isinstance(stmt, n.If):
+            test = self.condition(stmt.test, scope) or (False, False)
+            always, never = test
+            taken = _or(never, self.block(stmt.body + rest, scope))
+            other = _or(always, self.block(stmt.orelse + rest, scope))
+            return _and(taken, other)
+        if isinstance(stmt, n.Continue):
+            return True
+        if isinstance(stmt, (n.Break, n.Return)):
+            return False
+        if isinstance(stmt, (n.ForLinspace, n.ForRange, n.While)):
+            if not self.pure_loop(stmt):
+                return False
+            for inner in walk_statements(stmt.body):
+                if isinstance(inner, (n.Assign, n.AugAssign)):
+                    scope = scope.with_(target_name(inner.target), None)
+            return self.block(rest, scope)
+        assert isinstance(stmt, (n.Pass, n.ExprStmt))
+        return self.block(rest, scope)
+
+    def pure_loop(self, loop: n.Stmt) -> bool:
+        """A nested loop that only assigns iteration-local variables and never returns."""
+        for inner in walk_statements((loop,)):
+            if isinstance(inner, n.Return):
+                return False
+            if isinstance(inner, (n.Assign, n.AugAssign)) and \
+                    target_name(inner.target) not in self.facts.declared:
+                return False
+        return True
+
+    def reduction(self, stmt: n.Assign, scope: _Scope) -> Cond:
+        """`m = max(m, e)` (or min) changes nothing when e cannot beat m."""
+        target, value = stmt.target, stmt.value
+        if not (isinstance(target, n.Name) and target.type == FLOAT and isinstance(value, n.BinOp)
+                and value.op in ("max", "min")):
+            return False
+        if _is_name(value.left, target.id):
+            other = value.right
+        elif _is_name(value.right, target.id):
+            other = value.left
+        else:
+            return False
+        bounds = self.number(other, scope)
+        if bounds is None:
+            return False
+        current = self.emitter.expr(target)
+        if value.op == "max":
+            return _compare(_bound(bounds, 1), ast.LtE(), current)
+        return _compare(_bound(bounds, 0), ast.GtE(), current)
+
+    def neutral_update(self, stmt: n.AugAssign, scope: _Scope) -> Cond:
+        """`x += e` changes nothing when e is exactly 0, `x *= e` when e is exactly 1."""
+        if stmt.target.type != FLOAT or not isinstance(stmt.target, n.Name):
+            return False
+        neutral = {"+": 0.0, "-": 0.0, "*": 1.0, "/": 1.0}.get(stmt.op)
+        bounds = self.number(stmt.value, scope) if neutral is not None else None
+        if bounds is None:
+            return False
+        return _and(_compare(_bound(bounds, 0), ast.Eq(), ast.Constant(neutral)),
+                    _compare(_bound(bounds, 1), ast.Eq(), ast.Constant(neutral)))
+
+    # ------------------------------------------------------------------ values (step 1)
+
+    def abstract(self, e: n.Expr, scope: _Scope) -> object:
+        if e.type == BOOLEAN:
+            return self.condition(e, scope)
+        return self.number(e, scope)
+
+    def invariant(self, e: n.Expr, scope: _Scope) -> bool:
+        if scope.function:
+            return not any(isinstance(x, n.Name) and x.ref in ("var", "arg") for x in walk_expr(e))
+        return self.facts.invariant(e)
+
+    def name(self, e: n.Name, scope: _Scope) -> object:
+        known, value = scope.get(e.id)
+        if known or scope.function:
+            return value
+        if e.id == self.facts.var and self.facts.counts[e.id] == 0:
+            names = (*self.linspace, self.first, self.end)
+            return self.temp(_lib("iv_linspace", *(ast.Name(x, ast.Load()) for x in names)))
+        if e.id in self.facts.declared:
+            return None  # assigned on a path this analysis does not follow (a nested loop)
+        # a variable from outside the loop: unchanged while no sample has an effect
+        if e.type == BOOLEAN:
+            value = self.emitter.expr(e)
+            return (value, ast.UnaryOp(ast.Not(), value))
+        return self.temp(_lib("iv_point", self.emitter.expr(e)))
+
+    def number(self, e: n.Expr, scope: _Scope) -> ast.expr | None:
+        if e.type not in (FLOAT, INT):
+            return None
+        if self.invariant(e, scope):
+            return self.temp(_lib("iv_point", self.emitter.expr(e)))
+        if isinstance(e, n.Name):
+            value = self.name(e, scope)
+            return value if isinstance(value, ast.expr) else None
+        if e.type != FLOAT:
+            return None  # integer arithmetic over intervals is not needed here
+        if isinstance(e, n.Cast):
+            return self.number(e.value, scope) if e.value.type in (FLOAT, INT) else None
+        if isinstance(e, n.BinOp) and e.op in _BINARY:
+            left, right = self.number(e.left, scope), self.number(e.right, scope)
+            if left is None or right is None:
+                return None
+            return self.temp(_lib(_BINARY[e.op], left, right))
+        if isinstance(e, n.UnaryOp) and e.op in ("-", "+"):
+            inner = self.number(e.operand, scope)
+            if inner is None or e.op == "+":
+                return inner
+            return self.temp(_lib("iv_neg", inner))
+        if isinstance(e, n.IfExp):
+            test = self.condition(e.test, scope) or (False, False)
+            body, orelse = self.number(e.body, scope), self.number(e.orelse, scope)
+            if body is None or orelse is None:
+                return None
+            always, never = (ast.Constant(x) if isinstance(x, bool) else x for x in test)
+            return self.temp(_lib("iv_select", always, never, body, orelse))
+        if isinstance(e, n.Call):
+            return self.call(e, scope)
+        return None
+
+    def call(self, e: n.Call, scope: _Scope) -> ast.expr | None:
+        if e.instance is not None:
+            return self.inline(e, scope)
+        if e.func in _ELEMENTWISE and len(e.args) == 1:
+            inner = self.number(e.args[0], scope)
+            return None if inner is None else self.temp(_lib(_ELEMENTWISE[e.func], inner))
+        if e.func == "clamp":
+            parts = [self.number(a, scope) for a in e.args]
+            if any(p is None for p in parts):
+                return None
+            return self.temp(_lib("iv_clamp", *parts))  # type: ignore[arg-type]
+        parsed = parse_query(e.func)
+        if parsed is None or parsed[1] == "gradient":
+            return None
+        return self.query(e, *parsed)
+
+    def query(self, e: n.Call, method: str, what: str, is_4d: bool) -> ast.expr:
+        data = e.args[0]
+        assert isinstance(data, n.Name)
+        dataset = ast.Name(f"_d_{data.id}", ast.Load())
+        site = self.rays.sites.get(id(e))
+        if site is not None and (not is_4d or site.pair is not None):
+            ray = site.ray
+            self.lead = self.lead or ray
+            self.tables.add((data.id, method))
+            pair = ast.Name(site.pair, ast.Load()) if site.pair else \
+                ast.Call(ast.Attribute(ast.Attribute(ast.Name("ti", ast.Load()), "math",
+                                                     ast.Load()), "vec3", ast.Load()),
+                         [ast.Constant(0.0)], [])
+            bounds = self.temp(_lib(
+                "chunk_range", dataset, ast.Name(f"_t_{data.id}_{method}", ast.Load()),
+                *(ast.Name(x, ast.Load()) for x in (ray.start, ray.step, ray.inside,
+                                                    self.first, self.end)), pair))
+        else:
+            bounds = self.temp(_lib("dataset_range", dataset))
+        if what == "cut":
+            bounds = self.temp(_lib("with_outside", dataset, bounds))
+        return bounds
+
+    def inline(self, e: n.Call, scope: _Scope) -> ast.expr | None:
+        """A user function made of assignments and one final return, over intervals."""
+        instance = self.instances[e.instance]  # type: ignore[index]
+        *steps, last = instance.body
+        if not isinstance(last, n.Return) or not all(
+                isinstance(s, n.Assign) and isinstance(s.target, n.Name) for s in steps):
+            return None
+        if not all(t in (FLOAT, INT, BOOLEAN) for t in instance.param_types):
+            return None  # vector or data arguments
+        inner = _Scope(function=True)
+        for pname, arg in zip(instance.params, e.args):
+            inner = inner.with_(pname, self.abstract(arg, scope))
+        for s in steps:
+            assert isinstance(s, n.Assign) and isinstance(s.target, n.Name)
+            inner = inner.with_(s.target.id, self.abstract(s.value, inner))
+        return self.number(last.value, inner)
+
+    def condition(self, e: n.Expr, scope: _Scope) -> tuple[Cond, Cond] | None:
+        """(always, never) for a boolean expression, or None when nothing is known."""
+        if e.type != BOOLEAN:
+            return None
+        if self.invariant(e, scope):
+            value = self.temp(self.emitter.expr(e), "c")
+            return value, ast.UnaryOp(ast.Not(), value)
+        if isinstance(e, n.Name):
+            value = self.name(e, scope)
+            return value if isinstance(value, tuple) else None  # type: ignore[return-value]
+        if isinstance(e, n.UnaryOp) and e.op == "not":
+            inner = self.condition(e.operand, scope)
+            return None if inner is None else (inner[1], inner[0])
+        if isinstance(e, n.BoolOp):
+            parts = [self.condition(v, scope) or (False, False) for v in e.values]
+            always, never = parts[0]
+            for a, b in parts[1:]:
+                if e.op == "and":
+                    always, never = _and(always, a), _or(never, b)
+                else:
+                    always, never = _or(always, a), _and(never, b)
+            return always, never
+        if isinstance(e, n.Compare) and e.left.type in (FLOAT, INT):
+            left, right = self.number(e.left, scope), self.number(e.right, scope)
+            if left is None or right is None:
+                return None
+            return _comparison(e.op, left, right)
+        return None
+
+
+def _comparison(op: str, a: ast.expr, b: ast.expr) -> tuple[Cond, Cond]:
+    lo_a, hi_a, lo_b, hi_b = _bound(a, 0), _bound(a, 1), _bound(b, 0), _bound(b, 1)
+    if op in (">", ">="):
+        always, never = _comparison("<" if op == ">" else "<=", b, a)
+        return always, never
+    if op == "<":
+        return _compare(hi_a, ast.Lt(), lo_b), _compare(lo_a, ast.GtE(), hi_b)
+    if op == "<=":
+        return _compare(hi_a, ast.LtE(), lo_b), _compare(lo_a, ast.Gt(), hi_b)
+    equal = _and(_and(_compare(lo_a, ast.Eq(), hi_a), _compare(lo_b, ast.Eq(), hi_b)),
+                 _compare(lo_a, ast.Eq(), lo_b))
+    apart = _or(_compare(hi_a, ast.Lt(), lo_b), _compare(hi_b, ast.Lt(), lo_a))
+    return (equal, apart) if op == "==" else (apart, equal)
+
+
+def _is_name(e: n.Expr, name: str) -> bool:
+    return isinstance(e, n.Name) and e.id == name
