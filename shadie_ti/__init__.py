@@ -13,8 +13,8 @@ __version__ = "0.1.0"
 __all__ = ["__version__", "load"]
 
 
-def load(path, arch="cpu", datasets=None, skip=True):
+def load(path, arch="cpu", datasets=None, skip=True, count_samples=False):
     """Compile the shader at `path` and bind its datasets; see `shadie_ti.runtime.load`."""
     from .runtime import load as _load
 
-    return _load(path, arch=arch, datasets=datasets, skip=skip)
+    return _load(path, arch=arch, datasets=datasets, skip=skip, count_samples=count_samples)

@@ -110,7 +110,7 @@ class Shader:
     """A compiled shader bound to its data: render it as often as you like."""
 
     def __init__(self, path: Path, module, datasets: dict[str, Dataset], scene: Scene,
-                 arch: str, warnings: list | None = None):
+                 arch: str, warnings: list | None = None, counts_samples: bool = False):
         from .to_taichi.fields import Context, GpuDataset
 
         self.path = path
@@ -118,7 +118,11 @@ class Shader:
         self.arch = arch
         self.scene = scene
         self.warnings = warnings or []
+        #: renders report samples evaluated and skipped (`load(..., count_samples=True)`)
+        self.counts_samples = counts_samples
         table = module.SHADIE
+        #: lines of the march loops that skip empty space (docs/compiled.md)
+        self.skipping: list[int] = list(table.get("skipping", ()))
         self.result_type = table["result"]
         self.params: dict[str, Param] = {
             p["name"]: Param(p["name"], p["kind"], p["type"],
@@ -187,9 +191,13 @@ class Shader:
                                pan=pan, view=view, scene=self.scene, background=background)
         self.context.camera.from_numpy(camera)
         out = np.zeros((height, width, 4), np.float32)
+        self.context.counters.fill(0)
         self._launch(out)
-        return Frame(out, {"time": time, "view": view, "yaw": yaw, "pitch": pitch,
-                           "params": values})
+        metadata = {"time": time, "view": view, "yaw": yaw, "pitch": pitch, "params": values}
+        if self.counts_samples:
+            evaluated, skipped = (int(v) for v in self.context.counters.to_numpy())
+            metadata["samples"] = {"evaluated": evaluated, "skipped": skipped}
+        return Frame(out, metadata)
 
     def _launch(self, out: np.ndarray) -> None:
         import taichi as ti
@@ -291,14 +299,16 @@ def camera_values(width: int, height: int, *, yaw: float, pitch: float, distance
 
 
 def load(path: str | Path, arch: str = "cpu",
-         datasets: Mapping[str, str | Path] | None = None, skip: bool = True) -> Shader:
+         datasets: Mapping[str, str | Path] | None = None, skip: bool = True,
+         count_samples: bool = False) -> Shader:
     """Compile the shader at `path` (or import a `*.ti.py` module) and bind its data.
 
     `datasets` maps declared dataset names to paths that replace the declared ones
     (relative paths in the shader are relative to its folder; these to the caller's).
     `skip=False` compiles without empty-space skipping (the same image, every sample
-    evaluated: for comparison). Raises `CompileError` (diagnostics), `DataError` or
-    `ShaderRuntimeError`.
+    evaluated: for comparison); `count_samples=True` compiles loops that count the samples
+    they evaluate and skip, reported in `Frame.metadata["samples"]` (slower). Raises
+    `CompileError` (diagnostics), `DataError` or `ShaderRuntimeError`.
     """
     from .to_taichi.loader import cached_module, import_module
 
@@ -316,7 +326,8 @@ def load(path: str | Path, arch: str = "cpu",
         compiled = compile_shader(path)
         warnings = compiled.warnings
         assert compiled.typed is not None
-        module_file = cached_module(emit(compiled.typed, skip=skip), path.stem)
+        module_file = cached_module(emit(compiled.typed, skip=skip,
+                                         count_samples=count_samples), path.stem)
     got_arch = init_taichi(arch)
     module = import_module(module_file)
     if not hasattr(module, "SHADIE") or not hasattr(module, "build"):
@@ -334,7 +345,7 @@ def load(path: str | Path, arch: str = "cpu",
         where = Path(overrides[name]) if name in overrides else path.parent / decl["path"]
         loaded[name] = read_dataset(where, decl["kind"], decl["options"])
     scene = place(loaded)
-    return Shader(path, module, loaded, scene, got_arch, warnings)
+    return Shader(path, module, loaded, scene, got_arch, warnings, count_samples)
 
 
 def _taichi_error_at_shader_line(err: Exception, shader_path: Path, module) -> str:

@@ -77,10 +77,12 @@ def layout_params(module: n.Module) -> dict[str, ParamSlot]:
     return slots
 
 
-def emit(typed: n.TypedModule, skip: bool = True) -> str:
-    """The generated module's source for a typed shader; `skip=False` leaves out
-    empty-space skipping (every sample is evaluated), for comparison."""
-    return _Emitter(typed, skip).module()
+def emit(typed: n.TypedModule, skip: bool = True, count_samples: bool = False) -> str:
+    """The generated module's source for a typed shader. `skip=False` leaves out
+    empty-space skipping (every sample is evaluated), for comparison; `count_samples`
+    makes every linspace loop count the samples it evaluates and skips (into
+    `ctx.counters`: slower, for tests and benchmarks)."""
+    return _Emitter(typed, skip, count_samples).module()
 
 
 # ---------------------------------------------------------------------- ast helpers
@@ -146,9 +148,10 @@ def _contains_return(stmt: n.Stmt) -> bool:
 
 
 class _Emitter:
-    def __init__(self, typed: n.TypedModule, skip: bool = True):
+    def __init__(self, typed: n.TypedModule, skip: bool = True, count_samples: bool = False):
         self.typed = typed
         self.skip = skip
+        self.count_samples = count_samples
         #: query calls of voxel rays: id(call) -> (site, the sample index of its loop)
         self.sites: dict[int, tuple[RaySite, str]] = {}
         #: per enclosing loop, the flag its `break` sets (chunked loops) or None
@@ -205,6 +208,8 @@ class _Emitter:
             for method in tables[d.name]:
                 build_body.append(_assign(f"_t_{d.name}_{method}", ast.Subscript(
                     _attr(f"_d_{d.name}.tables"), _const(method), ast.Load())))
+        if self.count_samples:
+            build_body.append(_assign("_s_counts", _attr("_ctx.counters")))
         build_body.extend(functions)
         build_body.append(self.kernel())
         build_body.append(ast.Return(_name("_s_render")))
@@ -360,6 +365,13 @@ class _Emitter:
         flag = self.break_flags[-1] if self.break_flags else None
         return ([_assign(flag, _const(1))] if flag else []) + [ast.Break()]
 
+    def count(self, which: int, amount: ast.expr) -> list[ast.stmt]:
+        """With `count_samples`: add `amount` to counter 0 (evaluated) or 1 (skipped)."""
+        if not self.count_samples:
+            return []
+        slot = ast.Subscript(_name("_s_counts"), _const(which), ast.Load())
+        return [ast.Expr(_call("ti.atomic_add", slot, amount))]
+
     def loop_body(self, body: tuple[n.Stmt, ...], loops: int, flag: str | None = None
                   ) -> list[ast.stmt]:
         self.break_flags.append(flag)
@@ -394,6 +406,7 @@ class _Emitter:
         t = _call("_sl.linspace_at", _name(a), _name(b), _name(count), _name(step), _name(index))
         flag = self.fresh("stop") if plan and _breaks(stmt.body) else None
         body = [_tagged(_assign(_user(stmt.var.id), t), line)]
+        body += self.count(0, _const(1))
         body += self.loop_body(stmt.body, loops, flag)
         if plan is None:
             loop = ast.For(_name(index, ast.Store()), _call("range", _name(total)), body, [])
@@ -405,7 +418,9 @@ class _Emitter:
                                     _name(plan.lead.start), _name(plan.lead.step), _name(first),
                                     _name(total)))]
         chunk += plan.prelude
-        chunk.append(ast.If(plan.condition, [_assign(first, _name(end)), ast.Continue()], []))
+        skipped = ast.BinOp(_name(end), ast.Sub(), _name(first))
+        chunk.append(ast.If(plan.condition, self.count(1, skipped) + [
+            _assign(first, _name(end)), ast.Continue()], []))
         chunk.append(ast.For(_name(index, ast.Store()), _call("range", _name(first), _name(end)),
                              body, []))
         if flag:

@@ -166,3 +166,5 @@ class Context:
         self.uniforms = ti.field(ti.f32, shape=max(float_slots, 1))
         self.int_uniforms = ti.field(ti.i32, shape=max(int_slots, 1))
         self.camera = ti.field(ti.f32, shape=CAMERA_SIZE)
+        #: samples evaluated and skipped by the last render (modules built to count them)
+        self.counters = ti.field(ti.i32, shape=2)

@@ -202,9 +202,11 @@ class _Analysis:
         if isinstance(stmt, n.If):
             test = self.condition(stmt.test, scope) or (False, False)
             always, never = test
-            taken = _or(never, self.block(stmt.body + rest, scope))
-            other = _or(always, self.block(stmt.orelse + rest, scope))
-            return _and(taken, other)
+            taken = self.block(stmt.body + rest, scope)
+            other = self.block(stmt.orelse + rest, scope)
+            if taken is False and other is False:
+                return False  # a non-empty chunk cannot be both always and never
+            return _and(_or(never, taken), _or(always, other))
         if isinstance(stmt, n.Continue):
             return True
         if isinstance(stmt, (n.Break, n.Return)):

@@ -1,0 +1,243 @@
+"""Empty-space skipping is invisible: the same image with and without it.
+
+- The brick tables against a brute-force NumPy oracle (NaN, infinity, edges).
+- Every shipped shader on the small sample data, rendered with skipping and
+  without (`skip=False`, every sample evaluated): the images are equal. The
+  shaders whose loops skip are listed, so a regression of the analysis shows.
+- Random march loops (hypothesis): queries of 3D, 4D, cut and smaller datasets,
+  arithmetic, `continue`, `break`, `return`, reductions and accumulations, on
+  blocky data where bricks are often provably empty; equal images again.
+- Skipping does skip: counted samples (`count_samples=True`) add up to every
+  sample, and most of an empty volume is skipped.
+"""
+
+from __future__ import annotations
+
+import itertools
+import textwrap
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import shadie_ti
+from shadie_ti.pipeline import compile
+from shadie_ti.to_taichi import lib
+from shadie_ti.to_taichi.fields import FOOTPRINTS, brick_ranges
+from shadie_ti.volumes4d.sample_data import write_sample_data
+
+from .test_shaders_render import SHADERS
+
+#: the shipped shaders whose march loops skip empty space (dose4d_cut accumulates a
+#: colour on every sample: nothing there is provably unchanged)
+SKIPPING = {"mip", "position", "implicit_phong", "tf", "tf_phong", "mip_tumour", "lung_phases",
+            "dose_std", "lq_survival"}
+
+
+def oracle_ranges(volume: np.ndarray, footprint: tuple[int, int], brick: int = lib.BRICK):
+    """Min and max over each brick's footprint window, by slicing, in float64."""
+    below, above = footprint
+    counts = [-(-n // brick) for n in volume.shape]
+    lo = np.empty(counts)
+    hi = np.empty(counts)
+    for b in itertools.product(*(range(c) for c in counts)):
+        window = tuple(slice(max(i * brick + below, 0), min(i * brick + brick + above, n))
+                       for i, n in zip(b, volume.shape))
+        block = volume[window].astype(np.float64)
+        lo[b], hi[b] = block.min(), block.max()
+    return lo, hi
+
+
+@pytest.mark.parametrize("method", sorted(FOOTPRINTS))
+def test_brick_ranges_bound_every_footprint(method):
+    rng = np.random.default_rng(3)
+    volume = rng.normal(0.0, 100.0, (21, 16, 9)).astype(np.float32)
+    volume[3, 4, 5] = np.nan
+    volume[20, 15, 8] = np.inf
+    got = brick_ranges(volume, FOOTPRINTS[method])
+    lo, hi = oracle_ranges(volume, FOOTPRINTS[method])
+    unknown = np.isnan(lo) | np.isnan(hi)
+    assert unknown.any()
+    np.testing.assert_array_equal(got[unknown], [[-np.inf, np.inf]] * int(unknown.sum()))
+    known = ~unknown
+    assert (got[..., 0][known] <= lo[known]).all() and (got[..., 1][known] >= hi[known]).all()
+    # and tight: widened by the documented slack, no more
+    slack = lib.RANGE_SLACK * np.maximum(np.abs(lo), np.abs(hi)) + 1e-3
+    finite = known & np.isfinite(hi)
+    assert (got[..., 0][finite] >= lo[finite] - slack[finite]).all()
+    assert (got[..., 1][finite] <= hi[finite] + slack[finite]).all()
+
+
+@pytest.fixture(scope="module")
+def sample_data(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("sample-skip")
+    write_sample_data(folder, small=True, progress=lambda line: None)
+    return folder
+
+
+@pytest.mark.parametrize("path", SHADERS, ids=lambda p: p.stem)
+def test_shipped_shaders_look_the_same_with_and_without_skipping(path, sample_data):
+    declared = compile(path).module.datasets
+    datasets = {d.name: sample_data / d.path.removeprefix("../data/") for d in declared}
+    skipping = shadie_ti.load(path, datasets=datasets)
+    plain = shadie_ti.load(path, datasets=datasets, skip=False)
+    assert bool(skipping.skipping) == (path.stem in SKIPPING)
+    assert plain.skipping == []
+    for view in ({"yaw": 25, "pitch": 15, "time": 1.0}, {"view": "z", "time": 0.3}):
+        np.testing.assert_array_equal(skipping.render(40, 32, **view).rgba,
+                                      plain.render(40, 32, **view).rgba)
+
+
+def test_skipped_and_evaluated_samples_add_up(tmp_path):
+    volume = np.zeros((32, 32, 32), np.float32)
+    volume[:, :, 20:22] = 5.0  # a bright slab: before it everything is 0, after it nothing wins
+    np.save(tmp_path / "slab.npy", volume)
+    (tmp_path / "mip.py").write_text(textwrap.dedent("""\
+        vol = data3d('slab.npy')
+        m = 0.0
+        for t in linspace(0.0, 1.0, 64):
+            m = max(m, linear_query_3d(vol, (1 - t) * S + t * E))
+        return m
+        """))
+    counted = shadie_ti.load(tmp_path / "mip.py", count_samples=True)
+    frame = counted.render(16, 16, view="z")
+    samples = frame.metadata["samples"]
+    assert samples["evaluated"] + samples["skipped"] == 16 * 16 * 64
+    # before the slab nothing beats m = 0: only the slab's brick and its neighbour's edge
+    assert samples["skipped"] > 0.6 * 16 * 16 * 64
+    np.testing.assert_array_equal(frame.rgba[..., 0], np.full((16, 16), 5.0, np.float32))
+    plain = shadie_ti.load(tmp_path / "mip.py", count_samples=True, skip=False)
+    assert plain.render(16, 16, view="z").metadata["samples"] == {
+        "evaluated": 16 * 16 * 64, "skipped": 0}
+
+
+# ---------------------------------------------------------------------- random march loops
+
+QUERIES = [
+    "linear_query_3d(vol, P)", "nearest_query_3d(vol, P)", "cubic_query_3d(vol, P)",
+    "linear_query_3d_cut(vol, P, N, cut)", "linear_query_4d(lung, P, f)",
+    "cubic_query_4d(lung, P, 1.5)", "linear_query_3d(small, P)",
+    "linear_query_3d(vol, P + float3(0.05, 0, 0))", "linear_query_3d(vol, float3(0.5))",
+]
+
+numbers = st.sampled_from(["0", "1", "0.5", "2", "-1", "a", "b", "t", "q", "w", "m"])
+
+
+@st.composite
+def expressions(draw, depth: int = 2) -> str:
+    if depth == 0 or draw(st.booleans()):
+        return draw(numbers)
+    kind = draw(st.sampled_from(["bin", "bin", "call", "ifexp", "neg"]))
+    left, right = draw(expressions(depth - 1)), draw(expressions(depth - 1))
+    if kind == "bin":
+        op = draw(st.sampled_from(["+", "-", "*", "/"]))
+        return f"({left} {op} {right})"
+    if kind == "call":
+        fn = draw(st.sampled_from(["min", "max", "abs", "clamp", "sqrt", "floor"]))
+        if fn in ("min", "max"):
+            return f"{fn}({left}, {right})"
+        if fn == "clamp":
+            return f"clamp({left}, {right}, 3)"
+        if fn == "sqrt":
+            return f"sqrt(abs({left}))"
+        return f"{fn}({left})"
+    if kind == "ifexp":
+        return f"({left} if {left} < {right} else {right})"
+    return f"(-{left})"
+
+
+@st.composite
+def comparisons(draw) -> str:
+    op = draw(st.sampled_from(["<", "<=", ">", ">=", "==", "!="]))
+    test = f"{draw(expressions(1))} {op} {draw(expressions(1))}"
+    if draw(st.integers(0, 3)) == 0:
+        test = f"{test} and not {draw(expressions(0))} > a"
+    return test
+
+
+@st.composite
+def statements(draw) -> str:
+    kind = draw(st.sampled_from(["continue", "continue", "max", "min", "add", "mul", "break",
+                                 "return", "if_max", "local", "else"]))
+    test = draw(comparisons())
+    e = draw(expressions())
+    return {
+        "continue": f"if {test}: continue",
+        "max": f"m = max(m, {e})",
+        "min": f"m = min({e}, m)",
+        "add": f"acc += {e}",
+        "mul": f"acc *= {e}",
+        "break": f"if {test}: break",
+        "return": f"if {test}: return float3(m, acc, 7)",
+        "if_max": f"if {test}:\n        m = max(m, {e})",
+        "local": f"w = {e}",
+        "else": f"if {test}:\n        w = {e}\n    else:\n        w = {e}",
+    }[kind]
+
+
+@st.composite
+def march_shaders(draw) -> str:
+    query = draw(st.sampled_from(QUERIES))
+    second = draw(st.sampled_from(QUERIES))
+    body = "\n    ".join(draw(st.lists(statements(), min_size=1, max_size=4)))
+    return textwrap.dedent("""\
+        vol = data3d('vol.npy')
+        lung = data4d('lung.npy')
+        small = data3d('small.mha', outside=-3)
+        a = float_param(1.5, -10, 10)
+        b = float_param(-0.5, -10, 10)
+        f = float_param(0.4, 0, 3)
+        cut = float_param(0, -1, 1)
+        N = float3_param(0, 0.3, -1, min=-1, max=1)
+        m = -2.0
+        acc = 1.0
+        for t in linspace(0.0, 1.0, length(E - S) / 0.03):
+            P = (1 - t) * S + t * E
+            q = {query}
+            w = {second}
+            {body}
+        return float3(m, acc, 0)
+        """).format(query=query, second=second, body=body)
+
+
+def blocky(shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
+    """Values constant over 8^3 blocks (so bricks are often provably empty), a few
+    noisy blocks, in [-2, 4]."""
+    coarse = rng.choice([-2.0, 0.0, 0.5, 1.0, 4.0], size=[-(-n // 8) for n in shape])
+    volume = np.kron(coarse, np.ones((8,) * len(shape)))[tuple(slice(0, n) for n in shape)]
+    noisy = rng.random(volume.shape) < 0.05
+    volume[noisy] += rng.normal(0.0, 1.0, int(noisy.sum()))
+    return volume.astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def march_folder(tmp_path_factory):
+    import SimpleITK as sitk
+
+    folder = tmp_path_factory.mktemp("march")
+    rng = np.random.default_rng(11)
+    np.save(folder / "vol.npy", blocky((30, 26, 20), rng))
+    np.save(folder / "lung.npy", np.stack([blocky((30, 26, 20), rng) for _ in range(3)]))
+    small = sitk.GetImageFromArray(blocky((12, 14, 10), rng).transpose(2, 1, 0))
+    small.SetSpacing((1.0, 1.0, 1.0))
+    small.SetOrigin((8.0, 4.0, 3.0))
+    sitk.WriteImage(small, str(folder / "small.mha"))
+    return folder
+
+
+COUNTER = itertools.count()
+
+
+@settings(max_examples=8, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(march_shaders(), st.sampled_from([{"view": "z"}, {"view": "-x"},
+                                         {"yaw": 35, "pitch": 20}, {"yaw": 200, "pitch": -40}]))
+def test_random_march_loops_look_the_same_with_and_without_skipping(march_folder, source,
+                                                                   camera):
+    path = march_folder / f"march{next(COUNTER)}.py"
+    path.write_text(source, encoding="utf-8")
+    skipping = shadie_ti.load(path)
+    plain = shadie_ti.load(path, skip=False)
+    np.testing.assert_array_equal(skipping.render(12, 10, **camera).rgba,
+                                  plain.render(12, 10, **camera).rgba, err_msg=source)
