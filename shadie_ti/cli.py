@@ -54,6 +54,9 @@ def main(argv: list[str] | None = None) -> int:
                         metavar="NAME=PATH", help="read a dataset from PATH (repeatable)")
     render.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu",
                         help="where kernels run (default cpu; auto: CUDA, else Vulkan, else CPU)")
+    render.add_argument("--no-skip", action="store_true",
+                        help="evaluate every sample: no empty-space skipping (the same image; "
+                             "for comparison)")
     comp = sub.add_parser("compile", help="print the generated Taichi module",
                           description="Print (or write) the Taichi module a shader compiles to. "
                                       "It runs with `shadie render` like the shader itself.")
@@ -132,7 +135,7 @@ def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
     try:
         from .runtime import DEFAULT_DISTANCE, DEFAULT_FOV, ShaderRuntimeError, load
 
-        shader = load(args.file, arch=args.arch, datasets=dict(args.data))
+        shader = load(args.file, arch=args.arch, datasets=dict(args.data), skip=not args.no_skip)
         _print_warnings(shader.warnings, args.file)
         width, height = args.size
         frame = shader.render(

@@ -1,0 +1,71 @@
+"""The Table 1 suite runs, at a tiny size, and its contenders agree on the images.
+
+No timing is asserted here (timings belong in benchmarks/results, measured side by
+side); what is checked is that every row is there, every file is written, and the
+renderers being compared compute the same pictures: Shadie-Ti's MIP against the
+naive Taichi kernel and NumPy/SciPy, its compositing against the naive kernel, and
+both against VTK on average (VTK's image is 8-bit and its box half a voxel smaller).
+"""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+
+from benchmarks import table1
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("bench")
+    docs = folder / "benchmarks.md"
+    docs.write_text(f"# Benchmarks\n\n{table1.MARK_BEGIN}\nold\n{table1.MARK_END}\nkept\n")
+    status = table1.main(["--size", "20", "--volume", "20", "--frames", "2", "--rounds", "1",
+                          "--data", str(folder / "data"), "--small-data",
+                          "--out", str(folder / "out"), "--update-docs", str(docs)])
+    assert status == 0
+    with (folder / "out" / "table1.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    return folder, rows, docs.read_text()
+
+
+def test_every_table1_example_is_measured_beside_the_paper(results):
+    _, rows, _ = results
+    table = [r for r in rows if r["section"] == "table1"]
+    assert [r["name"] for r in table] == [name for name, _, _ in table1.TABLE1]
+    for row in table:
+        assert float(row["median_s"]) > 0 and float(row["fps"]) > 0
+        assert float(row["paper_c1060_s"]) > 0
+        assert "x" in row["data"] and "voxel" in row["step"]
+        assert 0 < float(row["evaluated_fraction"]) <= 1
+
+
+def test_equal_work_has_every_contender(results):
+    _, rows, _ = results
+    equal = {(r["name"], r["contender"]) for r in rows if r["section"] == "equal"}
+    for kind in ("MIP", "composite"):
+        for contender in ("VTK", "naive Taichi", "Shadie-Ti", "Shadie-Ti, no skipping",
+                          "Shadie-Ti, yaw 30 pitch 15"):
+            assert (kind, contender) in equal
+    assert ("MIP", "NumPy/SciPy map_coordinates") in equal
+    vtk = [r for r in rows if r["section"] == "equal" and r["contender"] == "VTK"]
+    assert all(float(r["ratio_to_vtk"]) == 1.0 for r in vtk)
+
+
+def test_the_contenders_render_the_same_images(results):
+    _, rows, _ = results
+    found = {r["name"]: float(r["difference"]) for r in rows if r["section"] == "agreement"}
+    assert found["MIP: Shadie-Ti vs naive Taichi"] < 2e-3
+    assert found["MIP: Shadie-Ti vs NumPy"] < 1e-4
+    assert found["composite: Shadie-Ti vs naive Taichi"] < 2e-3
+    assert found["MIP: Shadie-Ti vs VTK (mean)"] < 0.05
+    assert found["composite: Shadie-Ti vs VTK (mean)"] < 0.05
+
+
+def test_the_suite_writes_its_files_and_the_docs_section(results):
+    folder, _, docs = results
+    for name in ("table1.md", "table1.csv", "table1.png"):
+        assert (folder / "out" / name).stat().st_size > 0
+    assert (folder / "out" / "table1.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "old" not in docs and "kept" in docs and "| MIP |" in docs
