@@ -111,7 +111,7 @@ class Shader:
 
     def __init__(self, path: Path, module, datasets: dict[str, Dataset], scene: Scene,
                  arch: str, warnings: list | None = None, counts_samples: bool = False):
-        from .to_taichi.fields import Context, GpuDataset
+        from .to_taichi.fields import Context, Fields, GpuDataset
 
         self.path = path
         self.module = module
@@ -137,21 +137,36 @@ class Shader:
             largest = max(datasets, key=lambda name: datasets[name].values.nbytes)
             check_device_memory(largest, str(path), sum(d.values.nbytes for d in
                                                          datasets.values()), arch)
+        self._fields = Fields()
         for decl in table["datasets"]:
             name = decl["name"]
             data = datasets[name]
             to_voxel = scene.to_voxel(name, data) if data.dims == 3 else None
             gpu[name] = GpuDataset(name, data, Options.from_declaration(decl["options"]),
-                                   to_voxel, tuple(decl.get("tables", ())))
+                                   to_voxel, self._fields, tuple(decl.get("tables", ())))
         floats = 1 + sum(p.size for p in self.params.values() if p.field == "_u")
         ints = sum(1 for p in self.params.values() if p.field == "_i")
-        self.context = Context(gpu, floats, ints)
+        self.context = Context(gpu, floats, ints, self._fields)
+        self._fields.finalize()
         self._float_values = np.zeros(max(floats, 1), np.float32)
         self._int_values = np.zeros(max(ints, 1), np.int32)
         try:
             self.kernel = module.build(self.context)
         except Exception as err:  # a hand-written module's own mistake
             raise ShaderRuntimeError(f"{path}: error: build() failed: {err}") from err
+
+    def close(self) -> None:
+        """Free the shader's fields (its data on the device); it cannot render after this.
+        Also done when the shader is garbage-collected."""
+        fields, self._fields = getattr(self, "_fields", None), None
+        if fields is not None:
+            fields.destroy()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - Taichi may be gone at interpreter exit
+            pass
 
     @property
     def compile_count(self) -> int:
@@ -177,6 +192,8 @@ class Shader:
         """Render one frame. Nothing here recompiles: it writes uniforms and launches."""
         if width < 1 or height < 1:
             raise ValueError(f"image size must be at least 1x1, not {width}x{height}")
+        if self._fields is None:
+            raise ShaderRuntimeError(f"{self.path.name}: the shader was closed")
         values = self.param_values(params)
         self._float_values[0] = time
         for name, value in values.items():

@@ -426,6 +426,21 @@ def test_integer_division_by_zero_is_defined_not_a_crash(tmp_path):
         np.testing.assert_array_equal(got, np.array(want, np.float32) + 0.0)
 
 
+def test_arithmetic_on_literals_follows_ieee_not_python(tmp_path):
+    # Taichi folds operations on Python numbers in Python, where 0.0 / 0.0 raises: the
+    # generated code keeps them Taichi values, so they give NaN and infinity as at run time
+    shader = load_shader(tmp_path, """\
+        a = 0 / 0
+        b = (1 + 1) / (0 - 0)
+        c = 1.0 % 0.0
+        d = pow(0.0, -1.0)
+        e = 7 // 0
+        return float4(float(a != a), b, float(c != c) + d, float(e))
+        """)
+    np.testing.assert_array_equal(probe(shader), np.array([1.0, np.inf, np.inf, 0.0],
+                                                          np.float32))
+
+
 def test_integer_power_with_a_negative_exponent_truncates(tmp_path):
     shader = load_shader(tmp_path, "b = int_param(2, -3, 5)\nn = int_param(2, -3, 5)\n"
                                    "v = int2(b, -1) ** int2(n, n)\nreturn float3(b ** n, v.y, 0)\n")

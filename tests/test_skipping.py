@@ -7,6 +7,9 @@
 - Random march loops (hypothesis): queries of 3D, 4D, cut and smaller datasets,
   arithmetic, `continue`, `break`, `return`, reductions and accumulations, on
   blocky data where bricks are often provably empty; equal images again.
+- Where only the returned value matters (a MIP windowed by `clamp`), samples
+  that cannot change it are skipped and the ray stops once it cannot change:
+  random windowed MIPs render the same both ways too.
 - Skipping does skip: counted samples (`count_samples=True`) add up to every
   sample, and most of an empty volume is skipped.
 """
@@ -241,3 +244,71 @@ def test_random_march_loops_look_the_same_with_and_without_skipping(march_folder
     plain = shadie_ti.load(path, skip=False)
     np.testing.assert_array_equal(skipping.render(12, 10, **camera).rgba,
                                   plain.render(12, 10, **camera).rgba, err_msg=source)
+
+
+@st.composite
+def windowed_mips(draw) -> str:
+    """A MIP (or minimum) whose result saturates: only what the return shows matters."""
+    op = draw(st.sampled_from(["max", "min"]))
+    query = draw(st.sampled_from(QUERIES))
+    value = draw(st.sampled_from(["q", "q * 2 - a", "(q - b) / 3", "abs(q)", "q + t"]))
+    guard = draw(st.sampled_from(["", "if q < b: continue", "if t > 0.7: continue"]))
+    result = draw(st.sampled_from([
+        "clamp((m - a) / 2, 0, 1)", "clamp(m, b, a)", "min(m, a) * 3", "max(m, b)",
+        "float3(clamp(m - b, 0, 1))", "(m if m > a else a) - b"]))
+    start = "-2.0" if op == "max" else "4.0"
+    return textwrap.dedent("""\
+        vol = data3d('vol.npy')
+        lung = data4d('lung.npy')
+        small = data3d('small.mha', outside=-3)
+        a = float_param(1.5, -10, 10)
+        b = float_param(-0.5, -10, 10)
+        f = float_param(0.4, 0, 3)
+        cut = float_param(0, -1, 1)
+        N = float3_param(0, 0.3, -1, min=-1, max=1)
+        m = {start}
+        for t in linspace(0.0, 1.0, length(E - S) / 0.03):
+            P = (1 - t) * S + t * E
+            q = {query}
+            {guard}
+            m = {op}(m, {value})
+        return {result}
+        """).format(start=start, query=query, guard=guard or "pass", op=op, value=value,
+                    result=result)
+
+
+@settings(max_examples=6, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(windowed_mips(), st.sampled_from([{"view": "z"}, {"yaw": 35, "pitch": 20}]),
+       st.sampled_from([{}, {"a": -1.0, "b": 0.2}, {"a": 5.0, "b": -3.0}]))
+def test_windowed_mips_look_the_same_with_and_without_skipping(march_folder, source, camera,
+                                                               params):
+    path = march_folder / f"window{next(COUNTER)}.py"
+    path.write_text(source, encoding="utf-8")
+    skipping = shadie_ti.load(path)
+    plain = shadie_ti.load(path, skip=False)
+    np.testing.assert_array_equal(skipping.render(12, 10, params=params, **camera).rgba,
+                                  plain.render(12, 10, params=params, **camera).rgba,
+                                  err_msg=source)
+
+
+def test_a_windowed_mip_skips_what_it_cannot_show_and_stops_when_saturated(tmp_path):
+    volume = np.full((32, 32, 32), -1000.0, np.float32)
+    volume[:, :, 24:] = 3000.0  # behind the air: bone brighter than the window
+    np.save(tmp_path / "ct.npy", volume)
+    (tmp_path / "mip.py").write_text(textwrap.dedent("""\
+        ct = data3d('ct.npy')
+        low = float_param(-200, -1000, 1000)
+        high = float_param(1500, 0, 3000)
+        m = -1000.0
+        for t in linspace(0.0, 1.0, 64):
+            m = max(m, linear_query_3d(ct, (1 - t) * S + t * E))
+        return clamp((m - low) / (high - low), 0, 1)
+        """))
+    shader = shadie_ti.load(tmp_path / "mip.py", count_samples=True)
+    frame = shader.render(8, 8, view="z")
+    np.testing.assert_array_equal(frame.rgba[..., 0], np.ones((8, 8), np.float32))
+    samples = frame.metadata["samples"]
+    assert samples["evaluated"] + samples["skipped"] == 8 * 8 * 64
+    # the air cannot show (it is below `low`), and once past `high` nothing can change
+    assert samples["evaluated"] < 0.3 * 8 * 8 * 64

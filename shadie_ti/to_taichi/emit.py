@@ -162,6 +162,9 @@ class _Emitter:
         self.skipping: list[int] = []
         #: parameters read by the function being emitted (its prologue loads them)
         self.params_read: set[str] = set()
+        #: what the function returns right after the loop being emitted, if nothing else
+        #: follows it (skipping.py, step 3)
+        self.result_after: n.Expr | None = None
         self.module_node = typed.module
         self.slots = layout_params(typed.module)
         self.param_decls = {p.name: p for p in typed.module.params}
@@ -282,6 +285,9 @@ class _Emitter:
     def block(self, stmts: tuple[n.Stmt, ...], loops: int) -> list[ast.stmt]:
         out: list[ast.stmt] = []
         for i, stmt in enumerate(stmts):
+            if isinstance(stmt, n.ForLinspace) and loops == 0 and len(stmts) == i + 2 \
+                    and isinstance(stmts[-1], n.Return):
+                self.result_after = stmts[-1].value  # the loop's skip plan may read it
             out.extend(self.statement(stmt, loops))
             if isinstance(stmt, n.Return):
                 break  # what follows in this block never runs
@@ -386,6 +392,7 @@ class _Emitter:
         it (skipping.py)."""
         # K = floor(n) iterations (0 when n < 1 or not finite), t_k = a + k*(b-a)/(n-1); for
         # whole n the last t is b exactly, as numpy.linspace.
+        result, self.result_after = self.result_after, None
         a, b, count, step, total = (self.fresh(s) for s in ("a", "b", "n", "h", "c"))
         line = stmt.span.line
         head = [_assign(a, self.expr(stmt.start)), _assign(b, self.expr(stmt.stop)),
@@ -399,7 +406,7 @@ class _Emitter:
         first, end = self.fresh("k"), self.fresh("end")
         if self.skip and rays.rays:
             plan = skipping.plan(self, stmt, facts, rays, (a, b, count, step), first, end,
-                                 self.typed.instances)
+                                 self.typed.instances, result)
         index = self.fresh("kk") if plan else self.fresh("k")
         for call_id, site in rays.sites.items():
             self.sites[call_id] = (site, index)
@@ -414,7 +421,12 @@ class _Emitter:
         self.skipping.append(line)
         for dataset, method in plan.tables:
             self.tables.add((dataset, method))
-        chunk = [_assign(end, _call("_sl.chunk_end", _name(f"_d_{plan.lead.dataset}"),
+        chunk: list[ast.stmt] = []
+        if plan.stop is not None:  # the result can no longer change: stop the ray
+            rest = ast.BinOp(_name(total), ast.Sub(), _name(first))
+            chunk += plan.stop_prelude + [ast.If(plan.stop, self.count(1, rest) + [ast.Break()],
+                                                 [])]
+        chunk += [_assign(end, _call("_sl.chunk_end", _name(f"_d_{plan.lead.dataset}"),
                                     _name(plan.lead.start), _name(plan.lead.step), _name(first),
                                     _name(total)))]
         chunk += plan.prelude
@@ -464,6 +476,11 @@ class _Emitter:
             if e.op in ("min", "max"):
                 return _call(f"ti.{e.op}", left, right)
             is_int = e.type is not None and _element_name(e.type) == "int"
+            if e.op in ("/", "//", "%", "pow", "**") and _python_constant(left):
+                # Taichi folds operations on Python numbers in Python, where 0.0 / 0.0 raises:
+                # make the left side a Taichi value, so IEEE arithmetic applies (NaN, inf)
+                assert e.left.type is not None
+                left = _call("ti.cast", left, _attr(_ti_type(e.left.type)))
             if e.op in ("pow", "**"):
                 return _call("_sl.int_pow" if is_int else "ti.pow", left, right)
             safe_divisor = isinstance(e.right, n.Const) and e.right.value not in (0, -1)
@@ -582,6 +599,17 @@ def _breaks(body: tuple[n.Stmt, ...]) -> bool:
             return True
         if isinstance(stmt, (n.ForLinspace, n.ForRange, n.While)) and _contains_return(stmt):
             return True
+    return False
+
+
+def _python_constant(node: ast.expr) -> bool:
+    """`node` is arithmetic on number literals only, which Taichi would evaluate in Python."""
+    if isinstance(node, ast.Constant):
+        return True
+    if isinstance(node, ast.UnaryOp):
+        return _python_constant(node.operand)
+    if isinstance(node, ast.BinOp):
+        return _python_constant(node.left) and _python_constant(node.right)
     return False
 
 

@@ -9,6 +9,12 @@ the f32 and i32 uniform fields (time and parameters) and the camera field.
 Changing a parameter, the camera or the time writes these fields; it never
 recompiles.
 
+All fields of one shader live in one SNode tree (`Fields`), freed together when
+the shader is closed: Taichi allows 512 trees per process (and crashes past
+them), and a field made after the first kernel launch is a tree of its own, so a
+process that loads many shaders (the tests, the viewer's live reload) must free
+them.
+
 Volumes (3D and 4D) are stored flat, padded by `lib.PAD` edge copies on every
 side (docs/compiled.md, "Lean sampling"), and may carry `BrickTable`s: the
 minimum and maximum over each 8^3 brick, widened by a query's footprint, which
@@ -31,6 +37,49 @@ FOOTPRINTS = {"nearest": (0, 1), "linear": (0, 1), "cubic": (-1, 2)}
 MAX_ELEMENTS = 2**31 - 1
 
 
+class Fields:
+    """The fields of one shader in one SNode tree: declared first, filled once the tree is
+    finalized (`finalize`), freed together (`destroy`)."""
+
+    def __init__(self):
+        self._builder = ti.FieldsBuilder()
+        self._fills: list = []
+        self._tree = None
+
+    def scalar(self, dtype, shape: tuple[int, ...] | int):
+        field = ti.field(dtype)
+        self._place(field, shape)
+        return field
+
+    def vector(self, n: int, dtype, shape: tuple[int, ...] | int):
+        field = ti.Vector.field(n, dtype)
+        self._place(field, shape)
+        return field
+
+    def _place(self, field, shape: tuple[int, ...] | int) -> None:
+        shape = (shape,) if isinstance(shape, int) else tuple(shape)
+        self._builder.dense(ti.axes(*range(len(shape))), shape).place(field)
+
+    def fill(self, field, values: np.ndarray) -> None:
+        """Copy `values` into `field` once the tree exists."""
+        self._fills.append(lambda: field.from_numpy(np.ascontiguousarray(values)))
+
+    def fill_with(self, run) -> None:
+        """Call `run()` once the tree exists (to fill a field piece by piece)."""
+        self._fills.append(run)
+
+    def finalize(self) -> None:
+        self._tree = self._builder.finalize()
+        fills, self._fills = self._fills, []
+        for run in fills:
+            run()
+
+    def destroy(self) -> None:
+        if self._tree is not None:
+            tree, self._tree = self._tree, None
+            tree.destroy()
+
+
 class BrickTable:
     """Per brick of `lib.BRICK`^3 voxels (per frame for 4D), the minimum and maximum of
     the voxels a query with footprint (below, above) may read for a sample whose base
@@ -38,12 +87,13 @@ class BrickTable:
     them rounds to. NaN anywhere in the footprint makes the range the whole line, so a
     brick with NaN is never skipped."""
 
-    def __init__(self, values: np.ndarray, frames: int, footprint: tuple[int, int]):
+    def __init__(self, values: np.ndarray, frames: int, footprint: tuple[int, int],
+                 fields: Fields):
         volumes = values if frames else values[None]
         ranges = np.stack([brick_ranges(v, footprint) for v in volumes])
         self.bricks = tuple(int(n) for n in ranges.shape[1:4])
-        self.values = ti.Vector.field(2, ti.f32, shape=ranges[..., 0].size)
-        self.values.from_numpy(ranges.reshape(-1, 2).astype(np.float32))
+        self.values = fields.vector(2, ti.f32, ranges[..., 0].size)
+        fields.fill(self.values, ranges.reshape(-1, 2).astype(np.float32))
 
 
 def brick_ranges(volume: np.ndarray, footprint: tuple[int, int],
@@ -82,7 +132,7 @@ def widen(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 class GpuDataset:
     def __init__(self, name: str, dataset: Dataset, options: Options,
-                 to_voxel: np.ndarray | None, tables: tuple[str, ...] = ()):
+                 to_voxel: np.ndarray | None, fields: Fields, tables: tuple[str, ...] = ()):
         self.name = name
         self.frames = dataset.frames
         self.periodic = bool(options.periodic)
@@ -99,16 +149,17 @@ class GpuDataset:
             self.range_all = (-np.inf, np.inf)
         self.tables: dict[str, BrickTable] = {}
         if dataset.rgba:
-            self.values = ti.Vector.field(4, ti.f32, shape=self.grid_shape)
-            self.values.from_numpy(np.ascontiguousarray(values))
+            self.values = fields.vector(4, ti.f32, self.grid_shape)
+            fields.fill(self.values, values)
         elif dataset.dims == 3:
-            self._store_volume(values)
+            self._store_volume(values, fields)
             for method in tables:
-                self.tables[method] = BrickTable(values, self.frames, FOOTPRINTS[method])
+                self.tables[method] = BrickTable(values, self.frames, FOOTPRINTS[method],
+                                                 fields)
         else:
-            dtype = ti.f16 if values.dtype == np.float16 else ti.f32
-            self.values = ti.field(dtype, shape=values.shape)
-            self.values.from_numpy(np.ascontiguousarray(values))
+            self.values = fields.scalar(ti.f16 if values.dtype == np.float16 else ti.f32,
+                                        values.shape)
+            fields.fill(self.values, values)
         #: scene -> voxel coordinates, 3x4, as Python floats: a compile-time constant
         self.to_voxel = None if to_voxel is None else tuple(
             tuple(float(np.float32(v)) for v in row) for row in np.asarray(to_voxel))
@@ -116,7 +167,7 @@ class GpuDataset:
         self.to_padded = None if to_voxel is None else tuple(
             row[:3] + (float(np.float32(row[3] + lib.PAD)),) for row in self.to_voxel)
 
-    def _store_volume(self, values: np.ndarray) -> None:
+    def _store_volume(self, values: np.ndarray, fields: Fields) -> None:
         """One flat field: frames, then x, y, z (z contiguous), each volume padded."""
         pad = lib.PAD
         padded_shape = tuple(n + 2 * pad for n in self.grid_shape)
@@ -126,17 +177,21 @@ class GpuDataset:
         if total > MAX_ELEMENTS:
             raise ValueError(f"{self.name}: {total} voxels with padding, more than Taichi's "
                              f"32-bit field index reaches ({MAX_ELEMENTS})")
-        dtype = ti.f16 if values.dtype == np.float16 else ti.f32
-        self.values = ti.field(dtype, shape=total)
+        self.values = fields.scalar(ti.f16 if values.dtype == np.float16 else ti.f32, total)
         volumes = values if self.frames else values[None]
         width = ((0, 0),) + ((pad, pad),) * 3
-        # one padded frame at a time, so the peak is one frame more than the data
-        for f, volume in enumerate(volumes):
-            frame = np.pad(volume[None], width, mode="edge").ravel()
-            if len(volumes) == 1:
-                self.values.from_numpy(frame)
-            else:
-                lib.copy_into(self.values, frame, f * self.frame_stride)
+        field, stride = self.values, self.frame_stride
+
+        def fill() -> None:
+            # one padded frame at a time, so the peak is one frame more than the data
+            for f, volume in enumerate(volumes):
+                frame = np.pad(volume[None], width, mode="edge").ravel()
+                if len(volumes) == 1:
+                    field.from_numpy(frame)
+                else:
+                    lib.copy_into(field, frame, f * stride)
+
+        fields.fill_with(fill)
 
 
 def bspline_coefficients(values: np.ndarray, frames: int) -> np.ndarray:
@@ -161,10 +216,11 @@ def bspline_coefficients(values: np.ndarray, frames: int) -> np.ndarray:
 
 
 class Context:
-    def __init__(self, datasets: dict[str, GpuDataset], float_slots: int, int_slots: int):
+    def __init__(self, datasets: dict[str, GpuDataset], float_slots: int, int_slots: int,
+                 fields: Fields):
         self.datasets = datasets
-        self.uniforms = ti.field(ti.f32, shape=max(float_slots, 1))
-        self.int_uniforms = ti.field(ti.i32, shape=max(int_slots, 1))
-        self.camera = ti.field(ti.f32, shape=CAMERA_SIZE)
+        self.uniforms = fields.scalar(ti.f32, max(float_slots, 1))
+        self.int_uniforms = fields.scalar(ti.i32, max(int_slots, 1))
+        self.camera = fields.scalar(ti.f32, CAMERA_SIZE)
         #: samples evaluated and skipped by the last render (modules built to count them)
-        self.counters = ti.field(ti.i32, shape=2)
+        self.counters = fields.scalar(ti.i32, 2)

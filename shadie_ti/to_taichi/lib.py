@@ -189,8 +189,10 @@ def _linear(vol: ti.template(), offset, up):
 def bspline_weights(f):
     """Uniform cubic B-spline weights of the taps at offsets -1, 0, 1, 2."""
     g = 1.0 - f
-    return vec4(g * g * g / 6.0, (3.0 * f * f * f - 6.0 * f * f + 4.0) / 6.0,
-                (-3.0 * f * f * f + 3.0 * f * f + 3.0 * f + 1.0) / 6.0, f * f * f / 6.0)
+    f2 = f * f
+    f3 = f2 * f
+    return vec4(g * g * g, 3.0 * f3 - 6.0 * f2 + 4.0, -3.0 * f3 + 3.0 * f2 + 3.0 * f + 1.0,
+                f3) * (1.0 / 6.0)
 
 
 @ti.func
@@ -200,22 +202,30 @@ def bspline_derivatives(f):
 
 
 @ti.func
+def _dot4(w, a, b, c, d):
+    """w . (a, b, c, d), summed as a tree: a shorter dependency chain than a running sum."""
+    return (w[0] * a + w[1] * b) + (w[2] * c + w[3] * d)
+
+
+@ti.func
+def _row(vol: ti.template(), j, w):
+    """The 4 taps along z (contiguous in memory) from index j, weighted by w."""
+    return _dot4(w, _fetch(vol, j), _fetch(vol, j + 1), _fetch(vol, j + 2), _fetch(vol, j + 3))
+
+
+@ti.func
 def _cubic(vol: ti.template(), offset, up):
     b = ti.cast(up, ti.i32)
     f = up - ti.cast(b, ti.f32)
     i = _base_index(vol, offset, b - 1)
     sx, sy = ti.static(vol.strides[0]), ti.static(vol.strides[1])
     wx, wy, wz = bspline_weights(f[0]), bspline_weights(f[1]), bspline_weights(f[2])
-    result = 0.0
+    planes = vec4(0.0)
     for a in ti.static(range(4)):
-        plane = 0.0
-        for c in ti.static(range(4)):
-            row = 0.0
-            for e in ti.static(range(4)):  # innermost along z: contiguous in memory
-                row += wz[e] * _fetch(vol, i + a * sx + c * sy + e)
-            plane += wy[c] * row
-        result += wx[a] * plane
-    return result
+        j = i + a * sx
+        planes[a] = _dot4(wy, _row(vol, j, wz), _row(vol, j + sy, wz), _row(vol, j + 2 * sy, wz),
+                          _row(vol, j + 3 * sy, wz))
+    return _dot4(wx, planes[0], planes[1], planes[2], planes[3])
 
 
 @ti.func
@@ -227,23 +237,24 @@ def _cubic_gradient(vol: ti.template(), offset, up):
     sx, sy = ti.static(vol.strides[0]), ti.static(vol.strides[1])
     wx, wy, wz = bspline_weights(f[0]), bspline_weights(f[1]), bspline_weights(f[2])
     dx, dy, dz = bspline_derivatives(f[0]), bspline_derivatives(f[1]), bspline_derivatives(f[2])
-    gu = vec3(0.0)
+    value_yz = vec4(0.0)  # per x tap: the value weights over y and z
+    slope_y = vec4(0.0)   # d/dy
+    slope_z = vec4(0.0)   # d/dz
     for a in ti.static(range(4)):
-        value_y = 0.0  # sum over y and z with value weights
-        slope_y = 0.0  # d/dy
-        slope_z = 0.0  # d/dz
+        rows = vec4(0.0)
+        rows_dz = vec4(0.0)
         for c in ti.static(range(4)):
-            row = 0.0
-            row_dz = 0.0
-            for e in ti.static(range(4)):
-                v = _fetch(vol, i + a * sx + c * sy + e)
-                row += wz[e] * v
-                row_dz += dz[e] * v
-            value_y += wy[c] * row
-            slope_y += dy[c] * row
-            slope_z += wy[c] * row_dz
-        gu += vec3(dx[a] * value_y, wx[a] * slope_y, wx[a] * slope_z)
-    return gu
+            j = i + a * sx + c * sy
+            v0, v1 = _fetch(vol, j), _fetch(vol, j + 1)
+            v2, v3 = _fetch(vol, j + 2), _fetch(vol, j + 3)
+            rows[c] = _dot4(wz, v0, v1, v2, v3)
+            rows_dz[c] = _dot4(dz, v0, v1, v2, v3)
+        value_yz[a] = _dot4(wy, rows[0], rows[1], rows[2], rows[3])
+        slope_y[a] = _dot4(dy, rows[0], rows[1], rows[2], rows[3])
+        slope_z[a] = _dot4(wy, rows_dz[0], rows_dz[1], rows_dz[2], rows_dz[3])
+    return vec3(_dot4(dx, value_yz[0], value_yz[1], value_yz[2], value_yz[3]),
+                _dot4(wx, slope_y[0], slope_y[1], slope_y[2], slope_y[3]),
+                _dot4(wx, slope_z[0], slope_z[1], slope_z[2], slope_z[3]))
 
 
 @ti.func
@@ -668,6 +679,28 @@ def iv_select(always, never, a, b):
     elif never:
         out = b
     return out
+
+
+@ti.func
+def iv_at_least(m):
+    """What m can become by `m = max(m, x)` updates: [m, inf]."""
+    return vec2(m, INF)
+
+
+@ti.func
+def iv_at_most(m):
+    return vec2(-INF, m)
+
+
+@ti.func
+def iv_after_max(m, e):
+    """What m can be after `m = max(m, x)` for x in e."""
+    return vec2(m, ti.max(m, e[1]))
+
+
+@ti.func
+def iv_after_min(m, e):
+    return vec2(ti.min(m, e[0]), m)
 
 
 @ti.func

@@ -28,14 +28,25 @@ here, from the loop body, by an abstract interpretation over intervals:
    - `continue`, or the end of the body: nothing happened; `break` and `return`
      are effects; a nested loop that assigns only iteration-local variables has
      none (what it assigns is then unknown).
-3. The plan: the condition, the statements that compute its intervals at the
+3. When the loop is followed by nothing but `return R`, and a variable m is only
+   ever updated by `m = max(m, e)` in the loop (or only by min), read nowhere else
+   in it, and is the only thing R reads that the loop changes, the result decides:
+   - an update is also invisible when R is the same over every value m can take
+     after it, [m, max(m, hi(e))]: `clamp((m - low) / w, 0, 1)` is 0 for every
+     m <= low, so samples below `low` are skipped though they would raise m. Later
+     updates can only raise m, so the final R is the same (docs/compiled.md);
+   - if the loop changes nothing else, the ray stops (early termination) once R is
+     the same over [m, inf]: `clamp(m / w, 0, 1)` once m >= w.
+4. The plan: the condition, the statements that compute its intervals at the
    start of each chunk, the voxel ray whose bricks define the chunks (the first one
-   the condition reads), and the brick tables it needs. No plan when the condition
-   is never provable, reads no voxel ray, or grows past a budget.
+   the condition reads), the brick tables it needs, and the stopping condition. No
+   plan when the condition is never provable, reads no voxel ray, or grows past a
+   budget.
 
 What is proven is exact: a skipped chunk is one whose samples would not have
-changed any variable, so the image is the same with or without skipping (the
-tests render every shipped shader and random shaders both ways). No Taichi here.
+changed any variable (or, by 3, the result), so the image is the same with or
+without skipping (the tests render every shipped shader and random shaders both
+ways). No Taichi here.
 """
 
 from __future__ import annotations
@@ -73,6 +84,9 @@ class SkipPlan:
     prelude: list[ast.stmt]
     condition: ast.expr
     tables: set[tuple[str, str]] = field(default_factory=set)  # (dataset, method)
+    #: statements and condition that end the loop: the result can no longer change
+    stop_prelude: list[ast.stmt] = field(default_factory=list)
+    stop: ast.expr | None = None
 
 
 class _GiveUp(Exception):
@@ -99,16 +113,107 @@ class _Scope:
 
 def plan(emitter, loop: n.ForLinspace, facts: LoopFacts, rays: LoopRays,
          linspace: tuple[str, str, str, str], first: str, end: str,
-         instances: dict[str, n.FunctionInstance]) -> SkipPlan | None:
-    """The skip plan of `loop` (its chunk is samples `first`..`end`-1), or None."""
+         instances: dict[str, n.FunctionInstance], result: n.Expr | None = None
+         ) -> SkipPlan | None:
+    """The skip plan of `loop` (its chunk is samples `first`..`end`-1), or None.
+    `result` is the expression returned right after the loop, if that is all that
+    follows it."""
     analysis = _Analysis(emitter, facts, rays, linspace, first, end, instances)
+    analysis.saturating = _saturating(loop.body, facts, result)
     try:
         condition = analysis.block(loop.body, _Scope())
     except _GiveUp:
         return None
     if isinstance(condition, bool) or analysis.lead is None:
         return None
-    return SkipPlan(analysis.lead, analysis.prelude, condition, analysis.tables)
+    found = SkipPlan(analysis.lead, analysis.prelude, condition, analysis.tables)
+    if analysis.saturating is not None and _only_effect(
+            emitter, loop, facts, rays, linspace, first, end, instances, analysis.saturating):
+        name, op = analysis.saturating[:2]
+        current = ast.Name(f"u_{name}", ast.Load())
+        bounds = _lib("iv_at_least" if op == "max" else "iv_at_most", current)
+        stopping = _Analysis(emitter, facts, rays, linspace, first, end, instances)
+        stopping.saturating = analysis.saturating
+        try:
+            stop = stopping.unchanged_result(stopping.temp(bounds))
+        except _GiveUp:
+            return found
+        if stop is not False:
+            found.stop = ast.Constant(True) if stop is True else stop
+            found.stop_prelude = stopping.prelude
+    return found
+
+
+def _saturating(body: tuple[n.Stmt, ...], facts: LoopFacts, result: n.Expr | None
+                ) -> tuple[str, str, n.Expr] | None:
+    """(m, 'max' or 'min', R) when step 3 applies to the loop, else None."""
+    if result is None:
+        return None
+    changed = {x.id for x in walk_expr(result) if isinstance(x, n.Name)
+               and x.ref in ("var", "arg") and x.id in facts.assigned}
+    if len(changed) != 1:
+        return None
+    [name] = changed
+    if name in facts.declared:
+        return None
+    ops = set()
+    for stmt in walk_statements(body):
+        if isinstance(stmt, n.AugAssign) and target_name(stmt.target) == name:
+            return None
+        if isinstance(stmt, n.Assign) and target_name(stmt.target) == name:
+            other = _reduced(stmt)
+            if other is None:
+                return None
+            ops.add(stmt.value.op)  # type: ignore[union-attr]
+            exprs = [other]
+        else:
+            exprs = _statement_exprs_shallow(stmt)
+        for e in exprs:
+            if any(isinstance(x, n.Name) and x.id == name for x in walk_expr(e)):
+                return None  # read elsewhere in the loop: its exact value matters there
+    if len(ops) != 1:
+        return None
+    return name, ops.pop(), result
+
+
+def _reduced(stmt: n.Assign) -> n.Expr | None:
+    """For `m = max(m, e)` or `m = min(e, m)`: e."""
+    target, value = stmt.target, stmt.value
+    if not (isinstance(target, n.Name) and target.type == FLOAT and isinstance(value, n.BinOp)
+            and value.op in ("max", "min")):
+        return None
+    if _is_name(value.left, target.id):
+        return value.right
+    if _is_name(value.right, target.id):
+        return value.left
+    return None
+
+
+def _statement_exprs_shallow(stmt: n.Stmt) -> list[n.Expr]:
+    """The expressions of `stmt` itself (not of the statements nested in it)."""
+    if isinstance(stmt, (n.Assign, n.AugAssign)):
+        return [stmt.target, stmt.value]
+    if isinstance(stmt, (n.If, n.While)):
+        return [stmt.test]
+    if isinstance(stmt, n.ForLinspace):
+        return [stmt.start, stmt.stop, stmt.count]
+    if isinstance(stmt, n.ForRange):
+        return list(stmt.args)
+    if isinstance(stmt, (n.Return, n.ExprStmt)):
+        return [stmt.value]
+    return []
+
+
+def _only_effect(emitter, loop, facts, rays, linspace, first, end, instances,
+                 saturating) -> bool:
+    """Every path through the body changes nothing but m's reductions."""
+    probe = _Analysis(emitter, facts, rays, linspace, first, end, instances)
+    probe.saturating = saturating
+    probe.reductions_are_free = True
+    try:
+        return probe.block(loop.body, _Scope()) is True
+    except _GiveUp:
+        return False
 
 
 def _and(a: Cond, b: Cond) -> Cond:
@@ -162,6 +267,9 @@ class _Analysis:
         self.tables: set[tuple[str, str]] = set()
         self.cache: dict[str, ast.expr] = {}
         self.visits = 0
+        #: (m, op, R) of step 3, and whether m's reductions count as no effect at all
+        self.saturating: tuple[str, str, n.Expr] | None = None
+        self.reductions_are_free = False
 
     def temp(self, value: ast.expr, stem: str = "iv") -> ast.expr:
         key = ast.dump(value)
@@ -232,24 +340,37 @@ class _Analysis:
         return True
 
     def reduction(self, stmt: n.Assign, scope: _Scope) -> Cond:
-        """`m = max(m, e)` (or min) changes nothing when e cannot beat m."""
-        target, value = stmt.target, stmt.value
-        if not (isinstance(target, n.Name) and target.type == FLOAT and isinstance(value, n.BinOp)
-                and value.op in ("max", "min")):
+        """`m = max(m, e)` (or min) changes nothing when e cannot beat m; by step 3 its
+        change is invisible when the result is the same over what m can become."""
+        other = _reduced(stmt)
+        if other is None:
             return False
-        if _is_name(value.left, target.id):
-            other = value.right
-        elif _is_name(value.right, target.id):
-            other = value.left
-        else:
-            return False
+        saturating = self.saturating is not None and stmt.target.id == self.saturating[0]  # type: ignore[union-attr]
+        if saturating and self.reductions_are_free:
+            return True
         bounds = self.number(other, scope)
         if bounds is None:
             return False
-        current = self.emitter.expr(target)
-        if value.op == "max":
-            return _compare(_bound(bounds, 1), ast.LtE(), current)
-        return _compare(_bound(bounds, 0), ast.GtE(), current)
+        current = self.emitter.expr(stmt.target)
+        op = stmt.value.op  # type: ignore[union-attr]
+        if op == "max":
+            unchanged = _compare(_bound(bounds, 1), ast.LtE(), current)
+            after = _lib("iv_after_max", current, bounds)
+        else:
+            unchanged = _compare(_bound(bounds, 0), ast.GtE(), current)
+            after = _lib("iv_after_min", current, bounds)
+        if not saturating:
+            return unchanged
+        return _or(unchanged, self.unchanged_result(self.temp(after)))
+
+    def unchanged_result(self, bounds: ast.expr) -> Cond:
+        """The result R is one value while m ranges over `bounds` (step 3)."""
+        assert self.saturating is not None
+        name, _, result = self.saturating
+        value = self.number(result, _Scope().with_(name, bounds))
+        if value is None:
+            return False
+        return _compare(_bound(value, 0), ast.Eq(), _bound(value, 1))
 
     def neutral_update(self, stmt: n.AugAssign, scope: _Scope) -> Cond:
         """`x += e` changes nothing when e is exactly 0, `x *= e` when e is exactly 1."""
