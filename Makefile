@@ -7,12 +7,12 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint docs clean
+.PHONY: demo test lint docs bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet -e '.[dev,bench]'
 	touch $(STAMP)
 
 DATA_STAMP := data/.sample-data-complete
@@ -37,7 +37,11 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check shadie_ti tests
+	$(VENV)/bin/ruff check shadie_ti tests benchmarks
+
+# The Table 1 suite beside VTK (minutes); rewrites benchmarks/results and docs/benchmarks.md.
+bench: $(STAMP) $(DATA_STAMP)
+	$(PY) -m benchmarks --update-docs docs/benchmarks.md
 
 # Regenerate the generated parts of docs/language.md (builtins and diagnostics).
 docs: $(STAMP)

@@ -426,9 +426,16 @@ class _Emitter:
             rest = ast.BinOp(_name(total), ast.Sub(), _name(first))
             chunk += plan.stop_prelude + [ast.If(plan.stop, self.count(1, rest) + [ast.Break()],
                                                  [])]
-        chunk += [_assign(end, _call("_sl.chunk_end", _name(f"_d_{plan.lead.dataset}"),
-                                    _name(plan.lead.start), _name(plan.lead.step), _name(first),
-                                    _name(total)))]
+        lead = plan.lead
+        faces, spacing = self.fresh("faces"), self.fresh("spacing")
+        head.append(ast.Assign([ast.Tuple([_name(faces, ast.Store()), _name(spacing, ast.Store())],
+                                          ast.Store())],
+                               _call("_sl.chunk_steps", _name(f"_d_{lead.dataset}"),
+                                     *(_name(x) for x in (lead.start, lead.step, lead.inverse))),
+                               lineno=0))
+        chunk += [_assign(end, _call("_sl.chunk_end", _name(faces), _name(first), _name(total))),
+                  _assign(faces, _call("_sl.chunk_advance", _name(faces), _name(spacing),
+                                       _name(end)))]
         chunk += plan.prelude
         skipped = ast.BinOp(_name(end), ast.Sub(), _name(first))
         chunk.append(ast.If(plan.condition, self.count(1, skipped) + [

@@ -139,12 +139,17 @@ def ray_point(u0, du, k):
 @ti.func
 def voxel_ray(vol: ti.template(), base, slope, count):
     """The points base + k * slope, k in [0, count), as a padded voxel ray: its start, its
-    increment and whether every sample lies in the box (both ends do: the box is convex
-    and each coordinate is monotone in k)."""
+    increment, whether every sample lies in the box (both ends do: the box is convex
+    and each coordinate is monotone in k), and 1 / increment per axis (+inf where the
+    increment is 0), which `chunk_end` steps with."""
     u0 = voxel_point(vol, base)
     du = voxel_vector(vol, slope)
     inside = inside_box(vol, u0) and inside_box(vol, ray_point(u0, du, ti.max(count - 1, 0)))
-    return u0, du, inside
+    inverse = vec3(INF)
+    for a in ti.static(range(3)):
+        if du[a] != 0.0:
+            inverse[a] = 1.0 / du[a]
+    return u0, du, inside, inverse
 
 
 # ---------------------------------------------------------------------- 3D sampling
@@ -491,21 +496,30 @@ def _brick_of(vol: ti.template(), up):
 
 
 @ti.func
-def chunk_end(vol: ti.template(), u0, du, k, count):
-    """The first sample after `k` whose base voxel leaves the brick of sample k's (an
-    estimate: `chunk_range` bounds whatever the chunk really covers)."""
-    up = ray_point(u0, du, k)
-    brick = _brick_of(vol, up)
-    end = ti.cast(count, ti.f32)
-    for a in ti.static(range(3)):
-        # 1 / du is the same for the whole ray: the compiler computes it once
-        if du[a] > 0.0:
-            boundary = ti.cast((brick[a] + 1) * BRICK + PAD, ti.f32)
-            end = ti.min(end, ti.ceil(k + (boundary - up[a]) * (1.0 / du[a])))
-        elif du[a] < 0.0:
-            boundary = ti.cast(brick[a] * BRICK + PAD, ti.f32)
-            end = ti.min(end, ti.floor(k + (boundary - up[a]) * (1.0 / du[a])) + 1.0)
-    return ti.min(ti.max(ti.cast(end, ti.i32), k + 1), count)
+def chunk_steps(vol: ti.template(), u0, du, inverse):
+    """Where the ray crosses brick faces, in samples, for stepping chunk by chunk (the
+    classic voxel traversal of Amanatides and Woo, on bricks): per axis, the sample
+    position of the next face ahead of sample 0, and the samples between two faces
+    (+inf on an axis the ray does not move along). Chunks found this way are an
+    estimate: `chunk_range` bounds whatever a chunk really covers."""
+    brick = _brick_of(vol, u0)
+    ahead = ti.select(inverse >= 0.0, brick + 1, brick)
+    face = ti.cast(ahead * BRICK + PAD, ti.f32)
+    return (face - u0) * inverse, ti.abs(BRICK * inverse)
+
+
+@ti.func
+def chunk_end(faces, k, count):
+    """The first sample after `k` past the nearest brick face: faces are not recomputed
+    from the sample, so the chunks of a ray do not wait on each other."""
+    last = ti.min(ti.min(ti.min(faces[0], faces[1]), faces[2]), ti.cast(count, ti.f32))
+    return ti.min(ti.max(ti.cast(ti.floor(last), ti.i32) + 1, k + 1), count)
+
+
+@ti.func
+def chunk_advance(faces, spacing, end):
+    """The faces ahead of sample `end`: those before it move one brick on."""
+    return ti.select(faces < ti.cast(end, ti.f32), faces + spacing, faces)
 
 
 @ti.func

@@ -83,6 +83,7 @@ class VoxelRay:
     start: str
     step: str
     inside: str
+    inverse: str
 
 
 @dataclass
@@ -165,12 +166,11 @@ class RayFinder:
         assert value.slope is not None
         key = (dataset, ast.dump(value.base), ast.dump(value.slope))
         if key not in self._rays:
-            start, step, inside = (self.emitter.fresh(s) for s in ("u", "du", "in"))
-            ray = VoxelRay(dataset, value.base, value.slope, start, step, inside)
+            names = tuple(self.emitter.fresh(s) for s in ("u", "du", "in", "inv"))
+            ray = VoxelRay(dataset, value.base, value.slope, *names)
             self._rays[key] = ray
             self.found.rays.append(ray)
-            target = ast.Tuple([ast.Name(x, ast.Store()) for x in (start, step, inside)],
-                               ast.Store())
+            target = ast.Tuple([ast.Name(x, ast.Store()) for x in names], ast.Store())
             call = ast.Call(_dotted("_sl.voxel_ray"), [
                 ast.Name(f"_d_{dataset}", ast.Load()), value.base, value.slope,
                 ast.Name(self.count, ast.Load())], [])

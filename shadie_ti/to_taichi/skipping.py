@@ -126,7 +126,8 @@ def plan(emitter, loop: n.ForLinspace, facts: LoopFacts, rays: LoopRays,
         return None
     if isinstance(condition, bool) or analysis.lead is None:
         return None
-    found = SkipPlan(analysis.lead, analysis.prelude, condition, analysis.tables)
+    found = SkipPlan(analysis.lead, _needed(analysis.prelude, condition), condition,
+                     analysis.tables)
     if analysis.saturating is not None and _only_effect(
             emitter, loop, facts, rays, linspace, first, end, instances, analysis.saturating):
         name, op = analysis.saturating[:2]
@@ -140,8 +141,21 @@ def plan(emitter, loop: n.ForLinspace, facts: LoopFacts, rays: LoopRays,
             return found
         if stop is not False:
             found.stop = ast.Constant(True) if stop is True else stop
-            found.stop_prelude = stopping.prelude
+            found.stop_prelude = _needed(stopping.prelude, found.stop)
     return found
+
+
+def _needed(prelude: list[ast.stmt], condition: ast.expr) -> list[ast.stmt]:
+    """The statements of `prelude` that `condition` reads, directly or through others:
+    paths the analysis followed to a constant leave intervals nothing reads."""
+    wanted = {x.id for x in ast.walk(condition) if isinstance(x, ast.Name)}
+    kept: list[ast.stmt] = []
+    for stmt in reversed(prelude):
+        assert isinstance(stmt, ast.Assign) and isinstance(stmt.targets[0], ast.Name)
+        if stmt.targets[0].id in wanted:
+            kept.append(stmt)
+            wanted |= {x.id for x in ast.walk(stmt.value) if isinstance(x, ast.Name)}
+    return kept[::-1]
 
 
 def _saturating(body: tuple[n.Stmt, ...], facts: LoopFacts, result: n.Expr | None
@@ -390,10 +404,16 @@ class _Analysis:
             return self.condition(e, scope)
         return self.number(e, scope)
 
-    def invariant(self, e: n.Expr, scope: _Scope) -> bool:
-        if scope.function:
-            return not any(isinstance(x, n.Name) and x.ref in ("var", "arg") for x in walk_expr(e))
-        return self.facts.invariant(e)
+    def point(self, e: n.Expr, scope: _Scope) -> bool:
+        """`e` has one value over the whole chunk, known at its start: it reads no
+        variable of the iteration (variables from outside the loop keep their values
+        while no sample has an effect)."""
+        for x in walk_expr(e):
+            if isinstance(x, n.Name) and x.ref in ("var", "arg"):
+                if scope.function or x.id in self.facts.declared or x.id == self.facts.var \
+                        or scope.get(x.id)[0]:
+                    return False
+        return True
 
     def name(self, e: n.Name, scope: _Scope) -> object:
         known, value = scope.get(e.id)
@@ -402,18 +422,12 @@ class _Analysis:
         if e.id == self.facts.var and self.facts.counts[e.id] == 0:
             names = (*self.linspace, self.first, self.end)
             return self.temp(_lib("iv_linspace", *(ast.Name(x, ast.Load()) for x in names)))
-        if e.id in self.facts.declared:
-            return None  # assigned on a path this analysis does not follow (a nested loop)
-        # a variable from outside the loop: unchanged while no sample has an effect
-        if e.type == BOOLEAN:
-            value = self.emitter.expr(e)
-            return (value, ast.UnaryOp(ast.Not(), value))
-        return self.temp(_lib("iv_point", self.emitter.expr(e)))
+        return None  # assigned on a path this analysis does not follow (a nested loop)
 
     def number(self, e: n.Expr, scope: _Scope) -> ast.expr | None:
         if e.type not in (FLOAT, INT):
             return None
-        if self.invariant(e, scope):
+        if self.point(e, scope):
             return self.temp(_lib("iv_point", self.emitter.expr(e)))
         if isinstance(e, n.Name):
             value = self.name(e, scope)
@@ -503,7 +517,7 @@ class _Analysis:
         """(always, never) for a boolean expression, or None when nothing is known."""
         if e.type != BOOLEAN:
             return None
-        if self.invariant(e, scope):
+        if self.point(e, scope):
             value = self.temp(self.emitter.expr(e), "c")
             return value, ast.UnaryOp(ast.Not(), value)
         if isinstance(e, n.Name):
