@@ -115,15 +115,17 @@ def naive_kernels(volume: np.ndarray, box_lo, box_hi, samples: int):
     """A Taichi MIP and compositing written by hand: `(camera field, mip, composite)`.
 
     Both take the image (an (H, W, 4) float32 array) and read the camera from the
-    24-float camera field that `shadie_ti.runtime.camera_values` fills, so they cast
-    the same rays as Shadie-Ti.
+    camera field that `shadie_ti.runtime.camera_values` fills, so they cast the same
+    rays as Shadie-Ti.
     """
     import taichi as ti
 
     nx, ny, nz = volume.shape
     ct = ti.field(ti.f32, shape=volume.shape)
     ct.from_numpy(np.ascontiguousarray(volume, dtype=np.float32))
-    camera = ti.field(ti.f32, shape=24)
+    from shadie_ti.to_taichi.footer import CAMERA_SIZE
+
+    camera = ti.field(ti.f32, shape=CAMERA_SIZE)
     lo = ti.math.vec3(*[float(v) for v in box_lo])
     hi = ti.math.vec3(*[float(v) for v in box_hi])
     scale = ti.math.vec3(nx / float(box_hi[0] - box_lo[0]), ny / float(box_hi[1] - box_lo[1]),

@@ -14,10 +14,16 @@ from .ast_types import CompileError, render_all
 from .ast_types.nodes import Module
 from .pipeline import ShaderFileError, compile
 
+COMMANDS = ("check", "render", "view", "compile", "sample-data", "info")
+
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] not in COMMANDS and not argv[0].startswith("-"):
+        argv.insert(0, "view")  # `shadie FILE` is `shadie view FILE`
     parser = argparse.ArgumentParser(
-        prog="shadie", description="Shadie-Ti: Python-syntax volume shaders on Taichi.")
+        prog="shadie", description="Shadie-Ti: Python-syntax volume shaders on Taichi. "
+                                   "`shadie FILE` opens the viewer (shadie view FILE).")
     parser.add_argument("--version", action="version", version=f"shadie {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     check = sub.add_parser("check", help="type-check shaders; diagnostics on stderr",
@@ -46,6 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     render.add_argument("--view", choices=("x", "y", "z", "-x", "-y", "-z"),
                         help="an orthographic view along an axis instead of the orbit camera")
     render.add_argument("--time", type=float, default=0.0, help="T, in seconds (default 0)")
+    render.add_argument("--pan", type=_pair, default=(0.0, 0.0), metavar="X,Y",
+                        help="move the orbit's centre along the image's right and up, scene "
+                             "units (default 0,0)")
     render.add_argument("--background", type=_rgb, default=(0.0, 0.0, 0.0), metavar="R,G,B",
                         help="colour of rays that miss the box (default 0,0,0)")
     render.add_argument("--set", action="append", default=[], type=_assignment,
@@ -57,6 +66,26 @@ def main(argv: list[str] | None = None) -> int:
     render.add_argument("--no-skip", action="store_true",
                         help="evaluate every sample: no empty-space skipping (the same image; "
                              "for comparison)")
+    view = sub.add_parser("view", help="open the interactive viewer (also: shadie FILE)",
+                          description="Open a window on the shader: drag to turn, right-drag "
+                                      "to zoom, shift- or middle-drag to pan; the panel has the "
+                                      "parameters; the file is watched and reloaded on save. "
+                                      "docs/viewer.md has every key.")
+    view.add_argument("file", metavar="FILE", help="a shader (.py) or a compiled module (.ti.py)")
+    view.add_argument("--size", type=_size, default=(512, 512), metavar="WxH",
+                      help="window size in pixels (default 512x512)")
+    view.add_argument("--time", type=float, default=0.0, help="T to start at, in seconds")
+    view.add_argument("--set", action="append", default=[], type=_assignment,
+                      metavar="NAME=VALUE", help="start a parameter at VALUE (repeatable)")
+    view.add_argument("--data", action="append", default=[], type=_assignment,
+                      metavar="NAME=PATH", help="read a dataset from PATH (repeatable)")
+    view.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu",
+                      help="where kernels run (default cpu)")
+    view.add_argument("-p", "--progressive", action="store_true",
+                      help="while the view moves, render one ray per 2x2 pixels (refined when "
+                           "still)")
+    view.add_argument("--exr", action="store_true",
+                      help="Return saves EXR (float RGBA) instead of PNG")
     comp = sub.add_parser("compile", help="print the generated Taichi module",
                           description="Print (or write) the Taichi module a shader compiles to. "
                                       "It runs with `shadie render` like the shader itself.")
@@ -86,6 +115,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.command == "render":
         return render_command(args, parser)
+    if args.command == "view":
+        return view_command(args, parser)
     if args.command == "compile":
         return compile_command(args.file, args.output)
     return check_command(args.files, as_json=args.json, summary=args.summary)
@@ -99,6 +130,14 @@ def _size(text: str) -> tuple[int, int]:
     if w < 1 or h < 1:
         raise argparse.ArgumentTypeError(f"the size must be at least 1x1, not {text!r}")
     return w, h
+
+
+def _pair(text: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y such as 0.1,-0.05, not {text!r}") from None
+    return x, y
 
 
 def _rgb(text: str) -> tuple[float, float, float]:
@@ -141,7 +180,7 @@ def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
         frame = shader.render(
             width, height, yaw=args.yaw, pitch=args.pitch, view=args.view, time=args.time,
             distance=args.distance if args.distance is not None else DEFAULT_DISTANCE,
-            fov=args.fov if args.fov is not None else DEFAULT_FOV,
+            fov=args.fov if args.fov is not None else DEFAULT_FOV, pan=args.pan,
             params=params, background=args.background)
         frame.save(args.output)
     except CompileError as err:
@@ -154,6 +193,34 @@ def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
         print(f"shadie render: error: {err}", file=sys.stderr)
         return 2
     return 0
+
+
+def view_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from .runtime import ShaderRuntimeError
+    from .ui import NoWindow, view
+    from .volumes4d import DataError
+
+    try:
+        params = {name: _parse_value(value) for name, value in args.set}
+    except ValueError as err:
+        parser.error(f"--set: {err}")
+    try:
+        return view(args.file, arch=args.arch, datasets=dict(args.data), sets=params,
+                    time_=args.time, progressive=args.progressive, exr=args.exr, size=args.size)
+    except NoWindow as err:
+        print(err, file=sys.stderr)
+        return 1
+    except CompileError as err:
+        print(render_all(err.diagnostics, err.source), file=sys.stderr)
+        return 1
+    except (ShaderFileError, DataError, ShaderRuntimeError) as err:
+        print(err, file=sys.stderr)
+        return 1
+    except ValueError as err:
+        print(f"shadie view: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
 
 
 def _print_warnings(warnings: list, path: str) -> None:

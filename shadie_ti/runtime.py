@@ -123,6 +123,8 @@ class Shader:
         table = module.SHADIE
         #: lines of the march loops that skip empty space (docs/compiled.md)
         self.skipping: list[int] = list(table.get("skipping", ()))
+        #: whether the shader reads T (the viewer offers play and a time slider)
+        self.uses_time = bool(table.get("time", True))
         self.result_type = table["result"]
         self.params: dict[str, Param] = {
             p["name"]: Param(p["name"], p["kind"], p["type"],
@@ -146,7 +148,7 @@ class Shader:
                                    to_voxel, self._fields, tuple(decl.get("tables", ())))
         floats = 1 + sum(p.size for p in self.params.values() if p.field == "_u")
         ints = sum(1 for p in self.params.values() if p.field == "_i")
-        self.context = Context(gpu, floats, ints, self._fields)
+        self.context = Context(gpu, floats, ints, self._fields, len(table["datasets"]))
         self._fields.finalize()
         self._float_values = np.zeros(max(floats, 1), np.float32)
         self._int_values = np.zeros(max(ints, 1), np.int32)
@@ -188,10 +190,18 @@ class Shader:
                pitch: float = 0.0, distance: float = DEFAULT_DISTANCE, fov: float = DEFAULT_FOV,
                pan: Sequence[float] = (0.0, 0.0), view: str | None = None, time: float = 0.0,
                params: Mapping[str, object] | None = None,
-               background: Sequence[float] = (0.0, 0.0, 0.0)) -> Frame:
-        """Render one frame. Nothing here recompiles: it writes uniforms and launches."""
+               background: Sequence[float] = (0.0, 0.0, 0.0),
+               rows: tuple[int, int] | None = None) -> Frame:
+        """Render one frame. Nothing here recompiles: it writes uniforms and launches.
+
+        `rows=(top, bottom)` renders only those rows of the width x height image (a
+        band, `rgba` of shape (bottom - top, width, 4)): the same pixels as the full
+        image has there, for rendering a frame in pieces."""
         if width < 1 or height < 1:
             raise ValueError(f"image size must be at least 1x1, not {width}x{height}")
+        top, bottom = rows if rows is not None else (0, height)
+        if not 0 <= top < bottom <= height:
+            raise ValueError(f"rows must be within 0..{height} and not empty, not {rows!r}")
         if self._fields is None:
             raise ShaderRuntimeError(f"{self.path.name}: the shader was closed")
         values = self.param_values(params)
@@ -206,15 +216,27 @@ class Shader:
         self.context.int_uniforms.from_numpy(self._int_values)
         camera = camera_values(width, height, yaw=yaw, pitch=pitch, distance=distance, fov=fov,
                                pan=pan, view=view, scene=self.scene, background=background)
+        from .to_taichi.footer import CAMERA_SLOTS
+
+        camera[CAMERA_SLOTS["region"]:CAMERA_SLOTS["region"] + 4] = (top, 0, height, width)
         self.context.camera.from_numpy(camera)
-        out = np.zeros((height, width, 4), np.float32)
+        out = np.zeros((bottom - top, width, 4), np.float32)
         self.context.counters.fill(0)
+        self.context.frames.fill(np.nan)
         self._launch(out)
-        metadata = {"time": time, "view": view, "yaw": yaw, "pitch": pitch, "params": values}
+        metadata = {"time": time, "view": view, "yaw": yaw, "pitch": pitch, "params": values,
+                    "frames": self._frames_shown()}
         if self.counts_samples:
             evaluated, skipped = (int(v) for v in self.context.counters.to_numpy())
             metadata["samples"] = {"evaluated": evaluated, "skipped": skipped}
         return Frame(out, metadata)
+
+    def _frames_shown(self) -> dict[str, float]:
+        """For each 4D dataset whose frame was the same for every sample of the render
+        (one that depends on T and parameters only): that frame, in [0, frames)."""
+        values = self.context.frames.to_numpy()
+        return {name: float(values[i]) for i, name in enumerate(self.datasets)
+                if self.datasets[name].frames and np.isfinite(values[i])}
 
     def _launch(self, out: np.ndarray) -> None:
         import taichi as ti
@@ -316,12 +338,13 @@ def camera_values(width: int, height: int, *, yaw: float, pitch: float, distance
 
 
 def load(path: str | Path, arch: str = "cpu",
-         datasets: Mapping[str, str | Path] | None = None, skip: bool = True,
+         datasets: Mapping[str, str | Path | Dataset] | None = None, skip: bool = True,
          count_samples: bool = False) -> Shader:
     """Compile the shader at `path` (or import a `*.ti.py` module) and bind its data.
 
     `datasets` maps declared dataset names to paths that replace the declared ones
-    (relative paths in the shader are relative to its folder; these to the caller's).
+    (relative paths in the shader are relative to its folder; these to the caller's), or
+    to `Dataset`s already read (the viewer's reload reuses them).
     `skip=False` compiles without empty-space skipping (the same image, every sample
     evaluated: for comparison); `count_samples=True` compiles loops that count the samples
     they evaluate and skip, reported in `Frame.metadata["samples"]` (slower). Raises
@@ -359,6 +382,9 @@ def load(path: str | Path, arch: str = "cpu",
     loaded: dict[str, Dataset] = {}
     for decl in module.SHADIE["datasets"]:
         name = decl["name"]
+        if isinstance(overrides.get(name), Dataset):
+            loaded[name] = overrides[name]
+            continue
         where = Path(overrides[name]) if name in overrides else path.parent / decl["path"]
         loaded[name] = read_dataset(where, decl["kind"], decl["options"])
     scene = place(loaded)

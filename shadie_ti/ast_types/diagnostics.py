@@ -28,6 +28,12 @@ class Diagnostic:
     span: Span
     notes: tuple[str, ...] = ()
 
+    @property
+    def header(self) -> str:
+        """`file:line:col: severity[code]: message`, the first line of `render`."""
+        span = self.span
+        return f"{span.file}:{span.line}:{span.col}: {self.severity}[{self.code}]: {self.message}"
+
     def to_json(self) -> dict:
         return {
             "code": self.code, "severity": self.severity, "message": self.message,
@@ -79,7 +85,7 @@ class CompileError(Exception):
 def render(diag: Diagnostic, source: str | None) -> str:
     """The diagnostic as users see it: header, source line, caret underline, notes."""
     span = diag.span
-    lines = [f"{span.file}:{span.line}:{span.col}: {diag.severity}[{diag.code}]: {diag.message}"]
+    lines = [diag.header]
     text = _source_line(source, span.line)
     if text is not None and text.strip():
         shown = text.expandtabs(8) if "\t" in text else text

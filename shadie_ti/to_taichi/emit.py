@@ -162,6 +162,8 @@ class _Emitter:
         self.skipping: list[int] = []
         #: parameters read by the function being emitted (its prologue loads them)
         self.params_read: set[str] = set()
+        #: the shader reads T somewhere
+        self.reads_time = False
         #: what the function returns right after the loop being emitted, if nothing else
         #: follows it (skipping.py, step 3)
         self.result_after: n.Expr | None = None
@@ -200,6 +202,7 @@ class _Emitter:
                         "field": self.slots[p.name].field, "slot": self.slots[p.name].slot}
                        for p in m.params],
             "skipping": sorted(self.skipping),
+            "time": self.reads_time,
         }
         build_body: list[ast.stmt] = [
             _assign("_u", _attr("_ctx.uniforms")),
@@ -213,6 +216,7 @@ class _Emitter:
                     _attr(f"_d_{d.name}.tables"), _const(method), ast.Load())))
         if self.count_samples:
             build_body.append(_assign("_s_counts", _attr("_ctx.counters")))
+        build_body.append(_assign("_s_frames", _attr("_ctx.frames")))
         build_body.extend(functions)
         build_body.append(self.kernel())
         build_body.append(ast.Return(_name("_s_render")))
@@ -371,6 +375,13 @@ class _Emitter:
         flag = self.break_flags[-1] if self.break_flags else None
         return ([_assign(flag, _const(1))] if flag else []) + [ast.Break()]
 
+    def frame_report(self, dataset: str, pair: str) -> ast.stmt:
+        """`ctx.frames[i] = frame` for a 4D frame that serves the whole loop: the viewer
+        shows which frame of the breathing cycle is on screen."""
+        index = [d.name for d in self.module_node.datasets].index(dataset)
+        slot = ast.Subscript(_name("_s_frames"), _const(index), ast.Store())
+        return ast.Assign([slot], _call("_sl.frame_position", _name(pair)), lineno=0)
+
     def count(self, which: int, amount: ast.expr) -> list[ast.stmt]:
         """With `count_samples`: add `amount` to counter 0 (evaluated) or 1 (skipped)."""
         if not self.count_samples:
@@ -524,6 +535,7 @@ class _Emitter:
             return _name(f"_d_{e.id}")
         if e.ref == "predefined":
             if e.id == "T":
+                self.reads_time = True
                 return ast.Subscript(_name("_u"), _const(0), ast.Load())
             if e.id == "pi":
                 return _const(3.141592653589793)

@@ -217,10 +217,13 @@ def bspline_coefficients(values: np.ndarray, frames: int) -> np.ndarray:
 
 class Context:
     def __init__(self, datasets: dict[str, GpuDataset], float_slots: int, int_slots: int,
-                 fields: Fields):
+                 fields: Fields, dataset_count: int = 0):
         self.datasets = datasets
         self.uniforms = fields.scalar(ti.f32, max(float_slots, 1))
         self.int_uniforms = fields.scalar(ti.i32, max(int_slots, 1))
         self.camera = fields.scalar(ti.f32, CAMERA_SIZE)
         #: samples evaluated and skipped by the last render (modules built to count them)
         self.counters = fields.scalar(ti.i32, 2)
+        #: per dataset (in declaration order), the 4D frame the last render showed, where
+        #: one frame served the whole image (NaN otherwise)
+        self.frames = fields.scalar(ti.f32, max(dataset_count, 1))

@@ -26,8 +26,9 @@ CAMERA_SLOTS = {
     "box_lo": 13,
     "box_hi": 16,
     "background": 19,
+    "region": 22,         # row offset, column offset, full height, full width (0: the image)
 }
-CAMERA_SIZE = 24
+CAMERA_SIZE = 26
 
 
 @ti.func
@@ -86,8 +87,17 @@ def to_rgba(value, result: ti.template(), background):
 @ti.func
 def pixel(shader: ti.template(), camera: ti.template(), result: ti.template(), row, col,
           height, width):
+    """The colour of pixel (row, col) of the height x width image being written; when the
+    camera's region says so, that image is a band of a larger one (progressive rendering
+    writes a frame in slabs of rows)."""
+    region = ti.static(CAMERA_SLOTS["region"])
+    full_row = row + ti.cast(camera[region], ti.i32)
+    full_col = col + ti.cast(camera[region + 1], ti.i32)
+    full_height = ti.select(camera[region + 2] > 0.5, ti.cast(camera[region + 2], ti.i32),
+                            height)
+    full_width = ti.select(camera[region + 3] > 0.5, ti.cast(camera[region + 3], ti.i32), width)
     background = _vec(camera, CAMERA_SLOTS["background"])
-    origin, direction = camera_ray(camera, row, col, height, width)
+    origin, direction = camera_ray(camera, full_row, full_col, full_height, full_width)
     lo = _vec(camera, CAMERA_SLOTS["box_lo"])
     hi = _vec(camera, CAMERA_SLOTS["box_hi"])
     t_near, t_far = clip_to_box(origin, direction, lo, hi)

@@ -318,6 +318,12 @@ def frame_pair(vol: ti.template(), frame):
 
 
 @ti.func
+def frame_position(pair):
+    """Where in [0, frames) a frame pair lies: f0 + w."""
+    return pair[0] + pair[2]
+
+
+@ti.func
 def _frame_offset(vol: ti.template(), f):
     return ti.cast(f, ti.i32) * ti.static(vol.frame_stride)
 

@@ -186,6 +186,7 @@ class RayFinder:
             self.found.hoisted.append(ast.Assign([ast.Name(name, ast.Store())], ast.Call(
                 _dotted("_sl.frame_pair"), [ast.Name(f"_d_{dataset}", ast.Load()), emitted], []),
                 lineno=0))
+            self.found.hoisted.append(self.emitter.frame_report(dataset, name))
         return self.found.pairs[key]
 
     # ------------------------------------------------------------------ step 3

@@ -1,0 +1,147 @@
+"""The GGUI window (Taichi's Vulkan UI): input in, panel and image out.
+
+Facts this relies on (measured, docs/viewer.md): events carry only a key name, so
+both queues are drained every frame and buttons are read with `is_pressed`; there
+is no wheel and no motion event (the cursor is polled); widgets are immediate mode
+and do not swallow clicks (the viewer hit-tests the panel); `set_image` does not
+persist and is fastest from a `ti.Vector.field`; headless windows
+(`show_window=False`) must not `show()` and have no input.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .viewer import Input, Viewer
+
+PANEL_PIXELS = 270  # wide enough for a slider and its label
+LINE_PIXELS = 24
+MOUSE_KEYS = {"LMB", "RMB", "MMB"}
+MODIFIERS = {"Shift", "Control", "Alt", "CapsLock"}
+
+
+class Window:
+    def __init__(self, title: str, size: tuple[int, int], headless: bool = False):
+        import taichi as ti
+
+        self.ti = ti
+        self.headless = headless
+        self.window = ti.ui.Window(title, size, vsync=False, show_window=not headless,
+                                   fps_limit=60)
+        self.canvas = self.window.get_canvas()
+        self.gui = self.window.get_gui()
+        self._display = None  # (shape, Fields, field)
+
+    @property
+    def running(self) -> bool:
+        return self.headless or self.window.running
+
+    def poll(self, now: float) -> Input:
+        """The real input of this frame (a headless window has none)."""
+        size = tuple(self.window.get_window_shape())
+        if self.headless:
+            return Input(size=size, now=now)  # type: ignore[arg-type]
+        keys = [e.key for e in self.window.get_events(self.ti.ui.PRESS)]
+        self.window.get_events(self.ti.ui.RELEASE)  # unread releases pile up otherwise
+        held = {k for k in ("LMB", "RMB", "MMB", "Shift") if self.window.is_pressed(k)}
+        cursor = tuple(self.window.get_cursor_pos())
+        return Input(size=size, cursor=cursor, held=frozenset(held),  # type: ignore[arg-type]
+                     keys=tuple(k for k in keys if k not in MOUSE_KEYS | MODIFIERS), now=now)
+
+    def panel(self, viewer: Viewer, status: list[str]) -> dict[str, object]:
+        """Draw the panel; what its widgets changed this frame."""
+        changes: dict[str, object] = {}
+        controls = viewer.values.controls
+        error = viewer.error.splitlines() if viewer.error else []
+        lines = len(status) + len(error) + len(controls) + 5 + (3 if viewer.shader.uses_time else 0)
+        width, height = self.window.get_window_shape()
+        fraction = min(0.98, (40 + LINE_PIXELS * lines) / max(height, 1))
+        across = min(0.6, PANEL_PIXELS / max(width, 1))
+        viewer.panel = (0.0, 0.0, across, fraction)
+        with self.gui.sub_window("Shadie-Ti", 0.0, 0.0, across, fraction) as g:
+            for line in status:
+                g.text(line)
+            for line in error:
+                g.text(line, color=(1.0, 0.45, 0.35))
+            if viewer.shader.uses_time:
+                playing = g.checkbox("play [space]", viewer.playing)
+                if playing != viewer.playing:
+                    changes["@play"] = playing
+                t = g.slider_float("T (s)", viewer.time, 0.0, viewer.span)
+                if np.float32(t) != np.float32(viewer.time):
+                    changes["@time"] = t
+                speed = g.slider_float("speed", viewer.speed, 0.0, 4.0)
+                if np.float32(speed) != np.float32(viewer.speed):
+                    changes["@speed"] = speed
+            self._parameters(g, viewer, changes)
+            for line in viewer.help():
+                g.text(line)
+        return changes
+
+    def _parameters(self, g, viewer: Viewer, changes: dict[str, object]) -> None:
+        values = viewer.values
+        selected = values.controls[values.selected].label if values.controls else None
+        done: set[str] = set()
+        for control in values.controls:
+            param = viewer.shader.params[control.param]
+            mark = ">" if control.label == selected else " "
+            key = f" [{control.key}]" if control.key else ""
+            if control.component is not None and param.size == 3 and control.param not in done \
+                    and param.min is not None and param.min >= 0 and param.max is not None \
+                    and param.max <= 1:
+                # a colour: one editor for the three components
+                done.add(control.param)
+                sel = ">" if selected and selected.startswith(control.param + ".") else " "
+                rgb = values.values[control.param]
+                got = g.color_edit_3(f"{sel} {control.param}{key}##{control.param}", rgb)
+                for i, (a, b) in enumerate(zip(got, rgb)):
+                    if np.float32(a) != np.float32(b):
+                        changes[f"{control.param}.{'xyz'[i]}"] = float(a)
+                continue
+            if control.param in done:
+                continue
+            label = f"{mark} {control.label}{key}##{control.label}"
+            current = values.get(control)
+            if control.kind == "bool":
+                got = g.checkbox(label, bool(current))
+                if got != current:
+                    changes[control.label] = got
+            elif control.kind == "int":
+                got = g.slider_int(label, int(current), int(control.lo), int(control.hi))
+                if got != current:
+                    changes[control.label] = got
+            else:
+                got = g.slider_float(label, float(current), float(control.lo), float(control.hi))
+                if np.float32(got) != np.float32(current):
+                    changes[control.label] = got
+
+    def show(self, image: np.ndarray) -> None:
+        """Put an (H, W, 4) image (row 0 at the top) on the canvas."""
+        from ..to_taichi.fields import Fields
+
+        height, width = image.shape[:2]
+        if self._display is None or self._display[0] != (width, height):
+            if self._display is not None:
+                self._display[1].destroy()
+            fields = Fields()
+            target = fields.vector(3, self.ti.f32, (width, height))
+            fields.finalize()
+            self._display = ((width, height), fields, target)
+        pixels = np.clip(image[::-1, :, :3], 0.0, 1.0).transpose(1, 0, 2)
+        self._display[2].from_numpy(np.ascontiguousarray(pixels, dtype=np.float32))
+        self.canvas.set_image(self._display[2])
+
+    def grab(self) -> np.ndarray:
+        """What the window shows, (H, W, 3) float, row 0 at the top (before `present`)."""
+        pixels = self.window.get_image_buffer_as_numpy()
+        return pixels[:, ::-1, :3].transpose(1, 0, 2)
+
+    def present(self) -> None:
+        if not self.headless:
+            self.window.show()
+
+    def close(self) -> None:
+        if self._display is not None:
+            self._display[1].destroy()
+            self._display = None
+        self.window.destroy()

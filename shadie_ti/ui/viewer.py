@@ -1,0 +1,347 @@
+"""The viewer's state and its frame step, independent of the window that shows it.
+
+`Viewer.step(Input) -> Shown` is one frame: it applies the keys pressed and the
+drags in progress (camera.py), the panel's changes (controls.py), advances the time
+when playing, reloads the shader when its file or data changed (watch.py), and
+renders one bounded piece of the view (progressive.py). The window front (ggui.py,
+legacy.py) polls the real input into an `Input`; the tests build `Input`s by hand.
+
+Keys: a parameter's key selects it, Tab cycles, Up/Down step it (Left/Right finely),
+space plays and pauses T, Backspace resets the camera, Return saves the view at full
+resolution beside the shader (PNG, or EXR with `--exr`) and prints the `shadie
+render` command that reproduces it, Escape quits.
+
+A client of the public API only (`shadie_ti.load`, `Shader.render`, `Shader.params`).
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+import time as clock
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..ast_types import CompileError, render_all
+from .camera import Camera, Drag
+from .controls import Values
+from .progressive import Progressive, Shown
+from .watch import Watcher, signature
+
+#: keys the viewer itself uses (parameter keys are letters)
+KEYS = {"Tab": "cycle", "Up": "up", "Down": "down", "Left": "left", "Right": "right",
+        " ": "play", "BackSpace": "reset", "Return": "save", "Escape": "quit"}
+#: the time slider's span when no 4D dataset says how long its cycle is
+DEFAULT_SPAN = 10.0
+#: seconds the window size must stay the same before the render size follows it
+RESIZE_SETTLE = 0.25
+
+
+@dataclass
+class Input:
+    """One frame's input: window size in pixels, cursor in window fractions (y up), the
+    mouse buttons and modifiers held ('LMB', 'RMB', 'MMB', 'Shift'), the keys pressed
+    since the last frame, the clock, and the values the panel's widgets changed
+    (control labels, or '@time', '@speed', '@play')."""
+
+    size: tuple[int, int]
+    cursor: tuple[float, float] = (0.5, 0.5)
+    held: frozenset[str] = frozenset()
+    keys: tuple[str, ...] = ()
+    now: float = 0.0
+    widgets: dict[str, object] = field(default_factory=dict)
+
+
+def _message(err: Exception) -> str:
+    if isinstance(err, CompileError):
+        return "\n".join(d.header for d in err.diagnostics if d.severity == "error")
+    return str(err).strip()
+
+
+class Viewer:
+    def __init__(self, path: str | Path, *, arch: str = "cpu",
+                 datasets: dict[str, str] | None = None, sets: dict[str, object] | None = None,
+                 time: float = 0.0, progressive: bool = False, exr: bool = False,
+                 size: tuple[int, int] = (512, 512), log=None):
+        self.path = Path(path)
+        self.arch = arch
+        self.overrides = dict(datasets or {})
+        self.exr = exr
+        self.log = log or (lambda line: print(line, file=sys.stderr))
+        self.cache: dict[tuple, tuple[tuple, object]] = {}
+        self.shader = self._load()  # the first load's errors go to the caller
+        self.values = Values(self.shader.params, self.shader.param_values(sets))
+        self.home = Camera()
+        self.camera = self.home
+        self.time, self.speed, self.playing = float(time), 1.0, False
+        self.progressive = Progressive(2 if progressive else 1)
+        self.size = size
+        self._size_seen = (size, 0.0)
+        self.drag: Drag | None = None
+        self.drag_buttons: frozenset[str] = frozenset()
+        self.panel = (0.0, 0.0, 0.0, 0.0)  # x, y from the top, width, height (fractions)
+        self.error: str | None = None
+        self.saved: list[tuple[Path, str]] = []
+        self.frames: dict[str, float] = {}
+        self.quit = False
+        self.fps = 0.0
+        self._last_now: float | None = None
+        self.watcher = Watcher(self._watched())
+
+    # ------------------------------------------------------------------ loading
+
+    def _declared(self):
+        """(name, kind, path, options) of each dataset, from the front end (cheap)."""
+        if self.path.name.endswith(".ti.py"):
+            return None
+        from ..pipeline import compile
+
+        return [(d.name, d.kind, d.path, d.option_dict) for d in compile(self.path).module.datasets]
+
+    def _data_path(self, name: str, path: str) -> Path:
+        from ..volumes4d.readers import resolve_path
+
+        where = Path(self.overrides[name]) if name in self.overrides else self.path.parent / path
+        try:
+            return resolve_path(where)
+        except Exception:  # noqa: BLE001 - the loader reports a missing file properly
+            return where
+
+    def _load(self):
+        """Compile and load the shader, reusing datasets whose files have not changed, and
+        launch it once (compiles the kernel; a Taichi error shows here, not later)."""
+        import shadie_ti
+
+        datasets: dict[str, object] = dict(self.overrides)
+        declared = self._declared() or []
+        keys = {}
+        for name, kind, path, options in declared:
+            where = self._data_path(name, path)
+            key = (str(where), kind, repr(sorted(options.items())))
+            keys[name] = (key, signature(where))
+            cached = self.cache.get(key)
+            if cached is not None and cached[0] == keys[name][1]:
+                datasets[name] = cached[1]
+        shader = shadie_ti.load(self.path, arch=self.arch, datasets=datasets)
+        for name, (key, sig) in keys.items():
+            self.cache[key] = (sig, shader.datasets[name])
+        shader.render(1, 1)
+        return shader
+
+    def _watched(self) -> list[Path]:
+        paths = [self.path]
+        for name, _, path, _ in self._declared_or_empty():
+            paths.append(self._data_path(name, path))
+        return paths
+
+    def _declared_or_empty(self):
+        try:
+            return self._declared() or []
+        except Exception:  # noqa: BLE001 - a broken file: watch it alone until it is fixed
+            return []
+
+    def reload(self) -> bool:
+        """Load the shader again; on an error keep the last good one and show why."""
+        from ..pipeline import ShaderFileError
+        from ..runtime import ShaderRuntimeError
+        from ..volumes4d import DataError
+
+        try:
+            shader = self._load()
+        except CompileError as err:
+            self.error = _message(err)
+            self.log(render_all(err.diagnostics, err.source))
+            return False
+        except (ShaderFileError, DataError, ShaderRuntimeError, ValueError, OSError) as err:
+            self.error = _message(err)
+            self.log(self.error)
+            return False
+        values = Values(shader.params, shader.param_values())
+        values.keep_from(self.values)
+        old, self.shader, self.values = self.shader, shader, values
+        old.close()
+        self.error = None
+        self.progressive.forget()
+        self.watcher.watch(self._watched())
+        self.log(f"reloaded {self.path}")
+        return True
+
+    # ------------------------------------------------------------------ one frame
+
+    @property
+    def span(self) -> float:
+        """The time slider's range: one cycle of the 4D data (its frame times), else 10 s."""
+        for data in self.shader.datasets.values():
+            times = data.frame_times
+            if data.frames and times and len(times) > 1:
+                return float(times[-1] + (times[-1] - times[0]) / (len(times) - 1))
+        return DEFAULT_SPAN
+
+    def in_panel(self, cursor: tuple[float, float]) -> bool:
+        x, top, width, height = self.panel
+        return x <= cursor[0] <= x + width and top <= 1.0 - cursor[1] <= top + height
+
+    def step(self, inp: Input) -> Shown:
+        if self._last_now is not None and inp.now > self._last_now:
+            self.fps = 0.8 * self.fps + 0.2 / (inp.now - self._last_now)
+        dt = 0.0 if self._last_now is None else max(inp.now - self._last_now, 0.0)
+        self._last_now = inp.now
+        for key in inp.keys:
+            self.key(key)
+        self._drags(inp)
+        self._widgets(inp.widgets)
+        if self.playing and self.shader.uses_time:
+            self.time = (self.time + dt * self.speed) % self.span
+        if self.watcher.changed():
+            self.reload()
+        self._follow_size(inp.size, inp.now)
+        return self.render_step()
+
+    def _follow_size(self, size: tuple[int, int], now: float) -> None:
+        """Render at the window's size once it has stopped changing (a resize drag would
+        otherwise render, and cache for display, every size it passes)."""
+        if size != self._size_seen[0]:
+            self._size_seen = (size, now)
+        elif size != self.size and now - self._size_seen[1] >= RESIZE_SETTLE:
+            self.size = size
+
+    def key(self, key: str) -> None:
+        action = KEYS.get(key)
+        if action is None:
+            if len(key) == 1 and key.isalpha():
+                self.values.select_key(key.lower())
+            return
+        if action == "cycle":
+            self.values.cycle()
+        elif action in ("up", "down", "left", "right"):
+            self.values.step(1 if action in ("up", "right") else -1,
+                             fine=action in ("left", "right"))
+        elif action == "play" and self.shader.uses_time:
+            self.playing = not self.playing
+        elif action == "reset":
+            self.camera = self.home
+        elif action == "save":
+            self.save()
+        elif action == "quit":
+            self.quit = True
+
+    def _drags(self, inp: Input) -> None:
+        buttons = inp.held & {"LMB", "RMB", "MMB"}
+        if self.drag is None and buttons and not self.drag_buttons:
+            if not self.in_panel(inp.cursor):  # a drag on the panel moves its widgets
+                mode = "zoom" if "RMB" in buttons else "pan" if (
+                    "MMB" in buttons or "Shift" in inp.held) else "orbit"
+                self.drag = Drag(mode, inp.cursor)
+        elif self.drag is not None:
+            if buttons:
+                width, height = self.size
+                self.camera = self.drag.move(self.camera, inp.cursor, width / height)
+            else:
+                self.drag = None
+        self.drag_buttons = buttons
+
+    def _widgets(self, changes: dict[str, object]) -> None:
+        for label, value in changes.items():
+            if label == "@time":
+                self.time = float(value) % self.span  # type: ignore[arg-type]
+            elif label == "@speed":
+                self.speed = float(value)  # type: ignore[arg-type]
+            elif label == "@play":
+                self.playing = bool(value)
+            else:
+                for control in self.values.controls:
+                    if control.label == label:
+                        self.values.set(control, value)  # type: ignore[arg-type]
+
+    def view_key(self) -> tuple:
+        params = tuple(sorted((k, v) for k, v in self.values.values.items()))
+        return (id(self.shader), self.size, self.camera, params,
+                self.time if self.shader.uses_time else None)
+
+    def render(self, width: int, height: int, rows=None):
+        frame = self.shader.render(width, height, **self.camera.render_kwargs(), time=self.time,
+                                   params=self.values.values, rows=rows)
+        # a band of rows that misses the volume reports no frame: keep what others reported
+        self.frames.update(frame.metadata.get("frames", {}))
+        return frame.rgba
+
+    def render_step(self) -> Shown:
+        from ..runtime import ShaderRuntimeError
+
+        width, height = self.size
+        try:
+            return self.progressive.step(self.render, width, height, self.view_key())
+        except ShaderRuntimeError as err:
+            self.error = _message(err)
+            self.progressive.forget()
+            assert self.progressive.shown is not None
+            return self.progressive.shown
+
+    # ------------------------------------------------------------------ output
+
+    def save(self) -> Path:
+        """The view at full resolution beside the shader, and the `shadie render` command
+        that makes the same file."""
+        width, height = self.size
+        suffix = ".exr" if self.exr else ".png"
+        stem = self.path.name.removesuffix(".py").removesuffix(".ti")
+        n = 1
+        while (self.path.parent / f"{stem}-view{n}{suffix}").exists():
+            n += 1
+        out = self.path.parent / f"{stem}-view{n}{suffix}"
+        frame = self.shader.render(width, height, **self.camera.render_kwargs(), time=self.time,
+                                   params=self.values.values)
+        frame.save(out)
+        command = self.command(out)
+        self.saved.append((out, command))
+        print(command, flush=True)
+        self.log(f"saved {out}")
+        return out
+
+    def command(self, out: Path) -> str:
+        c = self.camera
+        width, height = self.size
+        parts = ["shadie", "render", str(self.path), "-o", str(out), f"--size={width}x{height}",
+                 f"--yaw={c.yaw!r}", f"--pitch={c.pitch!r}", f"--distance={c.distance!r}",
+                 f"--fov={c.fov!r}", f"--pan={c.pan[0]!r},{c.pan[1]!r}", f"--time={self.time!r}"]
+        for name, value in self.values.values.items():
+            if isinstance(value, bool):
+                text = "true" if value else "false"
+            elif isinstance(value, tuple):
+                text = ",".join(repr(float(v)) for v in value)
+            else:
+                text = repr(value)
+            parts.append(f"--set={name}={text}")
+        parts += [f"--data={name}={path}" for name, path in self.overrides.items()]
+        if self.arch != "cpu":
+            parts.append(f"--arch={self.arch}")
+        return " ".join(shlex.quote(p) for p in parts)
+
+    # ------------------------------------------------------------------ what the panel shows
+
+    def status(self, shown: Shown | None) -> list[str]:
+        width, height = self.size
+        lines = [f"{self.path.name}  {width}x{height}"]
+        if shown is not None:
+            state = {"coarse": f"1/{shown.factor} resolution", "done": "full resolution",
+                     "refining": f"refining {100 * shown.done_rows // max(height, 1)} %"}
+            took = f"{1000 * shown.rendered:.0f} ms" if shown.rendered else "idle"
+            lines.append(f"{state[shown.state]}, {took}, {self.fps:.0f} fps")
+        if self.shader.uses_time:
+            lines.append(f"T = {self.time:.2f} s, {'playing' if self.playing else 'paused'}"
+                         " (space)")
+            for name, data in self.shader.datasets.items():
+                if data.frames:
+                    at = self.frames.get(name)
+                    shown_at = f"frame {at:.2f}" if at is not None else "frames vary"
+                    lines.append(f"{name}: {shown_at} of {data.frames}")
+        return lines
+
+    @staticmethod
+    def help() -> list[str]:
+        return ["drag: turn  right-drag: zoom  shift-drag: pan",
+                "Backspace: reset  Return: save  Esc: quit"]
+
+
+def now() -> float:
+    return clock.monotonic()

@@ -1,0 +1,234 @@
+"""The viewer's frame step, in process, with synthetic input (no window).
+
+`Viewer.step(Input)` is everything the window does but drawing: drags, keys, the
+panel's values, the clock, reloads and bounded rendering. Checked here against
+the camera math (shadie_ti/ui/camera.py), the parameter steps (controls.py),
+`Shader.render` (progressive frames converge to exactly its image) and `shadie
+render` (the saved view equals the file the printed command writes). The real
+window is tested in test_viewer_window.py.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shlex
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from shadie_ti import cli
+from shadie_ti.ui.camera import ORBIT_DEGREES, PITCH_LIMIT, ZOOM_RATE, Camera
+from shadie_ti.ui.progressive import MOVING_BUDGET
+from shadie_ti.ui.viewer import Input, Viewer
+
+SIZE = (48, 40)
+SHADER = """\
+vol = data3d('vol.npy')
+thr = float_param(0.5, 0, 2, 'T')
+gain = int_param(3, 1, 5, 'G')
+flip = bool_param(False, 'F')
+tint = float3_param(1, 0.5, 0.25, min=0, max=1)
+m = 0.0
+for t in linspace(0.0, 1.0, 40):
+    m = max(m, linear_query_3d(vol, (1 - t) * S + t * E))
+v = clamp(m - thr, 0, 2) * gain * (0.5 + 0.5 * sin(T))
+if flip:
+    v = 2 - v
+return tint * v
+"""
+
+
+@pytest.fixture
+def folder(tmp_path):
+    rng = np.random.default_rng(5)
+    np.save(tmp_path / "vol.npy", rng.random((20, 18, 16)).astype(np.float32) * 2)
+    (tmp_path / "view.py").write_text(SHADER)
+    return tmp_path
+
+
+@pytest.fixture
+def viewer(folder):
+    v = Viewer(folder / "view.py", size=SIZE, log=lambda line: None)
+    yield v
+    v.shader.close()
+
+
+def run_until_done(viewer, inp: Input, limit: int = 200):
+    """Step with `inp` (its keys and widget changes once) until the view is refined."""
+    shown = viewer.step(inp)
+    still = Input(inp.size, inp.cursor, inp.held, now=inp.now)
+    for _ in range(limit):
+        if shown.state == "done":
+            return shown
+        shown = viewer.step(still)
+    raise AssertionError("the view never finished refining")
+
+
+def test_left_drag_orbits_right_drag_zooms_shift_drag_pans(viewer):
+    home = viewer.camera
+    viewer.step(Input(SIZE, (0.6, 0.5), frozenset({"LMB"}), now=1.0))
+    viewer.step(Input(SIZE, (0.85, 0.6), frozenset({"LMB"}), now=1.1))
+    assert viewer.camera.yaw == pytest.approx((home.yaw - 0.25 * ORBIT_DEGREES) % 360)
+    assert viewer.camera.pitch == pytest.approx(home.pitch - 0.1 * ORBIT_DEGREES)
+    viewer.step(Input(SIZE, (0.85, 0.6), now=1.2))  # released
+    assert viewer.drag is None
+    turned = viewer.camera
+    viewer.step(Input(SIZE, (0.7, 0.5), frozenset({"RMB"}), now=1.3))
+    viewer.step(Input(SIZE, (0.7, 0.7), frozenset({"RMB"}), now=1.4))
+    assert viewer.camera.distance == pytest.approx(turned.distance * math.exp(-ZOOM_RATE * 0.2))
+    viewer.step(Input(SIZE, (0.7, 0.7), now=1.5))
+    zoomed = viewer.camera
+    viewer.step(Input(SIZE, (0.6, 0.5), frozenset({"LMB", "Shift"}), now=1.6))
+    viewer.step(Input(SIZE, (0.7, 0.5), frozenset({"LMB", "Shift"}), now=1.7))
+    height = 2 * zoomed.distance * math.tan(math.radians(zoomed.fov) / 2)
+    assert viewer.camera.pan[0] == pytest.approx(-0.1 * height * SIZE[0] / SIZE[1])
+    assert (viewer.camera.yaw, viewer.camera.distance) == (zoomed.yaw, zoomed.distance)
+    viewer.step(Input(SIZE, (0.7, 0.5), now=1.8))
+    viewer.step(Input(SIZE, keys=("BackSpace",), now=1.9))
+    assert viewer.camera == Camera()
+
+
+def test_pitch_stays_within_its_limit(viewer):
+    viewer.step(Input(SIZE, (0.6, 0.0), frozenset({"LMB"}), now=1.0))
+    viewer.step(Input(SIZE, (0.6, 1.0), frozenset({"LMB"}), now=1.1))
+    assert viewer.camera.pitch == -PITCH_LIMIT
+
+
+def test_a_drag_that_starts_on_the_panel_moves_no_camera(viewer):
+    viewer.panel = (0.0, 0.0, 0.4, 0.5)  # what the window reports: x, y from the top, w, h
+    viewer.step(Input(SIZE, (0.2, 0.8), frozenset({"LMB"}), now=1.0))  # y up: near the top
+    viewer.step(Input(SIZE, (0.9, 0.1), frozenset({"LMB"}), now=1.1))
+    assert viewer.camera == Camera() and viewer.drag is None
+
+
+def test_keys_select_step_and_clamp_parameters(viewer):
+    values = viewer.values.values
+    viewer.step(Input(SIZE, keys=("t", "Up", "Up", "Left"), now=1.0))
+    assert viewer.values.controls[viewer.values.selected].label == "thr"
+    assert values["thr"] == pytest.approx(0.5 + 2 * 2 / 100 - 2 / 1000)
+    viewer.step(Input(SIZE, keys=("g",) + ("Up",) * 5, now=1.1))
+    assert values["gain"] == 5  # clamped to its range
+    viewer.step(Input(SIZE, keys=("f", "Down"), now=1.2))
+    assert values["flip"] is True
+    viewer.step(Input(SIZE, keys=("Tab", "Down"), now=1.3))
+    assert viewer.values.controls[viewer.values.selected].label == "tint.x"
+    assert values["tint"] == pytest.approx((0.99, 0.5, 0.25))
+    viewer.step(Input(SIZE, widgets={"thr": 7.0, "tint.z": 0.75}, now=1.4))  # typed values
+    assert values["thr"] == 2.0 and values["tint"][2] == 0.75
+
+
+def test_changes_re_render_and_never_recompile(viewer):
+    shown = run_until_done(viewer, Input(SIZE, now=1.0))
+    compiled = viewer.shader.compile_count
+    first = shown.image.copy()
+    for i, keys in enumerate([("t", "Up"), ("g", "Down"), ("f", "Up"), ("Tab", "Down")]):
+        shown = run_until_done(viewer, Input(SIZE, keys=keys, now=2.0 + i))
+        assert not np.array_equal(shown.image, first), (keys, viewer.values.values)
+        first = shown.image.copy()
+    viewer.step(Input(SIZE, (0.6, 0.5), frozenset({"LMB"}), now=9.0))
+    run_until_done(viewer, Input(SIZE, (0.7, 0.5), frozenset({"LMB"}), now=9.1))
+    assert viewer.shader.compile_count == compiled
+
+
+def test_progressive_frames_converge_to_exactly_the_rendered_image(folder):
+    viewer = Viewer(folder / "view.py", size=(64, 48), progressive=True, log=lambda line: None)
+    viewer.step(Input((64, 48), now=1.0))
+    shown = viewer.step(Input((64, 48), keys=("t", "Up"), now=1.1))  # the view moved
+    assert shown.state == "coarse" and shown.factor >= 2
+    states = []
+    while shown.state != "done":
+        shown = viewer.step(Input((64, 48), now=1.2))
+        states.append(shown.state)
+    c = viewer.camera
+    want = viewer.shader.render(64, 48, yaw=c.yaw, pitch=c.pitch, distance=c.distance,
+                                fov=c.fov, pan=c.pan, time=viewer.time,
+                                params=viewer.values.values).rgba
+    np.testing.assert_array_equal(shown.image, want)
+    # and once done, nothing is rendered until the view changes
+    assert viewer.step(Input((64, 48), now=1.3)).rendered == 0.0
+    viewer.shader.close()
+
+
+def test_a_slow_view_is_rendered_coarser(viewer):
+    viewer.step(Input(SIZE, now=1.0))
+    viewer.progressive.cost = 4 * MOVING_BUDGET / (SIZE[0] * SIZE[1])
+    shown = viewer.step(Input(SIZE, keys=("t", "Up"), now=1.1))
+    assert shown.state == "coarse" and shown.factor >= 2
+    assert shown.factor ** 2 >= 4
+
+
+def test_time_plays_with_space_and_wraps(viewer):
+    assert viewer.shader.uses_time
+    viewer.step(Input(SIZE, keys=(" ",), now=10.0))
+    assert viewer.playing
+    viewer.speed = 2.0
+    viewer.step(Input(SIZE, now=10.5))
+    assert viewer.time == pytest.approx(1.0)
+    viewer.step(Input(SIZE, now=10.5 + viewer.span / 2))
+    assert viewer.time == pytest.approx(1.0)  # one whole span later: wrapped
+    viewer.step(Input(SIZE, keys=(" ",), widgets={"@time": 3.5}, now=20.0))
+    assert not viewer.playing and viewer.time == 3.5
+
+
+def test_a_compile_error_keeps_the_last_shader_and_fixing_it_clears(viewer, folder):
+    good = run_until_done(viewer, Input(SIZE, now=1.0)).image.copy()
+    shader = viewer.shader
+    (folder / "view.py").write_text(SHADER.replace("v = 2 - v", "v = float3(1)"))
+    assert not viewer.reload()
+    assert viewer.shader is shader
+    assert "view.py:11:" in viewer.error and "error[assign-type]" in viewer.error
+    np.testing.assert_array_equal(run_until_done(viewer, Input(SIZE, now=2.0)).image, good)
+    (folder / "view.py").write_text(SHADER.replace("thr = float_param(0.5", "thr = float_param(0.7")
+                                    + "\n")
+    viewer.values.set(viewer.values.controls[1], 4)  # gain: kept through the reload
+    assert viewer.reload()
+    assert viewer.error is None and viewer.shader is not shader
+    # values that still exist are kept (thr too, though its default changed)
+    assert viewer.values.values["gain"] == 4 and viewer.values.values["thr"] == 0.5
+    assert viewer.shader.params["thr"].default == 0.7
+
+
+def test_the_watcher_reloads_on_save(viewer, folder):
+    viewer.watcher.interval = 0.0
+    shader = viewer.shader
+    (folder / "view.py").write_text(SHADER + "\n# edited\n")
+    viewer.step(Input(SIZE, now=1.0))
+    assert viewer.shader is not shader and viewer.error is None
+
+
+def test_saved_view_equals_shadie_render_of_the_printed_command(viewer, folder, capsys):
+    viewer.step(Input(SIZE, (0.6, 0.5), frozenset({"LMB"}), now=1.0))
+    viewer.step(Input(SIZE, (0.7, 0.45), frozenset({"LMB"}), now=1.1))
+    viewer.step(Input(SIZE, keys=("t", "Up", "Tab", "Tab", "Down"), now=1.2))
+    viewer.time = 0.7
+    out = viewer.save()
+    assert out == folder / "view-view1.png"
+    command = capsys.readouterr().out.strip().splitlines()[-1]
+    assert command.startswith("shadie render ")
+    again = folder / "again.png"
+    args = shlex.split(command)[1:]
+    args[args.index("-o") + 1] = str(again)
+    assert cli.main(args) == 0
+    np.testing.assert_array_equal(np.asarray(Image.open(out)), np.asarray(Image.open(again)))
+    assert viewer.save() == folder / "view-view2.png"  # never overwrites
+
+
+def test_no_display_is_one_line_and_exit_1(folder):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    result = subprocess.run([sys.executable, "-m", "shadie_ti.cli", str(folder / "view.py")],
+                            capture_output=True, text=True, env=env, timeout=60)
+    assert result.returncode == 1
+    assert result.stderr.strip().splitlines() == [
+        f"shadie view: no display to open a window on (DISPLAY is not set); render to a file "
+        f"instead: shadie render {folder / 'view.py'} -o out.png"]
+
+
+def test_view_arguments_are_checked(folder, capsys):
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["view", str(folder / "view.py"), "--size", "huge"])
+    assert stop.value.code == 2
+    assert "expected WxH" in capsys.readouterr().err
