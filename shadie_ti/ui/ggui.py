@@ -10,24 +10,30 @@ persist and is fastest from a `ti.Vector.field`; headless windows
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 
 from .viewer import Input, Viewer
 
-PANEL_PIXELS = 270  # wide enough for a slider and its label
-LINE_PIXELS = 24
+PANEL_PIXELS = 280  # wide enough for a slider and its label
+ERROR_WIDTH = 40    # characters of an error line the panel shows before wrapping
 MOUSE_KEYS = {"LMB", "RMB", "MMB"}
 MODIFIERS = {"Shift", "Control", "Alt", "CapsLock"}
 
 
 class Window:
+    """A window of the view's `size` plus a strip of `PANEL_PIXELS` on its left for the
+    panel, so the panel never hides the view. Input reaches the viewer in fractions of
+    the view (x < 0 over the panel)."""
+
     def __init__(self, title: str, size: tuple[int, int], headless: bool = False):
         import taichi as ti
 
         self.ti = ti
         self.headless = headless
-        self.window = ti.ui.Window(title, size, vsync=False, show_window=not headless,
-                                   fps_limit=60)
+        self.window = ti.ui.Window(title, (size[0] + PANEL_PIXELS, size[1]), vsync=False,
+                                   show_window=not headless, fps_limit=60)
         self.canvas = self.window.get_canvas()
         self.gui = self.window.get_gui()
         self._display = None  # (shape, Fields, field)
@@ -36,29 +42,31 @@ class Window:
     def running(self) -> bool:
         return self.headless or self.window.running
 
+    def view_size(self) -> tuple[int, int]:
+        width, height = self.window.get_window_shape()
+        return max(width - PANEL_PIXELS, 16), max(height, 16)
+
     def poll(self, now: float) -> Input:
         """The real input of this frame (a headless window has none)."""
-        size = tuple(self.window.get_window_shape())
+        size = self.view_size()
         if self.headless:
-            return Input(size=size, now=now)  # type: ignore[arg-type]
+            return Input(size=size, now=now)
         keys = [e.key for e in self.window.get_events(self.ti.ui.PRESS)]
         self.window.get_events(self.ti.ui.RELEASE)  # unread releases pile up otherwise
         held = {k for k in ("LMB", "RMB", "MMB", "Shift") if self.window.is_pressed(k)}
-        cursor = tuple(self.window.get_cursor_pos())
-        return Input(size=size, cursor=cursor, held=frozenset(held),  # type: ignore[arg-type]
+        x, y = self.window.get_cursor_pos()
+        width = self.window.get_window_shape()[0]
+        cursor = ((x * width - PANEL_PIXELS) / size[0], y)
+        return Input(size=size, cursor=cursor, held=frozenset(held),
                      keys=tuple(k for k in keys if k not in MOUSE_KEYS | MODIFIERS), now=now)
 
     def panel(self, viewer: Viewer, status: list[str]) -> dict[str, object]:
         """Draw the panel; what its widgets changed this frame."""
         changes: dict[str, object] = {}
-        controls = viewer.values.controls
-        error = viewer.error.splitlines() if viewer.error else []
-        lines = len(status) + len(error) + len(controls) + 5 + (3 if viewer.shader.uses_time else 0)
+        error = [piece for line in (viewer.error or "").splitlines()
+                 for piece in textwrap.wrap(line, ERROR_WIDTH)]
         width, height = self.window.get_window_shape()
-        fraction = min(0.98, (40 + LINE_PIXELS * lines) / max(height, 1))
-        across = min(0.6, PANEL_PIXELS / max(width, 1))
-        viewer.panel = (0.0, 0.0, across, fraction)
-        with self.gui.sub_window("Shadie-Ti", 0.0, 0.0, across, fraction) as g:
+        with self.gui.sub_window("Shadie-Ti", 0.0, 0.0, PANEL_PIXELS / max(width, 1), 1.0) as g:
             for line in status:
                 g.text(line)
             for line in error:
@@ -116,25 +124,27 @@ class Window:
                     changes[control.label] = got
 
     def show(self, image: np.ndarray) -> None:
-        """Put an (H, W, 4) image (row 0 at the top) on the canvas."""
+        """Put the view, an (H, W, 4) image (row 0 at the top), right of the panel."""
         from ..to_taichi.fields import Fields
 
         height, width = image.shape[:2]
-        if self._display is None or self._display[0] != (width, height):
+        shape = (width + PANEL_PIXELS, height)
+        if self._display is None or self._display[0] != shape:
             if self._display is not None:
                 self._display[1].destroy()
             fields = Fields()
-            target = fields.vector(3, self.ti.f32, (width, height))
+            target = fields.vector(3, self.ti.f32, shape)
             fields.finalize()
-            self._display = ((width, height), fields, target)
-        pixels = np.clip(image[::-1, :, :3], 0.0, 1.0).transpose(1, 0, 2)
-        self._display[2].from_numpy(np.ascontiguousarray(pixels, dtype=np.float32))
+            self._display = (shape, fields, target, np.zeros(shape + (3,), np.float32))
+        pixels = self._display[3]
+        pixels[PANEL_PIXELS:] = np.clip(image[::-1, :, :3], 0.0, 1.0).transpose(1, 0, 2)
+        self._display[2].from_numpy(pixels)
         self.canvas.set_image(self._display[2])
 
     def grab(self) -> np.ndarray:
-        """What the window shows, (H, W, 3) float, row 0 at the top (before `present`)."""
+        """What the view area shows, (H, W, 3) float, row 0 at the top (before `present`)."""
         pixels = self.window.get_image_buffer_as_numpy()
-        return pixels[:, ::-1, :3].transpose(1, 0, 2)
+        return pixels[PANEL_PIXELS:, ::-1, :3].transpose(1, 0, 2)
 
     def present(self) -> None:
         if not self.headless:

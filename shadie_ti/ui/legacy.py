@@ -15,8 +15,8 @@ import numpy as np
 
 from .viewer import Input, Viewer, now
 
-MISSING = ("no checkboxes or colour editors (select with the key, change with the arrows), "
-           "no resizing, no sliders for parameters added by a reload")
+MISSING = ("checkboxes and colour editors (select with the key, change with the arrows), "
+           "resizing, and sliders for parameters a reload adds")
 WHEEL_ZOOM = 0.05  # window heights of right-drag one wheel notch is worth
 
 

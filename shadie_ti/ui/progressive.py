@@ -28,7 +28,8 @@ FACTORS = (1, 2, 3, 4, 6, 8, 12, 16)
 
 @dataclass
 class Shown:
-    """What to put on screen: an RGBA image (row 0 at the top), and what it is."""
+    """What to put on screen: a full-size RGBA image (row 0 at the top; a coarse one is
+    repeated over its blocks), and what it is."""
 
     image: np.ndarray
     state: str            # 'coarse', 'refining' or 'done'
@@ -93,7 +94,7 @@ class Progressive:
             self.full = np.repeat(np.repeat(image, factor, axis=0), factor, axis=1)[
                 :height, :width].copy()
             self.done_rows = 0
-            self.shown = Shown(image, "coarse", factor, elapsed, 0)
+            self.shown = Shown(self.full, "coarse", factor, elapsed, 0)
         return self.shown
 
     def _slab(self, render, width: int, height: int) -> Shown:

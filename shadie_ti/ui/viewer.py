@@ -178,8 +178,11 @@ class Viewer:
         return DEFAULT_SPAN
 
     def in_panel(self, cursor: tuple[float, float]) -> bool:
+        """Over the panel: left of the view (x < 0), or in `panel`, a rectangle of the view
+        (x, y from the top, width, height, in fractions) a front may set."""
         x, top, width, height = self.panel
-        return x <= cursor[0] <= x + width and top <= 1.0 - cursor[1] <= top + height
+        return cursor[0] < 0.0 or (x <= cursor[0] <= x + width
+                                   and top <= 1.0 - cursor[1] <= top + height)
 
     def step(self, inp: Input) -> Shown:
         if self._last_now is not None and inp.now > self._last_now:
