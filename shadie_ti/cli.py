@@ -164,15 +164,38 @@ def _parse_value(text: str) -> object:
     return float(text)
 
 
-def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+def _params(args: argparse.Namespace, parser: argparse.ArgumentParser) -> dict[str, object]:
+    try:
+        return {name: _parse_value(value) for name, value in args.set}
+    except ValueError as err:
+        parser.error(f"--set: {err}")
+
+
+def _reporting_errors(command: str, run) -> int:
+    """Run `run()`, turning the user's mistakes into messages and exit codes: 1 for a
+    shader, file or data that cannot be used, 2 for a value the shader cannot take."""
+    from .runtime import ShaderRuntimeError
+    from .ui import NoWindow
     from .volumes4d import DataError
 
     try:
-        params = {name: _parse_value(value) for name, value in args.set}
-    except ValueError as err:
-        parser.error(f"--set: {err}")
-    try:
-        from .runtime import DEFAULT_DISTANCE, DEFAULT_FOV, ShaderRuntimeError, load
+        return run()
+    except CompileError as err:
+        print(render_all(err.diagnostics, err.source), file=sys.stderr)
+        return 1
+    except (ShaderFileError, DataError, ShaderRuntimeError, NoWindow) as err:
+        print(err, file=sys.stderr)
+        return 1
+    except ValueError as err:  # a parameter or camera value the shader cannot take
+        print(f"shadie {command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    params = _params(args, parser)
+
+    def run() -> int:
+        from .runtime import DEFAULT_DISTANCE, DEFAULT_FOV, load
 
         shader = load(args.file, arch=args.arch, datasets=dict(args.data), skip=not args.no_skip)
         _print_warnings(shader.warnings, args.file)
@@ -183,44 +206,25 @@ def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
             fov=args.fov if args.fov is not None else DEFAULT_FOV, pan=args.pan,
             params=params, background=args.background)
         frame.save(args.output)
-    except CompileError as err:
-        print(render_all(err.diagnostics, err.source), file=sys.stderr)
-        return 1
-    except (ShaderFileError, DataError, ShaderRuntimeError) as err:
-        print(err, file=sys.stderr)
-        return 1
-    except ValueError as err:  # a parameter or camera value the shader cannot take
-        print(f"shadie render: error: {err}", file=sys.stderr)
-        return 2
-    return 0
+        return 0
+
+    return _reporting_errors("render", run)
 
 
 def view_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    from .runtime import ShaderRuntimeError
-    from .ui import NoWindow, view
-    from .volumes4d import DataError
+    params = _params(args, parser)
 
-    try:
-        params = {name: _parse_value(value) for name, value in args.set}
-    except ValueError as err:
-        parser.error(f"--set: {err}")
-    try:
-        return view(args.file, arch=args.arch, datasets=dict(args.data), sets=params,
-                    time_=args.time, progressive=args.progressive, exr=args.exr, size=args.size)
-    except NoWindow as err:
-        print(err, file=sys.stderr)
-        return 1
-    except CompileError as err:
-        print(render_all(err.diagnostics, err.source), file=sys.stderr)
-        return 1
-    except (ShaderFileError, DataError, ShaderRuntimeError) as err:
-        print(err, file=sys.stderr)
-        return 1
-    except ValueError as err:
-        print(f"shadie view: error: {err}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
+    def run() -> int:
+        from .ui import view
+
+        try:
+            return view(args.file, arch=args.arch, datasets=dict(args.data), sets=params,
+                        time_=args.time, progressive=args.progressive, exr=args.exr,
+                        size=args.size)
+        except KeyboardInterrupt:
+            return 130
+
+    return _reporting_errors("view", run)
 
 
 def _print_warnings(warnings: list, path: str) -> None:

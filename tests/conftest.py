@@ -7,6 +7,7 @@ examples each time.
 
 import os
 
+import pytest
 from hypothesis import settings
 
 settings.register_profile("ci", derandomize=True, print_blob=True)
@@ -18,3 +19,13 @@ def pytest_addoption(parser):
     parser.addoption("--update-golden", action="store_true", default=False,
                      help="rewrite tests/golden/*.ti.py from the current code generator "
                           "(then review the diff)")
+
+
+@pytest.fixture(scope="session")
+def sample_data(tmp_path_factory):
+    """The small sample data (shadie sample-data --small), written once per session."""
+    from shadie_ti.volumes4d.sample_data import write_sample_data
+
+    folder = tmp_path_factory.mktemp("sample")
+    write_sample_data(folder, small=True, progress=lambda line: None)
+    return folder

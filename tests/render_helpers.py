@@ -48,3 +48,12 @@ def probe(shader, **params) -> np.ndarray:
     """Render one pixel looking at the box centre: what the shader returns there."""
     frame = shader.render(1, 1, view="z", params=params)
     return frame.rgba[0, 0]
+
+
+def shipped_datasets(shader, folder: Path) -> dict[str, Path]:
+    """Where a shipped shader's datasets (`../data/NAME`, shaders/README.md) lie in a
+    sample-data `folder`."""
+    from shadie_ti.pipeline import compile
+
+    return {d.name: folder / d.path.removeprefix("../data/")
+            for d in compile(shader).module.datasets}

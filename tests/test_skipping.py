@@ -25,11 +25,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import shadie_ti
-from shadie_ti.pipeline import compile
 from shadie_ti.to_taichi import lib
 from shadie_ti.to_taichi.fields import FOOTPRINTS, brick_ranges
-from shadie_ti.volumes4d.sample_data import write_sample_data
 
+from .render_helpers import shipped_datasets
 from .test_shaders_render import SHADERS
 
 #: the shipped shaders whose march loops skip empty space (dose4d_cut accumulates a
@@ -72,17 +71,9 @@ def test_brick_ranges_bound_every_footprint(method):
     assert (got[..., 1][finite] <= hi[finite] + slack[finite]).all()
 
 
-@pytest.fixture(scope="module")
-def sample_data(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("sample-skip")
-    write_sample_data(folder, small=True, progress=lambda line: None)
-    return folder
-
-
 @pytest.mark.parametrize("path", SHADERS, ids=lambda p: p.stem)
 def test_shipped_shaders_look_the_same_with_and_without_skipping(path, sample_data):
-    declared = compile(path).module.datasets
-    datasets = {d.name: sample_data / d.path.removeprefix("../data/") for d in declared}
+    datasets = shipped_datasets(path, sample_data)
     skipping = shadie_ti.load(path, datasets=datasets)
     plain = shadie_ti.load(path, datasets=datasets, skip=False)
     assert bool(skipping.skipping) == (path.stem in SKIPPING)
@@ -123,6 +114,18 @@ QUERIES = [
     "cubic_query_4d(lung, P, 1.5)", "linear_query_3d(small, P)",
     "linear_query_3d(vol, P + float3(0.05, 0, 0))", "linear_query_3d(vol, float3(0.5))",
 ]
+
+#: the datasets and parameters every random shader declares
+HEADER = textwrap.dedent("""\
+    vol = data3d('vol.npy')
+    lung = data4d('lung.npy')
+    small = data3d('small.mha', outside=-3)
+    a = float_param(1.5, -10, 10)
+    b = float_param(-0.5, -10, 10)
+    f = float_param(0.4, 0, 3)
+    cut = float_param(0, -1, 1)
+    N = float3_param(0, 0.3, -1, min=-1, max=1)
+    """)
 
 numbers = st.sampled_from(["0", "1", "0.5", "2", "-1", "a", "b", "t", "q", "w", "m"])
 
@@ -184,15 +187,7 @@ def march_shaders(draw) -> str:
     query = draw(st.sampled_from(QUERIES))
     second = draw(st.sampled_from(QUERIES))
     body = "\n    ".join(draw(st.lists(statements(), min_size=1, max_size=4)))
-    return textwrap.dedent("""\
-        vol = data3d('vol.npy')
-        lung = data4d('lung.npy')
-        small = data3d('small.mha', outside=-3)
-        a = float_param(1.5, -10, 10)
-        b = float_param(-0.5, -10, 10)
-        f = float_param(0.4, 0, 3)
-        cut = float_param(0, -1, 1)
-        N = float3_param(0, 0.3, -1, min=-1, max=1)
+    return HEADER + textwrap.dedent("""\
         m = -2.0
         acc = 1.0
         for t in linspace(0.0, 1.0, length(E - S) / 0.03):
@@ -257,15 +252,7 @@ def windowed_mips(draw) -> str:
         "clamp((m - a) / 2, 0, 1)", "clamp(m, b, a)", "min(m, a) * 3", "max(m, b)",
         "float3(clamp(m - b, 0, 1))", "(m if m > a else a) - b"]))
     start = "-2.0" if op == "max" else "4.0"
-    return textwrap.dedent("""\
-        vol = data3d('vol.npy')
-        lung = data4d('lung.npy')
-        small = data3d('small.mha', outside=-3)
-        a = float_param(1.5, -10, 10)
-        b = float_param(-0.5, -10, 10)
-        f = float_param(0.4, 0, 3)
-        cut = float_param(0, -1, 1)
-        N = float3_param(0, 0.3, -1, min=-1, max=1)
+    return HEADER + textwrap.dedent("""\
         m = {start}
         for t in linspace(0.0, 1.0, length(E - S) / 0.03):
             P = (1 - t) * S + t * E

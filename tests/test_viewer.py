@@ -22,7 +22,8 @@ from PIL import Image
 
 from shadie_ti import cli
 from shadie_ti.ui.camera import ORBIT_DEGREES, PITCH_LIMIT, ZOOM_RATE, Camera
-from shadie_ti.ui.progressive import MOVING_BUDGET
+from shadie_ti.ui.controls import Values
+from shadie_ti.ui.progressive import MOVING_BUDGET, Progressive
 from shadie_ti.ui.viewer import Input, Viewer
 
 SIZE = (48, 40)
@@ -42,16 +43,42 @@ return tint * v
 """
 
 
+def write_shader(folder):
+    rng = np.random.default_rng(5)
+    np.save(folder / "vol.npy", rng.random((20, 18, 16)).astype(np.float32) * 2)
+    (folder / "view.py").write_text(SHADER)
+    return folder
+
+
 @pytest.fixture
 def folder(tmp_path):
-    rng = np.random.default_rng(5)
-    np.save(tmp_path / "vol.npy", rng.random((20, 18, 16)).astype(np.float32) * 2)
-    (tmp_path / "view.py").write_text(SHADER)
-    return tmp_path
+    return write_shader(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def shared(tmp_path_factory):
+    """One viewer for the tests that leave its file alone (a load compiles the kernel)."""
+    v = Viewer(write_shader(tmp_path_factory.mktemp("viewer")) / "view.py", size=SIZE,
+               log=lambda line: None)
+    yield v
+    v.shader.close()
 
 
 @pytest.fixture
-def viewer(folder):
+def viewer(shared):
+    """The shared viewer, as it starts: camera, values, time, drags and renders reset."""
+    shared.camera = shared.home
+    shared.values = Values(shared.shader.params, shared.shader.param_values())
+    shared.time, shared.speed, shared.playing = 0.0, 1.0, False
+    shared.drag, shared.drag_buttons, shared.panel = None, frozenset(), (0.0, 0.0, 0.0, 0.0)
+    shared.progressive = Progressive(1)
+    shared._last_now = None
+    return shared
+
+
+@pytest.fixture
+def own_viewer(folder):
+    """A viewer of its own, for the tests that edit or save beside its file."""
     v = Viewer(folder / "view.py", size=SIZE, log=lambda line: None)
     yield v
     v.shader.close()
@@ -174,7 +201,8 @@ def test_time_plays_with_space_and_wraps(viewer):
     assert not viewer.playing and viewer.time == 3.5
 
 
-def test_a_compile_error_keeps_the_last_shader_and_fixing_it_clears(viewer, folder):
+def test_a_compile_error_keeps_the_last_shader_and_fixing_it_clears(own_viewer, folder):
+    viewer = own_viewer
     good = run_until_done(viewer, Input(SIZE, now=1.0)).image.copy()
     shader = viewer.shader
     (folder / "view.py").write_text(SHADER.replace("v = 2 - v", "v = float3(1)"))
@@ -192,7 +220,8 @@ def test_a_compile_error_keeps_the_last_shader_and_fixing_it_clears(viewer, fold
     assert viewer.shader.params["thr"].default == 0.7
 
 
-def test_the_watcher_reloads_on_save(viewer, folder):
+def test_the_watcher_reloads_on_save(own_viewer, folder):
+    viewer = own_viewer
     viewer.watcher.interval = 0.0
     shader = viewer.shader
     (folder / "view.py").write_text(SHADER + "\n# edited\n")
@@ -200,7 +229,8 @@ def test_the_watcher_reloads_on_save(viewer, folder):
     assert viewer.shader is not shader and viewer.error is None
 
 
-def test_saved_view_equals_shadie_render_of_the_printed_command(viewer, folder, capsys):
+def test_saved_view_equals_shadie_render_of_the_printed_command(own_viewer, folder, capsys):
+    viewer = own_viewer
     viewer.step(Input(SIZE, (0.6, 0.5), frozenset({"LMB"}), now=1.0))
     viewer.step(Input(SIZE, (0.7, 0.45), frozenset({"LMB"}), now=1.1))
     viewer.step(Input(SIZE, keys=("t", "Up", "Tab", "Tab", "Down"), now=1.2))
