@@ -8,13 +8,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from . import __version__
 from .ast_types import CompileError, render_all
 from .ast_types.nodes import Module
 from .pipeline import ShaderFileError, compile
 
-COMMANDS = ("check", "render", "view", "compile", "sample-data", "info")
+COMMANDS = ("check", "render", "view", "movie", "compile", "sample-data", "info")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -66,6 +67,10 @@ def main(argv: list[str] | None = None) -> int:
     render.add_argument("--no-skip", action="store_true",
                         help="evaluate every sample: no empty-space skipping (the same image; "
                              "for comparison)")
+    render.add_argument("--tiles", type=_positive, metavar="N",
+                        help="render the image as N bands of rows (in parallel with --workers "
+                             "or --scheduler) and stitch them: for large stills")
+    _cluster_options(render)
     view = sub.add_parser("view", help="open the interactive viewer (also: shadie FILE)",
                           description="Open a window on the shader: drag to turn, right-drag "
                                       "to zoom, shift- or middle-drag to pan; the panel has the "
@@ -86,6 +91,41 @@ def main(argv: list[str] | None = None) -> int:
                            "still)")
     view.add_argument("--exr", action="store_true",
                       help="Return saves EXR (float RGBA) instead of PNG")
+    movie = sub.add_parser("movie", help="render a 4D or orbit movie (MP4, GIF, frames)",
+                           description="Render frame i at T = start + i / fps, optionally "
+                                       "with a camera orbit or keyframes; MP4, GIF, or a folder "
+                                       "of numbered frames, by the output's suffix. Finished "
+                                       "frames are kept if the run is stopped: --resume "
+                                       "finishes it. docs/movies.md")
+    movie.add_argument("file", metavar="FILE", help="a shader (.py) or a compiled module (.ti.py)")
+    movie.add_argument("-o", "--output", required=True, metavar="OUT",
+                       help="OUT.mp4, OUT.gif, or a folder name for numbered PNG frames")
+    movie.add_argument("--start", type=float, default=0.0, help="T of the first frame (default 0)")
+    movie.add_argument("--duration", type=float, default=4.0,
+                       help="seconds of T the movie covers (default 4)")
+    movie.add_argument("--fps", type=float, default=10.0, help="frames per second (default 10)")
+    movie.add_argument("--size", type=_size, default=(512, 512), metavar="WxH",
+                       help="frame size in pixels (default 512x512)")
+    movie.add_argument("--orbit", type=float, default=0.0, metavar="DEGREES",
+                       help="turn the camera this far about the vertical over the movie")
+    movie.add_argument("--yaw", type=float, default=0.0, help="the camera's yaw at the start")
+    movie.add_argument("--pitch", type=float, default=0.0, help="the camera's pitch (degrees)")
+    movie.add_argument("--distance", type=float, default=None, help="camera distance (2.5)")
+    movie.add_argument("--fov", type=float, default=None, help="vertical field of view (40)")
+    movie.add_argument("--path", metavar="FILE.json",
+                       help="camera keyframes with times, interpolated smoothly (docs/movies.md)")
+    movie.add_argument("--set", action="append", default=[], type=_assignment,
+                       metavar="NAME=VALUE", help="set a parameter (repeatable)")
+    movie.add_argument("--data", action="append", default=[], type=_assignment,
+                       metavar="NAME=PATH", help="read a dataset from PATH (repeatable)")
+    movie.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu",
+                       help="where kernels run (default cpu)")
+    movie.add_argument("--exr", action="store_true",
+                       help="a folder of EXR frames (float RGBA) instead of PNG")
+    movie.add_argument("--resume", action="store_true",
+                       help="finish an interrupted run: render only the missing frames")
+    movie.add_argument("--no-skip", action="store_true", help="no empty-space skipping")
+    _cluster_options(movie)
     comp = sub.add_parser("compile", help="print the generated Taichi module",
                           description="Print (or write) the Taichi module a shader compiles to. "
                                       "It runs with `shadie render` like the shader itself.")
@@ -117,6 +157,8 @@ def main(argv: list[str] | None = None) -> int:
         return render_command(args, parser)
     if args.command == "view":
         return view_command(args, parser)
+    if args.command == "movie":
+        return movie_command(args, parser)
     if args.command == "compile":
         return compile_command(args.file, args.output)
     return check_command(args.files, as_json=args.json, summary=args.summary)
@@ -130,6 +172,25 @@ def _size(text: str) -> tuple[int, int]:
     if w < 1 or h < 1:
         raise argparse.ArgumentTypeError(f"the size must be at least 1x1, not {text!r}")
     return w, h
+
+
+def _cluster_options(command: argparse.ArgumentParser) -> None:
+    group = command.add_mutually_exclusive_group()
+    group.add_argument("--workers", type=_positive, metavar="N",
+                       help="render in parallel on a local Dask cluster of N worker processes")
+    group.add_argument("--scheduler", metavar="ADDRESS",
+                       help="render on an existing Dask cluster (tcp://host:8786); workers "
+                            "must see the shader and data at the same paths")
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, not {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected at least 1, not {value}")
+    return value
 
 
 def _pair(text: str) -> tuple[float, float]:
@@ -174,6 +235,9 @@ def _params(args: argparse.Namespace, parser: argparse.ArgumentParser) -> dict[s
 def _reporting_errors(command: str, run) -> int:
     """Run `run()`, turning the user's mistakes into messages and exit codes: 1 for a
     shader, file or data that cannot be used, 2 for a value the shader cannot take."""
+    from .offline.camera_path import PathError
+    from .offline.cluster import ClusterError
+    from .offline.movie import Interrupted, MovieError
     from .runtime import ShaderRuntimeError
     from .ui import NoWindow
     from .volumes4d import DataError
@@ -183,9 +247,16 @@ def _reporting_errors(command: str, run) -> int:
     except CompileError as err:
         print(render_all(err.diagnostics, err.source), file=sys.stderr)
         return 1
-    except (ShaderFileError, DataError, ShaderRuntimeError, NoWindow) as err:
+    except (ShaderFileError, DataError, ShaderRuntimeError, NoWindow, ClusterError,
+            PathError) as err:
         print(err, file=sys.stderr)
         return 1
+    except MovieError as err:
+        print(err, file=sys.stderr)
+        return err.status
+    except Interrupted as err:
+        print(f"shadie {command}: {err}", file=sys.stderr)
+        return 128 + err.signum
     except ValueError as err:  # a parameter or camera value the shader cannot take
         print(f"shadie {command}: error: {err}", file=sys.stderr)
         return 2
@@ -195,20 +266,71 @@ def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
     params = _params(args, parser)
 
     def run() -> int:
-        from .runtime import DEFAULT_DISTANCE, DEFAULT_FOV, load
+        from .runtime import DEFAULT_DISTANCE, DEFAULT_FOV, Frame, load
 
+        width, height = args.size
+        camera = dict(yaw=args.yaw, pitch=args.pitch, view=args.view, time=args.time,
+                      distance=args.distance if args.distance is not None else DEFAULT_DISTANCE,
+                      fov=args.fov if args.fov is not None else DEFAULT_FOV, pan=args.pan,
+                      params=params, background=args.background)
+        if args.workers or args.scheduler:
+            from .offline.tiles import render_tiles
+
+            rgba = render_tiles(args.file, dict(args.data), args.arch, not args.no_skip,
+                                width, height, camera, args.tiles or 16,
+                                workers=args.workers, scheduler=args.scheduler)
+            Frame(rgba).save(args.output)
+            return 0
         shader = load(args.file, arch=args.arch, datasets=dict(args.data), skip=not args.no_skip)
         _print_warnings(shader.warnings, args.file)
-        width, height = args.size
-        frame = shader.render(
-            width, height, yaw=args.yaw, pitch=args.pitch, view=args.view, time=args.time,
-            distance=args.distance if args.distance is not None else DEFAULT_DISTANCE,
-            fov=args.fov if args.fov is not None else DEFAULT_FOV, pan=args.pan,
-            params=params, background=args.background)
-        frame.save(args.output)
+        if args.tiles:
+            import numpy as np
+
+            from .offline.tiles import bands
+
+            rgba = np.concatenate([shader.render(width, height, **camera, rows=band).rgba
+                                   for band in bands(height, args.tiles)])
+            Frame(rgba).save(args.output)
+            return 0
+        shader.render(width, height, **camera).save(args.output)
         return 0
 
     return _reporting_errors("render", run)
+
+
+def movie_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    params = _params(args, parser)
+
+    def run() -> int:
+        from .offline.camera_path import CameraPath, read_path
+        from .offline.movie import MovieSpec, make_movie
+        from .runtime import DEFAULT_DISTANCE, DEFAULT_FOV
+
+        camera = CameraPath(args.yaw, args.pitch,
+                            args.distance if args.distance is not None else DEFAULT_DISTANCE,
+                            args.fov if args.fov is not None else DEFAULT_FOV, args.orbit)
+        if args.path:
+            camera = read_path(args.path, camera)
+        width, height = args.size
+        spec = MovieSpec(Path(args.file), Path(args.output), args.start, args.duration,
+                         args.fps, width, height, camera, params, dict(args.data), args.arch,
+                         args.exr, not args.no_skip)
+        result = make_movie(spec, resume=args.resume, workers=args.workers,
+                            scheduler=args.scheduler, progress=sys.stderr.isatty())
+        print(f"rendered {result.rendered} frames ({result.reused} were there already)",
+              file=sys.stderr)
+        if result.failed:
+            for i, error in sorted(result.failed.items()):
+                print(f"shadie movie: frame {i} failed after retries: {error}", file=sys.stderr)
+            print(f"shadie movie: {len(result.failed)} frames failed; the others are in "
+                  f"{spec.work}; run again with --resume to render the failed ones",
+                  file=sys.stderr)
+            return 1
+        for path in result.outputs if spec.kind != "folder" else [spec.work]:
+            print(path)
+        return 0
+
+    return _reporting_errors("movie", run)
 
 
 def view_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:

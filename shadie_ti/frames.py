@@ -39,6 +39,27 @@ def save_image(rgba: np.ndarray, path: Path) -> Path:
     return path
 
 
+def encode_image(rgba: np.ndarray, suffix: str) -> bytes:
+    """The bytes of `save_image`'s file for `rgba` (frames travel from workers like this)."""
+    with tempfile.TemporaryDirectory(prefix="shadie-frame-") as folder:
+        path = save_image(rgba, Path(folder) / f"frame{suffix}")
+        return path.read_bytes()
+
+
+def write_bytes(path: Path, data: bytes) -> Path:
+    """Write `data` to `path` atomically: a temporary file beside it, then a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
 def to_8bit(rgba: np.ndarray) -> np.ndarray:
     """Clamp to [0, 1] and round to 8 bits (NaN shows as 0)."""
     clean = np.nan_to_num(rgba, nan=0.0, posinf=1.0, neginf=0.0)

@@ -75,8 +75,9 @@ class Frame:
 _taichi_arch: str | None = None
 
 
-def init_taichi(arch: str = "cpu") -> str:
-    """Initialise Taichi once per process; the arch it got ('cpu', 'cuda', 'vulkan')."""
+def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
+    """Initialise Taichi once per process; the arch it got ('cpu', 'cuda', 'vulkan').
+    `threads` caps the CPU threads of a kernel (Dask workers sharing a machine)."""
     global _taichi_arch
     if arch not in ARCHS:
         raise ValueError(f"arch must be one of {', '.join(ARCHS)}, not {arch!r}")
@@ -95,7 +96,8 @@ def init_taichi(arch: str = "cpu") -> str:
             # fast_math off: IEEE arithmetic, so NaN tests and the interval bounds of
             # empty-space skipping hold (it made no measurable difference to speed)
             ti.init(arch=wanted, default_fp=ti.f32, default_ip=ti.i32, offline_cache=True,
-                    log_level=ti.WARN, enable_fallback=arch == "auto", fast_math=False)
+                    log_level=ti.WARN, enable_fallback=arch == "auto", fast_math=False,
+                    **({"cpu_max_num_threads": threads} if threads else {}))
     except Exception as err:
         raise ShaderRuntimeError(f"error: arch {arch} is not available here ({err})") from None
     got = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
@@ -230,6 +232,40 @@ class Shader:
             evaluated, skipped = (int(v) for v in self.context.counters.to_numpy())
             metadata["samples"] = {"evaluated": evaluated, "skipped": skipped}
         return Frame(out, metadata)
+
+    def movie(self, output: str | Path | None = None, *, start: float = 0.0,
+              duration: float = 4.0, fps: float = 10.0, width: int = 512, height: int = 512,
+              yaw: float = 0.0, pitch: float = 0.0, distance: float = DEFAULT_DISTANCE,
+              fov: float = DEFAULT_FOV, orbit: float = 0.0, path: str | Path | None = None,
+              params: Mapping[str, object] | None = None, exr: bool = False,
+              resume: bool = False, progress: bool = False):
+        """Frame i at T = start + i / fps for round(duration * fps) frames, the camera
+        turning `orbit` degrees about the vertical over the movie (or following the
+        keyframes of the JSON file `path`, docs/movies.md).
+
+        With `output` (`.mp4`, `.gif`, or a folder for numbered PNG frames, EXR with
+        `exr=True`), the frames are written atomically into a work folder, the video
+        assembled last, and the files written are returned; `resume=True` finishes an
+        interrupted run. Without `output`, the frames are returned as float32 RGBA arrays.
+        """
+        from .offline.camera_path import CameraPath, read_path
+        from .offline.movie import MovieError, MovieSpec, check, make_movie, render_frame
+
+        camera = CameraPath(yaw, pitch, distance, fov, orbit)
+        if path is not None:
+            camera = read_path(path, camera)
+        spec = MovieSpec(self.path, Path(output) if output is not None else Path("frames"),
+                         start, duration, fps, width, height, camera, dict(params or {}),
+                         {k: str(v) for k, v in getattr(self, "dataset_overrides", {}).items()},
+                         self.arch, exr)
+        if output is None:
+            check(spec)
+            self.param_values(spec.params)
+            return [render_frame(self, spec, i) for i in range(spec.count)]
+        result = make_movie(spec, resume=resume, shader=self, progress=progress)
+        if result.failed:
+            raise MovieError(f"frames {sorted(result.failed)} failed")
+        return result.outputs
 
     def _frames_shown(self) -> dict[str, float]:
         """For each 4D dataset whose frame was the same for every sample of the render
@@ -380,6 +416,7 @@ def load(path: str | Path, arch: str = "cpu",
         raise ValueError(f"{path.name} declares no dataset {', '.join(map(repr, unknown))} "
                          f"(it declares: {', '.join(sorted(declared)) or 'none'})")
     loaded: dict[str, Dataset] = {}
+    paths: dict[str, Path] = {}
     for decl in module.SHADIE["datasets"]:
         name = decl["name"]
         if isinstance(overrides.get(name), Dataset):
@@ -387,8 +424,13 @@ def load(path: str | Path, arch: str = "cpu",
             continue
         where = Path(overrides[name]) if name in overrides else path.parent / decl["path"]
         loaded[name] = read_dataset(where, decl["kind"], decl["options"])
+        if name in overrides:
+            paths[name] = where
     scene = place(loaded)
-    return Shader(path, module, loaded, scene, got_arch, warnings, count_samples)
+    shader = Shader(path, module, loaded, scene, got_arch, warnings, count_samples)
+    #: the dataset paths given to `load` in place of the declared ones
+    shader.dataset_overrides = paths
+    return shader
 
 
 def _taichi_error_at_shader_line(err: Exception, shader_path: Path, module) -> str:

@@ -69,3 +69,16 @@ def test_the_suite_writes_its_files_and_the_docs_section(results):
         assert (folder / "out" / name).stat().st_size > 0
     assert (folder / "out" / "table1.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "old" not in docs and "kept" in docs and "| MIP |" in docs
+
+
+def test_movie_benchmark_runs_and_writes_its_table(results):
+    """benchmarks/movies.py at a tiny size, on the small sample data the suite wrote."""
+    from benchmarks import movies
+
+    folder, _, _ = results
+    out = folder / "movies.md"
+    assert movies.main(["--size", "16", "--frames", "2", "--rounds", "1", "--data",
+                        str(folder / "data"), "--output", str(out)]) == 0
+    text = out.read_text()
+    for words in ("serial", "`--workers 2`", "overhead per frame", "start-up"):
+        assert words in text

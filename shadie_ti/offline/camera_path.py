@@ -1,0 +1,117 @@
+"""Where the camera is at each moment of a movie (no Taichi).
+
+- An orbit: yaw goes from `yaw` through `orbit` degrees over the movie (frame i of n at
+  yaw + orbit * i / n, so a 360-degree orbit loops without a repeated frame), at a
+  constant pitch, distance and field of view.
+- Keyframes (`--path FILE`): a JSON list of {"time": T, "yaw": ..., "pitch": ...,
+  "distance": ..., "fov": ..., "pan": [x, y]} (any of the camera keys; missing ones
+  keep the previous keyframe's value, the first's default to the orbit camera's), times
+  in the shader's T, seconds, increasing. Between keyframes each number follows a cubic
+  Hermite curve whose slopes are the central differences of its neighbours (a
+  Catmull-Rom spline for uneven times): smooth, through every keyframe, flat at the ends.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..runtime import DEFAULT_DISTANCE, DEFAULT_FOV
+
+KEYS = ("yaw", "pitch", "distance", "fov", "pan_x", "pan_y")
+
+
+class PathError(ValueError):
+    """A camera path file that cannot be used: one line naming the file and the problem."""
+
+
+@dataclass(frozen=True)
+class CameraPath:
+    yaw: float = 0.0
+    pitch: float = 0.0
+    distance: float = DEFAULT_DISTANCE
+    fov: float = DEFAULT_FOV
+    orbit: float = 0.0
+    keyframes: tuple[tuple[float, tuple[float, ...]], ...] = ()  # (T, values in KEYS order)
+
+    def at(self, i: int, count: int, time: float) -> dict:
+        """The camera of frame i of `count`, shown at shader time `time` (render kwargs)."""
+        if self.keyframes:
+            values = _interpolate(self.keyframes, time)
+        else:
+            values = (self.yaw + self.orbit * i / max(count, 1), self.pitch, self.distance,
+                      self.fov, 0.0, 0.0)
+        yaw, pitch, distance, fov, pan_x, pan_y = values
+        return {"yaw": yaw, "pitch": pitch, "distance": distance, "fov": fov,
+                "pan": (pan_x, pan_y)}
+
+    def describe(self) -> dict:
+        """What identifies the path, for a movie's settings."""
+        return {"yaw": self.yaw, "pitch": self.pitch, "distance": self.distance,
+                "fov": self.fov, "orbit": self.orbit,
+                "keyframes": [[t, list(v)] for t, v in self.keyframes]}
+
+
+def read_path(path: str | Path, start: CameraPath) -> CameraPath:
+    path = Path(path)
+    try:
+        entries = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise PathError(f"{path}: error: cannot read the camera path: {err.strerror}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise PathError(f"{path}: error: not JSON: {err}") from None
+    if not isinstance(entries, list) or not entries:
+        raise PathError(f"{path}: error: a camera path is a non-empty JSON list of keyframes")
+    current = [start.yaw, start.pitch, start.distance, start.fov, 0.0, 0.0]
+    keyframes = []
+    for n, entry in enumerate(entries, 1):
+        if not isinstance(entry, dict) or "time" not in entry:
+            raise PathError(f"{path}: error: keyframe {n} is not an object with a \"time\"")
+        unknown = set(entry) - {"time", "yaw", "pitch", "distance", "fov", "pan"}
+        if unknown:
+            raise PathError(f"{path}: error: keyframe {n} has unknown keys "
+                            f"{', '.join(sorted(unknown))} (known: time, yaw, pitch, "
+                            "distance, fov, pan)")
+        try:
+            time = float(entry["time"])
+            for i, key in enumerate(KEYS[:4]):
+                if key in entry:
+                    current[i] = float(entry[key])
+            if "pan" in entry:
+                current[4], current[5] = (float(v) for v in entry["pan"])
+        except (TypeError, ValueError):
+            raise PathError(f"{path}: error: keyframe {n} has a value that is not a number "
+                            "(pan is a pair)") from None
+        if keyframes and time <= keyframes[-1][0]:
+            raise PathError(f"{path}: error: keyframe {n}'s time {time} does not follow "
+                            f"{keyframes[-1][0]}; times must increase")
+        if current[2] <= 0 or not 0 < current[3] < 180:
+            raise PathError(f"{path}: error: keyframe {n} needs distance > 0 and 0 < fov < 180")
+        keyframes.append((time, tuple(current)))
+    return CameraPath(start.yaw, start.pitch, start.distance, start.fov, 0.0, tuple(keyframes))
+
+
+def _interpolate(keyframes, time: float) -> tuple[float, ...]:
+    times = [t for t, _ in keyframes]
+    if time <= times[0]:
+        return keyframes[0][1]
+    if time >= times[-1]:
+        return keyframes[-1][1]
+    k = max(i for i, t in enumerate(times) if t <= time)
+    t0, t1 = times[k], times[k + 1]
+    p0, p1 = keyframes[k][1], keyframes[k + 1][1]
+    h = t1 - t0
+    s = (time - t0) / h
+    h00, h10, h01, h11 = (2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2,
+                          s**3 - s**2)
+    return tuple(h00 * a + h10 * h * _slope(keyframes, k, j) + h01 * b
+                 + h11 * h * _slope(keyframes, k + 1, j) for j, (a, b) in enumerate(zip(p0, p1)))
+
+
+def _slope(keyframes, k: int, j: int) -> float:
+    """Central difference at keyframe k (0 at the ends: the camera eases in and out)."""
+    if k == 0 or k == len(keyframes) - 1:
+        return 0.0
+    (ta, a), (tb, b) = keyframes[k - 1], keyframes[k + 1]
+    return (b[j] - a[j]) / (tb - ta)

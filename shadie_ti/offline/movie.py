@@ -1,0 +1,331 @@
+"""A movie: the frames of a shader over time and a camera path, and nothing lost.
+
+Frame i of a movie shows T = start + i / fps, with the camera of `camera_path`, for
+round(duration * fps) frames. The output is chosen by its suffix: `.mp4` (H.264
+through imageio-ffmpeg), `.gif`, or no suffix: a folder of numbered PNG frames (EXR
+with `exr=True`).
+
+Nothing is lost:
+1. Options and inputs are checked before any frame is rendered (the shader compiles,
+   its parameters take the values, the data can be read, an MP4 has an even size).
+2. Each finished frame is written atomically (a temporary name, then a rename) into
+   the work folder: `OUT.parts/` beside a video, the output folder itself for frames.
+   The folder's `settings.json` says which movie they belong to: the shader's text,
+   its data files' sizes and times, and every option that changes a picture.
+3. An interrupted run (Ctrl-C, SIGTERM, a killed process or worker) keeps every
+   finished frame; `resume=True` renders only the missing ones, and refuses when the
+   settings differ. Without `resume`, a work folder that is already there is refused.
+4. The video is assembled from the frames, written atomically, last; then the work
+   folder of a video is removed.
+
+Frames render in this process (the default, no Dask) or on a Dask cluster
+(cluster.py), where only this process writes files.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import signal
+import sys
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from .camera_path import CameraPath
+
+VIDEOS = (".mp4", ".gif")
+SETTINGS = "settings.json"
+
+
+class MovieError(Exception):
+    """A movie that cannot be made as asked: one line saying why (exit status 1 or 2)."""
+
+    def __init__(self, message: str, status: int = 1):
+        super().__init__(message)
+        self.status = status
+
+
+class Interrupted(Exception):
+    """The run was stopped (Ctrl-C, SIGTERM); the finished frames are kept."""
+
+    def __init__(self, done: int, total: int, work: Path, signum: int):
+        super().__init__(f"interrupted: {done} of {total} frames are in {work}; run again "
+                         "with --resume to finish")
+        self.signum = signum
+
+
+@dataclass(frozen=True)
+class MovieSpec:
+    shader: Path
+    output: Path
+    start: float = 0.0
+    duration: float = 4.0
+    fps: float = 10.0
+    width: int = 512
+    height: int = 512
+    camera: CameraPath = field(default_factory=CameraPath)
+    params: dict = field(default_factory=dict)     # parameter overrides
+    datasets: dict = field(default_factory=dict)   # dataset path overrides
+    arch: str = "cpu"
+    exr: bool = False
+    skip: bool = True
+
+    @property
+    def count(self) -> int:
+        return max(1, int(round(self.duration * self.fps)))
+
+    def time(self, i: int) -> float:
+        return self.start + i / self.fps
+
+    def camera_at(self, i: int) -> dict:
+        return self.camera.at(i, self.count, self.time(i))
+
+    @property
+    def kind(self) -> str:
+        suffix = self.output.suffix.lower()
+        return suffix[1:] if suffix in VIDEOS else "folder"
+
+    @property
+    def work(self) -> Path:
+        return self.output if self.kind == "folder" else self.output.with_name(
+            self.output.name + ".parts")
+
+    @property
+    def frame_suffix(self) -> str:
+        return ".exr" if self.exr else ".png"
+
+    def frame_path(self, i: int) -> Path:
+        return self.work / f"frame_{i:06d}{self.frame_suffix}"
+
+
+@dataclass
+class Result:
+    """What a run did: the files it produced, how many frames it rendered now and how
+    many were there already, and the frames that failed (index -> error)."""
+
+    outputs: list[Path]
+    rendered: int
+    reused: int
+    failed: dict[int, str] = field(default_factory=dict)
+
+
+def check(spec: MovieSpec) -> None:
+    """The options, before anything is read or rendered."""
+    if not spec.fps > 0 or not np.isfinite(spec.fps):
+        raise MovieError(f"shadie movie: error: --fps must be positive, not {spec.fps}", 2)
+    if not spec.duration > 0 or not np.isfinite(spec.duration):
+        raise MovieError(f"shadie movie: error: --duration must be positive, not "
+                         f"{spec.duration}", 2)
+    if spec.output.suffix and spec.output.suffix.lower() not in VIDEOS:
+        raise MovieError(f"shadie movie: error: {spec.output}: write .mp4, .gif, or a folder "
+                         "of frames (a name without a suffix)", 2)
+    if spec.exr and spec.kind != "folder":
+        raise MovieError("shadie movie: error: --exr writes a folder of EXR frames; a video "
+                         "is made from 8-bit frames (give a folder name instead)", 2)
+    if spec.kind == "mp4" and (spec.width % 2 or spec.height % 2):
+        raise MovieError(f"shadie movie: error: an MP4 (H.264) needs an even width and height, "
+                         f"not {spec.width}x{spec.height}", 2)
+
+
+def data_paths(spec: MovieSpec) -> dict[str, Path]:
+    """The data files the shader reads (its declarations and the overrides), resolved."""
+    from ..pipeline import compile
+    from ..volumes4d.readers import resolve_path
+
+    out = {}
+    if spec.shader.name.endswith(".ti.py"):
+        return {name: Path(path) for name, path in spec.datasets.items()}
+    for d in compile(spec.shader).module.datasets:
+        where = Path(spec.datasets[d.name]) if d.name in spec.datasets \
+            else spec.shader.parent / d.path
+        try:
+            out[d.name] = resolve_path(where)
+        except Exception:  # noqa: BLE001 - the loader says what is missing, with its name
+            out[d.name] = where
+    return out
+
+
+def settings(spec: MovieSpec) -> dict:
+    """What makes the frames what they are (the work folder's settings.json)."""
+    from ..ui.watch import signature
+
+    text = spec.shader.read_bytes()
+    data = {name: [str(path), repr(signature(path))] for name, path in data_paths(spec).items()}
+    fields = asdict(spec)
+    fields.update(shader=str(spec.shader.resolve()), output=None, camera=spec.camera.describe(),
+                  params={k: list(v) if isinstance(v, (tuple, list)) else v
+                          for k, v in sorted(spec.params.items())},
+                  datasets={k: str(v) for k, v in sorted(spec.datasets.items())}, skip=None)
+    return {"shadie-ti": __version__, "shader_sha256": hashlib.sha256(text).hexdigest(),
+            "data": data, "movie": fields}
+
+
+def prepare(spec: MovieSpec, resume: bool) -> list[int]:
+    """Make or check the work folder; the frames still to render."""
+    work, wanted = spec.work, settings(spec)
+    recorded = work / SETTINGS
+    if recorded.exists():
+        if not resume:
+            done = len(list(work.glob(f"frame_*{spec.frame_suffix}")))
+            raise MovieError(f"shadie movie: error: {work} holds {done} frames of an earlier "
+                             "run; --resume to finish it, or remove the folder")
+        try:
+            before = json.loads(recorded.read_text())
+        except (OSError, json.JSONDecodeError):
+            before = None
+        if before != wanted:
+            changed = sorted(k for k in wanted if before is None or before.get(k) != wanted[k])
+            raise MovieError(f"shadie movie: error: {work} holds frames made with other settings "
+                             f"({', '.join(changed) or 'unreadable settings'}): resuming would "
+                             "mix them; remove the folder, or resume with the same settings")
+    elif work.exists() and any(work.iterdir()):
+        raise MovieError(f"shadie movie: error: {work} exists and is not a movie's work folder; "
+                         "choose another output")
+    else:
+        from ..frames import write_bytes
+
+        write_bytes(recorded, json.dumps(wanted, indent=1, sort_keys=True).encode())
+    for stale in work.glob(".frame_*"):  # a write that a killed run left unfinished
+        stale.unlink(missing_ok=True)
+    return [i for i in range(spec.count) if not spec.frame_path(i).exists()]
+
+
+class _Stop:
+    """SIGINT and SIGTERM set a flag that the frame loop reads between frames."""
+
+    def __init__(self):
+        self.signum = 0
+        self._old = {}
+
+    def __enter__(self):
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                self._old[signum] = signal.signal(signum, self._handle)
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        self.signum = signum
+
+    def __exit__(self, *exc):
+        for signum, handler in self._old.items():
+            signal.signal(signum, handler)
+
+
+def render_frame(shader, spec: MovieSpec, i: int) -> np.ndarray:
+    return shader.render(spec.width, spec.height, **spec.camera_at(i), time=spec.time(i),
+                         params=spec.params).rgba
+
+
+def check_params(path: Path, params: dict) -> None:
+    """The parameter values against the shader's declarations, without loading any data
+    (a cluster run loads the data on the workers only); ValueError as `Shader.render`."""
+    from ..pipeline import compile
+    from ..runtime import Param, _checked_value
+
+    if path.name.endswith(".ti.py") or not params:
+        return  # a compiled module's values are checked by the workers that load it
+    declared = {p.name: p for p in compile(path).module.params}
+    for name, value in params.items():
+        if name not in declared:
+            raise ValueError(f"{path.name} has no parameter '{name}' (its parameters: "
+                             f"{', '.join(declared) or 'none'})")
+        d = declared[name]
+        _checked_value(Param(name, d.kind, str(d.type), d.default, d.min, d.max, d.key, "", 0),
+                       value)
+
+
+def make_movie(spec: MovieSpec, *, resume: bool = False, shader=None, workers: int | None = None,
+               scheduler: str | None = None, progress: bool = True) -> Result:
+    """Render the missing frames of `spec`, then assemble its output (module docstring)."""
+    from contextlib import ExitStack
+
+    from ..frames import save_image, write_bytes
+
+    check(spec)
+    with ExitStack() as stack:
+        cluster = job = None
+        if shader is None and (workers or scheduler):
+            from .cluster import Cluster
+
+            check_params(spec.shader, spec.params)
+            cluster = stack.enter_context(Cluster(workers=workers, scheduler=scheduler))
+            job = cluster.start(spec)  # every worker loads the job: errors before any frame
+        else:
+            if shader is None:
+                from ..runtime import load
+
+                shader = load(spec.shader, arch=spec.arch, datasets=spec.datasets,
+                              skip=spec.skip)
+            shader.param_values(spec.params)  # a value the shader cannot take: now
+        missing = prepare(spec, resume)
+        total, reused = spec.count, spec.count - len(missing)
+        bar = _progress(total, reused, progress)
+        rendered, failed = 0, {}
+        with _Stop() as stop:
+            if cluster is None:
+                for i in missing:
+                    if stop.signum:
+                        break
+                    save_image(render_frame(shader, spec, i), spec.frame_path(i))
+                    rendered += 1
+                    bar.update(1)
+            else:
+                for i, data, error in cluster.frames(spec, job, missing, stop):
+                    if error is not None:
+                        failed[i] = error
+                        continue
+                    write_bytes(spec.frame_path(i), data)
+                    rendered += 1
+                    bar.update(1)
+            bar.close()
+            if stop.signum:
+                raise Interrupted(reused + rendered, total, spec.work, stop.signum)
+    if failed:
+        return Result([], rendered, reused, failed)
+    return Result(assemble(spec), rendered, reused)
+
+
+def _progress(total: int, done: int, show: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=done, unit="frame", disable=not show, file=sys.stderr,
+                dynamic_ncols=True, smoothing=0.3)
+
+
+def assemble(spec: MovieSpec) -> list[Path]:
+    """The video from the frames, written atomically, and the work folder removed; for a
+    folder of frames, the frames themselves."""
+    frames = [spec.frame_path(i) for i in range(spec.count)]
+    if spec.kind == "folder":
+        return frames
+    import imageio.v2 as imageio
+
+    tmp = spec.output.with_name(f".{spec.output.stem}.partial{spec.output.suffix}")
+    spec.output.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        if spec.kind == "mp4":
+            writer = imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=spec.fps,
+                                        codec="libx264", macro_block_size=1, quality=None,
+                                        pixelformat="yuv420p",
+                                        output_params=["-crf", "16", "-preset", "medium"])
+            with writer:
+                for path in frames:
+                    writer.append_data(imageio.imread(path)[..., :3])
+        else:
+            import imageio.v3 as iio
+
+            iio.imwrite(tmp, np.stack([imageio.imread(p)[..., :3] for p in frames]),
+                        extension=".gif", duration=1000.0 / spec.fps, loop=0)
+        os.replace(tmp, spec.output)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    shutil.rmtree(spec.work)
+    return [spec.output]
