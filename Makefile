@@ -12,29 +12,26 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,bench]'
+	$(PY) -m pip install --quiet -e '.[dev,bench,notebook]'
 	touch $(STAMP)
 
 DATA_STAMP := data/.sample-data-complete
-DEMO_VIEW := --size 384x384 --yaw 30 --pitch 15 --time 1
 
 $(DATA_STAMP): $(STAMP)
 	$(VENV)/bin/shadie sample-data data
 	touch $(DATA_STAMP)
 
-# Check every shipped shader, write the sample data (once), render each shader to out/.
+# Check every shipped shader, write the sample data (once), then the gallery: every
+# shader's picture beside its source and a 4D movie of the dose, in out/gallery/index.html.
 demo: $(STAMP) $(DATA_STAMP)
 	$(VENV)/bin/shadie check --summary shaders/*.py
-	mkdir -p out
-	@for shader in shaders/*.py; do \
-		name=$$(basename $$shader .py); \
-		echo "shadie render $$shader -o out/$$name.png $(DEMO_VIEW)"; \
-		$(VENV)/bin/shadie render $$shader -o out/$$name.png $(DEMO_VIEW) || exit 1; \
-	done
-	@echo "the images are in out/"
+	$(VENV)/bin/shadie gallery out/gallery --shaders shaders --data data
+	@echo "open the gallery: $(CURDIR)/out/gallery/index.html"
 
+# Two pytest workers, each test file on one of them (one Taichi runtime per worker).
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check shadie_ti tests benchmarks

@@ -7,9 +7,9 @@ tf = data1d_rgba('../data/tf/bone.png')
 
 step = float_param(0.004, 0.001, 0.01, 'S')
 breaths = float_param(0.25, 0, 2, 'B')          # breathing cycles per second
-dose_threshold = float_param(30, 0, 70, 'D')    # Gy: below this, anatomy colours
-dose_max = float_param(65, 1, 80, 'M')          # Gy at the top of the colormap
-dose_opacity = float_param(0.08, 0, 1, 'O')
+dose_threshold = float_param(10, 0, 70, 'D')    # Gy: below this, no dose shown
+dose_max = float_param(60, 1, 80, 'M')          # Gy at the top of the colormap
+dose_opacity = float_param(0.25, 0, 1, 'O')
 cut = float_param(0, -1, 1, 'C')                # 0 cuts through the centre; -1 keeps all
 tf_pos = float_param(400, -1000, 2000, 'P')
 tf_width = float_param(450, 10, 2000, 'W')
@@ -21,7 +21,7 @@ V = normalize(S - E)
 result = float3(0)
 see_through = 1.0
 
-for t in linspace(0.0, 1.0, steps):
+for t in linspace(jitter / steps, 1.0, steps):  # jitter: no fixed-step rings
     P = (1 - t) * S + t * E
     density = cubic_query_4d_cut(ct, P, V, cut, frame)
     rgba = linear_query_1d_rgba(tf, (density - tf_pos + tf_width) / (2 * tf_width))
@@ -33,9 +33,11 @@ for t in linspace(0.0, 1.0, steps):
         color = phong(normalize(light - P), N, V, rgba.rgb, 1, 50, 0.3)
     gy = linear_query_4d_cut(dose, P, V, cut, frame)
     if gy > dose_threshold:
-        # dose: the colormap's colour, glowing
-        color = linear_query_1d_rgba(colormap, gy / dose_max).rgb
-        alpha = max(alpha, dose_opacity)
+        # dose: a glowing colour-mapped cloud, denser where the dose is higher
+        level = min(gy / dose_max, 1)
+        glow = dose_opacity * level * level
+        result += see_through * glow * linear_query_1d_rgba(colormap, level).rgb
+        see_through *= 1 - glow
     result += see_through * alpha * color
     see_through *= 1 - alpha
     if see_through < 0.01:

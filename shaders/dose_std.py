@@ -14,7 +14,7 @@ frames = frame_count(dose)
 result = float3(0)
 see_through = 1.0
 
-for t in linspace(0.0, 1.0, steps):
+for t in linspace(jitter / steps, 1.0, steps):  # jitter: no fixed-step rings
     P = (1 - t) * S + t * E
     total = 0.0
     total_sq = 0.0

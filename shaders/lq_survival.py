@@ -7,7 +7,7 @@ dose = data3d('../data/thorax_dose', outside=0)
 itv = data3d('../data/thorax_itv', outside=0)
 colormap = data1d_rgba('../data/tf/jet.png')
 
-fractions = int_param(5, 1, 40, 'N')
+fractions = int_param(30, 1, 40, 'N')    # the planned dose in 30 fractions (2 Gy each at 60 Gy)
 alpha = float_param(0.3, 0.01, 1, 'A')      # 1/Gy
 beta = float_param(0.03, 0.001, 0.3, 'B')   # 1/Gy^2
 step = float_param(0.004, 0.001, 0.01, 'S')
@@ -24,7 +24,7 @@ result = float3(0)
 see_through = 1.0
 m = 0.0
 
-for t in linspace(0.0, 1.0, steps):
+for t in linspace(jitter / steps, 1.0, steps):  # jitter: no fixed-step rings
     P = (1 - t) * S + t * E
     m = max(m, (linear_query_3d(ct, P) + 1000) / 2500)
     if linear_query_3d(itv, P) < 0.5:

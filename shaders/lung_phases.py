@@ -18,7 +18,7 @@ phase = 0
 result = float3(0)
 see_through = 1.0
 
-for t in linspace(0.0, 1.0, steps):
+for t in linspace(jitter / steps, 1.0, steps):  # jitter: no fixed-step rings
     P = (1 - t) * S + t * E
     density = cubic_query_4d(ct, P, phase_index)
     if phase == 0 and density > tau1: phase = 1

@@ -13,7 +13,7 @@ m = 0.0
 result = float3(0)
 see_through = 1.0
 
-for t in linspace(0.0, 1.0, steps):
+for t in linspace(jitter / steps, 1.0, steps):  # jitter: no fixed-step rings
     P = (1 - t) * S + t * E
     density = cubic_query_3d(ct, P)
     if linear_query_3d(itv, P) < 0.5:

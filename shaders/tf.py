@@ -10,7 +10,7 @@ steps = length(E - S) / step
 result = float3(0)
 see_through = 1.0
 
-for t in linspace(0.0, 1.0, steps):
+for t in linspace(jitter / steps, 1.0, steps):  # jitter: no fixed-step rings
     P = (1 - t) * S + t * E
     x = (cubic_query_3d(ct, P) - tf_pos + tf_width) / (2 * tf_width)
     if x < 0:

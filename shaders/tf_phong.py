@@ -19,7 +19,7 @@ V = normalize(S - E)
 result = float3(0)
 see_through = 1.0
 
-for t in linspace(0.0, 1.0, steps):
+for t in linspace(jitter / steps, 1.0, steps):  # jitter: no fixed-step rings
     P = (1 - t) * S + t * E
     x = transfer(cubic_query_3d(ct, P))
     if x < 0:

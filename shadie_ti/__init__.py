@@ -10,7 +10,7 @@ Importing the package is cheap: it does not import Taichi (or NumPy), so
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "load"]
+__all__ = ["__version__", "compile_source", "load", "volume"]
 
 
 def load(path, arch="cpu", datasets=None, skip=True, count_samples=False):
@@ -18,3 +18,22 @@ def load(path, arch="cpu", datasets=None, skip=True, count_samples=False):
     from .runtime import load as _load
 
     return _load(path, arch=arch, datasets=datasets, skip=skip, count_samples=count_samples)
+
+
+def compile_source(text, name="shader.py", arch="cpu", datasets=None, skip=True,
+                   count_samples=False, folder=None):
+    """A shader from its text, named `name` in diagnostics, relative dataset paths from
+    `folder` (default: the current folder); see `shadie_ti.runtime.compile_source`."""
+    from .runtime import compile_source as _compile_source
+
+    return _compile_source(text, name=name, arch=arch, datasets=datasets, skip=skip,
+                           count_samples=count_samples, folder=folder)
+
+
+def volume(array, spacing=None, origin=None, affine=None):
+    """A NumPy array with geometry, for `load(datasets=...)` and `Shader.set_data`: spacing
+    and origin (mm), or a 4x4 index -> patient (LPS, mm) affine; see
+    `shadie_ti.volumes4d.memory.volume`."""
+    from .volumes4d.memory import volume as _volume
+
+    return _volume(array, spacing=spacing, origin=origin, affine=affine)

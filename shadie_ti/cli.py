@@ -15,7 +15,7 @@ from .ast_types import CompileError, render_all
 from .ast_types.nodes import Module
 from .pipeline import ShaderFileError, compile
 
-COMMANDS = ("check", "render", "view", "movie", "compile", "sample-data", "info")
+COMMANDS = ("check", "render", "view", "movie", "gallery", "compile", "sample-data", "info")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -47,7 +47,8 @@ def main(argv: list[str] | None = None) -> int:
     render.add_argument("--pitch", type=float, default=0.0,
                         help="degrees above the horizon (default 0)")
     render.add_argument("--distance", type=float, default=None,
-                        help="camera distance from the box centre, scene units (default 2.5)")
+                        help="camera distance from the box centre, scene units (default: the "
+                             "box fills 90 %% of the image)")
     render.add_argument("--fov", type=float, default=None,
                         help="vertical field of view in degrees (default 40)")
     render.add_argument("--view", choices=("x", "y", "z", "-x", "-y", "-z"),
@@ -110,7 +111,9 @@ def main(argv: list[str] | None = None) -> int:
                        help="turn the camera this far about the vertical over the movie")
     movie.add_argument("--yaw", type=float, default=0.0, help="the camera's yaw at the start")
     movie.add_argument("--pitch", type=float, default=0.0, help="the camera's pitch (degrees)")
-    movie.add_argument("--distance", type=float, default=None, help="camera distance (2.5)")
+    movie.add_argument("--distance", type=float, default=None,
+                       help="camera distance from the box centre, scene units (default: the "
+                            "box fills 90 %% of the frame)")
     movie.add_argument("--fov", type=float, default=None, help="vertical field of view (40)")
     movie.add_argument("--path", metavar="FILE.json",
                        help="camera keyframes with times, interpolated smoothly (docs/movies.md)")
@@ -126,6 +129,24 @@ def main(argv: list[str] | None = None) -> int:
                        help="finish an interrupted run: render only the missing frames")
     movie.add_argument("--no-skip", action="store_true", help="no empty-space skipping")
     _cluster_options(movie)
+    gallery = sub.add_parser("gallery", help="render every shader to an HTML page",
+                             description="Render every shader of a folder (the shipped "
+                                         "ones by default) on the sample data, with a 4D "
+                                         "movie of the dose shader, into OUT/index.html: "
+                                         "each picture beside its source. Opens from disk.")
+    gallery.add_argument("output", metavar="OUT", help="the folder to write (index.html, images/)")
+    gallery.add_argument("--shaders", default="shaders", metavar="DIR",
+                         help="the shaders to show (default: shaders)")
+    gallery.add_argument("--data", default=None, metavar="DIR",
+                         help="read the shaders' ../data/NAME datasets from DIR/NAME")
+    gallery.add_argument("--size", type=_positive, default=384, metavar="N",
+                         help="pictures of N x N pixels (default 384)")
+    gallery.add_argument("--movie-size", type=_positive, default=256, metavar="N",
+                         help="the movie's N x N pixels (default 256)")
+    gallery.add_argument("--movie-seconds", type=float, default=4.0, metavar="S",
+                         help="seconds of T in the movie (default 4: one breathing cycle)")
+    gallery.add_argument("--no-movie", action="store_true", help="leave out the movie")
+    gallery.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
     comp = sub.add_parser("compile", help="print the generated Taichi module",
                           description="Print (or write) the Taichi module a shader compiles to. "
                                       "It runs with `shadie render` like the shader itself.")
@@ -159,6 +180,8 @@ def main(argv: list[str] | None = None) -> int:
         return view_command(args, parser)
     if args.command == "movie":
         return movie_command(args, parser)
+    if args.command == "gallery":
+        return gallery_command(args)
     if args.command == "compile":
         return compile_command(args.file, args.output)
     return check_command(args.files, as_json=args.json, summary=args.summary)
@@ -296,6 +319,24 @@ def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
         return 0
 
     return _reporting_errors("render", run)
+
+
+def gallery_command(args: argparse.Namespace) -> int:
+    def run() -> int:
+        from .offline.gallery import make_gallery
+
+        shaders = Path(args.shaders)
+        if not shaders.is_dir():
+            print(f"shadie gallery: error: {shaders} is not a folder of shaders", file=sys.stderr)
+            return 1
+        page = make_gallery(Path(args.output), shaders,
+                            Path(args.data) if args.data else None, args.size,
+                            movie=not args.no_movie, movie_size=args.movie_size,
+                            movie_seconds=args.movie_seconds, arch=args.arch)
+        print(page)
+        return 0
+
+    return _reporting_errors("gallery", run)
 
 
 def movie_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:

@@ -31,8 +31,25 @@ from .volumes4d.placement import Scene, place
 
 ARCHS = ("cpu", "cuda", "vulkan", "auto")
 VIEWS = ("x", "y", "z", "-x", "-y", "-z")
-DEFAULT_DISTANCE = 2.5
+#: the camera distance of a render that gives none: the box framed (`framing_distance`)
+DEFAULT_DISTANCE = None
 DEFAULT_FOV = 40.0
+#: the share of the image's width or height (whichever binds) the box fills when framed
+FRAME_FILL = 0.9
+
+
+def framing_distance(box_lo, box_hi, width: int, height: int, fov: float = DEFAULT_FOV,
+                     fill: float = FRAME_FILL) -> float:
+    """The distance from the box centre at which the camera at yaw 0, pitch 0 sees the
+    box fill `fill` of the image: its near face spans that share of the width or of the
+    height, whichever is reached first (docs/rendering.md)."""
+    if not (0 < fov < 180):
+        raise ValueError(f"the camera needs 0 < fov < 180, not fov={fov}")
+    half = (np.asarray(box_hi, np.float64) - np.asarray(box_lo, np.float64)) / 2
+    tan = math.tan(math.radians(fov) / 2)
+    aspect = width / height
+    # yaw 0 looks along +y: the near face is at depth d - half_y, spanning x across, z up
+    return float(half[1] + max(half[0] / (fill * tan * aspect), half[2] / (fill * tan)))
 
 
 class ShaderRuntimeError(Exception):
@@ -70,6 +87,12 @@ class Frame:
         from .frames import save_image
 
         return save_image(self.rgba, Path(path))
+
+    def _repr_png_(self) -> bytes:
+        """The frame as Jupyter shows it: the bytes of `save` to a `.png` (8-bit RGB)."""
+        from .frames import encode_image
+
+        return encode_image(self.rgba, ".png")
 
 
 _taichi_arch: str | None = None
@@ -116,8 +139,13 @@ class Shader:
         from .to_taichi.fields import Context, Fields, GpuDataset
 
         self.path = path
+        #: what messages and `_repr_html_` call the shader: its path, or the `name` given to
+        #: `compile_source`
+        self.name = str(path)
         self.module = module
         self.arch = arch
+        #: kernels built before `set_data` had to build a new one (`compile_count`)
+        self._earlier_compiles = 0
         self.scene = scene
         self.warnings = warnings or []
         #: renders report samples evaluated and skipped (`load(..., count_samples=True)`)
@@ -176,7 +204,8 @@ class Shader:
     def compile_count(self) -> int:
         """How many times a Taichi kernel was built for this shader (cache loads included)."""
         primal = getattr(self.kernel, "_primal", None)
-        return len(primal.compiled_kernels) if primal is not None else 0
+        return self._earlier_compiles + (len(primal.compiled_kernels) if primal is not None
+                                         else 0)
 
     def param_values(self, overrides: Mapping[str, object] | None = None) -> dict[str, object]:
         values: dict[str, object] = {name: p.default for name, p in self.params.items()}
@@ -188,14 +217,101 @@ class Shader:
             values[name] = _checked_value(self.params[name], value)
         return values
 
+    def set_data(self, name: str, value: object) -> bool:
+        """Replace the values of dataset `name` without a new kernel where it can be done.
+
+        `value` is anything `load(datasets=...)` takes: a path (relative to the current
+        folder), a `Dataset`, a NumPy array, `shadie_ti.volume(...)`, a nibabel or
+        SimpleITK image, pydicom datasets; it is read with the dataset's declared options.
+        It must have the same shape (and frame count) and lie at the same place in the
+        scene (the same geometry, or none where there was none): anything else is a
+        ValueError, and a new `load` is the way. The values are copied into the existing
+        fields, and what is made from them is made again: the padded copy, the brick
+        tables of empty-space skipping, the cubic prefilter coefficients, the value range.
+
+        Returns False when the kernel is kept (no recompile; renders equal a fresh `load`
+        with the new data). Returns True when it had to be built again, because a value
+        compiled into it changed: the `outside` value (by default the data's minimum), or,
+        for a shader whose skipping reads the dataset's whole range, a range wider than
+        the old one. The new kernel compiles on the next render (`compile_count` + 1).
+        """
+        if self._fields is None:
+            raise ShaderRuntimeError(f"{Path(self.name).name}: the shader was closed")
+        declarations = {d["name"]: d for d in self.module.SHADIE["datasets"]}
+        if name not in declarations:
+            raise ValueError(f"{Path(self.name).name} declares no dataset {name!r} (it "
+                             f"declares: {', '.join(declarations) or 'none'})")
+        decl = declarations[name]
+        if isinstance(value, (str, os.PathLike)):
+            new = read_dataset(Path(value), decl["kind"], decl["options"])
+        else:
+            new = _dataset_value(value, decl, name)
+        old = self.datasets[name]
+        if (new.values.shape, new.frames, new.rgba) != (old.values.shape, old.frames,
+                                                          old.rgba):
+            raise ValueError(f"set_data: dataset '{name}' is {_grid_text(old)}, the new data "
+                             f"{_grid_text(new)}; a new shape needs a new shader: "
+                             f"shadie_ti.load(..., datasets={{'{name}': ...}})")
+        if new.values.dtype != old.values.dtype:
+            raise ValueError(f"set_data: dataset '{name}' holds {old.values.dtype}, the new "
+                             f"data {new.values.dtype}")
+        datasets = dict(self.datasets)
+        datasets[name] = new
+        scene = place(datasets)
+        gpu = self.context.datasets
+        for other, data in datasets.items():
+            if data.dims == 3 and _float32_matrix(scene.to_voxel(other, data)) != \
+                    gpu[other].to_voxel:
+                moved = "it" if other == name else f"'{other}'"
+                raise ValueError(
+                    f"set_data: the new data of '{name}' has another geometry (spacing, "
+                    f"origin or direction) and would move {moved} in the scene; give the old "
+                    f"one (shadie_ti.volume(array, affine=shader.datasets['{name}'].affine)) or "
+                    f"load the shader again")
+        from .to_taichi.fields import GpuDataset
+
+        before = gpu[name]
+        tables = tuple(decl.get("tables", ()))
+        refill = _Refill([before.values] + [before.tables[m].values for m in tables])
+        after = GpuDataset(name, new, Options.from_declaration(decl["options"]),
+                           scene.to_voxel(name, new) if new.dims == 3 else None, refill,
+                           tables)
+        refill.check_used()
+        rebuild = not _same_number(after.outside, before.outside)
+        if "dataset_range" in Path(self.module.__file__).read_text(encoding="utf-8"):
+            rebuild |= not (after.range_all[0] >= before.range_all[0]
+                            and after.range_all[1] <= before.range_all[1])
+        refill.run()
+        self.datasets[name] = new
+        self.scene = scene
+        overrides = getattr(self, "dataset_overrides", {})
+        if isinstance(value, (str, os.PathLike)):
+            overrides[name] = Path(value)
+        else:
+            overrides.pop(name, None)
+        if rebuild:
+            # the kernel read `before`'s constants when it compiled: a new one reads `after`
+            gpu[name] = after
+            self._earlier_compiles = self.compile_count
+            self.kernel = self.module.build(self.context)
+        return rebuild
+
+    def framing_distance(self, width: int, height: int, fov: float = DEFAULT_FOV) -> float:
+        """The camera distance at which the scene box fills `FRAME_FILL` (90 %) of a
+        width x height image seen at yaw 0, pitch 0: the default of `render`."""
+        return framing_distance(self.scene.box_lo, self.scene.box_hi, width, height, fov)
+
     def render(self, width: int = 512, height: int = 512, *, yaw: float = 0.0,
-               pitch: float = 0.0, distance: float = DEFAULT_DISTANCE, fov: float = DEFAULT_FOV,
+               pitch: float = 0.0, distance: float | None = DEFAULT_DISTANCE,
+               fov: float = DEFAULT_FOV,
                pan: Sequence[float] = (0.0, 0.0), view: str | None = None, time: float = 0.0,
                params: Mapping[str, object] | None = None,
                background: Sequence[float] = (0.0, 0.0, 0.0),
                rows: tuple[int, int] | None = None) -> Frame:
         """Render one frame. Nothing here recompiles: it writes uniforms and launches.
 
+        Without a `distance`, the camera frames the box (`framing_distance`: 90 % of the
+        image at yaw 0, pitch 0, the same distance at every yaw and pitch).
         `rows=(top, bottom)` renders only those rows of the width x height image (a
         band, `rgba` of shape (bottom - top, width, 4)): the same pixels as the full
         image has there, for rendering a frame in pieces."""
@@ -216,6 +332,8 @@ class Shader:
                 self._int_values[p.slot] = int(value)  # type: ignore[call-overload]
         self.context.uniforms.from_numpy(self._float_values)
         self.context.int_uniforms.from_numpy(self._int_values)
+        if distance is None and view is None:
+            distance = self.framing_distance(width, height, fov)
         camera = camera_values(width, height, yaw=yaw, pitch=pitch, distance=distance, fov=fov,
                                pan=pan, view=view, scene=self.scene, background=background)
         from .to_taichi.footer import CAMERA_SLOTS
@@ -235,7 +353,7 @@ class Shader:
 
     def movie(self, output: str | Path | None = None, *, start: float = 0.0,
               duration: float = 4.0, fps: float = 10.0, width: int = 512, height: int = 512,
-              yaw: float = 0.0, pitch: float = 0.0, distance: float = DEFAULT_DISTANCE,
+              yaw: float = 0.0, pitch: float = 0.0, distance: float | None = DEFAULT_DISTANCE,
               fov: float = DEFAULT_FOV, orbit: float = 0.0, path: str | Path | None = None,
               params: Mapping[str, object] | None = None, exr: bool = False,
               resume: bool = False, progress: bool = False):
@@ -267,6 +385,43 @@ class Shader:
             raise MovieError(f"frames {sorted(result.failed)} failed")
         return result.outputs
 
+    def interact(self, width: int = 384, height: int = 384, **render_kwargs):
+        """A Jupyter widget: the render beside sliders for the parameters (and yaw, pitch,
+        and time when the shader reads T); moving one re-renders, never recompiles. Needs
+        ipywidgets (`pip install shadie-ti[notebook]`); see `shadie_ti.notebook.interact`."""
+        from .notebook import interact
+
+        return interact(self, width, height, **render_kwargs)
+
+    def _repr_html_(self) -> str:
+        """The shader as Jupyter shows it: its name, result, arch, datasets and parameters."""
+        from html import escape
+
+        def row(cells, tag="td") -> str:
+            return "<tr>" + "".join(f"<{tag}>{escape(str(c))}</{tag}>" for c in cells) + "</tr>"
+
+        def table(head, rows) -> str:
+            return ("<table>" + row(head, "th") + "".join(row(r) for r in rows) + "</table>")
+
+        kinds = {d["name"]: d["kind"] for d in self.module.SHADIE["datasets"]}
+        data_rows = []
+        for name, data in self.datasets.items():
+            low, high = data.value_range
+            data_rows.append((name, kinds.get(name, ""), _grid_text(data), _extent_text(data),
+                              f"{low:.6g} .. {high:.6g}"))
+        param_rows = []
+        for p in self.params.values():
+            default = ", ".join(f"{v:g}" for v in p.default) if p.size > 1 else p.default
+            span = "" if p.min is None else f"{p.min:g} .. {p.max:g}"
+            param_rows.append((p.name, p.type, default, span, p.key or ""))
+        parts = [f"<b>{escape(Path(self.name).name)}</b>: result {escape(self.result_type)}, "
+                 f"arch {escape(self.arch)}",
+                 table(("dataset", "kind", "shape", "spacing / extent (mm)", "values"),
+                       data_rows) if data_rows else "<p>no datasets</p>",
+                 table(("parameter", "type", "default", "range", "key"), param_rows)
+                 if param_rows else "<p>no parameters</p>"]
+        return "<div>" + "".join(parts) + "</div>"
+
     def _frames_shown(self) -> dict[str, float]:
         """For each 4D dataset whose frame was the same for every sample of the render
         (one that depends on T and parameters only): that frame, in [0, frames)."""
@@ -280,8 +435,75 @@ class Shader:
         try:
             self.kernel(out)
         except ti.TaichiCompilationError as err:
-            raise ShaderRuntimeError(_taichi_error_at_shader_line(err, self.path,
+            raise ShaderRuntimeError(_taichi_error_at_shader_line(err, Path(self.name),
                                                                   self.module)) from err
+
+
+class _Refill:
+    """Stands in for `to_taichi.fields.Fields` when `set_data` makes a `GpuDataset` again:
+    hands back the dataset's existing fields in the order it asks for them (values, then
+    its brick tables) and keeps the fills until `run`, so nothing is written before the
+    new data is known to fit."""
+
+    def __init__(self, existing: list):
+        self._existing = list(existing)
+        self._given = 0
+        self._fills: list = []
+
+    def _next(self, n: int | None, shape):
+        field = self._existing[self._given]
+        self._given += 1
+        shape = (shape,) if isinstance(shape, int) else tuple(shape)
+        if tuple(field.shape) != shape or getattr(field, "n", None) != n:
+            raise AssertionError(f"set_data: field {self._given} is {field.shape}, not {shape}")
+        return field
+
+    def scalar(self, dtype, shape):
+        return self._next(None, shape)
+
+    def vector(self, n: int, dtype, shape):
+        return self._next(n, shape)
+
+    def fill(self, field, values: np.ndarray) -> None:
+        self._fills.append(lambda: field.from_numpy(np.ascontiguousarray(values)))
+
+    def fill_with(self, run) -> None:
+        self._fills.append(run)
+
+    def check_used(self) -> None:
+        if self._given != len(self._existing):
+            raise AssertionError(f"set_data: {self._given} of {len(self._existing)} fields "
+                                 "made again")
+
+    def run(self) -> None:
+        fills, self._fills = self._fills, []
+        for run in fills:
+            run()
+
+
+def _float32_matrix(matrix: np.ndarray) -> tuple:
+    """A placement as `GpuDataset.to_voxel` holds it (float32 values as Python floats)."""
+    return tuple(tuple(float(np.float32(v)) for v in row) for row in np.asarray(matrix))
+
+
+def _same_number(a: float, b: float) -> bool:
+    return a == b or (math.isnan(a) and math.isnan(b))
+
+
+def _grid_text(data: Dataset) -> str:
+    text = "x".join(map(str, data.grid_shape))
+    if data.frames:
+        text += f", {data.frames} frames"
+    return text + (" RGBA" if data.rgba else "")
+
+
+def _extent_text(data: Dataset) -> str:
+    if data.dims != 3:
+        return ""
+    spacing = " x ".join(f"{s:g}" for s in data.spacing[:3])
+    extent = " x ".join(f"{n * s:g}" for n, s in zip(data.grid_shape, data.spacing[:3]))
+    where = "" if data.affine is not None else " (no geometry)"
+    return f"{spacing} / {extent}{where}"
 
 
 def _checked_value(param: Param, value: object) -> object:
@@ -374,19 +596,22 @@ def camera_values(width: int, height: int, *, yaw: float, pitch: float, distance
 
 
 def load(path: str | Path, arch: str = "cpu",
-         datasets: Mapping[str, str | Path | Dataset] | None = None, skip: bool = True,
+         datasets: Mapping[str, object] | None = None, skip: bool = True,
          count_samples: bool = False) -> Shader:
     """Compile the shader at `path` (or import a `*.ti.py` module) and bind its data.
 
-    `datasets` maps declared dataset names to paths that replace the declared ones
-    (relative paths in the shader are relative to its folder; these to the caller's), or
-    to `Dataset`s already read (the viewer's reload reuses them).
+    `datasets` maps declared dataset names to what replaces the declared path: a path
+    (relative paths in the shader are relative to its folder; these to the caller's), a
+    `Dataset` already read (the viewer's reload reuses them), or data in memory (a NumPy
+    array, `shadie_ti.volume(array, ...)`, a nibabel or SimpleITK image, pydicom
+    datasets: docs/python.md), read as its file would be.
     `skip=False` compiles without empty-space skipping (the same image, every sample
     evaluated: for comparison); `count_samples=True` compiles loops that count the samples
     they evaluate and skip, reported in `Frame.metadata["samples"]` (slower). Raises
-    `CompileError` (diagnostics), `DataError` or `ShaderRuntimeError`.
+    `CompileError` (diagnostics), `DataError` or `ShaderRuntimeError`; a dataset value of
+    no accepted type is a `ValueError`.
     """
-    from .to_taichi.loader import cached_module, import_module
+    from .to_taichi.loader import cached_module
 
     path = Path(path)
     warnings: list = []
@@ -404,6 +629,59 @@ def load(path: str | Path, arch: str = "cpu",
         assert compiled.typed is not None
         module_file = cached_module(emit(compiled.typed, skip=skip,
                                          count_samples=count_samples), path.stem)
+    return _bind(path, module_file, warnings, arch, datasets, path.parent, count_samples)
+
+
+def compile_source(text: str, name: str = "shader.py", arch: str = "cpu",
+                   datasets: Mapping[str, object] | None = None, skip: bool = True,
+                   count_samples: bool = False, folder: str | Path | None = None) -> Shader:
+    """A shader from its text, as `load` makes one from a file (the same keywords).
+
+    Diagnostics name `name` as the file (`name:LINE:COL: error[...]`). Relative dataset
+    paths in the text resolve against `folder`, by default the current working folder
+    at the time of the call. The text is kept in the cache folder beside the generated
+    module (`Shader.path`), so movies and their `--resume` checks have a file to read.
+    """
+    from .to_taichi import emit
+    from .to_taichi.loader import cached_module
+
+    if not isinstance(text, str):
+        raise ValueError(f"compile_source takes the shader's text as a str, not "
+                         f"{type(text).__name__}")
+    text = text.removeprefix("\ufeff")  # as a file read as utf-8-sig
+    compiled = compile_shader(name, source=text)
+    assert compiled.typed is not None
+    module_file = cached_module(emit(compiled.typed, skip=skip, count_samples=count_samples),
+                                Path(name).stem)
+    base = Path(folder).resolve() if folder is not None else Path.cwd()
+    shader = _bind(_source_file(text, name), module_file, compiled.warnings, arch, datasets,
+                   base, count_samples, record_paths=True)
+    shader.name = name
+    return shader
+
+
+def _source_file(text: str, name: str) -> Path:
+    """The shader's text in the cache folder, under its own name (a real file)."""
+    import hashlib
+
+    from .to_taichi.loader import cache_dir, write_atomic
+
+    digest = hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+    safe = "".join(c if c.isalnum() or c in "._-" else "_" for c in Path(name).name)
+    path = cache_dir() / "sources" / digest / (safe or "shader.py")
+    if not path.exists() or path.read_text(encoding="utf-8") != text:
+        write_atomic(path, text)
+    return path
+
+
+def _bind(path: Path, module_file: Path, warnings: list, arch: str,
+          datasets: Mapping[str, object] | None, folder: Path, count_samples: bool,
+          record_paths: bool = False) -> Shader:
+    """Import the generated module, read and place its datasets (declared paths relative
+    to `folder`), build the Shader. `record_paths`: list every dataset file read in
+    `dataset_overrides`, not only the overridden ones (a shader without a folder)."""
+    from .to_taichi.loader import import_module
+
     got_arch = init_taichi(arch)
     module = import_module(module_file)
     if not hasattr(module, "SHADIE") or not hasattr(module, "build"):
@@ -419,18 +697,28 @@ def load(path: str | Path, arch: str = "cpu",
     paths: dict[str, Path] = {}
     for decl in module.SHADIE["datasets"]:
         name = decl["name"]
-        if isinstance(overrides.get(name), Dataset):
-            loaded[name] = overrides[name]
+        if name in overrides and not isinstance(overrides[name], (str, os.PathLike)):
+            loaded[name] = _dataset_value(overrides[name], decl, name)
             continue
-        where = Path(overrides[name]) if name in overrides else path.parent / decl["path"]
+        where = Path(overrides[name]) if name in overrides else folder / decl["path"]
         loaded[name] = read_dataset(where, decl["kind"], decl["options"])
-        if name in overrides:
+        if name in overrides or record_paths:
             paths[name] = where
     scene = place(loaded)
     shader = Shader(path, module, loaded, scene, got_arch, warnings, count_samples)
     #: the dataset paths given to `load` in place of the declared ones
     shader.dataset_overrides = paths
     return shader
+
+
+def _dataset_value(value: object, decl: dict, name: str) -> Dataset:
+    """A dataset given as an object: a `Dataset` as it is, data in memory read as its
+    file would be (`volumes4d.memory`), anything else a one-line ValueError."""
+    if isinstance(value, Dataset):
+        return value
+    from .volumes4d.memory import read_object
+
+    return read_object(value, decl["kind"], decl["options"], f"dataset '{name}'")
 
 
 def _taichi_error_at_shader_line(err: Exception, shader_path: Path, module) -> str:

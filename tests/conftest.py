@@ -10,6 +10,12 @@ import os
 import pytest
 from hypothesis import settings
 
+# With pytest-xdist (`make test` runs two workers), each worker keeps its own Taichi
+# offline cache: two processes sharing one fail to take its lock and stop caching.
+if os.environ.get("PYTEST_XDIST_WORKER") and "TI_OFFLINE_CACHE_FILE_PATH" not in os.environ:
+    os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = os.path.join(
+        os.path.expanduser("~"), ".cache", "taichi", f"ticache-{os.environ['PYTEST_XDIST_WORKER']}")
+
 settings.register_profile("ci", derandomize=True, print_blob=True)
 settings.register_profile("dev", print_blob=True)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")

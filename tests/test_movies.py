@@ -299,8 +299,11 @@ def test_scheduler_cluster_survives_a_killed_worker(movie_shader, expected, tmp_
 
 
 def test_scheduler_that_does_not_answer(movie_shader, tmp_path, capsys):
-    assert main(movie_args(movie_shader, tmp_path / "m", "--scheduler",
-                           "tcp://127.0.0.1:9")) == 1
+    import dask
+
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        assert main(movie_args(movie_shader, tmp_path / "m", "--scheduler",
+                               "tcp://127.0.0.1:9")) == 1
     assert "no Dask scheduler answers at tcp://127.0.0.1:9" in capsys.readouterr().err
 
 
@@ -331,7 +334,7 @@ def test_camera_keyframes(tmp_path):
     path = tmp_path / "path.json"
     path.write_text(json.dumps([{"time": 0, "yaw": 0}, {"time": 1, "yaw": 90, "pitch": 20},
                                 {"time": 3, "yaw": 90, "distance": 4, "pan": [0.1, 0]}]))
-    camera = read_path(path, CameraPath(pitch=5))
+    camera = read_path(path, CameraPath(pitch=5, distance=2.5))
     at = [camera.at(0, 1, t) for t in np.linspace(-1, 4, 501)]
     yaw = np.array([c["yaw"] for c in at])
     assert camera.at(0, 1, 0)["pitch"] == 5 and camera.at(0, 1, 1)["yaw"] == 90
@@ -342,7 +345,8 @@ def test_camera_keyframes(tmp_path):
     for bad, words in [("[]", "non-empty JSON list"), ('[{"yaw": 1}]', "\"time\""),
                        ('[{"time": 1}, {"time": 1}]', "times must increase"),
                        ('[{"time": 0, "zoom": 2}]', "unknown keys zoom"),
-                       ('[{"time": 0, "fov": 200}]', "0 < fov < 180"), ("{", "not JSON")]:
+                       ('[{"time": 0, "fov": 200}]', "0 < fov < 180"), ("{", "not JSON"),
+                       ('[{"time": 0}, {"time": 1, "distance": 2}]', "first does not")]:
         path.write_text(bad)
         with pytest.raises(PathError, match=re.escape(words)):
             read_path(path, CameraPath())

@@ -277,6 +277,85 @@ def test_default_camera_sees_the_front_with_z_up(tmp_path):
     assert rgba[2, 4, 2] > rgba[6, 4, 2]  # z grows upwards
 
 
+@pytest.mark.parametrize("size", [(64, 64), (96, 48), (40, 100)])
+@pytest.mark.parametrize("shape", [(32, 32, 32), (48, 24, 16), (16, 40, 24)])
+def test_default_camera_frames_the_box_at_any_aspect(tmp_path, size, shape):
+    """At yaw 0, pitch 0 the box's silhouette spans 90 % of the width or of the height
+    (whichever binds) and fits inside the other: counted in pixels the rays hit."""
+    shader = load_shader(tmp_path, "vol = data3d('vol.npy')\nreturn 1\n",
+                         {"vol": np.zeros(shape, np.float32)})
+    width, height = size
+    hit = shader.render(width, height).rgba[..., 3] > 0
+    cols, rows = hit.any(axis=0).sum() / width, hit.any(axis=1).sum() / height
+    lo, hi = scene_box(shape)
+    half = (hi - lo) / 2
+    # the oracle: the near face (y = lo) seen from the eye at the framing distance
+    d = shader.framing_distance(width, height)
+    tan = np.tan(np.radians(20))
+    assert d - half[1] > 0
+    want_cols = half[0] / ((d - half[1]) * tan * width / height)
+    want_rows = half[2] / ((d - half[1]) * tan)
+    assert max(want_cols, want_rows) == pytest.approx(0.9)
+    assert cols == pytest.approx(want_cols, abs=2.5 / width)
+    assert rows == pytest.approx(want_rows, abs=2.5 / height)
+    assert max(cols, rows) == pytest.approx(0.9, abs=2.5 / min(size))
+
+
+def ign(rows: int, cols: int, top: int = 0) -> np.ndarray:
+    """Interleaved gradient noise in float32 (docs/rendering.md, `jitter`)."""
+    row, col = np.mgrid[top:top + rows, 0:cols].astype(np.float32)
+    inner = np.float32(0.06711056) * col + np.float32(0.00583715) * row
+    inner = inner - np.floor(inner)
+    outer = np.float32(52.9829189) * inner
+    return outer - np.floor(outer)
+
+
+def test_jitter_is_the_documented_per_pixel_offset(tmp_path):
+    shader = load_shader(tmp_path, "vol = data3d('vol.npy')\n"
+                                   "return float3(jitter, T, 0)\n",
+                         {"vol": np.zeros((8, 8, 8), np.float32)})
+    got = shader.render(61, 47, view="z").rgba[..., 0]
+    np.testing.assert_allclose(got, ign(47, 61), atol=2e-6)
+    assert 0 <= got.min() and got.max() < 1 and got.std() > 0.25  # spread over [0, 1)
+    # the same in every frame and camera, and in every band of an image
+    again = shader.render(61, 47, yaw=40, pitch=20, distance=1.5, time=3.0).rgba
+    hit = again[..., 3] > 0
+    np.testing.assert_array_equal(again[..., 0][hit], got[hit])
+    band = shader.render(61, 47, view="z", rows=(20, 31)).rgba[..., 0]
+    np.testing.assert_array_equal(band, got[20:31])
+
+
+def test_jittered_march_matches_float64_reference(tmp_path):
+    """A transfer-function march whose start is offset by jitter * h, against NumPy with
+    the same per-pixel offsets; and its fixed-step banding is gone: neighbouring pixels
+    start at different depths."""
+    source = TF.replace("for t in linspace(0.0, 1.0, steps):",
+                        "for t in linspace(jitter / (steps - 1), 1.0, steps):")
+    assert source != TF
+    arrays = {"ct": DENSITY, "tf": TABLE.astype(np.float32)}
+    shader = load_shader(tmp_path, source, arrays, name="jittered.py")
+    width, height, steps = 20, 16, 40
+    got = shader.render(width, height, view="z", params={"steps": steps, "tf_pos": 0,
+                                                         "tf_width": 400}).rgba
+    offset = ign(height, width).astype(np.float64)[..., None]
+    S, E = _reference_rays(SHAPE, width, height)
+    result = np.zeros(S.shape[:-1] + (3,))
+    see_through = np.ones(S.shape[:-1])
+    active = np.ones(S.shape[:-1], bool)
+    h = 1.0 / (steps - 1)
+    for k in range(steps):
+        t = offset * h + k * (1.0 - offset * h) / (steps - 1)
+        P = (1 - t) * S + t * E
+        x = (_linear(DENSITY, P) - 0 + 400) / 800
+        rgba = _table(x)
+        use = active & (x >= 0)
+        result += np.where(use[..., None], see_through[..., None] * rgba[..., 3:] * rgba[..., :3],
+                           0)
+        see_through = np.where(use, see_through * (1 - rgba[..., 3]), see_through)
+        active &= ~(use & (see_through < 0.01))
+    np.testing.assert_allclose(got[..., :3], result, atol=2e-3)
+
+
 # ---------------------------------------------------------------------- semantics as they run
 
 

@@ -21,7 +21,7 @@ import pytest
 from PIL import Image
 
 from shadie_ti import cli
-from shadie_ti.ui.camera import ORBIT_DEGREES, PITCH_LIMIT, ZOOM_RATE, Camera
+from shadie_ti.ui.camera import ORBIT_DEGREES, PITCH_LIMIT, ZOOM_RATE
 from shadie_ti.ui.controls import Values
 from shadie_ti.ui.progressive import MOVING_BUDGET, Progressive
 from shadie_ti.ui.viewer import Input, Viewer
@@ -116,7 +116,7 @@ def test_left_drag_orbits_right_drag_zooms_shift_drag_pans(viewer):
     assert (viewer.camera.yaw, viewer.camera.distance) == (zoomed.yaw, zoomed.distance)
     viewer.step(Input(SIZE, (0.7, 0.5), now=1.8))
     viewer.step(Input(SIZE, keys=("BackSpace",), now=1.9))
-    assert viewer.camera == Camera()
+    assert viewer.camera == viewer.home
 
 
 def test_pitch_stays_within_its_limit(viewer):
@@ -129,7 +129,7 @@ def test_a_drag_that_starts_on_the_panel_moves_no_camera(viewer):
     viewer.panel = (0.0, 0.0, 0.4, 0.5)  # what the window reports: x, y from the top, w, h
     viewer.step(Input(SIZE, (0.2, 0.8), frozenset({"LMB"}), now=1.0))  # y up: near the top
     viewer.step(Input(SIZE, (0.9, 0.1), frozenset({"LMB"}), now=1.1))
-    assert viewer.camera == Camera() and viewer.drag is None
+    assert viewer.camera == viewer.home and viewer.drag is None
 
 
 def test_keys_select_step_and_clamp_parameters(viewer):
@@ -262,3 +262,8 @@ def test_view_arguments_are_checked(folder, capsys):
         cli.main(["view", str(folder / "view.py"), "--size", "huge"])
     assert stop.value.code == 2
     assert "expected WxH" in capsys.readouterr().err
+
+
+def test_the_viewer_starts_with_the_box_framed(viewer):
+    assert viewer.home.distance == pytest.approx(viewer.shader.framing_distance(*viewer.size))
+    assert (viewer.home.yaw, viewer.home.pitch, viewer.home.pan) == (0.0, 0.0, (0.0, 0.0))

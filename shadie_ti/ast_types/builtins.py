@@ -223,5 +223,7 @@ PREDEFINED: dict[str, tuple[Type, str]] = {
     "S": (FLOAT3, "where the ray enters the scene box (scene units)"),
     "E": (FLOAT3, "where the ray leaves the scene box"),
     "T": (FLOAT, "time in seconds"),
+    "jitter": (FLOAT, "a per-pixel offset in [0, 1), the same in every frame: start a march "
+                      "at linspace(jitter * h, ...) and fixed-step rings disappear"),
     "pi": (FLOAT, "3.14159..."),
 }

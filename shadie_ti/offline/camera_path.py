@@ -30,7 +30,7 @@ class PathError(ValueError):
 class CameraPath:
     yaw: float = 0.0
     pitch: float = 0.0
-    distance: float = DEFAULT_DISTANCE
+    distance: float | None = DEFAULT_DISTANCE  # None: the box framed
     fov: float = DEFAULT_FOV
     orbit: float = 0.0
     keyframes: tuple[tuple[float, tuple[float, ...]], ...] = ()  # (T, values in KEYS order)
@@ -86,7 +86,10 @@ def read_path(path: str | Path, start: CameraPath) -> CameraPath:
         if keyframes and time <= keyframes[-1][0]:
             raise PathError(f"{path}: error: keyframe {n}'s time {time} does not follow "
                             f"{keyframes[-1][0]}; times must increase")
-        if current[2] <= 0 or not 0 < current[3] < 180:
+        if "distance" in entry and keyframes and keyframes[0][1][2] is None:
+            raise PathError(f"{path}: error: keyframe {n} gives a distance and the first "
+                            "does not; give the first one a distance too (or --distance)")
+        if current[2] is not None and current[2] <= 0 or not 0 < current[3] < 180:
             raise PathError(f"{path}: error: keyframe {n} needs distance > 0 and 0 < fov < 180")
         keyframes.append((time, tuple(current)))
     return CameraPath(start.yaw, start.pitch, start.distance, start.fov, 0.0, tuple(keyframes))
@@ -105,13 +108,14 @@ def _interpolate(keyframes, time: float) -> tuple[float, ...]:
     s = (time - t0) / h
     h00, h10, h01, h11 = (2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2,
                           s**3 - s**2)
-    return tuple(h00 * a + h10 * h * _slope(keyframes, k, j) + h01 * b
+    return tuple(None if a is None else  # no distance: every frame framed (Shader.render)
+                 h00 * a + h10 * h * _slope(keyframes, k, j) + h01 * b
                  + h11 * h * _slope(keyframes, k + 1, j) for j, (a, b) in enumerate(zip(p0, p1)))
 
 
 def _slope(keyframes, k: int, j: int) -> float:
     """Central difference at keyframe k (0 at the ends: the camera eases in and out)."""
-    if k == 0 or k == len(keyframes) - 1:
+    if k == 0 or k == len(keyframes) - 1 or keyframes[k][1][j] is None:
         return 0.0
     (ta, a), (tb, b) = keyframes[k - 1], keyframes[k + 1]
     return (b[j] - a[j]) / (tb - ta)

@@ -106,8 +106,13 @@ class Cluster:
         self.local = None
         self.threads = None
         if scheduler:
+            import dask
+
+            # how long to wait for the scheduler: Dask's connect timeout (30 s by default;
+            # DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT or dask.config to change it)
+            timeout = dask.config.get("distributed.comm.timeouts.connect")
             try:
-                self.client = Client(scheduler, timeout="20s")
+                self.client = Client(scheduler, timeout=timeout)
             except (OSError, TimeoutError) as err:
                 raise ClusterError(f"shadie: error: no Dask scheduler answers at {scheduler} "
                                    f"({err})") from None

@@ -164,6 +164,8 @@ class _Emitter:
         self.params_read: set[str] = set()
         #: the shader reads T somewhere
         self.reads_time = False
+        self.reads_jitter = False
+        self.instance_calls: list[ast.Call] = []  # each gets u_jitter when the shader reads it
         #: what the function returns right after the loop being emitted, if nothing else
         #: follows it (skipping.py, step 3)
         self.result_after: n.Expr | None = None
@@ -187,6 +189,11 @@ class _Emitter:
             functions.append(self.function(self.instance_names[key], inst.params,
                                            inst.param_types, inst.body, inst.result))
         functions.append(self.function("_s_shader", (), (), self.typed.body, self.typed.result))
+        if self.reads_jitter:  # the footer passes the pixel's jitter (footer.pixel_jittered)
+            for function in functions:
+                function.args.args.insert(2, ast.arg("u_jitter"))
+            for call in self.instance_calls:
+                call.args.insert(2, _name("u_jitter"))
         tables = {d.name: sorted(method for name, method in self.tables if name == d.name)
                   for d in m.datasets}
         table = {
@@ -242,7 +249,8 @@ class _Emitter:
             "@ti.kernel\n"
             "def _s_render(out: ti.types.ndarray(dtype=ti.math.vec4, ndim=2)):\n"
             "    for row, col in ti.ndrange(out.shape[0], out.shape[1]):\n"
-            f"        out[row, col] = _sf.pixel(_s_shader, _ctx.camera, "
+            f"        out[row, col] = _sf.{'pixel_jittered' if self.reads_jitter else 'pixel'}"
+            f"(_s_shader, _ctx.camera, "
             f"{str(self.typed.result)!r}, row, col, out.shape[0], out.shape[1])\n")
         kernel = ast.parse(src).body[0]
         assert isinstance(kernel, ast.FunctionDef)
@@ -539,6 +547,8 @@ class _Emitter:
                 return ast.Subscript(_name("_u"), _const(0), ast.Load())
             if e.id == "pi":
                 return _const(3.141592653589793)
+            if e.id == "jitter":
+                self.reads_jitter = True
         if e.ref == "param":
             self.params_read.add(e.id)
         return _name(_user(e.id))  # variables, arguments, parameters (loaded in the prologue), S, E
@@ -566,7 +576,9 @@ class _Emitter:
         if e.instance is not None:
             args = [_name("u_S"), _name("u_E")] + [
                 self.expr(a) for a in e.args if not isinstance(a.type, DataType)]
-            return ast.Call(_name(self.instance_names[e.instance]), args, [])
+            call = ast.Call(_name(self.instance_names[e.instance]), args, [])
+            self.instance_calls.append(call)
+            return call
         if id(e) in self.sites:
             return self.ray_call(e, *self.sites[id(e)])
         args = [self.expr(a) for a in e.args]

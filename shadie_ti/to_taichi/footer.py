@@ -85,11 +85,38 @@ def to_rgba(value, result: ti.template(), background):
 
 
 @ti.func
+def jitter_of(row, col):
+    """The shader's `jitter`: interleaved gradient noise (Jimenez 2014) of the pixel's
+    column and row in the full image, in [0, 1): fract(52.9829189 * fract(0.06711056 *
+    col + 0.00583715 * row)), in float32. It depends on nothing else (not the time, the
+    camera or the parameters), so every frame and every band of a frame gets the same."""
+    x = ti.cast(col, ti.f32)
+    y = ti.cast(row, ti.f32)
+    inner = 0.06711056 * x + 0.00583715 * y
+    inner = inner - ti.floor(inner)
+    outer = 52.9829189 * inner
+    return outer - ti.floor(outer)
+
+
+@ti.func
 def pixel(shader: ti.template(), camera: ti.template(), result: ti.template(), row, col,
           height, width):
     """The colour of pixel (row, col) of the height x width image being written; when the
     camera's region says so, that image is a band of a larger one (progressive rendering
-    writes a frame in slabs of rows)."""
+    writes a frame in slabs of rows). The shader is called as shader(S, E)."""
+    return _pixel(shader, camera, result, row, col, height, width, False)
+
+
+@ti.func
+def pixel_jittered(shader: ti.template(), camera: ti.template(), result: ti.template(), row,
+                   col, height, width):
+    """`pixel` for a shader that reads `jitter`: called as shader(S, E, jitter)."""
+    return _pixel(shader, camera, result, row, col, height, width, True)
+
+
+@ti.func
+def _pixel(shader: ti.template(), camera: ti.template(), result: ti.template(), row, col,
+           height, width, jittered: ti.template()):
     region = ti.static(CAMERA_SLOTS["region"])
     full_row = row + ti.cast(camera[region], ti.i32)
     full_col = col + ti.cast(camera[region + 1], ti.i32)
@@ -105,5 +132,8 @@ def pixel(shader: ti.template(), camera: ti.template(), result: ti.template(), r
     if t_near < t_far:
         S = origin + t_near * direction
         E = origin + t_far * direction
-        rgba = to_rgba(shader(S, E), result, background)
+        if ti.static(jittered):
+            rgba = to_rgba(shader(S, E, jitter_of(full_row, full_col)), result, background)
+        else:
+            rgba = to_rgba(shader(S, E), result, background)
     return rgba

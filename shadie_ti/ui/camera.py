@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from ..runtime import DEFAULT_DISTANCE, DEFAULT_FOV
+from ..runtime import DEFAULT_FOV
 
 ORBIT_DEGREES = 180.0
 PITCH_LIMIT = 89.0
@@ -29,7 +29,7 @@ MIN_DISTANCE = 0.05
 class Camera:
     yaw: float = 0.0
     pitch: float = 0.0
-    distance: float = DEFAULT_DISTANCE
+    distance: float = 2.0  # the viewer starts at the shader's framing distance
     fov: float = DEFAULT_FOV
     pan: tuple[float, float] = (0.0, 0.0)
 

@@ -71,7 +71,7 @@ class Viewer:
         self.cache: dict[tuple, tuple[tuple, object]] = {}
         self.shader = self._load()  # the first load's errors go to the caller
         self.values = Values(self.shader.params, self.shader.param_values(sets))
-        self.home = Camera()
+        self.home = Camera(distance=self.shader.framing_distance(*size))
         self.camera = self.home
         self.time, self.speed, self.playing = float(time), 1.0, False
         self.progressive = Progressive(2 if progressive else 1)

@@ -2,7 +2,8 @@
 when a series has several temporal positions), RT Dose files, enhanced multi-frame
 CT/MR files, and a single classic slice (a one-slice volume).
 
-Both readers run one pipeline:
+Both readers run one pipeline (`read_datasets` runs steps 2-8 on pydicom datasets in
+memory, their pixels taken from each dataset instead of its file):
 
 1. find the files: the regular files of the folder (not its subfolders, not hidden
    ones) whose bytes 128:132 are b"DICM"; others are skipped silently.
@@ -49,7 +50,7 @@ from __future__ import annotations
 import os
 import struct
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import islice
 from pathlib import Path
 
@@ -109,6 +110,9 @@ class _Slice:
     slope: float
     intercept: float
     temporal: dict[str, float] = field(default_factory=dict)
+    #: the pydicom dataset itself, for datasets given in memory (`read_datasets`); the
+    #: pixels of a file are read from `path`
+    dataset: object = field(default=None, compare=False, repr=False)
 
     @property
     def name(self) -> str:
@@ -164,7 +168,7 @@ def _read_header(path: Path, force: bool = False) -> _Image | None:
                         f"({_reason(err)})") from None
 
 
-def _interpret_header(ds, path: Path, force: bool, size: int, pixel_offset: int
+def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offset: int
                       ) -> _Image | None:
     from pydicom.uid import UID
 
@@ -197,7 +201,7 @@ def _interpret_header(ds, path: Path, force: bool, size: int, pixel_offset: int
     if samples != 1:
         raise DataError(f"{path}: error: colour images ({samples} samples per pixel) cannot be "
                         f"a volume")
-    if syntax is not None and not UID(str(syntax)).is_compressed:
+    if size is not None and syntax is not None and not UID(str(syntax)).is_compressed:
         needed = (rows * columns * frames * bits + 7) // 8
         tag_bytes = 8 if UID(str(syntax)).is_implicit_VR else 12
         if pixel_offset + tag_bytes + needed > size:
@@ -570,6 +574,13 @@ def _pixel_array(path: Path, force: bool) -> np.ndarray:
         raise DataError(f"{path}: error: cannot read the pixel data ({_reason(err)})") from None
 
 
+def _memory_pixels(ds, label: Path) -> np.ndarray:
+    try:
+        return ds.pixel_array
+    except _pydicom_errors() as err:
+        raise DataError(f"{label}: error: cannot read the pixel data ({_reason(err)})") from None
+
+
 def _read_pixels(frames: list[list[_Slice]], shape: tuple[int, ...], where: Path,
                  force: bool) -> np.ndarray:
     values = np.empty(shape, dtype=np.float32)
@@ -578,7 +589,8 @@ def _read_pixels(frames: list[list[_Slice]], shape: tuple[int, ...], where: Path
     loaded_path, loaded = None, None
     for f, k, s in progress(jobs, len(jobs), f"reading {where.name}"):
         if s.path != loaded_path:  # a multi-frame file is decoded once for all its frames
-            loaded_path, loaded = s.path, _pixel_array(s.path, force)
+            loaded_path, loaded = s.path, (_pixel_array(s.path, force) if s.dataset is None
+                                           else _memory_pixels(s.dataset, s.path))
         pixels = loaded if s.frame is None else loaded.reshape(-1, *loaded.shape[-2:])[s.frame]
         if pixels.shape != (s.rows, s.columns):
             raise DataError(f"{s.path}: error: pixel data of shape {pixels.shape} for "
@@ -717,3 +729,35 @@ class DicomFileReader:
 
     def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
         return _read_file(path, options)
+
+
+def read_datasets(datasets: Sequence, where: str, options: Options
+                  ) -> tuple[Dataset, np.dtype]:
+    """Pydicom datasets in memory (with their pixels, as `pydicom.dcmread` gives them):
+    a series, or one RT Dose or multi-frame image, through steps 2-8 as a folder's files
+    go. Item n is named `<where> item n` in messages; objects that are not images are
+    skipped, as in a folder."""
+    label = where.replace("/", "_")  # a message name, never a path on disk
+    images, others = [], 0
+    for n, ds in enumerate(datasets):
+        item = Path(f"{label} item {n}")
+        meta = getattr(ds, "file_meta", None)
+        if meta is None or "TransferSyntaxUID" not in meta:
+            raise DataError(f"{item}: error: no file_meta.TransferSyntaxUID, which pydicom "
+                            f"needs to decode the pixels (datasets read with pydicom.dcmread "
+                            f"have it)")
+        try:
+            image = _interpret_header(ds, item, False, None, 0)
+        except (struct.error, UnicodeDecodeError, *_pydicom_errors()) as err:
+            raise DataError(f"{item}: error: not a readable DICOM dataset ({_reason(err)})"
+                            ) from None
+        if image is None:
+            others += 1
+            continue
+        slices = [replace(s, dataset=ds) for s in image.slices]
+        images.append(replace(image, slices=slices))
+    if not images:
+        raise DataError(f"{label}: error: no DICOM images among the {len(datasets)} "
+                        f"dataset{'s' if len(datasets) != 1 else ''}"
+                        f"{f' ({others} other objects)' if others else ''}")
+    return _assemble(images, Path(label), options, "series")

@@ -1,7 +1,7 @@
 """MetaImage (`.mha`, `.mhd`) and NRRD (`.nrrd`, `.nhdr`) volumes, 3D or 4D, through
 SimpleITK.
 
-Steps of `ItkReader.read`:
+Steps of `ItkReader.read` (`read_image` runs them on a SimpleITK image in memory):
 1. read the header only (`ImageFileReader.ReadImageInformation`) and check it: one
    scalar component, 3 or 4 axes once trailing axes of size 1 are dropped;
 2. `check_memory` with the final shape, before any pixel is read;
@@ -47,32 +47,8 @@ class ItkReader:
         except RuntimeError as err:
             raise DataError(f"{path}: error: not a readable image ({_itk_reason(err)})") from None
 
-        pixel_type = sitk.GetPixelIDValueAsString(file_reader.GetPixelID())
-        if "complex" in pixel_type:
-            raise DataError(f"{path}: error: an image of {pixel_type} values; a volume needs "
-                            f"real values")
-        components = file_reader.GetNumberOfComponents()
-        if components != 1:
-            raise DataError(f"{path}: error: an image of {components} components per voxel "
-                            f"(a vector or colour image); a volume needs one value per voxel")
-        size = tuple(file_reader.GetSize())
-        ndim = _volume_ndim(size)
-        if ndim not in (3, 4):
-            raise DataError(f"{path}: error: a {len(size)}D image ({_shape_text(size)}); a "
-                            f"volume has 3 axes, a 4D dataset 4")
-        grid = size[:3]
-        shape = grid if ndim == 3 else (size[3],) + grid
-        check_memory(path, shape, options.dtype)
-
-        d = file_reader.GetDimension()
-        direction = np.array(file_reader.GetDirection(), dtype=np.float64).reshape(d, d)
-        spacing = np.array(file_reader.GetSpacing(), dtype=np.float64)
-        origin = np.array(file_reader.GetOrigin(), dtype=np.float64)
-        if ndim == 4 and (np.abs(direction[3, :3]).max() > TIME_AXIS_TOLERANCE
-                          or np.abs(direction[:3, 3]).max() > TIME_AXIS_TOLERANCE):
-            raise DataError(f"{path}: error: the direction matrix mixes the 4th (time) axis "
-                            f"with the spatial axes")
-
+        size, direction, spacing, origin = _checked_header(
+            file_reader, file_reader.GetNumberOfComponents(), path, options)
         try:
             image = file_reader.Execute()
         except RuntimeError as err:
@@ -81,26 +57,78 @@ class ItkReader:
                     else "the file truncated")
             raise DataError(f"{path}: error: cannot read the image data, is {what}? "
                             f"({_itk_reason(err)})") from None
-        stored = sitk.GetArrayViewFromImage(image)  # [.., t, z, y, x], no copy
-        stored_dtype = stored.dtype
-        # drop the trailing axes of size 1 (leading in NumPy order), then reverse the rest
-        stored = stored.reshape(stored.shape[len(size) - ndim:])
-        order = (2, 1, 0) if ndim == 3 else (0, 3, 2, 1)
-        values = np.ascontiguousarray(stored.transpose(order), dtype=np.float32)
-        del stored, image
+        return _dataset(image, size, direction, spacing, origin,
+                        f"{FORMAT_OF_SUFFIX[path.suffix.lower()]} {path}")
 
-        affine = np.eye(4)
-        affine[:3, :3] = direction[:3, :3] @ np.diag(spacing[:3])
-        affine[:3, 3] = origin[:3]
-        frames = values.shape[0] if ndim == 4 else 0
-        frame_times = (tuple(float(t * spacing[3]) for t in range(frames)) if frames else None)
-        counted = f", {frames} frames" if frames else ""
-        source = (f"{FORMAT_OF_SUFFIX[path.suffix.lower()]} {path} "
-                  f"({_shape_text(grid)}{counted})")
-        dataset = Dataset(values=values, dims=3, frames=frames,
-                          spacing=tuple(float(s) for s in np.linalg.norm(affine[:3, :3], axis=0)),
-                          affine=affine, frame_times=frame_times, source=source)
-        return dataset, stored_dtype
+
+def read_image(image, where: str, options: Options) -> tuple[Dataset, np.dtype]:
+    """Steps 1-4 on a SimpleITK image in memory, as `ItkReader.read` reads a file;
+    `where` names it in messages."""
+    size, direction, spacing, origin = _checked_header(
+        image, image.GetNumberOfComponentsPerPixel(), where, options)
+    return _dataset(image, size, direction, spacing, origin, f"SimpleITK image {where}")
+
+
+def _checked_header(info, components: int, path: str | Path, options: Options):
+    """Steps 1-2 on what `info` (a file reader after ReadImageInformation, or an image)
+    says: its size, and its direction, spacing and origin as arrays."""
+    import SimpleITK as sitk
+
+    pixel_type = sitk.GetPixelIDValueAsString(info.GetPixelID())
+    if "complex" in pixel_type:
+        raise DataError(f"{path}: error: an image of {pixel_type} values; a volume needs "
+                        f"real values")
+    if components != 1:
+        raise DataError(f"{path}: error: an image of {components} components per voxel "
+                        f"(a vector or colour image); a volume needs one value per voxel")
+    size = tuple(info.GetSize())
+    ndim = _volume_ndim(size)
+    if ndim not in (3, 4):
+        raise DataError(f"{path}: error: a {len(size)}D image ({_shape_text(size)}); a "
+                        f"volume has 3 axes, a 4D dataset 4")
+    grid = size[:3]
+    shape = grid if ndim == 3 else (size[3],) + grid
+    check_memory(path, shape, options.dtype)
+
+    d = info.GetDimension()
+    direction = np.array(info.GetDirection(), dtype=np.float64).reshape(d, d)
+    spacing = np.array(info.GetSpacing(), dtype=np.float64)
+    origin = np.array(info.GetOrigin(), dtype=np.float64)
+    if ndim == 4 and (np.abs(direction[3, :3]).max() > TIME_AXIS_TOLERANCE
+                      or np.abs(direction[:3, 3]).max() > TIME_AXIS_TOLERANCE):
+        raise DataError(f"{path}: error: the direction matrix mixes the 4th (time) axis "
+                        f"with the spatial axes")
+    return size, direction, spacing, origin
+
+
+def _dataset(image, size: tuple[int, ...], direction: np.ndarray, spacing: np.ndarray,
+             origin: np.ndarray, described: str) -> tuple[Dataset, np.dtype]:
+    """Steps 3-4: the image's pixels and geometry as a Dataset, and the stored dtype."""
+    import SimpleITK as sitk
+
+    ndim = _volume_ndim(size)
+    grid = size[:3]
+    stored = sitk.GetArrayViewFromImage(image)  # [.., t, z, y, x], no copy
+    stored_dtype = stored.dtype
+    # drop the trailing axes of size 1 (leading in NumPy order), then reverse the rest
+    stored = stored.reshape(stored.shape[len(size) - ndim:])
+    order = (2, 1, 0) if ndim == 3 else (0, 3, 2, 1)
+    # a copy always: the values must not share memory with the image (a caller's, in
+    # memory), even where the transpose happens to be contiguous
+    values = np.array(stored.transpose(order), dtype=np.float32, order="C")
+    del stored
+
+    affine = np.eye(4)
+    affine[:3, :3] = direction[:3, :3] @ np.diag(spacing[:3])
+    affine[:3, 3] = origin[:3]
+    frames = values.shape[0] if ndim == 4 else 0
+    frame_times = (tuple(float(t * spacing[3]) for t in range(frames)) if frames else None)
+    counted = f", {frames} frames" if frames else ""
+    source = f"{described} ({_shape_text(grid)}{counted})"
+    dataset = Dataset(values=values, dims=3, frames=frames,
+                      spacing=tuple(float(s) for s in np.linalg.norm(affine[:3, :3], axis=0)),
+                      affine=affine, frame_times=frame_times, source=source)
+    return dataset, stored_dtype
 
 
 def _volume_ndim(size: tuple[int, ...]) -> int:

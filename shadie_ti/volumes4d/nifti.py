@@ -1,7 +1,8 @@
 """NIfTI-1 and NIfTI-2 volumes (`.nii`, `.nii.gz`, and `.hdr`/`.img` pairs, Analyze 7.5
 included), 3D or 4D, through nibabel.
 
-Steps of `NiftiReader.read`:
+Steps of `NiftiReader.read` (`read_image` runs 1-5 on an image already loaded, or
+made in memory):
 1. `nibabel.load`, which reads the header only; check it: real scalar voxels, 3 or 4
    axes once trailing axes of size 1 are dropped;
 2. `check_memory` with the final shape, before any voxel is read;
@@ -70,64 +71,77 @@ class NiftiReader:
         except unreadable as err:
             raise DataError(f"{path}: error: not a readable NIfTI file ({_one_line(err)})"
                             ) from None
-        if not isinstance(image, nib.analyze.AnalyzeImage):
-            raise DataError(f"{path}: error: not a NIfTI or Analyze image (nibabel read it "
-                            f"as {type(image).__name__})")
-        header = image.header
-        stored_dtype = image.get_data_dtype()
-        if stored_dtype.fields is not None or not (np.issubdtype(stored_dtype, np.integer)
-                                                   or np.issubdtype(stored_dtype, np.floating)):
-            raise DataError(f"{path}: error: voxels of type {_describe_dtype(stored_dtype)}; a "
-                            f"volume needs one real value per voxel")
-        size = tuple(int(n) for n in image.shape)
-        ndim = len(size)
-        while ndim > 3 and size[ndim - 1] == 1:
-            ndim -= 1
-        if ndim not in (3, 4):
-            raise DataError(f"{path}: error: a {len(size)}D image ({_shape_text(size)}); a "
-                            f"volume has 3 axes, a 4D dataset 4 (more is a vector or "
-                            f"multi-component image)")
-        grid = size[:3]
-        frames = size[3] if ndim == 4 else 0
-        shape = (frames,) + grid if frames else grid
-        check_memory(path, shape, options.dtype)
+        return read_image(image, path, options)
 
-        values = np.empty(shape, dtype=np.float32)
-        trailing = (0,) * (len(size) - ndim)  # the dropped axes of size 1
-        proxy = image.dataobj
-        try:
-            if frames:
-                for t in progress(range(frames), frames, f"reading {path.name}"):
-                    values[t] = proxy[(slice(None),) * 3 + (t,) + trailing]
-            else:
-                for k in progress(range(grid[2]), grid[2], f"reading {path.name}"):
-                    values[:, :, k] = proxy[(slice(None),) * 2 + (k,) + trailing]
-        except unreadable as err:
-            raise DataError(f"{path}: error: cannot read the voxel data, is the file "
-                            f"truncated? ({_one_line(err)})") from None
 
-        space_unit, time_unit = _units(header)
-        affine = RAS_TO_LPS @ np.asarray(image.affine, dtype=np.float64)
-        affine[:3, :] *= MM_PER_SPACE_UNIT.get(space_unit, 1.0)
-        affine[3] = (0.0, 0.0, 0.0, 1.0)
-        frame_times = None
+def read_image(image, path: str | Path, options: Options, described: str | None = None
+               ) -> tuple[Dataset, np.dtype]:
+    """Steps 1-5 on a nibabel image: one opened from a file, or made in memory (whose
+    `dataobj` is an array, unscaled: nibabel's values for it). `path` names it in
+    messages; `described` replaces it in the dataset's `source`."""
+    import nibabel as nib
+    from nibabel.filebasedimages import ImageFileError
+    from nibabel.spatialimages import HeaderDataError
+
+    unreadable = (ImageFileError, HeaderDataError, OSError, EOFError, ValueError, zlib.error)
+    if not isinstance(image, nib.analyze.AnalyzeImage):
+        raise DataError(f"{path}: error: not a NIfTI or Analyze image (nibabel read it "
+                        f"as {type(image).__name__})")
+    header = image.header
+    stored_dtype = image.get_data_dtype()
+    if stored_dtype.fields is not None or not (np.issubdtype(stored_dtype, np.integer)
+                                               or np.issubdtype(stored_dtype, np.floating)):
+        raise DataError(f"{path}: error: voxels of type {_describe_dtype(stored_dtype)}; a "
+                        f"volume needs one real value per voxel")
+    size = tuple(int(n) for n in image.shape)
+    ndim = len(size)
+    while ndim > 3 and size[ndim - 1] == 1:
+        ndim -= 1
+    if ndim not in (3, 4):
+        raise DataError(f"{path}: error: a {len(size)}D image ({_shape_text(size)}); a "
+                        f"volume has 3 axes, a 4D dataset 4 (more is a vector or "
+                        f"multi-component image)")
+    grid = size[:3]
+    frames = size[3] if ndim == 4 else 0
+    shape = (frames,) + grid if frames else grid
+    check_memory(path, shape, options.dtype)
+
+    values = np.empty(shape, dtype=np.float32)
+    trailing = (0,) * (len(size) - ndim)  # the dropped axes of size 1
+    proxy = image.dataobj
+    try:
         if frames:
-            dt = float(header.get_zooms()[3]) if len(header.get_zooms()) > 3 else 0.0
-            if time_unit in SECONDS_PER_TIME_UNIT and np.isfinite(dt) and dt > 0:
-                dt *= SECONDS_PER_TIME_UNIT[time_unit]
-                frame_times = tuple(float(t * dt) for t in range(frames))
+            for t in progress(range(frames), frames, f"reading {Path(path).name}"):
+                values[t] = proxy[(slice(None),) * 3 + (t,) + trailing]
+        else:
+            for k in progress(range(grid[2]), grid[2], f"reading {Path(path).name}"):
+                values[:, :, k] = proxy[(slice(None),) * 2 + (k,) + trailing]
+    except unreadable as err:
+        raise DataError(f"{path}: error: cannot read the voxel data, is the file "
+                        f"truncated? ({_one_line(err)})") from None
 
-        kind = _format_name(image)
-        counted = f", {frames} frames" if frames else ""
-        slope, inter = getattr(proxy, "slope", 1.0), getattr(proxy, "inter", 0.0)
-        dataset = Dataset(
-            values=values, dims=3, frames=frames,
-            spacing=tuple(float(s) for s in np.linalg.norm(affine[:3, :3], axis=0)),
-            affine=affine, frame_times=frame_times,
-            source=f"{kind} {path} ({_shape_text(grid)}{counted})",
-            metadata={"affine_from": _affine_origin(header), "scl_slope": float(slope),
-                      "scl_inter": float(inter)})
-        return dataset, stored_dtype
+    space_unit, time_unit = _units(header)
+    affine = RAS_TO_LPS @ np.asarray(image.affine, dtype=np.float64)
+    affine[:3, :] *= MM_PER_SPACE_UNIT.get(space_unit, 1.0)
+    affine[3] = (0.0, 0.0, 0.0, 1.0)
+    frame_times = None
+    if frames:
+        dt = float(header.get_zooms()[3]) if len(header.get_zooms()) > 3 else 0.0
+        if time_unit in SECONDS_PER_TIME_UNIT and np.isfinite(dt) and dt > 0:
+            dt *= SECONDS_PER_TIME_UNIT[time_unit]
+            frame_times = tuple(float(t * dt) for t in range(frames))
+
+    kind = _format_name(image)
+    counted = f", {frames} frames" if frames else ""
+    slope, inter = getattr(proxy, "slope", 1.0), getattr(proxy, "inter", 0.0)
+    dataset = Dataset(
+        values=values, dims=3, frames=frames,
+        spacing=tuple(float(s) for s in np.linalg.norm(affine[:3, :3], axis=0)),
+        affine=affine, frame_times=frame_times,
+        source=f"{kind} {described or path} ({_shape_text(grid)}{counted})",
+        metadata={"affine_from": _affine_origin(header), "scl_slope": float(slope),
+                  "scl_inter": float(inter)})
+    return dataset, stored_dtype
 
 
 def _has_analyze_header(path: Path) -> bool:

@@ -51,13 +51,18 @@ class NpyReader:
                 raise DataError(f"{path}: error: a .npz must hold one array, this one holds "
                                 f"{len(names)} ({', '.join(names)})")
             loaded = loaded[names[0]]
-        array = np.asarray(loaded)
-        if not (np.issubdtype(array.dtype, np.number) or array.dtype == bool):
-            raise DataError(f"{path}: error: array of {array.dtype} is not numeric")
-        check_memory(path, array.shape, options.dtype)
-        values = array.astype(np.float32)
-        return Dataset(values=values, dims=min(array.ndim, 3), source=f"NumPy array {path}"), \
-            array.dtype
+        return array_dataset(np.asarray(loaded), path, options, f"NumPy array {path}")
+
+
+def array_dataset(array: np.ndarray, where: str | Path, options: Options, source: str
+                  ) -> tuple[Dataset, np.dtype]:
+    """An array as a `.npy` file gives it: float32 values, no geometry, and the stored
+    dtype. 4D data is (frames, X, Y, Z): the frame axis first."""
+    if not (np.issubdtype(array.dtype, np.number) or array.dtype == bool):
+        raise DataError(f"{where}: error: array of {array.dtype} is not numeric")
+    check_memory(where, array.shape, options.dtype)
+    values = array.astype(np.float32)
+    return Dataset(values=values, dims=min(array.ndim, 3), source=source), array.dtype
 
 
 class ImageReader:
@@ -122,13 +127,20 @@ def read_dataset(path: str | Path, kind: str, options: dict | Options | None = N
     else:
         raise DataError(f"{resolved}: error: no reader for this file or folder (known: "
                         + ", ".join(s for r in READERS for s in r.suffixes) + ")")
-    dataset = _as_kind(dataset, kind, resolved)
+    return as_declared(dataset, stored, kind, opts, resolved)
+
+
+def as_declared(dataset: Dataset, stored: np.dtype, kind: str, options: Options,
+                where: str | Path) -> Dataset:
+    """What a reader read (or `memory.read_object` converted), checked against the
+    declared `kind`, with the value options applied."""
+    dataset = _as_kind(dataset, kind, where)
     if kind.endswith("_rgba"):
         return dataset  # colours stay in [0, 1]; scale and units do not apply
-    return apply_value_options(dataset, opts, stored)
+    return apply_value_options(dataset, options, stored)
 
 
-def _as_kind(dataset: Dataset, kind: str, path: Path) -> Dataset:
+def _as_kind(dataset: Dataset, kind: str, path: str | Path) -> Dataset:
     """Reshape what was read into what the declaration wants, or say why it cannot."""
     from dataclasses import replace
 
