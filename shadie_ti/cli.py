@@ -258,6 +258,8 @@ def _params(args: argparse.Namespace, parser: argparse.ArgumentParser) -> dict[s
 def _reporting_errors(command: str, run) -> int:
     """Run `run()`, turning the user's mistakes into messages and exit codes: 1 for a
     shader, file or data that cannot be used, 2 for a value the shader cannot take."""
+    import signal
+
     from .offline.camera_path import PathError
     from .offline.cluster import ClusterError
     from .offline.movie import Interrupted, MovieError
@@ -265,8 +267,18 @@ def _reporting_errors(command: str, run) -> int:
     from .ui import NoWindow
     from .volumes4d import DataError
 
+    def terminate(signum, frame):
+        raise _Terminated()
+
+    previous = signal.signal(signal.SIGTERM, terminate) if _main_thread() else None
     try:
         return run()
+    except KeyboardInterrupt:  # Ctrl-C: between two kernel launches (they are bounded)
+        print(f"shadie {command}: interrupted; nothing was written", file=sys.stderr)
+        return 130
+    except _Terminated:
+        print(f"shadie {command}: terminated; nothing was written", file=sys.stderr)
+        return 143
     except CompileError as err:
         print(render_all(err.diagnostics, err.source), file=sys.stderr)
         return 1
@@ -283,6 +295,19 @@ def _reporting_errors(command: str, run) -> int:
     except ValueError as err:  # a parameter or camera value the shader cannot take
         print(f"shadie {command}: error: {err}", file=sys.stderr)
         return 2
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised where the command is (between two bounded kernel launches)."""
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 
 def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
@@ -302,6 +327,7 @@ def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
             rgba = render_tiles(args.file, dict(args.data), args.arch, not args.no_skip,
                                 width, height, camera, args.tiles or 16,
                                 workers=args.workers, scheduler=args.scheduler)
+            _report_not_finite(rgba, args.output)
             Frame(rgba).save(args.output)
             return 0
         shader = load(args.file, arch=args.arch, datasets=dict(args.data), skip=not args.no_skip)
@@ -313,9 +339,12 @@ def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
 
             rgba = np.concatenate([shader.render(width, height, **camera, rows=band).rgba
                                    for band in bands(height, args.tiles)])
+            _report_not_finite(rgba, args.output)
             Frame(rgba).save(args.output)
             return 0
-        shader.render(width, height, **camera).save(args.output)
+        frame = shader.render_in_pieces(width, height, **camera)  # Ctrl-C within ~0.25 s
+        _report_not_finite(frame.rgba, args.output)
+        frame.save(args.output)
         return 0
 
     return _reporting_errors("render", run)
@@ -337,6 +366,19 @@ def gallery_command(args: argparse.Namespace) -> int:
         return 0
 
     return _reporting_errors("gallery", run)
+
+
+def _report_not_finite(rgba, output: str) -> None:
+    """A warning when the shader returned NaN or infinity for some pixels."""
+    from .frames import not_finite
+
+    count = int(not_finite(rgba).sum())
+    if count:
+        kept = "kept as NaN or infinity in the EXR" if str(output).lower().endswith(".exr") \
+            else "shown magenta"
+        print(f"shadie render: warning: {count} of {rgba.shape[0] * rgba.shape[1]} pixels are "
+              f"not finite (the shader returned NaN or infinity there; {kept})",
+              file=sys.stderr)
 
 
 def movie_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:

@@ -60,10 +60,37 @@ def write_bytes(path: Path, data: bytes) -> Path:
     return path
 
 
+#: how a pixel whose colour is NaN or infinite shows in PNG, GIF, MP4 and on screen
+#: (EXR and `Frame.rgba` keep the values as they are)
+NOT_FINITE_RGB = (1.0, 0.0, 1.0)
+
+
+def not_finite(rgba: np.ndarray) -> np.ndarray:
+    """The pixels (H, W) whose colour (R, G or B) is NaN or infinite."""
+    return ~np.isfinite(rgba[..., :3]).all(axis=-1)
+
+
+def displayable(rgba: np.ndarray) -> np.ndarray:
+    """The colour clamped to [0, 1], float32 (H, W, 3), pixels that are not finite in
+    magenta (`NOT_FINITE_RGB`) so they are seen, not silently black."""
+    rgb = np.clip(np.nan_to_num(rgba[..., :3], nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+    rgb = rgb.astype(np.float32, copy=False)
+    bad = not_finite(rgba)
+    if bad.any():
+        rgb = rgb.copy()
+        rgb[bad] = NOT_FINITE_RGB
+    return rgb
+
+
 def to_8bit(rgba: np.ndarray) -> np.ndarray:
-    """Clamp to [0, 1] and round to 8 bits (NaN shows as 0)."""
-    clean = np.nan_to_num(rgba, nan=0.0, posinf=1.0, neginf=0.0)
-    return (np.clip(clean, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    """Clamp to [0, 1] and round to 8 bits; RGB(A) in, the same channels out. A pixel
+    whose colour is not finite shows magenta (alpha, when given, as it is clamped)."""
+    clean = np.clip(np.nan_to_num(rgba, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+    out = (clean * 255.0 + 0.5).astype(np.uint8)
+    bad = not_finite(rgba)
+    if bad.any():
+        out[bad, :3] = np.array(NOT_FINITE_RGB) * 255
+    return out
 
 
 def _write_png(rgba: np.ndarray, path: str) -> None:

@@ -26,7 +26,7 @@ import numpy as np
 
 from .pipeline import compile as compile_shader
 from .volumes4d import read_dataset
-from .volumes4d.dataset import Dataset, Options
+from .volumes4d.dataset import Dataset, DataWarning, Options
 from .volumes4d.placement import Scene, place
 
 ARCHS = ("cpu", "cuda", "vulkan", "auto")
@@ -50,6 +50,14 @@ def framing_distance(box_lo, box_hi, width: int, height: int, fov: float = DEFAU
     aspect = width / height
     # yaw 0 looks along +y: the near face is at depth d - half_y, spanning x across, z up
     return float(half[1] + max(half[0] / (fill * tan * aspect), half[2] / (fill * tan)))
+
+
+#: seconds of work in one kernel launch of `Shader.render_in_pieces` (the time Ctrl-C waits)
+PIECE_SECONDS = 0.25
+
+
+class Stopped(Exception):
+    """`Shader.render_in_pieces` was asked to stop between two bands."""
 
 
 class ShaderRuntimeError(Exception):
@@ -100,13 +108,17 @@ _taichi_arch: str | None = None
 
 def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
     """Initialise Taichi once per process; the arch it got ('cpu', 'cuda', 'vulkan').
-    `threads` caps the CPU threads of a kernel (Dask workers sharing a machine)."""
+    `threads` caps the CPU threads of a kernel (Dask workers sharing a machine). When
+    the caller has initialised Taichi already, its runtime is used as it is (same arch),
+    never reset: the caller's fields live on (`_adopt_callers_runtime`)."""
     global _taichi_arch
     if arch not in ARCHS:
         raise ValueError(f"arch must be one of {', '.join(ARCHS)}, not {arch!r}")
     os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")  # keep stdout for the user
     import taichi as ti
 
+    if _taichi_arch is None and ti.lang.impl.get_runtime().prog is not None:
+        _taichi_arch = _adopt_callers_runtime(ti, arch)
     if _taichi_arch is not None:
         if arch not in ("auto", _taichi_arch):
             raise ShaderRuntimeError(
@@ -128,6 +140,34 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
     if arch not in ("auto", got):
         raise ShaderRuntimeError(f"arch {arch} is not available here (Taichi fell back to {got})")
     _taichi_arch = got
+    return got
+
+
+def _adopt_callers_runtime(ti, arch: str) -> str:
+    """The caller called `ti.init` before us: use its runtime (initialising again would
+    free every field it made), if it runs on the arch asked for. Its settings stay; the
+    ones our kernels are exact under (float32, int32, IEEE arithmetic) are checked and a
+    difference is a warning, since the images may then differ slightly."""
+    import warnings
+
+    cfg = ti.lang.impl.current_cfg()
+    got = str(cfg.arch).split(".")[-1]
+    got = {"x64": "cpu", "arm64": "cpu"}.get(got, got)
+    if arch not in ("auto", got):
+        raise ShaderRuntimeError(
+            f"error: Taichi was initialised in this process for {got} (ti.init), and "
+            f"arch={arch} would initialise it again, freeing the fields already made: load "
+            f"with arch={got!r}, or call ti.init(arch=ti.{arch}) instead")
+    differences = []
+    if cfg.fast_math:
+        differences.append("fast_math=True (NaN tests and the bounds of empty-space "
+                           "skipping assume IEEE arithmetic: ti.init(..., fast_math=False))")
+    if cfg.default_fp != ti.f32 or cfg.default_ip != ti.i32:
+        differences.append(f"default_fp={cfg.default_fp}, default_ip={cfg.default_ip} "
+                           "(shaders compute in float32 and int32)")
+    if differences:
+        warnings.warn("shadie_ti uses the Taichi runtime this process initialised, with "
+                      + "; ".join(differences), RuntimeWarning, stacklevel=4)
     return got
 
 
@@ -301,6 +341,40 @@ class Shader:
         width x height image seen at yaw 0, pitch 0: the default of `render`."""
         return framing_distance(self.scene.box_lo, self.scene.box_hi, width, height, fov)
 
+    def render_in_pieces(self, width: int = 512, height: int = 512, *,
+                         budget: float = PIECE_SECONDS, stop=None, **kwargs) -> Frame:
+        """`render(width, height, **kwargs)` as bands of rows of about `budget` seconds
+        each (the first is one row; each next one sized from the rate so far), so that
+        Ctrl-C, SIGTERM or `stop()` (a callable, asked between bands; when it returns
+        True, `Stopped` is raised) take effect within about `budget` seconds: a running
+        Taichi kernel cannot be interrupted. The image equals `render`'s exactly."""
+        import time as _time
+
+        out = np.empty((height, width, 4), np.float32)
+        top, rows, metadata = 0, 1, {}
+        evaluated = skipped = 0
+        while top < height:
+            if stop is not None and stop():
+                raise Stopped(f"stopped after {top} of {height} rows")
+            bottom = min(height, top + rows)
+            began = _time.perf_counter()
+            frame = self.render(width, height, rows=(top, bottom), **kwargs)
+            spent = _time.perf_counter() - began
+            out[top:bottom] = frame.rgba
+            metadata = frame.metadata
+            if "samples" in metadata:
+                evaluated += metadata["samples"]["evaluated"]
+                skipped += metadata["samples"]["skipped"]
+            rate = (bottom - top) / max(spent, 1e-6)
+            rows = max(1, min(int(rate * budget), 4 * (bottom - top)))
+            top = bottom
+        from .frames import not_finite
+
+        metadata = dict(metadata, not_finite=int(not_finite(out).sum()))
+        if "samples" in metadata:
+            metadata["samples"] = {"evaluated": evaluated, "skipped": skipped}
+        return Frame(out, metadata)
+
     def render(self, width: int = 512, height: int = 512, *, yaw: float = 0.0,
                pitch: float = 0.0, distance: float | None = DEFAULT_DISTANCE,
                fov: float = DEFAULT_FOV,
@@ -344,8 +418,12 @@ class Shader:
         self.context.counters.fill(0)
         self.context.frames.fill(np.nan)
         self._launch(out)
+        from .frames import not_finite
+
         metadata = {"time": time, "view": view, "yaw": yaw, "pitch": pitch, "params": values,
-                    "frames": self._frames_shown()}
+                    "frames": self._frames_shown(),
+                    # pixels whose colour is NaN or infinite: magenta in PNG and on screen
+                    "not_finite": int(not_finite(out).sum())}
         if self.counts_samples:
             evaluated, skipped = (int(v) for v in self.context.counters.to_numpy())
             metadata["samples"] = {"evaluated": evaluated, "skipped": skipped}
@@ -705,6 +783,9 @@ def _bind(path: Path, module_file: Path, warnings: list, arch: str,
         if name in overrides or record_paths:
             paths[name] = where
     scene = place(loaded)
+    # the readers' warnings (what a file lacked and what was assumed), after the compiler's
+    warnings = [*warnings, *(DataWarning(text) for data in loaded.values()
+                             for text in data.metadata.get("warnings", ()))]
     shader = Shader(path, module, loaded, scene, got_arch, warnings, count_samples)
     #: the dataset paths given to `load` in place of the declared ones
     shader.dataset_overrides = paths

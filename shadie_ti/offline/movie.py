@@ -13,8 +13,10 @@ Nothing is lost:
    The folder's `settings.json` says which movie they belong to: the shader's text,
    its data files' sizes and times, and every option that changes a picture.
 3. An interrupted run (Ctrl-C, SIGTERM, a killed process or worker) keeps every
-   finished frame; `resume=True` renders only the missing ones, and refuses when the
-   settings differ. Without `resume`, a work folder that is already there is refused.
+   finished frame (a frame renders in pieces of about a quarter of a second, so a
+   signal takes effect within about that); `resume=True` renders only the missing
+   ones, and refuses when the settings differ. Without `resume`, a work folder that
+   is already there is refused.
 4. The video is assembled from the frames, written atomically, last; then the work
    folder of a video is removed.
 
@@ -218,9 +220,11 @@ class _Stop:
             signal.signal(signum, handler)
 
 
-def render_frame(shader, spec: MovieSpec, i: int) -> np.ndarray:
-    return shader.render(spec.width, spec.height, **spec.camera_at(i), time=spec.time(i),
-                         params=spec.params).rgba
+def render_frame(shader, spec: MovieSpec, i: int, stop=None) -> np.ndarray:
+    """Frame i, in bounded pieces (`Shader.render_in_pieces`): `stop()` true between two
+    of them raises `runtime.Stopped`."""
+    return shader.render_in_pieces(spec.width, spec.height, **spec.camera_at(i),
+                                   time=spec.time(i), params=spec.params, stop=stop).rgba
 
 
 def check_params(path: Path, params: dict) -> None:
@@ -270,10 +274,16 @@ def make_movie(spec: MovieSpec, *, resume: bool = False, shader=None, workers: i
         rendered, failed = 0, {}
         with _Stop() as stop:
             if cluster is None:
+                from ..runtime import Stopped
+
                 for i in missing:
                     if stop.signum:
                         break
-                    save_image(render_frame(shader, spec, i), spec.frame_path(i))
+                    try:
+                        rgba = render_frame(shader, spec, i, stop=lambda: stop.signum)
+                    except Stopped:
+                        break  # this frame is not finished: nothing of it is written
+                    save_image(rgba, spec.frame_path(i))
                     rendered += 1
                     bar.update(1)
             else:

@@ -306,6 +306,11 @@ def frame_pair(vol: ti.template(), frame):
             f = f - count * ti.floor(f / count)
         else:
             f = ti.min(ti.max(f, 0.0), count - 1.0)
+        # a NaN frame (or an infinite one, which wraps to NaN) reads frame 0; rounding
+        # of a huge one may leave the wrap a hair outside [0, count]: never an index
+        # outside the frames
+        f = ti.select(f == f, f, 0.0)
+        f = ti.min(ti.max(f, 0.0), ti.cast(count, ti.f32))
         f0 = ti.min(ti.cast(ti.floor(f), ti.i32), count - 1)
         w = f - f0
         f1 = f0 + 1

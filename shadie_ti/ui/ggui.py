@@ -137,7 +137,9 @@ class Window:
             fields.finalize()
             self._display = (shape, fields, target, np.zeros(shape + (3,), np.float32))
         pixels = self._display[3]
-        pixels[PANEL_PIXELS:] = np.clip(image[::-1, :, :3], 0.0, 1.0).transpose(1, 0, 2)
+        from ..frames import displayable
+
+        pixels[PANEL_PIXELS:] = displayable(image[::-1]).transpose(1, 0, 2)
         self._display[2].from_numpy(pixels)
         self.canvas.set_image(self._display[2])
 

@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 
+from ..frames import displayable
 from .viewer import Input, Viewer, now
 
 MISSING = ("checkboxes and colour editors (select with the key, change with the arrows), "
@@ -59,7 +60,7 @@ def run_legacy(viewer: Viewer, title: str, size: tuple[int, int], frames: int | 
             for control in viewer.values.controls:  # keys and arrows move the sliders too
                 if control.label in sliders:
                     sliders[control.label].value = viewer.values.get(control)
-            gui.set_image(np.clip(shown.image[::-1, :, :3], 0, 1).transpose(1, 0, 2).copy())
+            gui.set_image(displayable(shown.image[::-1]).transpose(1, 0, 2).copy())
             lines = [(line, 0xFFFFFF) for line in viewer.status(shown)]
             lines += [(line, 0xFF7755) for line in (viewer.error or "").splitlines()]
             for i, (line, color) in enumerate(lines):
