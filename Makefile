@@ -44,5 +44,12 @@ bench: $(STAMP) $(DATA_STAMP)
 docs: $(STAMP)
 	$(PY) -m shadie_ti.docs docs/language.md
 
+# A long fuzzing run of the compiler (tests/test_fuzz.py): 100,000 cases through the front end
+# and the code generator, 500 of them rendered; FUZZ_CASES, FUZZ_RENDERS, FUZZ_SEED change it.
+.PHONY: fuzz
+fuzz: $(STAMP)
+	FUZZ_CASES=$${FUZZ_CASES:-100000} FUZZ_RENDERS=$${FUZZ_RENDERS:-500} \
+		$(PY) -m pytest -q -s tests/test_fuzz.py
+
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

@@ -14,10 +14,13 @@ from pathlib import Path
 from .ast_types import CompileError, Diagnostic, Module, Sink, TypedModule, infer, parse
 
 STAGES = ("parse", "infer")
+#: a shader is a short text file; reading stops here, so `/dev/zero` or a huge file given as
+#: the shader is one clear error, not a hang
+MAX_SOURCE_BYTES = 4 * 2**20
 
 
 class ShaderFileError(OSError):
-    """The shader file itself cannot be read (missing, a folder, not UTF-8)."""
+    """The shader file itself cannot be read (missing, a folder, not UTF-8, too large)."""
 
 
 @dataclass
@@ -37,18 +40,26 @@ def read_source(path: str | Path) -> str:
     """The shader's text; a missing or unreadable file is one clear `ShaderFileError`."""
     path = Path(path)
     try:
-        data = path.read_bytes()
+        with path.open("rb") as file:
+            data = file.read(MAX_SOURCE_BYTES + 1)
     except FileNotFoundError:
         raise ShaderFileError(f"{path}: error: no such file") from None
     except IsADirectoryError:
         raise ShaderFileError(f"{path}: error: is a folder, not a shader file") from None
     except OSError as err:
-        raise ShaderFileError(f"{path}: error: cannot read: {err.strerror}") from None
+        raise ShaderFileError(f"{path}: error: cannot read: {err.strerror or err}") from None
+    if len(data) > MAX_SOURCE_BYTES:
+        raise ShaderFileError(f"{path}: error: larger than {MAX_SOURCE_BYTES // 2**20} MiB, "
+                              "which no shader is")
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as err:
+        line = data.count(b"\n", 0, err.start) + 1
+        column = len(data[data.rfind(b"\n", 0, err.start) + 1:err.start].decode(
+            "utf-8", "replace")) + 1
         raise ShaderFileError(
-            f"{path}: error: not UTF-8 text (byte {err.start}); save the shader as UTF-8"
+            f"{path}: error: not UTF-8 text (byte {err.start}, 0x{data[err.start]:02x}, at "
+            f"line {line}, column {column}); save the shader as UTF-8"
         ) from None
 
 
@@ -69,7 +80,22 @@ def compile(path: str | Path, *, source: str | None = None, stop_after: str = "i
     typed = None
     if module is not None and stop_after != "parse":
         typed = infer(module, sink)
+        if typed is not None and not sink.has_errors:
+            _warn_long_loops(typed, sink)
     diagnostics = sink.sorted()
     if sink.has_errors:
         raise CompileError(diagnostics, source)
     return Compiled(name, source, module, typed, diagnostics)
+
+
+def _warn_long_loops(typed, sink: Sink) -> None:
+    """`long-loop` warnings (ast_types/bounds.py)."""
+    from .ast_types import messages
+    from .ast_types.bounds import LOOP_LIMIT, long_loops
+
+    for loop, count, why in long_loops(typed):
+        sink.report(messages.LONG_LOOP, loop.span,
+                    (f"the warning starts above {LOOP_LIMIT:,} iterations per ray; a "
+                     "render runs in pieces, so Ctrl-C still stops it",),
+                    count=f"{count:,.0f}" if count < 1e15 else f"{count:.3g}", why=why,
+                    total=f"{count * 512 * 512:,.3g}")

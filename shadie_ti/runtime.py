@@ -115,6 +115,7 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
     if arch not in ARCHS:
         raise ValueError(f"arch must be one of {', '.join(ARCHS)}, not {arch!r}")
     os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")  # keep stdout for the user
+    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")  # no request to the network
     import taichi as ti
 
     if _taichi_arch is None and ti.lang.impl.get_runtime().prog is not None:
@@ -343,31 +344,49 @@ class Shader:
 
     def render_in_pieces(self, width: int = 512, height: int = 512, *,
                          budget: float = PIECE_SECONDS, stop=None, **kwargs) -> Frame:
-        """`render(width, height, **kwargs)` as bands of rows of about `budget` seconds
-        each (the first is one row; each next one sized from the rate so far), so that
-        Ctrl-C, SIGTERM or `stop()` (a callable, asked between bands; when it returns
-        True, `Stopped` is raised) take effect within about `budget` seconds: a running
-        Taichi kernel cannot be interrupted. The image equals `render`'s exactly."""
+        """`render(width, height, **kwargs)` in pieces of about `budget` seconds each, so
+        that Ctrl-C, SIGTERM or `stop()` (a callable asked between pieces: True raises
+        `Stopped`) take effect within about that: a running Taichi kernel cannot be
+        interrupted. Pieces are sized by the dearest pixel seen (the centre's, timed
+        first, or the most per pixel any piece took), growing at most 4 times from one
+        pixel: runs of a row while a row would take longer than `budget`, bands of whole
+        rows after that. The image equals `render`'s."""
         import time as _time
 
         out = np.empty((height, width, 4), np.float32)
-        top, rows, metadata = 0, 1, {}
+        metadata: dict = {}
         evaluated = skipped = 0
-        while top < height:
+        # the cost of a pixel, pessimistically: the centre's ray (through the middle of
+        # the box, about the longest) and the dearest piece so far, per pixel
+        began = _time.perf_counter()
+        self.render(width, height, rows=(height // 2, height // 2 + 1),
+                    cols=(width // 2, width // 2 + 1), **kwargs)
+        worst = _time.perf_counter() - began
+        pixels = 1  # the next piece's size
+        row, col = 0, 0
+        while row < height:
             if stop is not None and stop():
-                raise Stopped(f"stopped after {top} of {height} rows")
-            bottom = min(height, top + rows)
+                raise Stopped(f"stopped after {row * width + col} of {width * height} pixels")
+            if col == 0 and pixels >= width:
+                rows, cols = (row, min(height, row + pixels // width)), None
+            else:
+                rows, cols = (row, row + 1), (col, min(width, col + pixels))
             began = _time.perf_counter()
-            frame = self.render(width, height, rows=(top, bottom), **kwargs)
+            frame = self.render(width, height, rows=rows, cols=cols, **kwargs)
             spent = _time.perf_counter() - began
-            out[top:bottom] = frame.rgba
+            left, right = cols if cols is not None else (0, width)
+            out[rows[0]:rows[1], left:right] = frame.rgba
             metadata = frame.metadata
             if "samples" in metadata:
                 evaluated += metadata["samples"]["evaluated"]
                 skipped += metadata["samples"]["skipped"]
-            rate = (bottom - top) / max(spent, 1e-6)
-            rows = max(1, min(int(rate * budget), 4 * (bottom - top)))
-            top = bottom
+            done = (rows[1] - rows[0]) * (right - left)
+            worst = max(worst, spent / done)
+            pixels = max(1, min(int(budget / max(worst, 1e-9)), 4 * done))
+            if right == width:
+                row, col = rows[1], 0
+            else:
+                col = right
         from .frames import not_finite
 
         metadata = dict(metadata, not_finite=int(not_finite(out).sum()))
@@ -381,19 +400,23 @@ class Shader:
                pan: Sequence[float] = (0.0, 0.0), view: str | None = None, time: float = 0.0,
                params: Mapping[str, object] | None = None,
                background: Sequence[float] = (0.0, 0.0, 0.0),
-               rows: tuple[int, int] | None = None) -> Frame:
+               rows: tuple[int, int] | None = None,
+               cols: tuple[int, int] | None = None) -> Frame:
         """Render one frame. Nothing here recompiles: it writes uniforms and launches.
 
         Without a `distance`, the camera frames the box (`framing_distance`: 90 % of the
         image at yaw 0, pitch 0, the same distance at every yaw and pitch).
-        `rows=(top, bottom)` renders only those rows of the width x height image (a
-        band, `rgba` of shape (bottom - top, width, 4)): the same pixels as the full
-        image has there, for rendering a frame in pieces."""
+        `rows=(top, bottom)` and `cols=(left, right)` render only that part of the
+        width x height image (`rgba` of shape (bottom - top, right - left, 4)): the same
+        pixels as the full image has there, for rendering a frame in pieces."""
         if width < 1 or height < 1:
             raise ValueError(f"image size must be at least 1x1, not {width}x{height}")
         top, bottom = rows if rows is not None else (0, height)
         if not 0 <= top < bottom <= height:
             raise ValueError(f"rows must be within 0..{height} and not empty, not {rows!r}")
+        left, right = cols if cols is not None else (0, width)
+        if not 0 <= left < right <= width:
+            raise ValueError(f"cols must be within 0..{width} and not empty, not {cols!r}")
         if self._fields is None:
             raise ShaderRuntimeError(f"{self.path.name}: the shader was closed")
         values = self.param_values(params)
@@ -412,9 +435,9 @@ class Shader:
                                pan=pan, view=view, scene=self.scene, background=background)
         from .to_taichi.footer import CAMERA_SLOTS
 
-        camera[CAMERA_SLOTS["region"]:CAMERA_SLOTS["region"] + 4] = (top, 0, height, width)
+        camera[CAMERA_SLOTS["region"]:CAMERA_SLOTS["region"] + 4] = (top, left, height, width)
         self.context.camera.from_numpy(camera)
-        out = np.zeros((bottom - top, width, 4), np.float32)
+        out = np.zeros((bottom - top, right - left, 4), np.float32)
         self.context.counters.fill(0)
         self.context.frames.fill(np.nan)
         self._launch(out)
@@ -607,6 +630,8 @@ def _checked_value(param: Param, value: object) -> object:
     except (TypeError, ValueError):
         raise ValueError(f"parameter '{param.name}' takes a number, not {value!r}") from None
     if param.kind == "int_param":
+        if not math.isfinite(number) or abs(number) >= 2**31:
+            raise ValueError(f"parameter '{param.name}' is a 32-bit int, not {value!r}")
         if number != int(number):
             raise ValueError(f"parameter '{param.name}' is an int, not {value!r}")
         return int(number)

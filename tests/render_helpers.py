@@ -15,7 +15,7 @@ import shadie_ti
 
 
 def scene_box(shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """SPEC 4, computed independently: unit spacing, longest side 1, centred."""
+    """docs/rendering.md, computed independently: unit spacing, longest side 1, centred."""
     n = np.array(shape, dtype=np.float64)
     size = n / n.max()
     return 0.5 - size / 2, 0.5 + size / 2

@@ -1,4 +1,4 @@
-"""Diagnostics: positions, codes, messages and their rendering (SPEC 8).
+"""Diagnostics: positions, codes, messages and their rendering (docs/language.md).
 
 Error files in tests/errors/ carry their expectations inline, as mypy's test data
 does: a line ending in `# E:COL code: message` (or `# W:` for a warning) must get

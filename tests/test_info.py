@@ -1,4 +1,4 @@
-"""`shadie info`, and the memory check's message (SPEC 6, 8)."""
+"""`shadie info`, and the memory check's message (docs/data.md)."""
 
 from __future__ import annotations
 

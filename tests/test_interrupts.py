@@ -71,3 +71,39 @@ def test_a_long_render_stops_within_a_second(slow, signum, status):
     assert waited < 2.0, waited
     assert "nothing was written" in err and "Traceback" not in err
     assert not out.exists() and not list(folder.glob(".long*"))
+
+
+def test_check_warns_of_loops_that_can_run_too_long(tmp_path):
+    """`long-loop`: a literal count, or a parameter's declared range, above 100,000 a ray
+    (nested loops multiplied); the shipped shaders get none; a count the check cannot
+    bound (data, time) gets none either."""
+    from pathlib import Path
+
+    from shadie_ti.pipeline import compile
+
+    source = ("ct = data4d('x.npy')\n"
+              "step = float_param(0.004, 0.00001, 0.01, 'S')\n"
+              "n = int_param(10, 1, 1000)\n"
+              "for t in linspace(0, 1, 1e8):\n    pass\n"                 # 4: a literal
+              "steps = length(E - S) / step\n"
+              "for t in linspace(jitter / steps, 1, steps):\n"           # 7: step's range
+              "    for i in range(n):\n        pass\n"                    # 8: x 1000
+              "for i in range(0, 200000, 2):\n    pass\n"                 # 100,000: fine
+              "for i in range(frame_count(ct) * 1000000):\n    pass\n"    # unknown: none
+              "for t in linspace(0, 1, T * 1e9):\n    pass\n"            # unknown: none
+              "return 0\n")
+    warnings = [d for d in compile(tmp_path / "s.py", source=source).diagnostics
+                if d.code == "long-loop"]
+    assert [d.span.line for d in warnings] == [4, 7, 8]
+    assert "100,000,000 times per ray (as written)" in warnings[0].message
+    assert "173,205 times per ray" in warnings[1].message and "'step'" in warnings[1].message
+    assert "173,205,000 times" in warnings[2].message
+    # what the bounds cannot know stays unknown, without an error (found by the fuzzer)
+    for unknown in ("a = floor(T)\nb = ceil(-T)\nfor i in range(int(floor(T) * 1e30)):\n"
+                    "    pass\nfor t in linspace(0, 1, T * 1e30):\n    pass\n"
+                    "return a + b\n",):
+        assert not [d for d in compile(tmp_path / "u.py", source=unknown).diagnostics
+                    if d.code == "long-loop"]
+    shipped = Path(__file__).parent.parent / "shaders"
+    for path in sorted(shipped.glob("*.py")):
+        assert not [d for d in compile(path).diagnostics if d.code == "long-loop"], path

@@ -1,4 +1,4 @@
-"""Patient space (SPEC 4): datasets on different grids meet at the same patient point.
+"""Patient space (docs/rendering.md): datasets on different grids meet at the same patient point.
 
 A CT and a dose grid with their own origins, spacings (and an oblique orientation)
 hold linear functions of the patient position, which trilinear interpolation

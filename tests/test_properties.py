@@ -1,9 +1,9 @@
-"""Property-based tests of the front end (SPEC 2, 3 and 8), with hypothesis.
+"""Property-based tests of the front end (docs/language.md), with hypothesis.
 
 Three families:
 
 1. **Expression typing.** Random expression trees over the value types are
-   typed by an *independent reference* written here from the rules of SPEC 3,
+   typed by an *independent reference* written here from the rules of docs/language.md,
    and the compiler must agree: the reference's type for ``x = <expr>``, or a
    ``CompileError`` pointing into that line when the reference says the
    expression is ill-typed. The reference uses nothing of ``infer.py`` and
@@ -18,7 +18,7 @@ Three families:
    more seeds): the compiler either accepts the result, keeping every
    statement, or raises ``CompileError`` with diagnostics that point inside
    the file and render cleanly; any other exception is an internal error,
-   i.e. a bug (SPEC 8).
+   i.e. a bug (docs/language.md).
 
 A few plain tests pin down what the random ones found. Run with
 ``--hypothesis-show-statistics`` to see the share of well- and ill-typed
@@ -67,7 +67,7 @@ from shadie_ti.pipeline import compile
 
 # ====================================================================== the reference
 #
-# Everything in this section is derived from SPEC 3 and the raw relation
+# Everything in this section is derived from docs/language.md and the raw relation
 # COERCIONS only. Types are the package's values (Scalar, Vec and the
 # constants), which is just vocabulary: no rule of the compiler is reused.
 
@@ -103,7 +103,7 @@ def components(t) -> int:
     return t.size if isinstance(t, Vec) else 1
 
 
-# The builtins of SPEC 3 and 4 that plain expressions can call, by rule.
+# The builtins of docs/language.md, docs/rendering.md that plain expressions can call, by rule.
 ARITHMETIC = ("+", "-", "*", "/", "//", "%", "**")
 OPERATOR_CALLS = ("min", "max", "pow")  # operators written as calls
 EQUALITY = ("==", "!=")
@@ -124,7 +124,7 @@ FIXED_SIGNATURES = {
     "reflect": ((FLOAT3, FLOAT3), FLOAT3),
     "phong": ((FLOAT3, FLOAT3, FLOAT3, FLOAT3, FLOAT, FLOAT, FLOAT), FLOAT3),
 }
-#: queries (SPEC 4): the only place where a dataset is a value
+#: queries (docs/rendering.md): the only place where a dataset is a value
 QUERIES = {
     "linear_query_1d": ((DATA1D, FLOAT), FLOAT),
     "linear_query_1d_rgba": ((DATA1D_RGBA, FLOAT), FLOAT4),
@@ -142,7 +142,7 @@ QUERIES = {
 }
 SCALAR_CONSTRUCTORS = {"float": FLOAT, "int": INT}
 VECTOR_CONSTRUCTORS = {str(t): t for t in VECTORS}
-#: the shader's own functions (see FUNCTIONS below), inlined per call site (SPEC 2)
+#: the shader's own functions (see FUNCTIONS below), inlined per call site (docs/language.md)
 USER_FUNCTIONS = ("add", "pick", "sample")
 #: names that are not functions of an expression: calling them is an error
 NOT_CALLABLE = ("foo", "len", "print", "linspace", "range", "v_float", "S")
@@ -193,7 +193,7 @@ class Node:
 
 
 def reference_type(node: Node):
-    """The type SPEC 3 gives `node`, or None when it is ill-typed."""
+    """The type docs/language.md gives `node`, or None when it is ill-typed."""
     if node.kind == "leaf":
         return node.type
     args = [reference_type(a) for a in node.args]
@@ -206,7 +206,7 @@ def reference_type(node: Node):
         ok = len(args) == len(params) and all(sub(a, p) for a, p in zip(args, params))
         return result if ok else None
     if any(isinstance(a, DataType) for a in args):
-        return None  # a dataset is only ever queried (SPEC 4)
+        return None  # a dataset is only ever queried (docs/rendering.md)
     if node.kind == "call" and op == "add":  # `return a + b`
         return _binary_type("+", args)
     if node.kind == "call" and op == "pick":  # `if c: return a` then `return b`
@@ -214,14 +214,14 @@ def reference_type(node: Node):
             return None
         return least_upper_bound(args[1:])
     if node.kind == "method":
-        return None  # SPEC 2 has no method calls
+        return None  # docs/language.md has no method calls
     if node.kind == "neg":
         return args[0] if args[0] in NUMERIC else None
     if node.kind == "not":
         return BOOLEAN if args[0] == BOOLEAN else None
     if node.kind == "ifexp":
         cond, then, other = args
-        # SPEC 3 gives no rule of its own: the two values meet at their least upper
+        # docs/language.md gives no rule of its own: the two values meet at their least upper
         # bound, as the returns of a shader do (so `int2(1, 2) if c else 0.5` is a float2)
         return least_upper_bound((then, other)) if cond == BOOLEAN else None
     if node.kind == "swizzle":
@@ -324,7 +324,7 @@ VARIABLES = {
     "v_float2": ("float2(1, 2)", FLOAT2),
     "v_float3": ("float3(1.5, 2, 3)", FLOAT3),
     "v_float4": ("float4(0.5, 1, 2, 3)", FLOAT4),
-    # non-ASCII names: columns are characters, not UTF-8 bytes (SPEC 8)
+    # non-ASCII names: columns are characters, not UTF-8 bytes (docs/language.md)
     "α": ("0.25", FLOAT),
     "ω_3": ("int3(7, 8, 9)", INT3),
 }
@@ -408,7 +408,7 @@ def productions(t, depth: int) -> list[str]:
 
 @st.composite
 def typed_expr(draw, t, depth: int = 3) -> Node:
-    """An expression whose SPEC 3 type is t, at most `depth` operators deep."""
+    """An expression whose docs/language.md type is t, at most `depth` operators deep."""
     way = draw(st.sampled_from(productions(t, depth)))
     sub_expr = lambda u: typed_expr(u, depth - 1)  # noqa: E731 - a local shorthand
 
@@ -554,14 +554,16 @@ def check_expression(node: Node) -> None:
             raise AssertionError(f"x = {expr}\nshould be {expected}, but:\n"
                                  + render_all(err.diagnostics, source)) from None
         inferred = dict(compiled.typed.variables)["x"]
-        assert inferred == expected, f"x = {expr}\ninferred {inferred}, SPEC 3 gives {expected}"
+        assert inferred == expected, \
+            f"x = {expr}\ninferred {inferred}, docs/language.md gives {expected}"
         return
     try:
         compiled = compile_source(source)
     except CompileError as err:
         diagnostics = err.diagnostics
     else:
-        raise AssertionError(f"x = {expr}\nis ill-typed by SPEC 3, but compiled without an error "
+        raise AssertionError(f"x = {expr}\nis ill-typed by docs/language.md, but compiled "
+                             "without an error "
                              f"(variables: {dict(compiled.typed.variables)})")
     errors = [d for d in diagnostics if d.severity == "error"]
     assert errors, f"x = {expr}: CompileError without an error"
@@ -618,7 +620,7 @@ def test_mutated_expressions(node):
     ("True + 1", None),  # no boolean ⊑ int
 ])
 def test_reference_examples(expr, expected):
-    """A few cases of SPEC 3 worked out by hand, straight against the compiler."""
+    """A few cases of docs/language.md worked out by hand, straight against the compiler."""
     source = f"a = 1\nb = float3(1, 2, 3)\nx = {expr}\nreturn 0\n"
     if expected is None:
         with pytest.raises(CompileError):
@@ -630,7 +632,7 @@ def test_reference_examples(expr, expected):
 def test_error_in_a_function_cites_the_call():
     """An error that only a call's argument types cause must lead the user to that call.
 
-    Functions are instantiated per call site (SPEC 2), so `add(True, 1)` is
+    Functions are instantiated per call site (docs/language.md), so `add(True, 1)` is
     wrong at line 5 although the failing `+` is on line 2: some diagnostic must
     point at line 5 or name it, or a shader calling `add` from several places
     gives no clue which call is wrong.
@@ -645,7 +647,7 @@ def test_error_in_a_function_cites_the_call():
 
 
 def test_reference_tables_match_the_builtins():
-    """The reference's lists of SPEC 3 are the kinds and arities of the builtin table."""
+    """The reference's lists of docs/language.md are the kinds and arities of the builtin table."""
     kinds = {name: b.kind for name, b in BUILTINS.items()}
     assert {n for n, k in kinds.items() if k == "elementwise"} == set(ELEMENTWISE_ARITY)
     for name, arity in ELEMENTWISE_ARITY.items():
@@ -732,7 +734,7 @@ c[3] = (c.w +
 return c if c != float4(0) else float4(S.zyx, 1)
 """,
     "unicode.py": """\
-# names and comments with accents: columns count characters (SPEC 8)
+# names and comments with accents: columns count characters (docs/language.md)
 dosé = float_param(0.5, 0, 1, 'D')
 α = 1.5  # é
 β = float3(α, dosé, 2) * 2
@@ -881,7 +883,8 @@ def test_seeds_compile(name):
     "x = 1.0\nx = S.xy(1, 2)\nreturn x\n",
 ])
 def test_no_statement_vanishes(source):
-    """What the language lacks is an error (SPEC 2), never a statement quietly left out."""
+    """What the language lacks is an error (docs/language.md), never a statement quietly
+    left out."""
     try:
         compiled = compile_source(source)
     except CompileError as err:
@@ -907,7 +910,7 @@ def test_long_expressions_are_no_internal_error(form, n):
     "ct = data3d('data\\ct')\nreturn 0\n",  # a Windows path: invalid escape sequence '\c'
 ])
 def test_python_warnings_do_not_leak(source):
-    """The compiler speaks in diagnostics (SPEC 8): `ast.parse`'s own warnings must not
+    """The compiler speaks in diagnostics (docs/language.md): `ast.parse`'s own warnings must not
     reach the user as raw Python warnings, outside `shadie check`'s report."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -95,7 +95,7 @@ def test_a_numpy_array_is_its_npy_file(tmp_path):
             got = read_object(array, kind, options, "dataset 'a'")
             assert_same_dataset(got, want)
             assert got.affine is None  # a bare array has no geometry, as a .npy file
-    # SPEC 4: a 4D array is (frames, X, Y, Z), the frame axis first, as a .npy file
+    # docs/rendering.md: a 4D array is (frames, X, Y, Z), the frame axis first, as a .npy file
     four = RNG.random((3, 7, 6, 5)).astype(np.float32)
     data = read_object(four, "data4d", {}, "dataset 'a'")
     assert (data.frames, data.grid_shape) == (3, (7, 6, 5))

@@ -1,9 +1,9 @@
-"""The query library against SciPy and NumPy on the same data (SPEC 4).
+"""The query library against SciPy and NumPy on the same data (docs/rendering.md).
 
 Each query is probed through a one-pixel shader whose point is a parameter, so
 the whole path runs: declaration, placement, generated code, library, footer.
 Voxel coordinates follow SciPy's convention (centres at integers), which is the
-cell-centred convention of SPEC 4; `mode='nearest'` is the edge clamp.
+cell-centred convention of docs/rendering.md; `mode='nearest'` is the edge clamp.
 """
 
 from __future__ import annotations

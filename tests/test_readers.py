@@ -381,13 +381,22 @@ def test_nifti_oblique_sheared_sform(tmp_path):
                                rtol=1e-6)
 
 
-def test_nifti_without_transforms_follows_nibabel(tmp_path):
+def test_nifti_without_transforms_follows_simpleitk(tmp_path):
+    """sform and qform codes 0: pixdim spacing, origin 0, identity direction, as
+    SimpleITK reads the same file (in LPS, as ours), with a warning saying so."""
+    import SimpleITK as sitk
+
     path = _nifti_with_transforms(tmp_path / "bare.nii")
-    image = nib.load(str(path))
     dataset, _ = NiftiReader().read(path, Options())
-    np.testing.assert_allclose(dataset.affine, LPS_FROM_RAS @ image.affine, atol=1e-9)
+    image = sitk.ReadImage(str(path))
+    want = np.eye(4)
+    want[:3, :3] = np.array(image.GetDirection()).reshape(3, 3) @ np.diag(image.GetSpacing())
+    want[:3, 3] = image.GetOrigin()
+    np.testing.assert_allclose(dataset.affine, want, atol=1e-9)
+    np.testing.assert_allclose(dataset.affine, np.diag([2.0, 3.0, 4.0, 1.0]), atol=1e-9)
     np.testing.assert_allclose(dataset.spacing, (2.0, 3.0, 4.0))
     assert dataset.metadata["affine_from"].startswith("pixdim")
+    assert any("warning" in w for w in dataset.metadata.get("warnings", ()))
 
 
 def test_analyze_pair(tmp_path):

@@ -1,5 +1,6 @@
 """Whole renders against independent NumPy oracles: MIP, compositing, Phong, the camera,
-the language's loop and return semantics as they run, and no recompiles (SPEC 3-5).
+the language's loop and return semantics as they run, and no recompiles
+(docs/language.md, docs/rendering.md).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ def mip(tmp_path_factory):
                                         ("-y", 1)])
 def test_axis_view_mip_is_numpy_max(mip, view, axis):
     image = mip.render(48, 48, view=view).rgba
-    # SPEC 4: the image is the box face, u and v the other two axes in cyclic order:
+    # docs/rendering.md: the image is the box face, u and v the other two axes in cyclic order:
     # x: (y, z), y: (z, x), z: (x, y); pixel (r, c) at (u, v) = ((c+.5)/W, (r+.5)/H)
     expected = {0: CUBE.max(axis=0).T, 1: CUBE.max(axis=1), 2: CUBE.max(axis=2).T}[axis]
     np.testing.assert_array_equal(image[..., 0], expected)
@@ -141,7 +142,7 @@ def _table(x):
 
 
 def reference_transfer_function(steps, tf_pos, tf_width, width, height):
-    """Front-to-back compositing, float64, the same samples as SPEC 2's linspace."""
+    """Front-to-back compositing, float64, the same samples as the linspace of docs/language.md."""
     S, E = _reference_rays(SHAPE, width, height)
     result = np.zeros(S.shape[:-1] + (3,))
     see_through = np.ones(S.shape[:-1])
@@ -245,7 +246,7 @@ def test_perspective_camera_entry_and_exit_points(tmp_path):
     kwargs = dict(yaw=yaw, pitch=pitch, distance=distance, fov=fov)
     got_s = enter.render(width, height, **kwargs).rgba
     got_e = leave.render(width, height, **kwargs).rgba
-    # the camera of SPEC 4, written out independently
+    # the camera of docs/rendering.md, written out independently
     lo, hi = scene_box((40, 30, 20))
     y, p = math.radians(yaw), math.radians(pitch)
     forward = np.array([math.sin(y) * math.cos(p), math.cos(y) * math.cos(p), -math.sin(p)])

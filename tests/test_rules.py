@@ -1,5 +1,5 @@
-"""Every rule of SPEC 3 (and the typing side of SPEC 2): one case that passes and one
-that fails, as one table.
+"""Every type rule of docs/language.md (and the typing side of the statements): one case
+that passes and one that fails, as one table.
 
 An expectation is either a dict of variable types (the case must check clean and
 give those types), "-> T" (the shader's result type), or "!code" (the compile

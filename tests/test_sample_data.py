@@ -1,4 +1,4 @@
-"""The sample data (SPEC 7): valid files that other libraries read back with the same
+"""The sample data (docs/data.md): valid files that other libraries read back with the same
 geometry, deterministic, and anatomically plausible in HU and Gy; CTs that look like a
 scanner's (partial-volume edges, a point-spread function, correlated noise), not label
 maps with one-voxel steps."""

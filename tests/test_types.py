@@ -1,4 +1,4 @@
-"""The type lattice of SPEC 3: the coercion table and `join`."""
+"""The type lattice of docs/language.md: the coercion table and `join`."""
 
 from itertools import product
 
@@ -22,7 +22,8 @@ from shadie_ti.ast_types.types import (
     join,
 )
 
-# SPEC 3 written out by hand, every pair a ⊑ b with a != b: the table must be exactly this.
+# The coercions of docs/language.md written out by hand, every pair a ⊑ b with a != b:
+# the table must be exactly this.
 EXPECTED_STRICT = {
     (INT, FLOAT), (INT, INT2), (INT, INT3), (INT, INT4), (INT, FLOAT2), (INT, FLOAT3),
     (INT, FLOAT4), (FLOAT, FLOAT2), (FLOAT, FLOAT3), (FLOAT, FLOAT4), (INT2, FLOAT2),

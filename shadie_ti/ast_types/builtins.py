@@ -1,5 +1,5 @@
 """The one table of Shadie's builtins: operators, functions, elementwise maths,
-queries and constructors (SPEC 3 and 4).
+queries and constructors (docs/language.md, docs/rendering.md).
 
 Inference reads the kinds and signatures from here, the code generator maps
 each name to its Taichi implementation, and `docs/language.md` is generated
@@ -161,7 +161,7 @@ _ELEMENTWISE = {
 for _name, (_params, _doc) in _ELEMENTWISE.items():
     _add(_name, "elementwise", _untyped(*_params), None, _doc)
 
-# Queries (SPEC 4). P is a point in scene units, x a position in [0,1] along a table.
+# Queries (docs/rendering.md). P is a point in scene units, x a position in [0,1] along a table.
 _add("linear_query_1d", "query", [("data", DATA1D), ("x", FLOAT)], FLOAT,
      "Linear lookup in a 1D table, x in [0, 1].")
 _add("linear_query_1d_rgba", "query", [("data", DATA1D_RGBA), ("x", FLOAT)], FLOAT4,

@@ -2,7 +2,7 @@
 
 Each pass is handed a `Sink` and appends to it; the pipeline raises one
 `CompileError` at the end, so users see every mistake of a file at once.
-Rendering follows SPEC 8:
+Rendering follows docs/language.md:
 
     shaders/mip.py:9:5: error[assign-type]: cannot assign float3 to 'm', a float since line 4
         m = P
@@ -14,6 +14,7 @@ by `parse`), tabs are shown as spaces so the caret lines up.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 from .messages import Code
@@ -48,14 +49,18 @@ class Sink:
     """Collects diagnostics of one compilation, in the order they were found."""
 
     diagnostics: list[Diagnostic] = field(default_factory=list)
+    #: (code, span, message) of every diagnostic, so a repeat is found at once, not by a
+    #: scan that makes a file of 20,000 mistakes quadratic
+    _seen: set[tuple[str, Span, str]] = field(default_factory=set, repr=False)
 
     def report(self, code: Code, span: Span, notes: tuple[str, ...] | list[str] = (),
                **fields: object) -> None:
         message = code.template.format(**fields)
         diagnostic = Diagnostic(code.name, code.severity, message, span, tuple(notes))
         # a function inlined at several call sites can meet the same mistake more than once
-        if not any(d.code == diagnostic.code and d.span == span and d.message == message
-                   for d in self.diagnostics):
+        key = (diagnostic.code, span, message)
+        if key not in self._seen:
+            self._seen.add(key)
             self.diagnostics.append(diagnostic)
 
     @property
@@ -82,11 +87,12 @@ class CompileError(Exception):
                          f"{first.span}: {first.severity}[{first.code}]: {first.message}")
 
 
-def render(diag: Diagnostic, source: str | None) -> str:
-    """The diagnostic as users see it: header, source line, caret underline, notes."""
+def render(diag: Diagnostic, source: str | None, source_lines: list[str] | None = None) -> str:
+    """The diagnostic as users see it: header, source line, caret underline, notes.
+    `source_lines` is `source` split into lines, when the caller has it already."""
     span = diag.span
     lines = [diag.header]
-    text = _source_line(source, span.line)
+    text = _source_line(source, span.line, source_lines)
     if text is not None and text.strip():
         shown = text.expandtabs(8) if "\t" in text else text
         # columns are in the unexpanded line; expand the prefix the same way
@@ -105,13 +111,29 @@ def render(diag: Diagnostic, source: str | None) -> str:
 
 
 def render_all(diagnostics: list[Diagnostic], source: str | None) -> str:
-    return "\n".join(render(d, source) for d in diagnostics)
+    lines = split_lines(source) if source is not None else None
+    return "\n".join(render(d, source, lines) for d in diagnostics)
 
 
-def _source_line(source: str | None, line: int) -> str | None:
+#: what ends a line for Python's tokenizer (not str.splitlines, which also splits at form
+#: feeds and U+2028, so the line shown would not be the line numbered)
+_LINE_END = re.compile(r"\r\n|\r|\n")
+#: control characters (tab aside) and the bidirectional overrides: shown as U+FFFD, one
+#: character each so the caret stays in place, never sent to the terminal as they are
+_UNSHOWN = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u061c\u200e\u200f\u202a-\u202e"
+                      "\u2066-\u2069]")
+
+
+def split_lines(source: str) -> list[str]:
+    """`source`'s lines as Python numbers them."""
+    return _LINE_END.split(source)
+
+
+def _source_line(source: str | None, line: int, lines: list[str] | None = None) -> str | None:
     if source is None:
         return None
-    lines = source.splitlines()
+    if lines is None:
+        lines = split_lines(source)
     if 1 <= line <= len(lines):
-        return lines[line - 1]
+        return _UNSHOWN.sub("\ufffd", lines[line - 1])
     return None

@@ -78,6 +78,12 @@ from .types import (
 )
 
 RESULT_TYPES = (FLOAT, FLOAT3, FLOAT4)
+#: 'did you mean' notes per file: each compares a name with every visible one, so a file of
+#: 10,000 undefined names among 10,000 variables would take minutes
+MAX_SUGGESTIONS = 100
+#: user functions calling one another, the shader body's call first: longer chains of
+#: inlined calls exceed Python's recursion limit in Taichi (and then in this pass)
+MAX_CALL_DEPTH = 16
 
 
 def infer(module: Module, sink: Sink) -> TypedModule:
@@ -150,6 +156,7 @@ class _Inferrer:
         self.stack: list[str] = []  # user functions being instantiated
         self.calls: list[str] = []  # "f(int) called on line 7", for notes on errors inside
         self.body: _Body = _Body(_Scope("shader", 1, None))
+        self.suggestions = 0  # 'did you mean' notes made so far (MAX_SUGGESTIONS)
 
     def report(self, code: m.Code, span: Span, notes: tuple[str, ...] | list[str] = (),
                **fields: object) -> None:
@@ -191,7 +198,7 @@ class _Inferrer:
             self.body = outer
 
     def shader_result(self) -> Type | None:
-        # The least of float, float3, float4 above every return type (SPEC 3); the
+        # The least of float, float3, float4 above every return type (docs/language.md); the
         # implicit `return 0` at the end is an int and joins with all three.
         returns = self.body.returns
         for rtype, span in returns:
@@ -520,10 +527,13 @@ class _Inferrer:
                              notes=(f"a variable first assigned inside a block is local to it; "
                                     f"assign '{node.id}' before that block to use it here",))
             return None
-        candidates = (self.body.scope.visible() | self.params.keys() | self.datasets.keys()
-                      | PREDEFINED.keys())
-        self.report(m.UNDEFINED_NAME, node.span, name=node.id,
-                         notes=_did_you_mean(node.id, candidates))
+        notes: tuple[str, ...] = ()
+        if self.suggestions < MAX_SUGGESTIONS:
+            self.suggestions += 1
+            candidates = (self.body.scope.visible() | self.params.keys()
+                          | self.datasets.keys() | PREDEFINED.keys())
+            notes = _did_you_mean(node.id, candidates)
+        self.report(m.UNDEFINED_NAME, node.span, name=node.id, notes=notes)
         return None
 
     def binop(self, node: BinOp) -> Expr | None:
@@ -631,8 +641,10 @@ class _Inferrer:
             return self.user_call(node, self.functions[name], args)  # type: ignore[arg-type]
         builtin = BUILTINS.get(name)
         if builtin is None or name not in CALLABLE:
+            self.suggestions += 1
             self.report(m.UNKNOWN_FUNCTION, node.func_span, name=name,
-                             notes=_did_you_mean(name, CALLABLE | self.functions.keys()))
+                        notes=_did_you_mean(name, CALLABLE | self.functions.keys())
+                        if self.suggestions <= MAX_SUGGESTIONS else ())
             return None
         for i, a in enumerate(args):
             wanted = builtin.params[i][1] if i < builtin.arity else None
@@ -655,7 +667,7 @@ class _Inferrer:
         return True
 
     def call_operator(self, node: Call, builtin: Builtin, args: list[Expr]) -> Expr | None:
-        # `min`, `max` and `pow` are operators written as calls (SPEC 3)
+        # `min`, `max` and `pow` are operators written as calls (docs/language.md)
         if not self.check_arity(node, builtin.name, args, 2):
             return None
         op = "**" if builtin.name == "pow" else builtin.name
@@ -738,6 +750,11 @@ class _Inferrer:
         if fdef.name in self.stack:
             chain = " -> ".join(self.stack[self.stack.index(fdef.name):] + [fdef.name])
             self.report(m.RECURSION, node.span, name=fdef.name, chain=chain)
+            return None
+        if len(self.stack) >= MAX_CALL_DEPTH:  # each call is inlined into its caller
+            self.report(m.NESTING, node.span, what="function calls", limit=MAX_CALL_DEPTH,
+                        notes=("a function calling a function calling ...: Taichi inlines "
+                               "them all into one, and this chain is too long for it",))
             return None
         types = tuple(a.type for a in args)
         bound = tuple((p, a.id) for p, a in zip(fdef.params, args)  # type: ignore[union-attr]
@@ -838,7 +855,11 @@ def _plural(n: int, word: str) -> str:
 
 
 def _did_you_mean(name: str, candidates: set[str] | frozenset[str]) -> tuple[str, ...]:
-    close = difflib.get_close_matches(name, sorted(candidates), n=1, cutoff=0.7)
+    # a ratio of 0.7 needs lengths within a factor of 1.9; the filter and the cap keep a
+    # file of thousands of names from comparing each mistake with all of them
+    near = sorted((abs(len(c) - len(name)), c) for c in candidates
+                  if 0.5 * len(name) <= len(c) <= 2 * len(name))
+    close = difflib.get_close_matches(name, [c for _, c in near[:300]], n=1, cutoff=0.7)
     return (f"did you mean '{close[0]}'?",) if close else ()
 
 

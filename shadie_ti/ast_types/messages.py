@@ -212,8 +212,39 @@ TOO_DEEP = _code(
     "An expression too deeply nested to compile; split it over several assignments.",
     "x = " + "-" * 201 + "T\nreturn x\n",
 )
+LONG_LOOP = _code(
+    "long-loop", "warning",
+    "this loop can run {count} times per ray ({why}): {total} steps for a 512x512 image",
+    "A loop whose count (a literal, or a parameter within its declared range) can exceed "
+    "100,000 iterations per ray, nested loops multiplied: hours of work on a CPU.",
+    "for t in linspace(0, 1, 1e8):\n    pass\nreturn 0\n",
+)
 UNREACHABLE = _code(
     "unreachable", "warning", "this code is never run: it follows a '{after}'",
     "Statements after `return`, `break` or `continue` in the same block.",
     "return 1\nx = 2\n",
+)
+DATA_PATH = _code(
+    "data-path", "error", "{message}",
+    "A dataset path that names no data file: empty, with control characters, too long, or "
+    "in the folders of devices and system state (/dev, /proc, /sys).",
+    "ct = data3d('/dev/zero')\nreturn 0\n",
+)
+FLOAT_RANGE = _code(
+    "float-range", "error", "float literal {value} does not fit in a 32-bit float",
+    "A float literal beyond the 32-bit range the kernels use (about 3.4e38).",
+    "return 1e999\n",
+)
+INT_OVERFLOW = _code(
+    "int-overflow", "error", "'{expr}' is {value}, which does not fit in 32 bits",
+    "Arithmetic on int literals (`+ - * **`) whose exact value the 32-bit ints of the "
+    "kernels cannot hold: it would wrap around.",
+    "x = 2 ** 31\nreturn x\n",
+)
+NESTING = _code(
+    "nesting", "error", "{what} nested more than {limit} deep",
+    "Code nested too deep to compile: 24 blocks (if, for, while), 8 loops, an elif chain "
+    "of 100, or a chain of 16 function calls.",
+    "".join(f"{'    ' * i}for i{i} in range(2):\n" for i in range(9)) + "    " * 9 + "pass\n"
+    "return 0\n",
 )

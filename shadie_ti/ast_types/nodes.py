@@ -170,7 +170,8 @@ class If:
 
 @dataclass(frozen=True, slots=True)
 class ForLinspace:
-    """`for var in linspace(start, stop, count)` (SPEC 2: integer counter, floor(count) steps)."""
+    """`for var in linspace(start, stop, count)`: an integer counter, floor(count) steps
+    (docs/language.md)."""
 
     var: Name
     start: Expr
@@ -251,7 +252,7 @@ class ParamDecl:
     """`name = float_param(default, min, max, key)` and the other parameter forms.
 
     `default`, `min` and `max` are as the user wrote them, except that the range has
-    already been widened to hold all three (SPEC 2). Vector defaults are tuples.
+    already been widened to hold all three (docs/language.md). Vector defaults are tuples.
     """
 
     name: str

@@ -9,7 +9,7 @@ Steps:
 3. Convert declarations: literal arguments only, options checked, parameter
    ranges widened (with the `param-range` warning), keys checked.
 4. Convert the body and the functions through a whitelist: every Python
-   construct outside SPEC 2 is an `unsupported` error naming it. A statement
+   construct outside docs/language.md is an `unsupported` error naming it. A statement
    with an error is dropped and conversion goes on, so one run reports every
    mistake it can.
 
@@ -20,8 +20,12 @@ here, once. This module knows nothing of types beyond what declarations need.
 from __future__ import annotations
 
 import ast
+import contextlib
 import difflib
+import math
+import os
 import re
+import struct
 import warnings
 
 from . import messages as m
@@ -69,6 +73,21 @@ from .types import BOOLEAN, FLOAT, INT, Vec
 INT_MIN, INT_MAX = -(2**31), 2**31 - 1
 #: deepest expression nesting accepted; every later pass recurses over expressions
 MAX_DEPTH = 200
+#: blocks (if, for, while) inside one another, loops inside one another, and `elif` in one
+#: chain: the generated module nests up to two Python loops per loop (Python compiles 20
+#: at most) and a few blocks per block (it parses 100 levels of indentation), and every
+#: pass recurses over blocks
+MAX_BLOCK_DEPTH, MAX_LOOP_DEPTH, MAX_ELIFS = 24, 8, 100
+#: a longer dataset path names no file (PATH_MAX on Linux is 4096 bytes)
+MAX_PATH_CHARS = 4096
+#: folders of devices and system state: a dataset path in them is refused (docs/language.md,
+#: "Dataset paths"); the readers refuse device files wherever they are
+SYSTEM_FOLDERS = ("/dev", "/proc", "/sys")
+#: operators on int literals that `_folded_int` evaluates exactly (`//` and `%` keep their
+#: documented wrap-around: `-2147483648 // -1`)
+_FOLDED_OPS = ("+", "-", "*", "**")
+#: powers of literals are computed exactly up to this size (`10 ** 400` is 1329 bits)
+_EXACT_BITS = 4096
 
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.FloorDiv: "//",
            ast.Mod: "%", ast.Pow: "**"}
@@ -106,11 +125,27 @@ if hasattr(ast, "TypeAlias"):
 def parse(source: str, path: str, sink: Sink) -> Module | None:
     """Parse shader `source` (read from `path`); None if Python cannot parse it."""
     try:
+        source.encode("utf-8")
+    except UnicodeEncodeError as err:  # a str from Python with a lone surrogate: not text
+        line = source.count("\n", 0, err.start) + 1
+        col = err.start - (source.rfind("\n", 0, err.start) + 1) + 1
+        sink.report(m.SYNTAX, Span(path, line, col, line, col + 1),
+                    message=f"the text contains {source[err.start]!r}, which is not a character")
+        return None
+    nul = source.find("\x00")
+    if nul >= 0:  # Python stops with no position; say where it is
+        line = source.count("\n", 0, nul) + 1
+        col = nul - (source.rfind("\n", 0, nul) + 1) + 1
+        sink.report(m.SYNTAX, Span(path, line, col, line, col + 1),
+                    ("a shader is text: remove the NUL, or save the file as UTF-8 text",),
+                    message="the file contains a NUL character (\\x00)")
+        return None
+    try:
         with warnings.catch_warnings():
             # Python's own SyntaxWarnings (`1if`, '\c' in a path) are not the user's concern
             warnings.simplefilter("ignore")
             tree = ast.parse(source, filename=path)
-    except RecursionError:
+    except (RecursionError, MemoryError):  # Python's parser gives up on deep nesting
         sink.report(m.TOO_DEEP, Span(path, 1, 1, 1, 2), limit=MAX_DEPTH)
         return None
     except SyntaxError as err:
@@ -155,6 +190,66 @@ def _literal_text(value: object) -> str:
     return repr(value)
 
 
+def _short(text: str, limit: int = 40) -> str:
+    """`text` for a message: a 10,000-digit literal is shown by its two ends."""
+    return text if len(text) <= limit else f"{text[:limit // 2]}...{text[-(limit // 4):]}"
+
+
+def _int_text(value: int | float) -> str:
+    """An int for a message; one too long to print (Python refuses str() of an int of
+    over 4300 digits) by its size, and infinity (`_folded_int`) as too large to compute."""
+    if isinstance(value, float):
+        return f"a number of more than {_EXACT_BITS} bits"
+    if value.bit_length() <= 128:
+        return str(value)
+    return f"about {'-' if value < 0 else ''}10^{int(math.log10(abs(value)))}"
+
+
+def _fits_float32(value: float) -> bool:
+    """`value` is a finite number a 32-bit float holds (3.4028235e38 rounds to the largest)."""
+    if math.isinf(value):
+        return False
+    try:
+        struct.pack("<f", value)
+    except OverflowError:
+        return False
+    return True
+
+
+def _folded_int(op: str, left: Expr, right: Expr) -> int | float | None:
+    """The exact value of `left op right` when both are int literals (or such arithmetic),
+    None otherwise; a power too large to compute is infinity of its sign."""
+    if op not in _FOLDED_OPS:
+        return None
+    a, b = _int_value(left), _int_value(right)
+    if a is None or b is None:
+        return None
+    if op == "+":
+        return a + b
+    if op == "-":
+        return a - b
+    if op == "*":
+        return a * b
+    if b < 0:  # truncated towards zero (docs/language.md): 0, or +-1 for a base of +-1
+        return (-1 if a == -1 and b % 2 else 1) if abs(a) == 1 else 0
+    if abs(a) <= 1 or b * a.bit_length() <= _EXACT_BITS:
+        return a ** b
+    return math.inf if a > 0 or b % 2 == 0 else -math.inf
+
+
+def _int_value(node: Expr) -> int | None:
+    """The value of an int literal, or of arithmetic on them that `_folded_int` checked."""
+    if isinstance(node, Const) and type(node.value) is int:
+        return node.value
+    if isinstance(node, UnaryOp) and node.op in ("-", "+"):
+        value = _int_value(node.operand)
+        return None if value is None else (-value if node.op == "-" else value)
+    if isinstance(node, BinOp):
+        value = _folded_int(node.op, node.left, node.right)
+        return value if isinstance(value, int) else None
+    return None
+
+
 class _Converter:
     """Python AST -> Shadie nodes for one file, reporting into `sink`."""
 
@@ -163,11 +258,17 @@ class _Converter:
         self.path = path
         self.sink = sink
         self.line_bytes = [line.encode("utf-8") for line in _split_lines(source)]
+        #: per non-ASCII line, the character column of each byte offset (built when needed:
+        #: decoding the line's prefix for every span is quadratic on a 100 kB line)
+        self.char_cols: dict[int, list[int]] = {}
         self.names: dict[str, int] = {}  # declared or def'd name -> line
         self.keys: dict[str, str] = {}  # parameter key -> parameter name
         self.function_depth = 0
         self.depth = 0  # nesting of the expression being converted
         self.too_deep_reported = False
+        #: nesting of the block being converted: blocks, loops, elif branches
+        self.block_depth = self.loop_depth = self.elif_depth = 0
+        self.nesting_reported = False
         #: names whose assignment or declaration was dropped for an error: their later
         #: uses stay silent instead of adding an `undefined-name` to the real mistake
         self.poisoned: set[str] = set()
@@ -175,9 +276,19 @@ class _Converter:
     # ------------------------------------------------------------------ spans
 
     def _char_col(self, line: int, byte_col: int) -> int:
-        if 1 <= line <= len(self.line_bytes):
-            return len(self.line_bytes[line - 1][:byte_col].decode("utf-8", "replace")) + 1
-        return byte_col + 1
+        if not 1 <= line <= len(self.line_bytes):
+            return byte_col + 1
+        data = self.line_bytes[line - 1]
+        if data.isascii():
+            return min(byte_col, len(data)) + 1
+        cols = self.char_cols.get(line)
+        if cols is None:
+            cols = []
+            for i, char in enumerate(data.decode("utf-8", "replace")):
+                cols.extend([i] * len(char.encode("utf-8")))
+            cols.append(len(cols) and cols[-1] + 1)
+            self.char_cols[line] = cols
+        return cols[min(byte_col, len(cols) - 1)] + 1
 
     def span(self, node: ast.AST) -> Span:
         line = node.lineno
@@ -193,6 +304,15 @@ class _Converter:
             return span
         text = self.line_bytes[span.line - 1].decode("utf-8", "replace").rstrip()
         return Span(self.path, span.line, span.col, span.line, len(text) + 1)
+
+    def segment(self, node: ast.AST) -> str:
+        """The source text of `node` (its first line), shortened for a message."""
+        line, end_line = node.lineno, node.end_lineno or node.lineno  # type: ignore[attr-defined]
+        if not 1 <= line <= len(self.line_bytes):
+            return "?"
+        data = self.line_bytes[line - 1]
+        end = node.end_col_offset if end_line == line else len(data)  # type: ignore[attr-defined]
+        return _short(data[node.col_offset:end].decode("utf-8", "replace"))  # type: ignore[attr-defined]
 
     # ------------------------------------------------------------------ errors
 
@@ -319,7 +439,10 @@ class _Converter:
             return _Bad()
         if isinstance(value, int) and not isinstance(value, bool) and not (
                 INT_MIN <= value <= INT_MAX):
-            self.sink.report(m.INT_RANGE, self.span(node), value=value)
+            self.sink.report(m.INT_RANGE, self.span(node), value=_int_text(value))
+            return _Bad()
+        if isinstance(value, float) and not _fits_float32(value):
+            self.sink.report(m.FLOAT_RANGE, self.span(node), value=self.segment(node))
             return _Bad()
         return value
 
@@ -330,6 +453,11 @@ class _Converter:
             self.sink.report(m.DECL_ARGS, self.span(call), message=(
                 f"{kind} takes one path string, as in {name} = {kind}('data/ct'), "
                 "then keyword options"))
+            return None
+        problem = _path_problem(args[0], self.path)
+        if problem is not None:
+            message, notes = problem
+            self.sink.report(m.DATA_PATH, self.span(call.args[0]), notes, message=message)
             return None
         options = []
         for key, (value, kw) in kwargs.items():
@@ -402,6 +530,10 @@ class _Converter:
             self.sink.report(m.DECL_KEY, self.span(call), message=(
                 f"the key of '{name}' must be one character, as in 'T', not {key!r}"))
             return None
+        if isinstance(key, str) and not key.isprintable():  # it is printed, in the panel too
+            self.sink.report(m.DECL_KEY, self.span(call), message=(
+                f"the key of '{name}' must be a printable character, not {key!r}"))
+            return None
         if isinstance(key, str) and key in self.keys:
             self.sink.report(m.DECL_KEY, self.span(call), message=(
                 f"key '{key}' is already used by parameter '{self.keys[key]}'"))
@@ -434,6 +566,8 @@ class _Converter:
             # No range given: a slider around the default (documented in docs/language.md).
             lo = min(0, 2 * min(components)) if lo is None else lo  # type: ignore[type-var]
             hi = max(1, 2 * max(components)) if hi is None else hi  # type: ignore[type-var]
+            if want_int:  # the slider of an int stays within the ints the kernels hold
+                lo, hi = max(lo, INT_MIN), min(hi, INT_MAX)  # type: ignore[type-var]
         widened_lo = min([lo, hi] + components)  # type: ignore[type-var]
         widened_hi = max([lo, hi] + components)  # type: ignore[type-var]
         if (widened_lo, widened_hi) != (lo, hi):
@@ -460,8 +594,41 @@ class _Converter:
                 out.append(stmt)
         return out
 
+    @contextlib.contextmanager
+    def deeper(self, loop: bool = False, elif_: bool = False):
+        """Convert a block one level deeper (an `elif` branch is no deeper, but counts)."""
+        depths = (self.block_depth, self.loop_depth, self.elif_depth)
+        if elif_:
+            self.elif_depth += 1
+        else:
+            self.block_depth += 1
+            self.loop_depth += loop
+        try:
+            yield
+        finally:
+            self.block_depth, self.loop_depth, self.elif_depth = depths
+
+    def may_nest(self, node: ast.stmt) -> bool:
+        """Whether compound statement `node` is within the nesting limits here (reported
+        once per file when not)."""
+        if self.elif_depth > MAX_ELIFS:
+            what, limit = "elif branches", MAX_ELIFS
+        elif self.block_depth >= MAX_BLOCK_DEPTH:
+            what, limit = "blocks (if, for, while)", MAX_BLOCK_DEPTH
+        elif isinstance(node, (ast.For, ast.While)) and self.loop_depth >= MAX_LOOP_DEPTH:
+            what, limit = "loops", MAX_LOOP_DEPTH
+        else:
+            return True
+        if not self.nesting_reported:
+            self.nesting_reported = True
+            self.sink.report(m.NESTING, self.head_span(node), what=what, limit=limit, notes=(
+                "move the inner part into a function: each function counts on its own",))
+        return False
+
     def statement(self, node: ast.stmt) -> Stmt | None:
         span = self.span(node)
+        if isinstance(node, (ast.If, ast.For, ast.While)) and not self.may_nest(node):
+            return None
         if isinstance(node, ast.Assign):
             kind = _declaration_kind(node)
             if kind is not None:
@@ -495,18 +662,25 @@ class _Converter:
             return AugAssign(target, op, value, span)
         if isinstance(node, ast.If):
             test = self.expr(node.test)
-            body = self.statements(node.body)
-            orelse = self.statements(node.orelse)
+            with self.deeper():
+                body = self.statements(node.body)
+            # `elif` is an If alone in `orelse`, at the column of its `if`
+            elif_ = (len(node.orelse) == 1 and isinstance(node.orelse[0], ast.If)
+                     and node.orelse[0].col_offset == node.col_offset)
+            with self.deeper(elif_=elif_):
+                orelse = self.statements(node.orelse)
             if test is None:
                 return None
             return If(test, tuple(body), tuple(orelse), self.head_span(node))
         if isinstance(node, ast.For):
-            return self.for_loop(node)
+            with self.deeper(loop=True):
+                return self.for_loop(node)
         if isinstance(node, ast.While):
             if node.orelse:
                 self.unsupported(node.orelse[0], "'else' after a loop")
             test = self.expr(node.test)
-            body = self.statements(node.body)
+            with self.deeper(loop=True):
+                body = self.statements(node.body)
             if test is None:
                 return None
             return While(test, tuple(body), self.head_span(node))
@@ -615,11 +789,15 @@ class _Converter:
         span = self.span(node)
         if isinstance(node, ast.Constant):
             value = node.value
+            if isinstance(value, float) and not _fits_float32(value):
+                self.sink.report(m.FLOAT_RANGE, span, value=self.segment(node),
+                                 notes=("for infinity write 1.0 / 0",))
+                return None
             if isinstance(value, bool) or isinstance(value, float):
                 return Const(value, span)
             if isinstance(value, int):
                 if not INT_MIN <= value <= INT_MAX:
-                    self.sink.report(m.INT_RANGE, span, value=value)
+                    self.sink.report(m.INT_RANGE, span, value=_int_text(value))
                     return None
                 return Const(value, span)
             if isinstance(value, str):
@@ -644,6 +822,13 @@ class _Converter:
                 return None
             if left is None or right is None:
                 return None
+            folded = _folded_int(op, left, right)
+            if folded is not None and not INT_MIN <= folded <= INT_MAX:
+                self.sink.report(m.INT_OVERFLOW, span, notes=(
+                    "ints are 32-bit in the kernels, so this would wrap around; write a "
+                    "float literal (2.0 instead of 2) for a float",),
+                    expr=_short(self.segment(node)), value=_int_text(folded))
+                return None
             return BinOp(op, left, right, span)
         if isinstance(node, ast.UnaryOp):
             if (isinstance(node.op, ast.USub) and isinstance(node.operand, ast.Constant)
@@ -651,7 +836,11 @@ class _Converter:
                 # a negative literal: folded first, so -2147483648 is in range
                 value = -node.operand.value
                 if isinstance(value, int) and not INT_MIN <= value <= INT_MAX:
-                    self.sink.report(m.INT_RANGE, span, value=value)
+                    self.sink.report(m.INT_RANGE, span, value=_int_text(value))
+                    return None
+                if isinstance(value, float) and not _fits_float32(value):
+                    self.sink.report(m.FLOAT_RANGE, span, value=self.segment(node),
+                                     notes=("for minus infinity write -1.0 / 0",))
                     return None
                 return Const(value, span)
             operand = self.expr(node.operand)
@@ -775,6 +964,28 @@ class _Converter:
 
 class _Bad:
     """A declaration argument that was already reported."""
+
+
+def _path_problem(path: str, shader: str) -> tuple[str, tuple[str, ...]] | None:
+    """Why the dataset path `path` of the shader at `shader` can name no data file, or None.
+
+    Lexical only (nothing is opened): the readers refuse device files where they are.
+    """
+    if not path.strip():
+        return "a dataset path cannot be empty", (
+            "name the file or folder, relative to the shader's folder: data3d('data/ct')",)
+    control = next((c for c in path if ord(c) < 32 or 127 <= ord(c) < 160), None)
+    if control is not None:
+        return f"a dataset path cannot contain the control character {control!r}", ()
+    if len(path) > MAX_PATH_CHARS:
+        return (f"this dataset path has {len(path)} characters; a path has at most "
+                f"{MAX_PATH_CHARS}"), ()
+    full = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(shader)), path))
+    for folder in SYSTEM_FOLDERS:
+        if full == folder or full.startswith(folder + os.sep):
+            return (f"{_short(path)!r} is in {folder}, which holds devices and system state, "
+                    "not data"), ("datasets are read from regular files and folders",)
+    return None
 
 
 def _declaration_kind(node: ast.stmt) -> str | None:

@@ -1,4 +1,4 @@
-"""The Shadie type lattice (SPEC 3): values, one coercion table, one `join`.
+"""The Shadie type lattice (docs/language.md): values, one coercion table, one `join`.
 
 Types are immutable values compared by value. Coercion `a ⊑ b` ("an a is
 accepted where a b is wanted") is the reflexive-transitive closure of four
@@ -79,7 +79,7 @@ DATA_TYPES: tuple[DataType, ...] = (DATA1D, DATA1D_RGBA, DATA2D, DATA2D_RGBA, DA
 ALL_TYPES: tuple[Type, ...] = VALUE_TYPES + DATA_TYPES
 BY_NAME: dict[str, Type] = {str(t): t for t in ALL_TYPES}
 
-# The four kinds of edge of SPEC 3; everything else follows by closure.
+# The four kinds of edge of docs/language.md; everything else follows by closure.
 _EDGES: frozenset[tuple[Type, Type]] = frozenset(
     [(INT, FLOAT)]
     + [(INT, Vec("int", n)) for n in (2, 3, 4)]

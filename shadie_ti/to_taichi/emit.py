@@ -8,8 +8,9 @@ Steps:
    statement by statement, as `ast` nodes:
    - returns are lowered (Taichi 1.7 rejects `return` inside non-static
      control flow): `_s_result` / `_s_done`, a `break` out of loops, and the
-     statements after a returning statement guarded by `if _s_done == 0`;
-   - `linspace` runs on an integer counter (SPEC 2), `range` likewise, and
+     statements after a returning statement guarded by `if _s_done == 0` (past
+     MAX_GUARDS of them, the body runs in a loop of one iteration instead);
+   - `linspace` runs on an integer counter (docs/language.md), `range` likewise, and
      `while` is capped at 2^20 iterations;
    - every coercion is already an explicit `Cast` node and becomes `ti.cast`
      or a vector constructor; swizzle stores become component stores.
@@ -39,6 +40,8 @@ from . import skipping
 from .rays import LoopFacts, RayFinder, RaySite, parse_query
 
 WHILE_CAP = 2**20
+#: `if _s_done == 0:` guards nested in a function before its body runs in a loop instead
+MAX_GUARDS = 16
 LINE_TAG = "shadie_line"
 FORMAT_VERSION = 1
 
@@ -269,7 +272,19 @@ class _Emitter:
             prologue.append(_assign(_user(pname), self.cast_value(
                 _name(f"_a_{pname}"), ptype, ptype, copy=True)))
         self.params_read = set()
-        statements = self.block(body, loops=0)
+        if _guard_count(body) <= MAX_GUARDS:
+            statements = self.block(body, loops=0)
+        else:
+            # A guard per return would nest deeper than Python parses (100 levels): run the
+            # body in a loop of one iteration instead, which a return leaves with `break`.
+            self.break_flags.append(None)
+            try:
+                inner = self.block(body, loops=1)
+            finally:
+                self.break_flags.pop()
+            once = ast.For(_name(self.fresh("once"), ast.Store()), _call("range", _const(1)),
+                           inner, [])
+            statements = [_tagged(once, body[0].span.line)]
         for pname in sorted(self.params_read):
             prologue.append(_assign(_user(pname), self.param_value(pname)))
         prologue += [_assign("_s_result", _zero(result)), _assign("_s_done", _const(0))]
@@ -296,11 +311,20 @@ class _Emitter:
 
     def block(self, stmts: tuple[n.Stmt, ...], loops: int) -> list[ast.stmt]:
         out: list[ast.stmt] = []
+        # Where the next statement goes: after a statement that may return (outside loops),
+        # inside `if _s_done == 0:`. A loop, not recursion: a thousand returns in a row
+        # must not exhaust Python's stack.
+        target, guard_line = out, None
         for i, stmt in enumerate(stmts):
+            if guard_line is not None:
+                not_done = ast.Compare(_name("_s_done"), [ast.Eq()], [_const(0)])
+                guard = _tagged(ast.If(not_done, [], []), guard_line)
+                target.append(guard)
+                target, guard_line = guard.body, None
             if isinstance(stmt, n.ForLinspace) and loops == 0 and len(stmts) == i + 2 \
                     and isinstance(stmts[-1], n.Return):
                 self.result_after = stmts[-1].value  # the loop's skip plan may read it
-            out.extend(self.statement(stmt, loops))
+            target.extend(self.statement(stmt, loops))
             if isinstance(stmt, n.Return):
                 break  # what follows in this block never runs
             if not _contains_return(stmt):
@@ -308,16 +332,12 @@ class _Emitter:
             is_loop = isinstance(stmt, (n.ForLinspace, n.ForRange, n.While))
             if loops and not is_loop:
                 continue  # the return inside already left the loop with `break`
-            rest = self.block(stmts[i + 1:], loops)
-            done = ast.Compare(_name("_s_done"), [ast.NotEq()], [_const(0)])
             if loops:
                 # a return in an inner loop ends this loop too
-                out.append(_tagged(ast.If(done, self.breaking(), []), stmt.span.line))
-                out.extend(rest)
-            elif rest:
-                not_done = ast.Compare(_name("_s_done"), [ast.Eq()], [_const(0)])
-                out.append(_tagged(ast.If(not_done, rest, []), stmt.span.line))
-            break
+                done = ast.Compare(_name("_s_done"), [ast.NotEq()], [_const(0)])
+                target.append(_tagged(ast.If(done, self.breaking(), []), stmt.span.line))
+            else:
+                guard_line = stmt.span.line
         return out
 
     def statement(self, stmt: n.Stmt, loops: int) -> list[ast.stmt]:
@@ -406,7 +426,8 @@ class _Emitter:
             self.break_flags.pop()
 
     def linspace(self, stmt: n.ForLinspace, loops: int) -> list[ast.stmt]:
-        """SPEC 2's linspace on an integer counter, its moving query points as voxel rays
+        """`linspace` (docs/language.md) on an integer counter, its moving query points as
+        voxel rays
         (rays.py), stepped chunk by chunk with empty-space skipping where the body lets
         it (skipping.py)."""
         # K = floor(n) iterations (0 when n < 1 or not finite), t_k = a + k*(b-a)/(n-1); for
@@ -619,6 +640,18 @@ class _Emitter:
             scene = [self.expr(a) for a in e.args[1:4]]
             return _call("_sl.ray_query_cut", dataset, *scene, *ray)
         return _call("_sl.ray_gradient" if what == "gradient" else "_sl.ray_query", dataset, *ray)
+
+
+def _guard_count(stmts: tuple[n.Stmt, ...]) -> int:
+    """The `if _s_done == 0:` guards `block` nests for `stmts` outside loops: one for each
+    statement that may return and has statements after it."""
+    count = 0
+    for i, stmt in enumerate(stmts):
+        if isinstance(stmt, n.If):
+            count += _guard_count(stmt.body) + _guard_count(stmt.orelse)
+        if i + 1 < len(stmts) and _contains_return(stmt) and not isinstance(stmt, n.Return):
+            count += 1
+    return count
 
 
 def _breaks(body: tuple[n.Stmt, ...]) -> bool:

@@ -3,7 +3,7 @@
 For pixel (row, col) of an H x W image: the camera's ray through the pixel
 centre, clipped to the scene box (slab method); rays that miss get the
 background; a hit calls the shader with the entry and exit points S and E and
-turns its result into RGBA (SPEC 3): float is grey, float3 is RGB with alpha 1,
+turns its result into RGBA (docs/language.md): float is grey, float3 is RGB with alpha 1,
 float4 is premultiplied RGBA composited over the background (alpha kept).
 
 The camera is one f32 field (`CAMERA_SLOTS`) written by the runtime before each

@@ -1,4 +1,4 @@
-"""The query library: the Taichi functions generated shaders call (SPEC 4).
+"""The query library: the Taichi functions generated shaders call (docs/rendering.md).
 
 Every query takes its dataset as a `ti.template()`: a `GpuDataset` (see
 `fields.py`) whose fields and static facts (shape, padding, strides, frame
@@ -123,7 +123,7 @@ def inside_box(vol: ti.template(), up):
 
 @ti.func
 def cut_away(P, N, d):
-    """SPEC 4: P is removed by the plane (N, d) when dot(P - 0.5, normalize(N)) > -d."""
+    """docs/rendering.md: P is removed by the plane (N, d) when dot(P - 0.5, normalize(N)) > -d."""
     n = N.normalized()
     return (P - 0.5).dot(n) > -d
 
@@ -296,7 +296,7 @@ def _gradient(vol: ti.template(), offset, up, method: ti.template()):
 
 @ti.func
 def frame_pair(vol: ti.template(), frame):
-    """The two frames around `frame` and the weight of the second (SPEC 4), as a vec3
+    """The two frames around `frame` and the weight of the second (docs/rendering.md), as a vec3
     (f0, f1, w); for a 3D dataset (0, 0, 0)."""
     pair = vec3(0.0)
     if ti.static(vol.frames > 0):
@@ -416,7 +416,7 @@ def query_4d_cut(vol: ti.template(), P, N, d, frame, method: ti.template()):
                          method)
 
 
-# The names of SPEC 4, as the code generator calls them.
+# The names of docs/rendering.md, as the code generator calls them.
 @ti.func
 def nearest_query_3d(vol: ti.template(), P):
     return query_3d(vol, P, "nearest")
@@ -826,7 +826,7 @@ def reflect(i, n):
 
 @ti.func
 def phong(L, N, V, color, kd, shininess, ks):
-    """SPEC 4: kd*color*max(dot(N,L),0) + ks*max(dot(reflect(-L,N),V),0)^n, two-sided."""
+    """docs/rendering.md: kd*color*max(dot(N,L),0) + ks*max(dot(reflect(-L,N),V),0)^n, two-sided."""
     n = N
     if n.dot(V) < 0.0:
         n = -n
@@ -901,7 +901,7 @@ def int_mod(a, b):
 
 @ti.func
 def int_pow(a, b):
-    """int ** int is an int (SPEC 3): for b < 0 the true value 1 / a**-b truncated towards
+    """int ** int is an int (docs/language.md): for b < 0 the true value 1 / a**-b truncated towards
     zero, so 2 ** -1 is 0, 1 ** -3 is 1, (-1) ** -3 is -1 (and 0 ** -1 is 0, not a trap)."""
     positive = ti.pow(a, ti.max(b, 0))
     odd = (ti.abs(b) % 2) == 1
@@ -912,13 +912,13 @@ def int_pow(a, b):
 
 @ti.func
 def truncate(x):
-    """int(x) of a float: towards zero, as SPEC 3 says."""
+    """int(x) of a float: towards zero, as docs/language.md says."""
     return ti.cast(ti.select(x < 0, ti.ceil(x), ti.floor(x)), ti.i32)
 
 
 @ti.func
 def linspace_count(n):
-    """SPEC 2: floor(n) iterations, 0 when n < 1 or not finite (NaN fails every test)."""
+    """docs/language.md: floor(n) iterations, 0 when n < 1 or not finite (NaN fails every test)."""
     count = 0
     if n >= 1.0 and n < 2147483647.0:
         count = ti.cast(ti.floor(n), ti.i32)

@@ -1,4 +1,4 @@
-"""Reading 1D-4D data and placing it in the scene (SPEC 4, 6, 7).
+"""Reading 1D-4D data and placing it in the scene (docs/rendering.md, docs/data.md).
 
 `read_dataset(path, kind, options)` picks a reader from the ordered registry
 (`readers.READERS`), each with a cheap `sniff`, and returns one `Dataset`;

@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field, replace
-from typing import TypeVar
+from typing import NamedTuple, TypeVar
 
 import numpy as np
 
@@ -15,6 +15,54 @@ T = TypeVar("T")
 
 class DataError(Exception):
     """A dataset that cannot be used: one line naming the file and the problem."""
+
+
+class _Nowhere(NamedTuple):
+    """A `DataWarning`'s place: no shader line (`render` shows the header alone)."""
+
+    file: str = ""
+    line: int = 0
+    col: int = 0
+    end_line: int = 0
+    end_col: int = 0
+
+
+@dataclass(frozen=True)
+class DataWarning:
+    """Data that loads, and what was assumed or changed to load it (docs/rendering.md).
+
+    Readers put the texts, `PATH: warning: ...`, in `Dataset.metadata["warnings"]`;
+    `runtime.load` adds them to `Shader.warnings` as these, which have what the
+    compiler's `Diagnostic` has for `render_all` (header, severity, code, span, notes),
+    so the CLI prints both alike: one line here, as no shader line is shown."""
+
+    message: str
+    code: str = "data"
+    severity: str = "warning"
+    notes: tuple[str, ...] = ()
+    span: _Nowhere = _Nowhere()
+
+    @property
+    def header(self) -> str:
+        return self.message
+
+    def to_json(self) -> dict:
+        return {"code": self.code, "severity": self.severity, "message": self.message,
+                "file": "", "line": 0, "col": 0, "end_line": 0, "end_col": 0, "notes": []}
+
+
+def warnings_of(dataset: Dataset) -> list[str]:
+    """The reader's warnings about `dataset` (`PATH: warning: ...`), oldest first."""
+    return list(dataset.metadata.get("warnings", ()))
+
+
+def with_warnings(dataset: Dataset, *texts: str) -> Dataset:
+    """`dataset` with `texts` added to its warnings (a new metadata dict: the old one may
+    be shared with another Dataset made by `replace`)."""
+    if not texts:
+        return dataset
+    return replace(dataset, metadata={**dataset.metadata,
+                                      "warnings": [*warnings_of(dataset), *texts]})
 
 
 @dataclass(frozen=True)
@@ -69,7 +117,7 @@ class Dataset:
 
 @dataclass(frozen=True)
 class Options:
-    """The dataset options of SPEC 2, as declared (all optional)."""
+    """The dataset options of docs/language.md, as declared (all optional)."""
 
     scale: float = 1.0
     offset: float = 0.0
@@ -85,10 +133,11 @@ class Options:
         return cls(**options)
 
 
-def apply_value_options(dataset: Dataset, options: Options, stored_dtype: np.dtype
-                        ) -> Dataset:
+def apply_value_options(dataset: Dataset, options: Options, stored_dtype: np.dtype,
+                        where: object = "") -> Dataset:
     """value = stored * scale + offset, after `units='normalized'` (int16 -> [-1, 1],
-    uint8 -> [0, 1], as CUDA textures did), in the requested dtype."""
+    uint8 -> [0, 1], as CUDA textures did), in the requested dtype; NaN and infinite
+    values replaced as `finite_values` says (`where` names the file in its warning)."""
     values = dataset.values.astype(np.float32, copy=False)
     if options.units == "normalized":
         if stored_dtype == np.int16:
@@ -99,8 +148,96 @@ def apply_value_options(dataset: Dataset, options: Options, stored_dtype: np.dty
             values = values / 65535.0
     if options.scale != 1.0 or options.offset != 0.0:
         values = values * np.float32(options.scale) + np.float32(options.offset)
+    values, warning = finite_values(values, options.outside, where or dataset.source)
     dtype = np.float16 if options.dtype == "float16" else np.float32
-    return replace(dataset, values=np.ascontiguousarray(values, dtype=dtype))
+    dataset = replace(dataset, values=np.ascontiguousarray(values, dtype=dtype))
+    return with_warnings(dataset, warning) if warning else dataset
+
+
+def _slabs(values: np.ndarray):
+    """`values` a slab at a time (along the first axis): the checks below then make
+    temporaries of one slab, not of the whole volume."""
+    return values if values.ndim > 1 else values[None]
+
+
+def non_finite_counts(values: np.ndarray) -> tuple[int, int, int]:
+    """How many values are NaN, +inf and -inf."""
+    nan = pos = neg = 0
+    for slab in _slabs(values):
+        if np.isfinite(slab).all():
+            continue
+        nan += int(np.isnan(slab).sum())
+        pos += int(np.isposinf(slab).sum())
+        neg += int(np.isneginf(slab).sum())
+    return nan, pos, neg
+
+
+def finite_range(values: np.ndarray) -> tuple[float, float] | None:
+    """The lowest and highest finite value; None when there is none."""
+    lo, hi = np.inf, -np.inf
+    for slab in _slabs(values):
+        finite = slab[np.isfinite(slab)]
+        if finite.size:
+            lo, hi = min(lo, float(finite.min())), max(hi, float(finite.max()))
+    return (lo, hi) if lo <= hi else None
+
+
+def non_finite_text(values: np.ndarray, outside: float | None,
+                    counts: tuple[int, int, int] | None = None) -> str | None:
+    """What `finite_values` does to `values`, in words (None: nothing to do)."""
+    nan, pos, neg = non_finite_counts(values) if counts is None else counts
+    if not (nan or pos or neg):
+        return None
+    found = finite_range(values)
+    total = int(np.prod(values.shape))
+    if found is None:
+        return f"all {total} values are NaN or infinite: nothing to show"
+    lo, hi = found
+    what = [f"{nan} NaN"] if nan else []
+    what += [f"{pos} +inf"] if pos else []
+    what += [f"{neg} -inf"] if neg else []
+    fill = lo if outside is None else float(outside)
+    becomes = [f"NaN reads as the outside value, {fill:g}"
+               + (" (the lowest finite value; outside= sets another)" if outside is None
+                  else "")] if nan else []
+    becomes += [f"+inf as the highest finite value, {hi:g}"] if pos else []
+    becomes += [f"-inf as the lowest, {lo:g}"] if neg else []
+    return (f"{nan + pos + neg} of {total} values are not finite ({', '.join(what)}); "
+            + ", ".join(becomes))
+
+
+def finite_values(values: np.ndarray, outside: float | None, where: object
+                  ) -> tuple[np.ndarray, str | None]:
+    """`values` without NaN or infinity, and the warning saying what became of them.
+
+    NaN marks "no value here" (a masked map's background, a failed fit): it reads as
+    the dataset's `outside` value, the value of points outside the grid (default the
+    lowest finite value). Left in, one NaN would spread to every interpolated sample
+    near it, and with `prefilter=True` to whole lines of the volume. +inf and -inf
+    read as the highest and lowest finite value. Nothing but NaN and infinity: an
+    error, as there is no value to show."""
+    counts = non_finite_counts(values)
+    if not any(counts):
+        return values, None
+    found = finite_range(values)
+    text = non_finite_text(values, outside, counts)
+    if found is None:
+        raise DataError(f"{where}: error: {text}")
+    lo, hi = found
+    values = np.array(values, dtype=np.float32)  # a copy: the reader's may be shared
+    for slab in _slabs(values):
+        slab[np.isnan(slab)] = lo if outside is None else outside
+        slab[np.isposinf(slab)] = hi
+        slab[np.isneginf(slab)] = lo
+    return values, f"{where}: warning: {text}"
+
+
+def check_not_empty(where: object, shape: tuple[int, ...]) -> None:
+    """Raise `DataError` for a shape with an axis of length 0 (no value to show)."""
+    if 0 in tuple(shape):
+        raise DataError(f"{where}: error: an empty array of shape "
+                        f"{'x'.join(map(str, shape))}: a dataset needs at least one value "
+                        f"along every axis")
 
 
 def available_memory() -> int:
@@ -115,7 +252,8 @@ def available_memory() -> int:
         pass
     for limit_file in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
         try:
-            text = open(limit_file, encoding="ascii").read().strip()
+            with open(limit_file, encoding="ascii") as f:
+                text = f.read().strip()
         except OSError:
             continue
         if text.isdigit() and int(text) < 1 << 60:

@@ -1,4 +1,4 @@
-"""DICOM volumes (SPEC 4, 6): series folders of classic slices (CT, MR, PET; 3D, or 4D
+"""DICOM volumes (docs/data.md): series folders of classic slices (CT, MR, PET; 3D, or 4D
 when a series has several temporal positions), RT Dose files, enhanced multi-frame
 CT/MR files, and a single classic slice (a one-slice volume).
 
@@ -71,6 +71,11 @@ SNIFF_FILES = 16  # a folder is DICOM when one of its first files is
 TEMPORAL_KEYS = ("TemporalPositionIdentifier", "TemporalPositionIndex", "TriggerTime",
                  "AcquisitionNumber")
 RT_DOSE_STORAGE = "1.2.840.10008.5.1.4.1.1.481.2"
+# what SimpleITK (GDCM) takes for the geometry an image lacks, and how warnings say it
+ASSUMED = {"PixelSpacing": ((1.0, 1.0), "1 x 1 mm pixels"),
+           "ImageOrientationPatient": ((1.0, 0.0, 0.0, 0.0, 1.0, 0.0),
+                                       "the axial orientation 1\\0\\0\\0\\1\\0"),
+           "ImagePositionPatient": ((0.0, 0.0, 0.0), "(0, 0, 0)")}
 
 
 def _pydicom_errors() -> tuple[type[BaseException], ...]:
@@ -110,6 +115,11 @@ class _Slice:
     slope: float
     intercept: float
     temporal: dict[str, float] = field(default_factory=dict)
+    #: the geometry attributes the image lacks, whose SimpleITK defaults it was given
+    #: (`ASSUMED`); "per-frame positions" for frames stacked as SimpleITK stacks them
+    assumed: frozenset[str] = frozenset()
+    instance: float | None = None  # InstanceNumber: the order of slices without positions
+    between: float | None = None  # SpacingBetweenSlices
     #: the pydicom dataset itself, for datasets given in memory (`read_datasets`); the
     #: pixels of a file are read from `path`
     dataset: object = field(default=None, compare=False, repr=False)
@@ -133,6 +143,7 @@ class _Image:
     stored: np.dtype
     units: str
     metadata: dict
+    warnings: tuple[str, ...] = ()
 
 
 # 1-2. files and headers ---------------------------------------------------------------
@@ -166,6 +177,9 @@ def _read_header(path: Path, force: bool = False) -> _Image | None:
         # pydicom converts values when they are first used: a value cut short fails here
         raise DataError(f"{path}: error: not a readable DICOM file, perhaps truncated "
                         f"({_reason(err)})") from None
+    except _pydicom_errors() as err:  # a value of the wrong form (a VR pydicom rejects)
+        raise DataError(f"{path}: error: cannot interpret the DICOM header "
+                        f"({type(err).__name__}: {_reason(err)})") from None
 
 
 def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offset: int
@@ -201,6 +215,8 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
     if samples != 1:
         raise DataError(f"{path}: error: colour images ({samples} samples per pixel) cannot be "
                         f"a volume")
+    if syntax is not None:
+        _check_transfer_syntax(UID(str(syntax)), path)
     if size is not None and syntax is not None and not UID(str(syntax)).is_compressed:
         needed = (rows * columns * frames * bits + 7) // 8
         tag_bytes = 8 if UID(str(syntax)).is_implicit_VR else 12
@@ -211,15 +227,18 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
     signed = _integer(ds, "PixelRepresentation", path, default=0) == 1
     stored = np.dtype(f"{'i' if signed else 'u'}{max(bits // 8, 1)}")
     modality = str(ds.get("Modality", "") or "")
+    warnings: list[str] = []
     if is_dose:
         slices = _dose_slices(ds, path, frames)
         units = {"GY": "Gy", "RELATIVE": "relative"}.get(str(ds.get("DoseUnits", "")).upper(), "")
     elif "PerFrameFunctionalGroupsSequence" in ds:
-        slices = _enhanced_slices(ds, path, frames)
+        slices, warning = _enhanced_slices(ds, path, frames)
+        warnings += [warning] if warning else []
         units = "HU" if modality == "CT" else ""
     elif frames > 1:
-        raise DataError(f"{path}: error: a {sop_class.name} of {frames} frames without per-frame "
-                        f"positions cannot be placed as a volume")
+        slices, warning = _stacked_frames(ds, path, frames)
+        warnings.append(warning)
+        units = "HU" if modality == "CT" else ""
     else:
         slices = [_classic_slice(ds, path)]
         units = "HU" if modality == "CT" else ""
@@ -231,8 +250,30 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
     return _Image(path=path, series_uid=str(ds.SeriesInstanceUID),
                   sop_uid=str(ds.get("SOPInstanceUID", "") or ""), modality=modality,
                   description=metadata["series_description"],
-                  multi_frame=is_dose or "PerFrameFunctionalGroupsSequence" in ds,
-                  slices=slices, stored=stored, units=units, metadata=metadata)
+                  multi_frame=is_dose or frames > 1 or "PerFrameFunctionalGroupsSequence" in ds,
+                  slices=slices, stored=stored, units=units, metadata=metadata,
+                  warnings=tuple(warnings))
+
+
+def _check_transfer_syntax(syntax, path: Path) -> None:
+    """Before any pixel is read: a transfer syntax pydicom knows, with a decoder for
+    its pixel data installed (JPEG 2000, JPEG-LS, ... need a plugin)."""
+    if not syntax.is_transfer_syntax:
+        raise DataError(f"{path}: error: unknown transfer syntax {syntax}: pydicom cannot "
+                        f"decode its pixel data")
+    try:
+        from pydicom.pixels import get_decoder
+    except ImportError:  # pydicom 2: the pixel read will say
+        return
+    try:
+        decoder = get_decoder(syntax)
+    except NotImplementedError:
+        raise DataError(f"{path}: error: pixel data in {syntax.name} ({syntax}), which "
+                        f"pydicom cannot decode") from None
+    if not decoder.is_available:
+        needs = "; ".join(decoder.missing_dependencies) or "no plugin"
+        raise DataError(f"{path}: error: pixel data in {syntax.name} ({syntax}), and no "
+                        f"decoder for it is installed ({needs})")
 
 
 def _integer(ds, keyword: str, path: Path, default: int) -> int:
@@ -285,16 +326,75 @@ def _temporal(ds, path: Path) -> dict[str, float]:
 
 
 def _classic_slice(ds, path: Path) -> _Slice:
-    spacing = _numbers(ds, "PixelSpacing", 2, path)
+    """One classic image; PixelSpacing, ImageOrientationPatient and ImagePositionPatient
+    it lacks take SimpleITK's defaults (`ASSUMED`), recorded in `assumed`."""
+    assumed: set[str] = set()
+    spacing = _numbers_or_assumed(ds, "PixelSpacing", 2, path, assumed)
+    between = _number(ds, "SpacingBetweenSlices", path, None)
     return _Slice(path=path, frame=None, rows=int(ds.Rows), columns=int(ds.Columns),
-                  orientation=_numbers(ds, "ImageOrientationPatient", 6, path),
-                  position=_numbers(ds, "ImagePositionPatient", 3, path),
+                  orientation=_numbers_or_assumed(ds, "ImageOrientationPatient", 6, path,
+                                                  assumed),
+                  position=_numbers_or_assumed(ds, "ImagePositionPatient", 3, path, assumed),
                   pixel_spacing=(float(spacing[0]), float(spacing[1])),
-                  thickness=_number(ds, "SpacingBetweenSlices", path, None)
-                  or _number(ds, "SliceThickness", path, None),
+                  thickness=between or _number(ds, "SliceThickness", path, None),
                   slope=_number(ds, "RescaleSlope", path, 1.0),
                   intercept=_number(ds, "RescaleIntercept", path, 0.0),
-                  temporal=_temporal(ds, path))
+                  temporal=_temporal(ds, path), assumed=frozenset(assumed),
+                  instance=_lenient_number(ds.get("InstanceNumber")), between=between)
+
+
+def _numbers_or_assumed(ds, keyword: str, count: int, path: Path, assumed: set[str],
+                        where: str = "") -> np.ndarray:
+    """`_numbers`, or SimpleITK's default when the attribute is absent or empty (one of
+    the wrong form is still an error)."""
+    if ds is None or ds.get(keyword) in (None, ""):
+        assumed.add(keyword)
+        return np.array(ASSUMED[keyword][0], dtype=np.float64)
+    return _numbers(ds, keyword, count, path, where)
+
+
+def _lenient_number(value) -> float | None:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return number if np.isfinite(number) else None
+
+
+def _stack_step(between: float | None) -> tuple[float, str]:
+    """The step between the frames of a classic multi-frame image, which have no
+    positions of their own, as SimpleITK (GDCM) takes it, and where it came from.
+    (Files of a series without positions, and enhanced frames without them, SimpleITK
+    stacks 1 mm apart whatever SpacingBetweenSlices says.)"""
+    if between is not None and between > 0:
+        return between, "SpacingBetweenSlices"
+    return 1.0, "no SpacingBetweenSlices"
+
+
+def _stacked(slices: list[_Slice], step: float) -> list[_Slice]:
+    """`slices` in their order, the first where it is, each next `step` mm further along
+    the normal of its orientation."""
+    row, column = slices[0].orientation[:3], slices[0].orientation[3:]
+    normal = np.cross(row, column)
+    length = np.linalg.norm(normal)
+    normal = normal / length if length > 0 else normal  # `_check_alike` refuses it later
+    return [replace(s, position=slices[0].position + k * step * normal)
+            for k, s in enumerate(slices)]
+
+
+def _stacked_frames(ds, path: Path, frames: int) -> tuple[list[_Slice], str]:
+    """A classic multi-frame image (MR Image Storage of 10 frames, no functional groups):
+    the frames stacked from the file's ImagePositionPatient along the slice normal, as
+    SimpleITK reads it, and the warning that says so."""
+    first = _classic_slice(ds, path)
+    step, why = _stack_step(first.between)
+    slices = _stacked([replace(first, frame=n, instance=float(n),
+                               assumed=first.assumed | {"per-frame positions"})
+                       for n in range(frames)], step)
+    start = "(0, 0, 0)" if "ImagePositionPatient" in first.assumed else "ImagePositionPatient"
+    return slices, (f"{path}: warning: no per-frame positions: {frames} frames stacked "
+                    f"{step:g} mm apart ({why}) along the slice normal from {start}, as "
+                    f"SimpleITK does")
 
 
 def _dose_slices(ds, path: Path, frames: int) -> list[_Slice]:
@@ -339,7 +439,9 @@ def _functional_group(per_frame, shared, sequence: str):
     return None
 
 
-def _enhanced_slices(ds, path: Path, frames: int) -> list[_Slice]:
+def _enhanced_slices(ds, path: Path, frames: int) -> tuple[list[_Slice], str | None]:
+    """One slice per frame from the functional groups, and a warning when no frame has a
+    PlanePositionSequence: then they are stacked as SimpleITK stacks them."""
     per_frame = ds.PerFrameFunctionalGroupsSequence
     if len(per_frame) != frames:
         raise DataError(f"{path}: error: PerFrameFunctionalGroupsSequence has {len(per_frame)} "
@@ -347,15 +449,18 @@ def _enhanced_slices(ds, path: Path, frames: int) -> list[_Slice]:
     shared_seq = ds.get("SharedFunctionalGroupsSequence")
     shared = shared_seq[0] if shared_seq is not None and len(shared_seq) > 0 else None
     slices = []
+    unplaced = all(_functional_group(groups, shared, "PlanePositionSequence") is None
+                   for groups in per_frame)
     for n, groups in enumerate(per_frame):
         where = f" of frame {n + 1}"
         measures = _functional_group(groups, shared, "PixelMeasuresSequence")
         plane = _functional_group(groups, shared, "PlaneOrientationSequence")
         position = _functional_group(groups, shared, "PlanePositionSequence")
+        assumed: set[str] = {"per-frame positions"} if unplaced else set()
         rescale = _functional_group(groups, shared, "PixelValueTransformationSequence")
         content = _functional_group(groups, shared, "FrameContentSequence")
         cardiac = _functional_group(groups, shared, "CardiacSynchronizationSequence")
-        spacing = _numbers(measures, "PixelSpacing", 2, path, where)
+        spacing = _numbers_or_assumed(measures, "PixelSpacing", 2, path, assumed, where)
         temporal = {}
         index = _number(content, "TemporalPositionIndex", path, None)
         if index is not None:
@@ -365,16 +470,30 @@ def _enhanced_slices(ds, path: Path, frames: int) -> list[_Slice]:
             temporal["TriggerTime"] = trigger
         slices.append(_Slice(
             path=path, frame=n, rows=int(ds.Rows), columns=int(ds.Columns),
-            orientation=_numbers(plane, "ImageOrientationPatient", 6, path, where),
-            position=_numbers(position, "ImagePositionPatient", 3, path, where),
+            orientation=_numbers_or_assumed(plane, "ImageOrientationPatient", 6, path, assumed,
+                                            where),
+            position=np.zeros(3) if unplaced else _numbers(position, "ImagePositionPatient",
+                                                           3, path, where),
             pixel_spacing=(float(spacing[0]), float(spacing[1])),
             thickness=_number(measures, "SpacingBetweenSlices", path, None)
             or _number(measures, "SliceThickness", path, None),
+            assumed=frozenset(assumed),
+            between=_number(measures, "SpacingBetweenSlices", path, None),
             slope=_number(rescale if rescale is not None else ds, "RescaleSlope", path, 1.0),
             intercept=_number(rescale if rescale is not None else ds, "RescaleIntercept", path,
                               0.0),
             temporal=temporal))
-    return slices
+    if not unplaced:
+        return slices, None
+    # SimpleITK (GDCM) then takes no spacing from the PixelMeasuresSequence either
+    unit = [replace(s, pixel_spacing=(1.0, 1.0), assumed=s.assumed - {"PixelSpacing"})
+            for s in slices]  # the warning below says it
+    stated = "" if "PixelSpacing" in slices[0].assumed else \
+        f" (PixelSpacing {_fmt(slices[0].pixel_spacing)} not used)"
+    return _stacked(unit, 1.0), (
+        f"{path}: warning: no per-frame positions (no PlanePositionSequence): {frames} frames "
+        f"stacked 1 mm apart along the slice normal from (0, 0, 0), with 1 x 1 mm pixels"
+        f"{stated}, as SimpleITK does")
 
 
 # 4. series ----------------------------------------------------------------------------
@@ -405,6 +524,41 @@ def _pick_series(images: list[_Image], where: Path, series: str | None) -> list[
 
 
 # 5-7. geometry -------------------------------------------------------------------------
+
+
+def _assume_geometry(slices: list[_Slice], where: Path) -> tuple[list[_Slice], list[str]]:
+    """Step 5a: the geometry slices lack, as SimpleITK assumes it (`ASSUMED`), with a
+    warning for each assumption. All the slices lack it or none: a series of which some
+    files have a position (or spacing, orientation) and some not is an error. Files
+    without ImagePositionPatient are stacked in InstanceNumber order (then by file
+    name), as GDCM sorts them, from (0, 0, 0) along the slice normal."""
+    warnings = []
+    for keyword in ASSUMED:
+        lacking = [s for s in slices if keyword in s.assumed]
+        having = next((s for s in slices if keyword not in s.assumed), None)
+        if not lacking:
+            continue
+        if having is not None:
+            raise DataError(f"{where}: error: no {keyword} in {lacking[0].name}, which "
+                            f"{having.name} has (a series is placed by all its files or none)")
+        if keyword == "ImagePositionPatient":
+            if any("per-frame positions" in s.assumed for s in slices):
+                continue  # frames of one file, stacked already (its own warning)
+            if len(slices) > 1:
+                ordered = sorted(slices, key=lambda s: (s.instance is None, s.instance or 0.0,
+                                                        s.name))
+                slices = _stacked(ordered, 1.0)
+                order = "InstanceNumber" if all(s.instance is not None for s in ordered) \
+                    else "file name"
+                warnings.append(f"{where}: warning: no ImagePositionPatient: {len(slices)} "
+                                f"slices stacked 1 mm apart along the slice normal from "
+                                f"(0, 0, 0), in {order} order, as SimpleITK does")
+                continue
+        files = f" in {len(lacking)} files" if len(lacking) > 1 and \
+            lacking[0].frame is None else ""
+        warnings.append(f"{where}: warning: no {keyword}{files}: {ASSUMED[keyword][1]} "
+                        f"assumed, as SimpleITK does")
+    return slices, warnings
 
 
 def _check_alike(slices: list[_Slice], where: Path) -> np.ndarray:
@@ -615,6 +769,8 @@ def _assemble(images: list[_Image], where: Path, options: Options, kind: str,
                             f"and {image.path.name} (SOPInstanceUID {image.sop_uid})")
         seen[image.sop_uid] = image.path
     slices = [s for image in images for s in image.slices]
+    slices, warnings = _assume_geometry(slices, where)
+    warnings = list(dict.fromkeys([w for image in images for w in image.warnings] + warnings))
     directions = _check_alike(slices, where)
     frames, key = _split_frames(slices, directions[:, 2], where)
     frames = [_sort_and_check(frame, directions[:, 2], where) for frame in frames]
@@ -630,6 +786,8 @@ def _assemble(images: list[_Image], where: Path, options: Options, kind: str,
         f"{grid[2]} slice{'s' if grid[2] != 1 else ''}"
     source = f"DICOM {head.modality or 'image'} {kind} {head.series_uid} ({count}) in {where}"
     metadata = dict(head.metadata, temporal_key=key, files=len(images))
+    if warnings:
+        metadata["warnings"] = warnings
     dataset = Dataset(values=values, dims=3, frames=len(frames) if len(frames) > 1 else 0,
                       spacing=tuple(float(v) for v in np.linalg.norm(affine[:3, :3], axis=0)),
                       affine=affine, frame_times=_frame_times(frames), units=head.units,

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import DataError, Dataset, Options, check_memory, progress
+from .dataset import DataError, Dataset, Options, check_memory, progress, warnings_of
 from .dicom import has_preamble
 
 # frames written by different tools round the geometry differently: a hundredth of a
@@ -68,6 +68,7 @@ class FrameFolderReader:
         values = np.empty((len(frames),) + shape, dtype=np.float32)
         values[0] = first.values
         first = replace(first, values=values[0])  # keep its geometry, not a second copy
+        warnings = warnings_of(first)  # each frame's, naming its file
         for index, (file, reader) in enumerate(
                 progress(rest, len(rest), f"reading {path.name}"), start=1):
             frame, dtype = reader.read(file, options)
@@ -83,12 +84,14 @@ class FrameFolderReader:
                                 f"frame {first_file.name} stores {first_dtype}; "
                                 f"units='normalized' needs one stored type")
             values[index] = frame.values
+            warnings += warnings_of(frame)
         count = len(frames)
         dataset = Dataset(values=values, dims=3, frames=count, spacing=first.spacing,
                           affine=first.affine, units=first.units,
                           source=f"Frame folder {path} ({_shape_text(shape)}, {count} frames "
                                  f"of {first_reader.name})",
-                          metadata={"frame_files": [f.name for f, _ in frames]})
+                          metadata={"frame_files": [f.name for f, _ in frames],
+                                    **({"warnings": _merged(warnings)} if warnings else {})})
         return dataset, first_dtype
 
     def frame_files(self, path: Path) -> list[tuple[Path, object]]:
@@ -108,6 +111,16 @@ class FrameFolderReader:
             if reader is not None:
                 frames.append((file, reader))
         return frames
+
+
+def _merged(warnings: list[str]) -> list[str]:
+    """The frames' warnings, one line for those that say the same of several frames (the
+    first frame's, with how many more)."""
+    alike: dict[str, list[str]] = {}
+    for text in warnings:
+        alike.setdefault(text.split(": warning: ", 1)[-1], []).append(text)
+    return [same[0] + (f" (and {len(same) - 1} more frame{'s' if len(same) > 2 else ''})"
+                       if len(same) > 1 else "") for same in alike.values()]
 
 
 def _visible_files(folder: Path) -> list[Path]:

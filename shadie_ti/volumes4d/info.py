@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import Dataset, Options, format_bytes
+from .dataset import Dataset, Options, format_bytes, non_finite_text, warnings_of
 from .readers import READERS, resolve_path
 
 
@@ -69,6 +69,11 @@ def describe(path: str | Path) -> str:
     lo, hi = dataset.value_range
     lines.append(f"  values       {lo:g} to {hi:g}" + (f" {dataset.units}" if dataset.units
                                                        else ""))
+    # what the reader assumed, and what a shader will read where values are not finite
+    # (as `readers.as_declared` replaces them; `outside=` may change the NaN value)
+    notes = [text.split(": warning: ", 1)[-1] for text in warnings_of(dataset)]
+    notes += [text for text in [non_finite_text(dataset.values, None)] if text]
+    lines.extend(f"  warning      {note}" for note in notes)
     count = int(np.prod(dataset.values.shape))
     lines.append(f"  memory       {format_bytes(count * 4)} as float32, "
                  f"{format_bytes(count * 2)} as float16")

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import DataError, Dataset, Options, check_memory
+from .dataset import DataError, Dataset, Options, check_memory, check_not_empty
 
 FORMAT_OF_SUFFIX = {".mha": "MetaImage", ".mhd": "MetaImage", ".nrrd": "NRRD", ".nhdr": "NRRD"}
 DETACHED = (".mhd", ".nhdr")  # headers whose voxels are in another file
@@ -82,6 +82,7 @@ def _checked_header(info, components: int, path: str | Path, options: Options):
         raise DataError(f"{path}: error: an image of {components} components per voxel "
                         f"(a vector or colour image); a volume needs one value per voxel")
     size = tuple(info.GetSize())
+    check_not_empty(path, size)
     ndim = _volume_ndim(size)
     if ndim not in (3, 4):
         raise DataError(f"{path}: error: a {len(size)}D image ({_shape_text(size)}); a "

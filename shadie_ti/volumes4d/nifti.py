@@ -11,10 +11,11 @@ made in memory):
    array proxy applies scl_slope and scl_inter, and takes a slope of 0 or NaN as no
    scaling, as the NIfTI standard says;
 4. the affine: nibabel's `img.affine`, which is the sform when sform_code > 0, else the
-   qform when qform_code > 0, else (both 0, and Analyze files) nibabel's fallback from
-   pixdim alone (x flipped, centred on the grid: no real geometry); converted from
-   NIfTI's RAS+ to DICOM LPS by diag(-1, -1, 1, 1), and from metres or micrometres
-   to millimetres when xyzt_units says so;
+   qform when qform_code > 0, else (Analyze files) nibabel's fallback from pixdim alone
+   (x flipped, centred on the grid: no real geometry), converted from NIfTI's RAS+ to
+   DICOM LPS by diag(-1, -1, 1, 1); both codes 0: SimpleITK's reading, pixdim along
+   the LPS axes from (0, 0, 0), with a warning; then from metres or micrometres to
+   millimetres when xyzt_units says so;
 5. frame times of a 4D file: t * pixdim[4], in seconds (xyzt_units ms and us
    converted); none when the 4th axis is not time (Hz, ppm, rad/s) or pixdim[4] <= 0.
 
@@ -28,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import DataError, Dataset, Options, check_memory, progress
+from .dataset import DataError, Dataset, Options, check_memory, check_not_empty, progress
 
 RAS_TO_LPS = np.diag([-1.0, -1.0, 1.0, 1.0])
 MM_PER_SPACE_UNIT = {"mm": 1.0, "meter": 1000.0, "micron": 0.001, "unknown": 1.0}
@@ -64,6 +65,7 @@ class NiftiReader:
 
         unreadable = (ImageFileError, HeaderDataError, OSError, EOFError, ValueError,
                       zlib.error)
+        _check_header_size(path)
         try:
             # keep the (gzip) file open between slabs: reopening would decompress from the
             # start for each one
@@ -94,6 +96,7 @@ def read_image(image, path: str | Path, options: Options, described: str | None 
         raise DataError(f"{path}: error: voxels of type {_describe_dtype(stored_dtype)}; a "
                         f"volume needs one real value per voxel")
     size = tuple(int(n) for n in image.shape)
+    check_not_empty(path, size)
     ndim = len(size)
     while ndim > 3 and size[ndim - 1] == 1:
         ndim -= 1
@@ -121,7 +124,7 @@ def read_image(image, path: str | Path, options: Options, described: str | None 
                         f"truncated? ({_one_line(err)})") from None
 
     space_unit, time_unit = _units(header)
-    affine = RAS_TO_LPS @ np.asarray(image.affine, dtype=np.float64)
+    affine, warnings = _patient_affine(image, path)
     affine[:3, :] *= MM_PER_SPACE_UNIT.get(space_unit, 1.0)
     affine[3] = (0.0, 0.0, 0.0, 1.0)
     frame_times = None
@@ -140,8 +143,48 @@ def read_image(image, path: str | Path, options: Options, described: str | None 
         affine=affine, frame_times=frame_times,
         source=f"{kind} {described or path} ({_shape_text(grid)}{counted})",
         metadata={"affine_from": _affine_origin(header), "scl_slope": float(slope),
-                  "scl_inter": float(inter)})
+                  "scl_inter": float(inter), **({"warnings": warnings} if warnings else {})})
     return dataset, stored_dtype
+
+
+def _patient_affine(image, path: str | Path) -> tuple[np.ndarray, list[str]]:
+    """Step 4 before units: nibabel's affine in LPS, or for a NIfTI whose sform and qform
+    codes are both 0 (no orientation) SimpleITK's reading of it, with a warning: the
+    pixdim spacing along the patient axes from (0, 0, 0), which is the standard's
+    "method 1" grid without the turn to LPS (nibabel's fallback flips x and centres the
+    grid, so the two would disagree by a flip and a shift)."""
+    header = image.header
+    try:
+        codes = int(header["sform_code"]), int(header["qform_code"])
+    except (KeyError, ValueError):  # Analyze 7.5: no codes, nibabel's fallback
+        return RAS_TO_LPS @ np.asarray(image.affine, dtype=np.float64), []
+    if codes != (0, 0):
+        return RAS_TO_LPS @ np.asarray(image.affine, dtype=np.float64), []
+    zooms = [float(z) for z in header.get_zooms()[:3]]
+    affine = np.diag([*zooms, 1.0])
+    return affine, [f"{path}: warning: sform and qform codes are 0 (no orientation): "
+                    f"{' x '.join(f'{z:g}' for z in zooms)} mm voxels along the patient "
+                    f"axes from (0, 0, 0), as SimpleITK does"]
+
+
+def _check_header_size(path: Path) -> None:
+    """A `.nii` or `.nii.gz` whose sizeof_hdr is neither 348 nor 540 is a broken header:
+    nibabel would mend it with a log line and read on, SimpleITK refuses it. A file too
+    short or not gzip is left to nibabel, whose message says so."""
+    import gzip
+
+    if not path.name.lower().endswith((".nii", ".nii.gz")):
+        return  # .hdr: `sniff` checked its sizeof_hdr already
+    try:
+        opener = gzip.open if path.name.lower().endswith(".gz") else open
+        with opener(path, "rb") as f:
+            head = f.read(4)
+    except (OSError, EOFError, zlib.error):
+        return
+    sizes = {int.from_bytes(head, "little"), int.from_bytes(head, "big")}
+    if len(head) == 4 and not sizes & set(HEADER_SIZES):
+        raise DataError(f"{path}: error: not a readable NIfTI file (its sizeof_hdr is "
+                        f"{int.from_bytes(head, 'little')}, not 348 or 540: a broken header)")
 
 
 def _has_analyze_header(path: Path) -> bool:

@@ -1,4 +1,4 @@
-"""Deterministic phantoms for the demo and the tests (SPEC 7), in Hounsfield units and Gy.
+"""Deterministic phantoms for the demo and the tests (docs/data.md), in Hounsfield units and Gy.
 
 Coordinates are patient millimetres in DICOM's LPS convention (+x to the
 patient's left, +y posterior, +z superior); arrays are indexed [i, j, k] along

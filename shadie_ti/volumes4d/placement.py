@@ -1,4 +1,4 @@
-"""Where each dataset lies in the scene cube [0, 1]^3 (SPEC 4).
+"""Where each dataset lies in the scene cube [0, 1]^3 (docs/rendering.md).
 
 The first 3D/4D dataset is the reference: its physical box (shape x spacing, in
 its own index frame) is scaled uniformly so the longest side is 1 and centred in

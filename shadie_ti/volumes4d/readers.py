@@ -9,12 +9,22 @@ the options. Later readers (DICOM, NIfTI, MHA, ...) are added to `READERS`.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 
-from .dataset import DataError, Dataset, Options, apply_value_options, check_memory
+from .dataset import (
+    DataError,
+    Dataset,
+    Options,
+    apply_value_options,
+    check_memory,
+    check_not_empty,
+    finite_values,
+    with_warnings,
+)
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 
@@ -40,17 +50,26 @@ class NpyReader:
         return path.is_file() and path.suffix.lower() in self.suffixes
 
     def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        import zipfile
+
+        # an empty or cut file is an EOFError, a cut .npz member a BadZipFile
+        unreadable = (OSError, ValueError, EOFError, zipfile.BadZipFile)
         try:
             loaded = np.load(path, allow_pickle=False,
                              mmap_mode="r" if path.suffix.lower() == ".npy" else None)
-        except (OSError, ValueError) as err:
-            raise DataError(f"{path}: error: not a readable NumPy file ({err})") from None
-        if isinstance(loaded, np.lib.npyio.NpzFile):
-            names = list(loaded.keys())
-            if len(names) != 1:
-                raise DataError(f"{path}: error: a .npz must hold one array, this one holds "
-                                f"{len(names)} ({', '.join(names)})")
-            loaded = loaded[names[0]]
+            if isinstance(loaded, np.lib.npyio.NpzFile):
+                names = list(loaded.keys())
+                if len(names) != 1:
+                    raise DataError(f"{path}: error: a .npz must hold one array, this one "
+                                    f"holds {len(names)} ({', '.join(names)})")
+                loaded = loaded[names[0]]
+        except unreadable as err:
+            reason = str(err).strip().splitlines()[0] if str(err).strip() else \
+                f"{type(err).__name__}: the file is empty or cut short"
+            if "Python objects" in reason or "allow_pickle" in reason:
+                reason = ("it holds Python objects, as NumPy saves a list of arrays of "
+                          "different shapes; a dataset is one array of numbers")
+            raise DataError(f"{path}: error: not a readable NumPy file ({reason})") from None
         return array_dataset(np.asarray(loaded), path, options, f"NumPy array {path}")
 
 
@@ -60,6 +79,7 @@ def array_dataset(array: np.ndarray, where: str | Path, options: Options, source
     dtype. 4D data is (frames, X, Y, Z): the frame axis first."""
     if not (np.issubdtype(array.dtype, np.number) or array.dtype == bool):
         raise DataError(f"{where}: error: array of {array.dtype} is not numeric")
+    check_not_empty(where, array.shape)
     check_memory(where, array.shape, options.dtype)
     values = array.astype(np.float32)
     return Dataset(values=values, dims=min(array.ndim, 3), source=source), array.dtype
@@ -105,15 +125,30 @@ READERS: list[Reader] = [DicomSeriesReader(), DicomFileReader(), NpyReader(), Im
 
 
 def resolve_path(path: Path) -> Path:
-    """`path` itself, or `path` plus a known suffix when the declaration left it out."""
-    if path.exists():
-        return path
-    for reader in READERS:
-        for suffix in reader.suffixes:
-            candidate = path.with_name(path.name + suffix)
-            if candidate.exists():
-                return candidate
-    raise DataError(f"{path}: error: no such file or folder")
+    """`path` itself, or `path` plus a known suffix when the declaration left it out.
+
+    Only a regular file or a folder is returned: a device (`/dev/zero`, `/dev/stdin`), a
+    FIFO or a socket is refused before any reader opens it, since reading one may never
+    end (docs/language.md, "Dataset paths").
+    """
+    import stat
+
+    try:
+        found = path if path.exists() else next(
+            (candidate for reader in READERS for suffix in reader.suffixes
+             if (candidate := path.with_name(path.name + suffix)).exists()), None)
+        mode = found.stat().st_mode if found is not None else 0
+    except (OSError, ValueError) as err:  # a NUL in the path, a name too long, no access
+        raise DataError(f"{str(path)!r}: error: not a usable path ({err})") from None
+    if found is None:
+        raise DataError(f"{path}: error: no such file or folder")
+    if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+        what = ("a character device" if stat.S_ISCHR(mode) else "a block device"
+                if stat.S_ISBLK(mode) else "a FIFO" if stat.S_ISFIFO(mode) else "a socket"
+                if stat.S_ISSOCK(mode) else "not a regular file")
+        raise DataError(f"{found}: error: {what}, not a data file; datasets are read from "
+                        "regular files and folders")
+    return found
 
 
 def read_dataset(path: str | Path, kind: str, options: dict | Options | None = None) -> Dataset:
@@ -134,16 +169,17 @@ def as_declared(dataset: Dataset, stored: np.dtype, kind: str, options: Options,
                 where: str | Path) -> Dataset:
     """What a reader read (or `memory.read_object` converted), checked against the
     declared `kind`, with the value options applied."""
+    check_not_empty(where, dataset.values.shape)
     dataset = _as_kind(dataset, kind, where)
     if kind.endswith("_rgba"):
-        return dataset  # colours stay in [0, 1]; scale and units do not apply
-    return apply_value_options(dataset, options, stored)
+        # colours stay in [0, 1]; scale and units do not apply; NaN is transparent black
+        values, warning = finite_values(dataset.values, 0.0, where)
+        return with_warnings(replace(dataset, values=values), warning) if warning else dataset
+    return apply_value_options(dataset, options, stored, where)
 
 
 def _as_kind(dataset: Dataset, kind: str, path: str | Path) -> Dataset:
     """Reshape what was read into what the declaration wants, or say why it cannot."""
-    from dataclasses import replace
-
     values = dataset.values
     if dataset.metadata.get("image"):
         rgba = values / np.float32(255.0)  # (rows, cols, 4) in [0, 1]

@@ -1,4 +1,4 @@
-"""`shadie sample-data DIR`: the demo datasets of SPEC 7, with fixed seeds, in the
+"""`shadie sample-data DIR`: the demo datasets of docs/data.md, with fixed seeds, in the
 formats users bring from the clinic.
 
     head_ct/            head-and-neck CT, DICOM series, HU
