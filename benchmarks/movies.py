@@ -47,23 +47,18 @@ def main(argv: list[str] | None = None) -> int:
                         "movies.md")
     args = parser.parse_args(argv)
     sys.path.insert(0, str(ROOT))
+    from benchmarks.sample import ensure_sample_data, shipped_datasets
     from benchmarks.table1 import describe_machine, write_atomic
     from shadie_ti.frames import encode_image
     from shadie_ti.offline.camera_path import CameraPath
     from shadie_ti.offline.cluster import Cluster
     from shadie_ti.offline.movie import MovieSpec, data_paths, render_frame
-    from shadie_ti.pipeline import compile
     from shadie_ti.runtime import init_taichi, load
 
     init_taichi("cpu")
-    if not (args.data / ".sample-data-complete").exists():
-        from shadie_ti.volumes4d.sample_data import write_sample_data
-
-        write_sample_data(args.data)
-        (args.data / ".sample-data-complete").touch()
+    ensure_sample_data(args.data)
     path = ROOT / "shaders" / "dose4d_cut.py"
-    datasets = {d.name: str(args.data / d.path.removeprefix("../data/"))
-                for d in compile(path).module.datasets}
+    datasets = shipped_datasets(path, args.data)
     frames = args.frames
 
     def spec(size: int) -> MovieSpec:

@@ -134,12 +134,9 @@ def table1_rows(data: Path, small: bool, size: int, frames: int) -> list[Row]:
     import shadie_ti
     from shadie_ti.pipeline import compile
 
-    if not (data / ".sample-data-complete").exists():
-        from shadie_ti.volumes4d.sample_data import write_sample_data
+    from .sample import ensure_sample_data
 
-        print(f"writing the sample data to {data}", flush=True)
-        write_sample_data(data, small=small)
-        (data / ".sample-data-complete").touch()
+    ensure_sample_data(data, small=small)
     rows, shaders = [], []
     for name, stem, paper in TABLE1:
         path = SHADERS / f"{stem}.py"

@@ -35,14 +35,10 @@ def main(argv: list[str] | None = None) -> int:
     from shadie_ti.runtime import init_taichi
 
     init_taichi("cpu")
-    from shadie_ti.pipeline import compile
+    from benchmarks.sample import ensure_sample_data, shipped_datasets
     from shadie_ti.ui.viewer import Input, Viewer
 
-    if not (args.data / ".sample-data-complete").exists():
-        from shadie_ti.volumes4d.sample_data import write_sample_data
-
-        write_sample_data(args.data)
-        (args.data / ".sample-data-complete").touch()
+    ensure_sample_data(args.data)
     size = (args.size, args.size)
     window = None
     if not args.no_window:
@@ -52,8 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     viewers = {}
     for stem in SHADERS:
         path = ROOT / "shaders" / f"{stem}.py"
-        declared = compile(path).module.datasets
-        datasets = {d.name: str(args.data / d.path.removeprefix("../data/")) for d in declared}
+        datasets = shipped_datasets(path, args.data)
         viewers[stem] = Viewer(path, datasets=datasets, size=size, progressive=True,
                                log=lambda line: None)
     results = {stem: {"drag": [], "refine": [], "coarse": []} for stem in SHADERS}
