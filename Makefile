@@ -33,8 +33,10 @@ TEST_WORKERS ?= 2
 test: $(STAMP)
 	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
+# ruff, then mypy with the settings of pyproject.toml ([tool.mypy]: the shadie_ti package)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check shadie_ti tests benchmarks
+	$(VENV)/bin/mypy
 
 # The Table 1 suite beside VTK (minutes); rewrites benchmarks/results and docs/benchmarks.md.
 bench: $(STAMP) $(DATA_STAMP)

@@ -38,19 +38,10 @@ def main(argv: list[str] | None = None) -> int:
     render = sub.add_parser("render", help="render one frame to PNG or EXR",
                             description="Render one frame offscreen. PNG is 8-bit and clamped; "
                                         "EXR keeps float32 RGBA, unclamped.")
-    render.add_argument("file", metavar="FILE", help="a shader (.py) or a compiled module (.ti.py)")
+    _shader_options(render, "image")
     render.add_argument("-o", "--output", required=True, metavar="OUT",
                         help="the image to write (.png or .exr)")
-    render.add_argument("--size", type=_size, default=(512, 512), metavar="WxH",
-                        help="image size in pixels (default 512x512)")
-    render.add_argument("--yaw", type=float, default=0.0, help="degrees about +z (default 0)")
-    render.add_argument("--pitch", type=float, default=0.0,
-                        help="degrees above the horizon (default 0)")
-    render.add_argument("--distance", type=float, default=None,
-                        help="camera distance from the box centre, scene units (default: the "
-                             "box fills 90 %% of the image)")
-    render.add_argument("--fov", type=float, default=None,
-                        help="vertical field of view in degrees (default 40)")
+    _camera_options(render, "yaw")
     render.add_argument("--view", choices=("x", "y", "z", "-x", "-y", "-z"),
                         help="an orthographic view along an axis instead of the orbit camera")
     render.add_argument("--time", type=float, default=0.0, help="T, in seconds (default 0)")
@@ -59,12 +50,6 @@ def main(argv: list[str] | None = None) -> int:
                              "units (default 0,0)")
     render.add_argument("--background", type=_rgb, default=(0.0, 0.0, 0.0), metavar="R,G,B",
                         help="colour of rays that miss the box (default 0,0,0)")
-    render.add_argument("--set", action="append", default=[], type=_assignment,
-                        metavar="NAME=VALUE", help="set a parameter (repeatable)")
-    render.add_argument("--data", action="append", default=[], type=_assignment,
-                        metavar="NAME=PATH", help="read a dataset from PATH (repeatable)")
-    render.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu",
-                        help="where kernels run (default cpu; auto: CUDA, else Vulkan, else CPU)")
     render.add_argument("--no-skip", action="store_true",
                         help="evaluate every sample: no empty-space skipping (the same image; "
                              "for comparison)")
@@ -77,16 +62,8 @@ def main(argv: list[str] | None = None) -> int:
                                       "to zoom, shift- or middle-drag to pan; the panel has the "
                                       "parameters; the file is watched and reloaded on save. "
                                       "docs/viewer.md has every key.")
-    view.add_argument("file", metavar="FILE", help="a shader (.py) or a compiled module (.ti.py)")
-    view.add_argument("--size", type=_size, default=(512, 512), metavar="WxH",
-                      help="window size in pixels (default 512x512)")
+    _shader_options(view, "window")
     view.add_argument("--time", type=float, default=0.0, help="T to start at, in seconds")
-    view.add_argument("--set", action="append", default=[], type=_assignment,
-                      metavar="NAME=VALUE", help="start a parameter at VALUE (repeatable)")
-    view.add_argument("--data", action="append", default=[], type=_assignment,
-                      metavar="NAME=PATH", help="read a dataset from PATH (repeatable)")
-    view.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu",
-                      help="where kernels run (default cpu)")
     view.add_argument("-p", "--progressive", action="store_true",
                       help="while the view moves, render one ray per 2x2 pixels (refined when "
                            "still)")
@@ -98,31 +75,18 @@ def main(argv: list[str] | None = None) -> int:
                                        "of numbered frames, by the output's suffix. Finished "
                                        "frames are kept if the run is stopped: --resume "
                                        "finishes it. docs/movies.md")
-    movie.add_argument("file", metavar="FILE", help="a shader (.py) or a compiled module (.ti.py)")
+    _shader_options(movie, "frame")
     movie.add_argument("-o", "--output", required=True, metavar="OUT",
                        help="OUT.mp4, OUT.gif, or a folder name for numbered PNG frames")
     movie.add_argument("--start", type=float, default=0.0, help="T of the first frame (default 0)")
     movie.add_argument("--duration", type=float, default=4.0,
                        help="seconds of T the movie covers (default 4)")
     movie.add_argument("--fps", type=float, default=10.0, help="frames per second (default 10)")
-    movie.add_argument("--size", type=_size, default=(512, 512), metavar="WxH",
-                       help="frame size in pixels (default 512x512)")
     movie.add_argument("--orbit", type=float, default=0.0, metavar="DEGREES",
                        help="turn the camera this far about the vertical over the movie")
-    movie.add_argument("--yaw", type=float, default=0.0, help="the camera's yaw at the start")
-    movie.add_argument("--pitch", type=float, default=0.0, help="the camera's pitch (degrees)")
-    movie.add_argument("--distance", type=float, default=None,
-                       help="camera distance from the box centre, scene units (default: the "
-                            "box fills 90 %% of the frame)")
-    movie.add_argument("--fov", type=float, default=None, help="vertical field of view (40)")
+    _camera_options(movie, "yaw at the start")
     movie.add_argument("--path", metavar="FILE.json",
                        help="camera keyframes with times, interpolated smoothly (docs/movies.md)")
-    movie.add_argument("--set", action="append", default=[], type=_assignment,
-                       metavar="NAME=VALUE", help="set a parameter (repeatable)")
-    movie.add_argument("--data", action="append", default=[], type=_assignment,
-                       metavar="NAME=PATH", help="read a dataset from PATH (repeatable)")
-    movie.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu",
-                       help="where kernels run (default cpu)")
     movie.add_argument("--exr", action="store_true",
                        help="a folder of EXR frames (float RGBA) instead of PNG")
     movie.add_argument("--resume", action="store_true",
@@ -195,6 +159,35 @@ def _size(text: str) -> tuple[int, int]:
     if w < 1 or h < 1:
         raise argparse.ArgumentTypeError(f"the size must be at least 1x1, not {text!r}")
     return w, h
+
+
+def _shader_options(command: argparse.ArgumentParser, picture: str) -> None:
+    """FILE and what every command that runs a shader takes: its `picture`'s size, the
+    parameters, the datasets and the arch."""
+    command.add_argument("file", metavar="FILE",
+                         help="a shader (.py) or a compiled module (.ti.py)")
+    command.add_argument("--size", type=_size, default=(512, 512), metavar="WxH",
+                         help=f"{picture} size in pixels (default 512x512)")
+    command.add_argument("--set", action="append", default=[], type=_assignment,
+                         metavar="NAME=VALUE", help="set a parameter (repeatable)")
+    command.add_argument("--data", action="append", default=[], type=_assignment,
+                         metavar="NAME=PATH", help="read a dataset from PATH (repeatable)")
+    command.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu",
+                         help="where kernels run (default cpu; auto: CUDA, else Vulkan, "
+                              "else CPU)")
+
+
+def _camera_options(command: argparse.ArgumentParser, yaw: str) -> None:
+    """The orbit camera: yaw, pitch, distance and field of view."""
+    command.add_argument("--yaw", type=float, default=0.0,
+                         help=f"degrees about +z: the camera's {yaw} (default 0)")
+    command.add_argument("--pitch", type=float, default=0.0,
+                         help="degrees above the horizon (default 0)")
+    command.add_argument("--distance", type=float, default=None,
+                         help="camera distance from the box centre, scene units (default: "
+                              "the box fills 90 %% of the picture)")
+    command.add_argument("--fov", type=float, default=None,
+                         help="vertical field of view in degrees (default 40)")
 
 
 def _cluster_options(command: argparse.ArgumentParser) -> None:
@@ -454,10 +447,8 @@ def info_command(paths: list[str]) -> int:
 
 
 def compile_command(path: str, output: str | None) -> int:
-    from .to_taichi import emit
-
     try:
-        compiled = compile(path)
+        compiled = compile(path, stop_after="emit")
     except ShaderFileError as err:
         print(err, file=sys.stderr)
         return 1
@@ -465,8 +456,8 @@ def compile_command(path: str, output: str | None) -> int:
         print(render_all(err.diagnostics, err.source), file=sys.stderr)
         return 1
     _print_warnings(compiled.warnings, path)
-    assert compiled.typed is not None
-    source = emit(compiled.typed)
+    source = compiled.generated
+    assert source is not None
     if output is None:
         sys.stdout.write(source)
     else:

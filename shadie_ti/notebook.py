@@ -11,6 +11,7 @@ importing shadie_ti never imports it. Knows nothing of Taichi: it calls `render`
 from __future__ import annotations
 
 from html import escape
+from typing import Any
 
 INSTALL_HINT = "Shader.interact() needs ipywidgets: pip install shadie-ti[notebook]"
 #: steps across a float slider's range
@@ -36,7 +37,7 @@ def interact(shader, width: int = 384, height: int = 384, **render_kwargs):
 
     kwargs = dict(render_kwargs)
     start = shader.param_values(kwargs.pop("params", None))
-    controls: dict[str, object] = {}
+    controls: dict[str, Any] = {}  # ipywidgets has no type information
     for name, param in shader.params.items():
         controls[name] = _param_control(widgets, param, start[name])
     if kwargs.get("view") is None:

@@ -1,9 +1,11 @@
-"""The compiler as one pipeline: read -> parse -> infer (-> emit, in `to_taichi`).
+"""The compiler as one pipeline: read -> parse -> infer -> emit.
 
 `compile(path, stop_after=...)` runs the passes in order, each reporting into
 one `Sink`, and raises a single `CompileError` holding every diagnostic when
 any pass found an error. `shadie check` is `compile(path, stop_after="infer")`
-and never imports Taichi.
+and never imports the back end; `shadie compile`, `load` and `compile_source` are
+`compile(path, stop_after="emit")`, whose `Compiled.generated` is the Taichi module's
+source (`to_taichi.emit`).
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from pathlib import Path
 
 from .ast_types import CompileError, Diagnostic, Module, Sink, TypedModule, infer, parse
 
-STAGES = ("parse", "infer")
+STAGES = ("parse", "infer", "emit")
 #: a shader is a short text file; reading stops here, so `/dev/zero` or a huge file given as
 #: the shader is one clear error, not a hang
 MAX_SOURCE_BYTES = 4 * 2**20
@@ -27,9 +29,12 @@ class ShaderFileError(OSError):
 class Compiled:
     path: str
     source: str
-    module: Module | None
+    module: Module
+    #: None after `stop_after="parse"`
     typed: TypedModule | None
     diagnostics: list[Diagnostic] = field(default_factory=list)
+    #: the generated Taichi module's source, after `stop_after="emit"`
+    generated: str | None = None
 
     @property
     def warnings(self) -> list[Diagnostic]:
@@ -63,12 +68,16 @@ def read_source(path: str | Path) -> str:
         ) from None
 
 
-def compile(path: str | Path, *, source: str | None = None, stop_after: str = "infer"
+def compile(path: str | Path, *, source: str | None = None, stop_after: str = "infer",
+            skip: bool = True, count_samples: bool = False
             ) -> Compiled:  # noqa: A001 - the pipeline's one public entry point
-    """Run the front end on the shader at `path` (or on `source`, named `path`).
+    """Run the passes on the shader at `path` (or on `source`, named `path`) up to
+    `stop_after` ("parse", "infer" or "emit").
 
-    Returns the module, its typed form and the warnings; raises `CompileError`
-    with every diagnostic when there is an error.
+    Returns the module, its typed form, the warnings and (after "emit") the generated
+    module, emitted with `skip` (empty-space skipping) and `count_samples` (loops that
+    count their samples); raises `CompileError` with every diagnostic when there is an
+    error.
     """
     if stop_after not in STAGES:
         raise ValueError(f"stop_after must be one of {STAGES}, not {stop_after!r}")
@@ -85,7 +94,15 @@ def compile(path: str | Path, *, source: str | None = None, stop_after: str = "i
     diagnostics = sink.sorted()
     if sink.has_errors:
         raise CompileError(diagnostics, source)
-    return Compiled(name, source, module, typed, diagnostics)
+    assert module is not None  # parse makes no module only for a file with errors
+    generated = None
+    if stop_after == "emit":
+        # imported here so that `check` loads no code generator
+        from .to_taichi import emit
+
+        assert typed is not None  # no error, so inference made the typed module
+        generated = emit(typed, skip=skip, count_samples=count_samples)
+    return Compiled(name, source, module, typed, diagnostics, generated)
 
 
 def _warn_long_loops(typed, sink: Sink) -> None:

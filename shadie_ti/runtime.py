@@ -18,9 +18,10 @@ import io
 import math
 import os
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -64,6 +65,10 @@ class ShaderRuntimeError(Exception):
     """A shader that checked but could not be built or run: one line for the user."""
 
 
+#: a parameter's value: a number, a boolean, or a vector's components
+ParamValue = float | int | bool | tuple[float, ...]
+
+
 @dataclass
 class Param:
     """A declared parameter: its range and key, and the value renders use by default."""
@@ -71,7 +76,7 @@ class Param:
     name: str
     kind: str
     type: str
-    default: float | int | bool | tuple[float, ...]
+    default: ParamValue
     min: float | None
     max: float | None
     key: str | None
@@ -210,16 +215,27 @@ class Shader:
             largest = max(datasets, key=lambda name: datasets[name].values.nbytes)
             check_device_memory(largest, str(path), sum(d.values.nbytes for d in
                                                          datasets.values()), arch)
-        self._fields = Fields()
-        for decl in table["datasets"]:
-            name = decl["name"]
-            data = datasets[name]
-            to_voxel = scene.to_voxel(name, data) if data.dims == 3 else None
-            gpu[name] = GpuDataset(name, data, Options.from_declaration(decl["options"]),
-                                   to_voxel, self._fields, tuple(decl.get("tables", ())))
+        self._fields: Fields | None = Fields()
+        #: the dataset paths given to `load` in place of the declared ones (`_bind`)
+        self.dataset_overrides: dict[str, Path] = {}
+        try:
+            for decl in table["datasets"]:
+                name = decl["name"]
+                data = datasets[name]
+                to_voxel = scene.to_voxel(name, data) if data.dims == 3 else None
+                # a volume's values stream from its file into its field here
+                gpu[name] = GpuDataset(name, data, Options.from_declaration(decl["options"]),
+                                       to_voxel, self._fields, tuple(decl.get("tables", ())))
+                self.warnings += [DataWarning(text) for text in gpu[name].warnings]
+            for made in gpu.values():  # then what is made from them (brick tables, ...)
+                made.declare(self._fields)
+        except BaseException:
+            self._fields.destroy()  # the fields a read that failed midway had made
+            raise
         floats = 1 + sum(p.size for p in self.params.values() if p.field == "_u")
         ints = sum(1 for p in self.params.values() if p.field == "_i")
-        self.context = Context(gpu, floats, ints, self._fields, len(table["datasets"]))
+        wanted = sum(len(slots) for slots in table.get("frames_known", {}).values())
+        self.context = Context(gpu, floats, ints, self._fields, len(table["datasets"]), wanted)
         self._fields.finalize()
         self._float_values = np.zeros(max(floats, 1), np.float32)
         self._int_values = np.zeros(max(ints, 1), np.int32)
@@ -248,8 +264,9 @@ class Shader:
         return self._earlier_compiles + (len(primal.compiled_kernels) if primal is not None
                                          else 0)
 
-    def param_values(self, overrides: Mapping[str, object] | None = None) -> dict[str, object]:
-        values: dict[str, object] = {name: p.default for name, p in self.params.items()}
+    def param_values(self, overrides: Mapping[str, object] | None = None
+                     ) -> dict[str, ParamValue]:
+        values = {name: p.default for name, p in self.params.items()}
         for name, value in (overrides or {}).items():
             if name not in self.params:
                 known = ", ".join(self.params) or "none"
@@ -309,14 +326,17 @@ class Shader:
                     f"origin or direction) and would move {moved} in the scene; give the old "
                     f"one (shadie_ti.volume(array, affine=shader.datasets['{name}'].affine)) or "
                     f"load the shader again")
-        from .to_taichi.fields import GpuDataset
+        from .to_taichi.fields import Fields, GpuDataset
 
         before = gpu[name]
         tables = tuple(decl.get("tables", ()))
-        refill = _Refill([before.values] + [before.tables[m].values for m in tables])
+        refill = _Refill([before.values] + [f for m in tables for f in (
+            before.tables[m].values, before.tables[m].macro.values)])
+        # `_Refill` answers the calls `GpuDataset` makes of a `Fields` (a duck type)
         after = GpuDataset(name, new, Options.from_declaration(decl["options"]),
-                           scene.to_voxel(name, new) if new.dims == 3 else None, refill,
-                           tables)
+                           scene.to_voxel(name, new) if new.dims == 3 else None,
+                           cast(Fields, refill), tables)
+        after.declare(cast(Fields, refill))
         refill.check_used()
         rebuild = not _same_number(after.outside, before.outside)
         if "dataset_range" in Path(self.module.__file__).read_text(encoding="utf-8"):
@@ -376,7 +396,9 @@ class Shader:
             spent = _time.perf_counter() - began
             left, right = cols if cols is not None else (0, width)
             out[rows[0]:rows[1], left:right] = frame.rgba
-            metadata = frame.metadata
+            # a piece that misses the volume reports no 4D frame: keep what others did
+            metadata = dict(frame.metadata,
+                            frames={**metadata.get("frames", {}), **frame.metadata["frames"]})
             if "samples" in metadata:
                 evaluated += metadata["samples"]["evaluated"]
                 skipped += metadata["samples"]["skipped"]
@@ -425,8 +447,9 @@ class Shader:
             p = self.params[name]
             if p.field == "_u":
                 self._float_values[p.slot:p.slot + p.size] = value
-            else:
-                self._int_values[p.slot] = int(value)  # type: ignore[call-overload]
+            else:  # the int uniforms hold int and bool parameters, never a vector
+                assert not isinstance(value, tuple)
+                self._int_values[p.slot] = int(value)
         self.context.uniforms.from_numpy(self._float_values)
         self.context.int_uniforms.from_numpy(self._int_values)
         if distance is None and view is None:
@@ -443,10 +466,11 @@ class Shader:
         self._launch(out)
         from .frames import not_finite
 
-        metadata = {"time": time, "view": view, "yaw": yaw, "pitch": pitch, "params": values,
-                    "frames": self._frames_shown(),
-                    # pixels whose colour is NaN or infinite: magenta in PNG and on screen
-                    "not_finite": int(not_finite(out).sum())}
+        metadata: dict[str, object] = {
+            "time": time, "view": view, "yaw": yaw, "pitch": pitch, "params": values,
+            "frames": self._frames_shown(),
+            # pixels whose colour is NaN or infinite: magenta in PNG and on screen
+            "not_finite": int(not_finite(out).sum())}
         if self.counts_samples:
             evaluated, skipped = (int(v) for v in self.context.counters.to_numpy())
             metadata["samples"] = {"evaluated": evaluated, "skipped": skipped}
@@ -512,7 +536,8 @@ class Shader:
                               f"{low:.6g} .. {high:.6g}"))
         param_rows = []
         for p in self.params.values():
-            default = ", ".join(f"{v:g}" for v in p.default) if p.size > 1 else p.default
+            default = ", ".join(f"{v:g}" for v in p.default) if isinstance(p.default, tuple) \
+                else p.default
             span = "" if p.min is None else f"{p.min:g} .. {p.max:g}"
             param_rows.append((p.name, p.type, default, span, p.key or ""))
         parts = [f"<b>{escape(Path(self.name).name)}</b>: result {escape(self.result_type)}, "
@@ -562,6 +587,14 @@ class _Refill:
     def scalar(self, dtype, shape):
         return self._next(None, shape)
 
+    def declared_now(self, declare):
+        return declare(self)
+
+    def allocated(self, dtype, size: int):
+        # the new values stream into the old field at once: they were read whole first
+        # (`set_data` reads its data before anything is written), so nothing can fail
+        return self._next(None, size)
+
     def vector(self, n: int, dtype, shape):
         return self._next(n, shape)
 
@@ -607,13 +640,15 @@ def _extent_text(data: Dataset) -> str:
     return f"{spacing} / {extent}{where}"
 
 
-def _checked_value(param: Param, value: object) -> object:
+def _checked_value(param: Param, value: object) -> ParamValue:
     if param.size > 1:
+        wrong = f"parameter '{param.name}' takes {param.size} numbers, not {value!r}"
+        if not isinstance(value, Iterable):
+            raise ValueError(wrong)
         try:
-            items = tuple(float(v) for v in value)  # type: ignore[union-attr]
+            items = tuple(float(v) for v in value)
         except TypeError:
-            raise ValueError(f"parameter '{param.name}' takes {param.size} numbers, "
-                             f"not {value!r}") from None
+            raise ValueError(wrong) from None
         if len(items) != param.size:
             raise ValueError(f"parameter '{param.name}' takes {param.size} numbers, "
                              f"not {len(items)}")
@@ -638,7 +673,7 @@ def _checked_value(param: Param, value: object) -> object:
     return number
 
 
-def camera_values(width: int, height: int, *, yaw: float, pitch: float, distance: float,
+def camera_values(width: int, height: int, *, yaw: float, pitch: float, distance: float | None,
                   fov: float, pan: Sequence[float], view: str | None, scene: Scene,
                   background: Sequence[float]) -> np.ndarray:
     """The camera field (see `to_taichi.footer.CAMERA_SLOTS`) for one frame.
@@ -682,7 +717,7 @@ def camera_values(width: int, height: int, *, yaw: float, pitch: float, distance
         put("right", du)
         put("up", dv)
         return values.astype(np.float32)
-    if not (distance > 0 and 0 < fov < 180):
+    if distance is None or not (distance > 0 and 0 < fov < 180):  # an axis view needs none
         raise ValueError(f"the camera needs distance > 0 and 0 < fov < 180, "
                          f"not distance={distance}, fov={fov}")
     y, p = math.radians(yaw), math.radians(pitch)
@@ -725,13 +760,11 @@ def load(path: str | Path, arch: str = "cpu",
 
             raise ShaderFileError(f"{path}: error: no such file")
     else:
-        from .to_taichi import emit
-
-        compiled = compile_shader(path)
+        compiled = compile_shader(path, stop_after="emit", skip=skip,
+                                  count_samples=count_samples)
         warnings = compiled.warnings
-        assert compiled.typed is not None
-        module_file = cached_module(emit(compiled.typed, skip=skip,
-                                         count_samples=count_samples), path.stem)
+        assert compiled.generated is not None
+        module_file = cached_module(compiled.generated, path.stem)
     return _bind(path, module_file, warnings, arch, datasets, path.parent, count_samples)
 
 
@@ -745,17 +778,16 @@ def compile_source(text: str, name: str = "shader.py", arch: str = "cpu",
     at the time of the call. The text is kept in the cache folder beside the generated
     module (`Shader.path`), so movies and their `--resume` checks have a file to read.
     """
-    from .to_taichi import emit
     from .to_taichi.loader import cached_module
 
     if not isinstance(text, str):
         raise ValueError(f"compile_source takes the shader's text as a str, not "
                          f"{type(text).__name__}")
     text = text.removeprefix("\ufeff")  # as a file read as utf-8-sig
-    compiled = compile_shader(name, source=text)
-    assert compiled.typed is not None
-    module_file = cached_module(emit(compiled.typed, skip=skip, count_samples=count_samples),
-                                Path(name).stem)
+    compiled = compile_shader(name, source=text, stop_after="emit", skip=skip,
+                              count_samples=count_samples)
+    assert compiled.generated is not None
+    module_file = cached_module(compiled.generated, Path(name).stem)
     base = Path(folder).resolve() if folder is not None else Path.cwd()
     shader = _bind(_source_file(text, name), module_file, compiled.warnings, arch, datasets,
                    base, count_samples, record_paths=True)
@@ -800,11 +832,16 @@ def _bind(path: Path, module_file: Path, warnings: list, arch: str,
     paths: dict[str, Path] = {}
     for decl in module.SHADIE["datasets"]:
         name = decl["name"]
-        if name in overrides and not isinstance(overrides[name], (str, os.PathLike)):
-            loaded[name] = _dataset_value(overrides[name], decl, name)
-            continue
-        where = Path(overrides[name]) if name in overrides else folder / decl["path"]
-        loaded[name] = read_dataset(where, decl["kind"], decl["options"])
+        if name in overrides:
+            given = overrides[name]
+            if not isinstance(given, (str, os.PathLike)):
+                loaded[name] = _dataset_value(given, decl, name, stream=True)
+                continue
+            where = Path(given)
+        else:
+            where = folder / decl["path"]
+        # headers only: the values stream into the fields when the Shader is made
+        loaded[name] = read_dataset(where, decl["kind"], decl["options"], stream=True)
         if name in overrides or record_paths:
             paths[name] = where
     scene = place(loaded)
@@ -812,19 +849,19 @@ def _bind(path: Path, module_file: Path, warnings: list, arch: str,
     warnings = [*warnings, *(DataWarning(text) for data in loaded.values()
                              for text in data.metadata.get("warnings", ()))]
     shader = Shader(path, module, loaded, scene, got_arch, warnings, count_samples)
-    #: the dataset paths given to `load` in place of the declared ones
     shader.dataset_overrides = paths
     return shader
 
 
-def _dataset_value(value: object, decl: dict, name: str) -> Dataset:
+def _dataset_value(value: object, decl: dict, name: str, stream: bool = False) -> Dataset:
     """A dataset given as an object: a `Dataset` as it is, data in memory read as its
-    file would be (`volumes4d.memory`), anything else a one-line ValueError."""
+    file would be (`volumes4d.memory`; `stream`: left to stream into the field), anything
+    else a one-line ValueError."""
     if isinstance(value, Dataset):
         return value
     from .volumes4d.memory import read_object
 
-    return read_object(value, decl["kind"], decl["options"], f"dataset '{name}'")
+    return read_object(value, decl["kind"], decl["options"], f"dataset '{name}'", stream)
 
 
 def _taichi_error_at_shader_line(err: Exception, shader_path: Path, module) -> str:

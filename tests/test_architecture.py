@@ -18,7 +18,8 @@ RULES = {
     # room: (our modules it may import, third-party top-level packages it may import)
     "ast_types": ({"shadie_ti", "shadie_ti.ast_types"}, set()),
     "to_taichi": ({"shadie_ti", "shadie_ti.ast_types", "shadie_ti.to_taichi",
-                   "shadie_ti.volumes4d.dataset"}, {"taichi", "numpy", "scipy"}),
+                   "shadie_ti.volumes4d.dataset", "shadie_ti.volumes4d.stream"},
+                  {"taichi", "numpy", "scipy"}),
     "volumes4d": ({"shadie_ti", "shadie_ti.volumes4d"},
                   {"numpy", "scipy", "pydicom", "nibabel", "SimpleITK", "tqdm", "PIL"}),
 }
@@ -36,21 +37,27 @@ def imports(path: Path) -> set[str]:
         package = module
     found = set()
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        if isinstance(node, ast.Import):
-            found |= {alias.name for alias in node.names}
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")
-                base = base[:len(base) - node.level + 1]
-                name = ".".join(base + ([node.module] if node.module else []))
-                found.add(name)
-                if not node.module:  # from . import x: x when it is a module
-                    folder = PACKAGE.joinpath(*name.split(".")[1:])
-                    found |= {f"{name}.{alias.name}" for alias in node.names
-                              if (folder / f"{alias.name}.py").exists()
-                              or (folder / alias.name).is_dir()}
-            else:
-                found.add(node.module or "")
+        found |= imported_names(node, package)
+    return found
+
+
+def imported_names(node: ast.AST, package: str) -> set[str]:
+    """The modules an import statement names (relative ones resolved against `package`);
+    nothing for any other node."""
+    if isinstance(node, ast.Import):
+        return {alias.name for alias in node.names}
+    if not isinstance(node, ast.ImportFrom):
+        return set()
+    if not node.level:
+        return {node.module or ""}
+    base = package.split(".")
+    base = base[:len(base) - node.level + 1]
+    name = ".".join(base + ([node.module] if node.module else []))
+    found = {name}
+    if not node.module:  # from . import x: x when it is a module
+        folder = PACKAGE.joinpath(*name.split(".")[1:])
+        found |= {f"{name}.{alias.name}" for alias in node.names
+                  if (folder / f"{alias.name}.py").exists() or (folder / alias.name).is_dir()}
     return found
 
 
@@ -83,6 +90,20 @@ def test_nothing_below_the_clients_imports_them():
     assert bad == []
 
 
+def test_no_client_imports_another_but_the_cli():
+    """`offline` (movies) and `ui` (the viewer) share what they need through the rooms
+    below (`volumes4d.files.signature`), never through each other."""
+    bad = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        module = ".".join(("shadie_ti",) + path.relative_to(PACKAGE).with_suffix("").parts)
+        own = next((c for c in CLIENTS if module == c or module.startswith(c + ".")), None)
+        if own is None or own in ("shadie_ti.cli", "shadie_ti.__main__"):
+            continue
+        bad += [(str(path.relative_to(PACKAGE)), name) for name in sorted(imports(path))
+                if any(name == c or name.startswith(c + ".") for c in CLIENTS if c != own)]
+    assert bad == []
+
+
 def test_the_rules_catch_a_forbidden_import(tmp_path):
     """The checker itself: a front-end module importing NumPy is caught."""
     fake = PACKAGE / "ast_types" / "types.py"
@@ -90,3 +111,77 @@ def test_the_rules_catch_a_forbidden_import(tmp_path):
     assert not allowed("numpy", *RULES["ast_types"])
     assert not allowed("shadie_ti.runtime", *RULES["to_taichi"])
     assert allowed("shadie_ti.ast_types.types", *RULES["to_taichi"])
+
+
+# --- volumes4d: the reader registry imports the readers, never the other way round ----------
+
+VOLUMES4D = sorted(p for p in (PACKAGE / "volumes4d").glob("*.py") if p.name != "__init__.py")
+# imports the module in a fresh interpreter with empty `shadie_ti` and `shadie_ti.volumes4d`
+# packages, so their `__init__` (which imports the registry) does not run first: a reader
+# that reached back into the registry would meet a half-made module and fail
+IMPORT_ALONE = """
+import importlib, sys, types
+from pathlib import Path
+root = Path(sys.argv[1])
+for name, folder in (("shadie_ti", root), ("shadie_ti.volumes4d", root / "volumes4d")):
+    package = types.ModuleType(name)
+    package.__path__ = [str(folder)]
+    sys.modules[name] = package
+importlib.import_module(sys.argv[2])
+"""
+
+
+def _split_imports(path: Path) -> tuple[set[str], set[str]]:
+    """The modules `path` imports when it is imported (module and class bodies), and those
+    it imports only inside a function."""
+    package = "shadie_ti." + ".".join(path.relative_to(PACKAGE).parent.parts)
+    top: set[str] = set()
+    in_functions: set[str] = set()
+
+    def visit(node: ast.AST, inside: bool) -> None:
+        (in_functions if inside else top).update(imported_names(node, package))
+        for child in ast.iter_child_nodes(node):
+            visit(child, inside or isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef,
+                                                     ast.Lambda)))
+
+    visit(ast.parse(path.read_text(encoding="utf-8")), False)
+    return top, in_functions
+
+
+@pytest.mark.parametrize("path", VOLUMES4D, ids=lambda p: p.stem)
+def test_each_volumes4d_module_imports_alone(path):
+    import subprocess
+
+    module = f"shadie_ti.volumes4d.{path.stem}"
+    done = subprocess.run([sys.executable, "-c", IMPORT_ALONE, str(PACKAGE), module],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+
+
+def test_no_volumes4d_import_inside_a_function_dodges_a_cycle():
+    """A function-level import of one of our modules is fine to keep a heavy library out
+    of the import (nibabel, pydicom), never to hide a cycle: the module imported must not
+    import, at its top, the module that imports it. The registry is imported by no
+    reader at all."""
+    names = {f"shadie_ti.volumes4d.{p.stem}": p for p in VOLUMES4D}
+    top = {name: _split_imports(path)[0] & set(names) for name, path in names.items()}
+
+    def reaches(start: str, goal: str) -> bool:
+        seen, todo = set(), [start]
+        while todo:
+            name = todo.pop()
+            if name == goal:
+                return True
+            if name not in seen:
+                seen.add(name)
+                todo += top.get(name, ())
+        return False
+
+    dodges = [(name, other) for name, path in names.items()
+              for other in sorted(_split_imports(path)[1] & set(names)) if reaches(other, name)]
+    assert dodges == []
+    registry = "shadie_ti.volumes4d.registry"
+    readers = sorted(top[registry])
+    assert [r for r in readers if reaches(r, registry)] == []
+    assert not any(registry in _split_imports(names[r])[1] for r in readers)
+    assert "shadie_ti.volumes4d.frame_folders" in readers

@@ -36,7 +36,7 @@ from pydicom.uid import (
 
 from shadie_ti.cli import main
 from shadie_ti.volumes4d.dataset import DataError, Dataset
-from shadie_ti.volumes4d.readers import read_dataset
+from shadie_ti.volumes4d.registry import read_dataset
 from tests.test_dicom import pattern, write_series, write_slice
 
 # --- writing the corpus ------------------------------------------------------------------

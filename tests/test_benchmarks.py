@@ -82,3 +82,30 @@ def test_movie_benchmark_runs_and_writes_its_table(results):
     text = out.read_text()
     for words in ("serial", "`--workers 2`", "overhead per frame", "start-up"):
         assert words in text
+
+
+def test_clinical4d_smoke(tmp_path):
+    """benchmarks/clinical4d.py on a tiny case: the DICOM series it writes reads as 4D
+    with its temporal positions, SimpleITK reads the same files, the subprocess measures,
+    and the report has every figure (no time is asserted)."""
+    import numpy as np
+
+    from benchmarks import clinical4d
+    from shadie_ti.volumes4d import read_dataset
+
+    case = clinical4d.write_case(tmp_path / "case", 2, 20, 8)
+    ct = read_dataset(case.ct, "data4d", {"dtype": "int16"})
+    assert (ct.frames, ct.grid_shape, ct.values.dtype) == (2, (20, 20, 8), np.int16)
+    np.testing.assert_array_equal(ct.values[1], clinical4d.synthetic_ct((20, 20, 8), 1, 2))
+    assert ct.frame_times == (0.0, 0.4)
+    times = clinical4d.load_times(case, rounds=1)
+    assert set(times) == {"Shadie-Ti (float32)", "Shadie-Ti (int16)",
+                          "SimpleITK ImageSeriesReader"}
+    measured = clinical4d.measure_in_subprocess(case.datasets(), case.datasets(), 8, 1)
+    assert measured["stored_bytes"] == 2 * 24 * 24 * 12 * 4 + 2 * 9 * 9 * 8 * 4
+    measured.update(width=8, data_peak=measured["stored_bytes"],
+                    data_stored=measured["stored_bytes"])
+    text = clinical4d.report(case, times, measured, "python -m benchmarks.clinical4d")
+    for figure in ("SimpleITK ImageSeriesReader", "x stored", "first frame at 8x8",
+                   "next frames", "16 files"):
+        assert figure in text

@@ -178,3 +178,87 @@ def test_compile_error_message_is_the_first_error_rendered():
     with pytest.raises(CompileError) as info:
         check_source("x = q\n")
     assert str(info.value).startswith("shader.py:1:5: error[undefined-name]")
+
+
+# --- every message is in the registry (shadie_ti/ast_types/messages.py) ---------------------
+
+PACKAGE = Path(__file__).resolve().parent.parent / "shadie_ti"
+
+
+def test_a_diagnostic_of_a_code_not_in_the_registry_cannot_be_made():
+    from shadie_ti.ast_types import Diagnostic
+    from shadie_ti.ast_types.messages import CODES
+    from shadie_ti.ast_types.nodes import Span
+
+    span = Span("a.py", 1, 1, 1, 2)
+    assert Diagnostic("syntax", "error", "x", span).code in CODES
+    with pytest.raises(ValueError, match="not a code of the registry"):
+        Diagnostic("no-such-code", "error", "x", span)
+
+
+def test_every_code_whose_text_varies_has_its_wordings_in_the_registry():
+    from shadie_ti.ast_types import messages as m
+
+    varied = {c.name for c in m.CODES.values() if c.template == m.VARIES}
+    worded = {message.code.name for message in m.MESSAGES}
+    # `syntax` alone also takes Python's own text, for a file Python cannot parse
+    assert varied - worded == set()
+    assert all(message.code is m.CODES[message.code.name] for message in m.MESSAGES)
+
+
+def _literal_text(node) -> bool:
+    import ast
+
+    return isinstance(node, ast.JoinedStr) or (isinstance(node, ast.Constant)
+                                               and isinstance(node.value, str))
+
+
+def test_no_module_makes_a_diagnostic_from_a_message_of_its_own():
+    """Scanned with `ast`: a `Diagnostic(...)` is made by the sink alone (from a registered
+    code); every `report(...)` names a constant of the registry, never a text, and passes
+    `message=` (Python's text for `syntax`) only from a variable, never a literal."""
+    import ast
+
+    from shadie_ti.ast_types import messages as m
+
+    registered = {name for name, value in vars(m).items()
+                  if isinstance(value, (m.Code, m.Message))}
+    bad = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        where = str(path.relative_to(PACKAGE))
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not isinstance(node, ast.Call):
+                continue
+            func = node.func
+            called = func.id if isinstance(func, ast.Name) else \
+                func.attr if isinstance(func, ast.Attribute) else None
+            if called == "Diagnostic" and where != "ast_types/diagnostics.py":
+                bad.append((where, node.lineno, "Diagnostic(...) outside the sink"))
+            if called != "report" or not node.args:
+                continue
+            code = node.args[0]
+            if _literal_text(code):
+                bad.append((where, node.lineno, "a text in place of a code"))
+            if (isinstance(code, ast.Attribute) and isinstance(code.value, ast.Name)
+                    and code.value.id in ("m", "messages") and code.attr not in registered):
+                bad.append((where, node.lineno, f"{code.attr} is not in the registry"))
+            for keyword in node.keywords:
+                if keyword.arg == "message" and (
+                        _literal_text(keyword.value) or not (
+                            isinstance(code, ast.Attribute) and code.attr == "SYNTAX")):
+                    bad.append((where, node.lineno, "message= given at the call site"))
+    assert bad == []
+
+
+def test_the_scan_catches_a_message_written_at_the_call_site(tmp_path, monkeypatch):
+    module = tmp_path / "shadie_ti"
+    module.mkdir()
+    (module / "bad.py").write_text(
+        "def f(sink, span):\n"
+        "    sink.report(m.DECL_OPTION, span, message=f'unknown option {1}')\n",
+        encoding="utf-8")
+    import sys
+
+    monkeypatch.setattr(sys.modules[__name__], "PACKAGE", module)
+    with pytest.raises(AssertionError):
+        test_no_module_makes_a_diagnostic_from_a_message_of_its_own()

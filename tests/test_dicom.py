@@ -24,7 +24,8 @@ from pydicom.uid import (
 from shadie_ti.volumes4d import dicom
 from shadie_ti.volumes4d.dataset import DataError, Options
 from shadie_ti.volumes4d.dicom import DicomFileReader, DicomSeriesReader
-from shadie_ti.volumes4d.readers import READERS, NpyReader, read_dataset
+from shadie_ti.volumes4d.readers import NpyReader
+from shadie_ti.volumes4d.registry import READERS, read_dataset
 
 SHAPE = (16, 12, 10)  # columns, rows, slices
 AXIAL = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)

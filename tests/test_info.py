@@ -58,9 +58,11 @@ def test_too_large_for_memory_names_both_figures_and_the_float16_hint(tmp_path, 
         read_dataset(tmp_path / "big.npy", "data3d")
     message = str(err.value)
     assert message == (f"{tmp_path / 'big.npy'}: error: 64x64x64 as float32 needs about "
-                       "2.0 MiB, but only 976.6 KiB is available "
+                       "1.0 MiB, but only 976.6 KiB is available "
                        "(dtype='float16' keeps it in half the memory)")
-    with pytest.raises(DataError, match=r"as float16 needs about 1\.5 MiB, but only"):
+    # values stream into the field (docs/data.md, "Memory"): the estimate is the field
+    monkeypatch.setattr(dataset_module, "available_memory", lambda: 500_000)
+    with pytest.raises(DataError, match=r"as float16 needs about 512\.0 KiB, but only"):
         read_dataset(tmp_path / "big.npy", "data3d", {"dtype": "float16"})
 
 

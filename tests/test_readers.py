@@ -23,7 +23,7 @@ from shadie_ti.volumes4d.dataset import DataError, Options
 from shadie_ti.volumes4d.frame_folders import FrameFolderReader, natural_key
 from shadie_ti.volumes4d.itk import ItkReader
 from shadie_ti.volumes4d.nifti import NiftiReader
-from shadie_ti.volumes4d.readers import READERS, read_dataset
+from shadie_ti.volumes4d.registry import FRAME_READERS, READERS, read_dataset
 
 LPS_FROM_RAS = np.diag([-1.0, -1.0, 1.0, 1.0])
 GRID = (12, 10, 8)  # X, Y, Z
@@ -589,10 +589,10 @@ def test_frame_folder_leaves_dicom_folders_alone(tmp_path):
     folder.mkdir()
     for number in (1, 2):
         (folder / f"IM{number}").write_bytes(b"\0" * 128 + b"DICM" + b"\0" * 64)
-    assert not FrameFolderReader().sniff(folder)
+    assert not FrameFolderReader(FRAME_READERS).sniff(folder)
     (tmp_path / "dcm").mkdir()
     (tmp_path / "dcm" / "slice1.dcm").write_bytes(b"\0" * 16)  # suffix alone is enough
-    assert not FrameFolderReader().sniff(tmp_path / "dcm")
+    assert not FrameFolderReader(FRAME_READERS).sniff(tmp_path / "dcm")
 
 
 # --- errors: one line naming the file -------------------------------------------------------

@@ -26,7 +26,7 @@ from hypothesis import strategies as st
 
 import shadie_ti
 from shadie_ti.to_taichi import lib
-from shadie_ti.to_taichi.fields import FOOTPRINTS, brick_ranges
+from shadie_ti.to_taichi.fields import FOOTPRINTS, brick_ranges, macro_ranges
 
 from .render_helpers import shipped_datasets
 from .test_shaders_render import SHADERS
@@ -69,6 +69,24 @@ def test_brick_ranges_bound_every_footprint(method):
     finite = known & np.isfinite(hi)
     assert (got[..., 0][finite] >= lo[finite] - slack[finite]).all()
     assert (got[..., 1][finite] <= hi[finite] + slack[finite]).all()
+
+
+@pytest.mark.parametrize("method", sorted(FOOTPRINTS))
+def test_macro_ranges_bound_every_macro_bricks_footprint(method):
+    """A macro brick's range holds every value its bricks' ranges hold: the minimum and
+    maximum over the macro brick's own footprint window (partial ones at the far edges
+    and a 4D stack of two frames included)."""
+    rng = np.random.default_rng(5)
+    frames = rng.normal(0.0, 100.0, (2, 70, 33, 9)).astype(np.float32)
+    frames[1, 40:, :, :] += 1000.0
+    got = macro_ranges(np.stack([brick_ranges(f, FOOTPRINTS[method]) for f in frames]))
+    size = lib.BRICK << lib.MACRO_BITS
+    for frame, volume in zip(got, frames):
+        lo, hi = oracle_ranges(volume, FOOTPRINTS[method], brick=size)
+        assert frame.shape == lo.shape + (2,)
+        assert (frame[..., 0] <= lo).all() and (frame[..., 1] >= hi).all()
+        slack = lib.RANGE_SLACK * np.maximum(np.abs(lo), np.abs(hi)) + 1e-3
+        assert (frame[..., 0] >= lo - slack).all() and (frame[..., 1] <= hi + slack).all()
 
 
 @pytest.mark.parametrize("path", SHADERS, ids=lambda p: p.stem)

@@ -188,6 +188,34 @@ def test_a_slow_view_is_rendered_coarser(viewer):
     assert shown.factor ** 2 >= 4
 
 
+def test_a_frame_that_may_be_slow_is_rendered_in_bounded_pieces(viewer, monkeypatch):
+    """A whole image of unknown cost (the first one), or one predicted to exceed
+    PIECE_SECONDS, goes through Shader.render_in_pieces, so Ctrl-C and SIGTERM take
+    effect between its pieces (docs/reliability.md); a cheap one is one launch."""
+    from shadie_ti.ui import viewer as viewer_module
+
+    calls = []
+    pieces = viewer.shader.render_in_pieces
+    monkeypatch.setattr(viewer.shader, "render_in_pieces",
+                        lambda *a, **k: calls.append(a[:2]) or pieces(*a, **k))
+    first = viewer.step(Input(SIZE, now=1.0))
+    assert calls == [(12, 10)] and first.factor == 4  # nothing measured yet
+    # a runaway shader: even the coarsest image (16 x 16 blocks: 3 x 3 rays) is dear
+    viewer.progressive.cost = 2 * viewer_module.PIECE_SECONDS / (3 * 3)
+    viewer.step(Input(SIZE, keys=("t", "Up"), now=1.1))
+    assert calls[1:] == [(3, 3)]
+    viewer.progressive.cost = 1e-9
+    viewer.step(Input(SIZE, keys=("t", "Up"), now=1.2))
+    assert len(calls) == 2
+    # pieces or not, the image is the one Shader.render makes
+    viewer.progressive.minimum_factor = 1
+    viewer.progressive.cost = None
+    shown = viewer.step(Input(SIZE, keys=("t", "Down"), now=1.3))
+    expect = viewer.shader.render(12, 10, **viewer.camera.render_kwargs(), time=viewer.time,
+                                  params=viewer.values.values).rgba
+    np.testing.assert_array_equal(shown.image[::4, ::4][:10, :12], expect)
+
+
 def test_time_plays_with_space_and_wraps(viewer):
     assert viewer.shader.uses_time
     viewer.step(Input(SIZE, keys=(" ",), now=10.0))

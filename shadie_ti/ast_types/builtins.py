@@ -213,12 +213,13 @@ DATASET_OPTIONS: dict[str, tuple[type | tuple[type, ...], str]] = {
     "units": (str, "'raw' (default) or 'normalized': int16 to [-1, 1], uint8 to [0, 1]"),
     "outside": ((int, float), "value outside the dataset's box and where a cut removes it "
                               "(default: the dataset's minimum)"),
-    "dtype": (str, "'float32' (default) or 'float16' to halve memory"),
+    "dtype": (str, "'float32' (default), 'float16' to halve memory, or 'int16' for whole "
+                   "numbers in -32768..32767 (CT in HU: exact, half the memory)"),
     "prefilter": (bool, "cubic queries interpolate (B-spline prefilter) instead of smoothing"),
     "periodic": (bool, "4D only: frames wrap around (default True) or clamp"),
     "series": (str, "DICOM: the SeriesInstanceUID to read when a folder holds several"),
 }
-DATASET_OPTION_VALUES = {"units": ("raw", "normalized"), "dtype": ("float32", "float16")}
+DATASET_OPTION_VALUES = {"units": ("raw", "normalized"), "dtype": ("float32", "float16", "int16")}
 PREDEFINED: dict[str, tuple[Type, str]] = {
     "S": (FLOAT3, "where the ray enters the scene box (scene units)"),
     "E": (FLOAT3, "where the ray leaves the scene box"),

@@ -17,7 +17,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
-from .messages import Code
+from .messages import CODES, Code, Message
 from .nodes import Span
 
 
@@ -28,6 +28,11 @@ class Diagnostic:
     message: str
     span: Span
     notes: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        # every code users see is in the registry, documented with its example
+        if self.code not in CODES:
+            raise ValueError(f"{self.code!r} is not a code of the registry (messages.CODES)")
 
     @property
     def header(self) -> str:
@@ -53,8 +58,10 @@ class Sink:
     #: scan that makes a file of 20,000 mistakes quadratic
     _seen: set[tuple[str, Span, str]] = field(default_factory=set, repr=False)
 
-    def report(self, code: Code, span: Span, notes: tuple[str, ...] | list[str] = (),
-               **fields: object) -> None:
+    def report(self, code: Code | Message, span: Span,
+               notes: tuple[str, ...] | list[str] = (), **fields: object) -> None:
+        """A diagnostic of `code` (a code of the registry, or one of its wordings), its
+        template filled with `fields`."""
         message = code.template.format(**fields)
         diagnostic = Diagnostic(code.name, code.severity, message, span, tuple(notes))
         # a function inlined at several call sites can meet the same mistake more than once

@@ -77,7 +77,7 @@ from .types import (
     join,
 )
 
-RESULT_TYPES = (FLOAT, FLOAT3, FLOAT4)
+RESULT_TYPES: tuple[Type, ...] = (FLOAT, FLOAT3, FLOAT4)
 #: 'did you mean' notes per file: each compares a name with every visible one, so a file of
 #: 10,000 undefined names among 10,000 variables would take minutes
 MAX_SUGGESTIONS = 100
@@ -158,8 +158,8 @@ class _Inferrer:
         self.body: _Body = _Body(_Scope("shader", 1, None))
         self.suggestions = 0  # 'did you mean' notes made so far (MAX_SUGGESTIONS)
 
-    def report(self, code: m.Code, span: Span, notes: tuple[str, ...] | list[str] = (),
-               **fields: object) -> None:
+    def report(self, code: m.Code | m.Message, span: Span,
+               notes: tuple[str, ...] | list[str] = (), **fields: object) -> None:
         """Report into the sink; inside a function instance, say which call it is."""
         if self.calls and code.severity == "error":
             notes = tuple(notes) + (f"in {self.calls[-1]}",)
@@ -171,10 +171,11 @@ class _Inferrer:
         body = self.block(list(self.module.body))
         result = self.shader_result()
         self.check_uncalled_functions()
-        body = tuple(_cast_returns(body, result)) if result is not None else tuple(body)
+        typed_body = tuple(_cast_returns(body, result)) if result is not None else tuple(body)
         variables = tuple((n, v.type) for n, v in self.body.scope.vars.items()
                           if v.type is not None)
-        return TypedModule(self.module, body, result or FLOAT, dict(self.instances), variables)
+        return TypedModule(self.module, typed_body, result or FLOAT, dict(self.instances),
+                           variables)
 
     def check_uncalled_functions(self) -> None:
         """Check the functions no call instantiated, with arguments of unknown type.
@@ -203,9 +204,7 @@ class _Inferrer:
         returns = self.body.returns
         for rtype, span in returns:
             if not any(coerces(rtype, r) for r in RESULT_TYPES):
-                self.report(m.RESULT_TYPE, span, message=(
-                    f"a shader returns float (grey), float3 (RGB) or float4 (RGBA), not {rtype}"),
-                    notes=_result_hint(rtype))
+                self.report(m.RESULT_NOT_COLOUR, span, notes=_result_hint(rtype), got=rtype)
                 return None
         candidates = list(RESULT_TYPES)
         for i, (rtype, span) in enumerate(returns):
@@ -214,10 +213,9 @@ class _Inferrer:
                 first = next(s for t, s in returns[:i] if not coerces(rtype, t)
                              and not coerces(t, rtype))
                 other = next(t for t, s in returns[:i] if s == first)
-                self.report(m.RESULT_TYPE, span, message=(
-                    f"the shader returns {other} on line {first.line} and {rtype} here; "
-                    "all returns must join to one of float, float3 or float4"),
-                    notes=("make both the same: float4(rgb, 1.0) turns an RGB colour into RGBA",))
+                self.report(m.RESULT_SHADER_JOIN, span, notes=(
+                    "make both the same: float4(rgb, 1.0) turns an RGB colour into RGBA",),
+                    other=other, line=first.line, got=rtype)
                 return None
             candidates = fits
         return candidates[0]
@@ -277,17 +275,18 @@ class _Inferrer:
             start = self.coerced(stmt.start, FLOAT, "linspace", 1)
             stop = self.coerced(stmt.stop, FLOAT, "linspace", 2)
             count = self.coerced(stmt.count, FLOAT, "linspace", 3)
-            body = self.loop_body(stmt, FLOAT)
-            if None in (start, stop, count, body):
+            inner = self.loop_body(stmt, FLOAT)
+            if start is None or stop is None or count is None or inner is None:
                 return None
             return ForLinspace(replace(stmt.var, type=FLOAT, ref="var"), start, stop, count,
-                               body, stmt.span)  # type: ignore[arg-type]
+                               inner, stmt.span)
         if isinstance(stmt, ForRange):
             args = [self.coerced(a, INT, "range", i + 1) for i, a in enumerate(stmt.args)]
-            body = self.loop_body(stmt, INT)
-            if None in args or body is None:
+            typed_args = [a for a in args if a is not None]
+            inner = self.loop_body(stmt, INT)
+            if len(typed_args) != len(args) or inner is None:
                 return None
-            return ForRange(replace(stmt.var, type=INT, ref="var"), tuple(args), body,  # type: ignore[arg-type]
+            return ForRange(replace(stmt.var, type=INT, ref="var"), tuple(typed_args), inner,
                             stmt.span)
         if isinstance(stmt, While):
             test = self.condition(stmt.test)
@@ -386,16 +385,18 @@ class _Inferrer:
             return None
         return Assign(typed_target, _cast(value, typed_target.type), stmt.span)
 
-    def component_target(self, target: Swizzle | Index) -> Expr | None:
+    def component_target(self, target: Swizzle | Index) -> Swizzle | Index | None:
         """Type `c.xy` or `c[0]` on the left of `=`: c must be a vector variable."""
         base = _target_name(target)
         if not self.check_writable(base.id, base.span):
             return None
         if isinstance(target, Swizzle) and len(set(target.components)) != len(target.components):
-            self.report(m.SWIZZLE, target.span, message=(
-                f"'.{target.components}' repeats a component, so it cannot be assigned to"))
+            self.report(m.SWIZZLE_REPEAT, target.span, components=target.components)
             return None
-        return self.expr(target)
+        typed = self.expr(target)
+        # typing a swizzle or an index gives the same node with its type
+        assert typed is None or isinstance(typed, (Swizzle, Index))
+        return typed
 
     def aug_assign(self, stmt: AugAssign) -> Stmt | None:
         target = stmt.target
@@ -471,9 +472,10 @@ class _Inferrer:
             return replace(node, operand=operand, type=operand.type)
         if isinstance(node, BoolOp):
             values = [self.condition(v) for v in node.values]
-            if any(v is None for v in values):
+            conditions = tuple(v for v in values if v is not None)
+            if len(conditions) != len(values):
                 return None
-            return replace(node, values=tuple(values), type=BOOLEAN)
+            return replace(node, values=conditions, type=BOOLEAN)
         if isinstance(node, Compare):
             return self.compare(node)
         if isinstance(node, IfExp):
@@ -542,7 +544,7 @@ class _Inferrer:
         if left.type is None or right.type is None:
             return None
         for operand in (left, right):
-            if not is_numeric(operand.type):
+            if not is_numeric(_type_of(operand)):
                 self.report(m.NOT_NUMERIC, operand.span, op=node.op, got=operand.type)
                 return None
         if not comparable(left.type, right.type):
@@ -586,17 +588,16 @@ class _Inferrer:
             return None
         vtype = value.type
         if not isinstance(vtype, Vec):
-            self.report(m.SWIZZLE, node.span, message=(
-                f"'.{node.components}' needs a vector, and this is {vtype}"),
-                notes=("a float has no components",) if vtype in (INT, FLOAT) else ())
+            self.report(m.SWIZZLE_NOT_VECTOR, node.span,
+                        ("a float has no components",) if vtype in (INT, FLOAT) else (),
+                        components=node.components, got=vtype)
             return None
         letters = "xyzw" if node.components[0] in "xyzw" else "rgba"
         have = letters[: vtype.size]
         bad = [c for c in node.components if c not in have]
         if bad:
-            self.report(m.SWIZZLE, node.span, message=(
-                f"{vtype} has no component '{bad[0]}' (it has "
-                + " ".join("." + c for c in have) + ")"))
+            self.report(m.SWIZZLE_NO_COMPONENT, node.span, got=vtype, letter=bad[0],
+                        have=" ".join("." + c for c in have))
             return None
         n = len(node.components)
         rtype: Type = Scalar(vtype.elem) if n == 1 else Vec(vtype.elem, n)
@@ -608,12 +609,12 @@ class _Inferrer:
             return None
         vtype = value.type
         if not isinstance(vtype, Vec):
-            self.report(m.INDEX, node.span, message=f"{vtype} cannot be indexed")
+            self.report(m.INDEX_NOT_VECTOR, node.span, got=vtype)
             return None
         i = node.index + vtype.size if node.index < 0 else node.index
         if not 0 <= i < vtype.size:
-            self.report(m.INDEX, node.span, message=(
-                f"index {node.index} is out of range for {vtype} (0 to {vtype.size - 1})"))
+            self.report(m.INDEX_RANGE, node.span, index=node.index, got=vtype,
+                        last=vtype.size - 1)
             return None
         return replace(node, value=value, index=i, type=Scalar(vtype.elem))
 
@@ -717,11 +718,11 @@ class _Inferrer:
         # (6) constructors: a scalar from one scalar; a vector from one scalar (broadcast),
         # one vector of its size (conversion), or parts adding up to its size
         target = builtin.result
-        assert target is not None
+        assert isinstance(target, (Scalar, Vec))  # a constructor makes a scalar or a vector
         elem = element(target)
         for i, arg in enumerate(args, 1):
             ok = arg.type in (INT, FLOAT, BOOLEAN) if isinstance(target, Scalar) else \
-                is_numeric(arg.type)  # type: ignore[arg-type]
+                is_numeric(_type_of(arg))
             if not ok:
                 want = "a number or a boolean" if isinstance(target, Scalar) else \
                     "numbers or vectors"
@@ -732,16 +733,16 @@ class _Inferrer:
             if not self.check_arity(node, builtin.name, args, 1):
                 return None
             return replace(node, args=tuple(args), type=target)
-        total = sum(components(a.type) for a in args)  # type: ignore[arg-type]
+        total = sum(components(_type_of(a)) for a in args)
         if not ((len(args) == 1 and total in (1, target.size)) or total == target.size):
             self.report(m.ARG_COUNT, node.span, func=builtin.name, want=(
                 f"1 or {target.size} components"), got=f"{total}")
             return None
         cast_args = []
         for arg in args:
-            size = components(arg.type)  # type: ignore[arg-type]
-            want = elem if size == 1 else Vec(elem.name, size)
-            cast_args.append(_cast(arg, want))
+            size = components(_type_of(arg))
+            part = elem if size == 1 else Vec(elem.name, size)
+            cast_args.append(_cast(arg, part))
         return replace(node, args=tuple(cast_args), type=target)
 
     def user_call(self, node: Call, fdef: FunctionDef, args: list[Expr]) -> Expr | None:
@@ -793,9 +794,8 @@ class _Inferrer:
         for rtype, span in returns[1:]:
             joined = join(result, rtype)  # type: ignore[arg-type]
             if joined is None:
-                self.report(m.RESULT_TYPE, span, message=(
-                    f"function '{fdef.name}' returns {result} on line {returns[0][1].line} "
-                    f"and {rtype} here; its returns must join to one type"))
+                self.report(m.RESULT_FUNCTION_JOIN, span, name=fdef.name, first=result,
+                            line=returns[0][1].line, got=rtype)
                 return None
             result = joined
         assert result is not None
@@ -805,6 +805,12 @@ class _Inferrer:
 
 
 # ---------------------------------------------------------------------- helpers
+
+
+def _type_of(expr: Expr) -> Type:
+    """The type of an expression inference has typed (every typed expression has one)."""
+    assert expr.type is not None, expr
+    return expr.type
 
 
 def _cast(expr: Expr, want: Type | None) -> Expr:
@@ -831,8 +837,9 @@ def _cast_returns(stmts: tuple[Stmt, ...] | list[Stmt], result: Type) -> list[St
 
 
 def _target_name(target: Expr) -> Name:
-    while not isinstance(target, Name):
-        target = target.value  # type: ignore[union-attr]
+    while isinstance(target, (Swizzle, Index)):
+        target = target.value
+    assert isinstance(target, Name), target  # the parser accepts only these targets
     return target
 
 

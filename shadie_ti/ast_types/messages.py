@@ -5,6 +5,11 @@ severity, a message template filled with `str.format`, a one-line summary and
 an example shader that triggers it. The docs page of diagnostics is generated
 from this table and a test checks that every example really produces its code,
 so the two cannot drift. Codes are never renamed; retire one by leaving it here.
+
+A code whose wording depends on the mistake (`decl-option`, `swizzle`, ...) has the
+template `VARIES` and one `Message` per wording, each a constant below its code, so
+every text the compiler prints is here. Only `syntax` is also reported with a message
+of its own: Python's, for text Python cannot parse.
 """
 
 from __future__ import annotations
@@ -21,7 +26,26 @@ class Code:
     example: str
 
 
+@dataclass(frozen=True, slots=True)
+class Message:
+    """One wording of a code whose text varies: the code users see, its own template."""
+
+    code: Code
+    template: str
+
+    @property
+    def name(self) -> str:
+        return self.code.name
+
+    @property
+    def severity(self) -> str:
+        return self.code.severity
+
+
+#: the template of a code whose wordings are `Message`s (or, for `syntax`, Python's text)
+VARIES = "{message}"
 CODES: dict[str, Code] = {}
+MESSAGES: list[Message] = []
 
 
 def _code(name: str, severity: str, template: str, summary: str, example: str) -> Code:
@@ -31,11 +55,20 @@ def _code(name: str, severity: str, template: str, summary: str, example: str) -
     return code
 
 
+def _message(code: Code, template: str) -> Message:
+    assert code.template == VARIES, code.name
+    message = Message(code, template)
+    MESSAGES.append(message)
+    return message
+
+
 SYNTAX = _code(
-    "syntax", "error", "{message}",
+    "syntax", "error", VARIES,
     "The file is not valid Python syntax.",
     "tf_query = (density - tf_pos + tf_width)\n    / (2 * tf_width)\n",
 )
+NOT_A_CHARACTER = _message(SYNTAX, "the text contains {char!r}, which is not a character")
+NUL_CHARACTER = _message(SYNTAX, "the file contains a NUL character (\\x00)")
 UNSUPPORTED = _code(
     "unsupported", "error", "{what} is not part of the Shadie language",
     "Python syntax outside the Shadie subset (import, lambda, class, strings, ...).",
@@ -98,20 +131,36 @@ NOT_NUMERIC = _code(
     "x = -True\nreturn 0\n",
 )
 SWIZZLE = _code(
-    "swizzle", "error", "{message}",
+    "swizzle", "error", VARIES,
     "A swizzle with letters the type does not have, mixed sets, or a repeat in a store.",
     "c = float2(1, 2)\nreturn c.z\n",
 )
+SWIZZLE_MIXED = _message(SWIZZLE, "'.{components}' mixes the letter sets xyzw and rgba")
+SWIZZLE_REPEAT = _message(
+    SWIZZLE, "'.{components}' repeats a component, so it cannot be assigned to")
+SWIZZLE_NOT_VECTOR = _message(SWIZZLE, "'.{components}' needs a vector, and this is {got}")
+SWIZZLE_NO_COMPONENT = _message(SWIZZLE, "{got} has no component '{letter}' (it has {have})")
 INDEX = _code(
-    "index", "error", "{message}",
+    "index", "error", VARIES,
     "Indexing that is not a constant in range on a vector.",
     "c = float3(1, 2, 3)\nreturn c[3]\n",
 )
+INDEX_NOT_CONSTANT = _message(INDEX, "a vector index must be a constant int, as in v[0]")
+INDEX_NOT_VECTOR = _message(INDEX, "{got} cannot be indexed")
+INDEX_RANGE = _message(INDEX, "index {index} is out of range for {got} (0 to {last})")
 RESULT_TYPE = _code(
-    "result-type", "error", "{message}",
+    "result-type", "error", VARIES,
     "The shader's returns do not join to one of float, float3 or float4.",
     "if T > 1:\n    return float3(1)\nreturn float4(1)\n",
 )
+RESULT_NOT_COLOUR = _message(
+    RESULT_TYPE, "a shader returns float (grey), float3 (RGB) or float4 (RGBA), not {got}")
+RESULT_SHADER_JOIN = _message(
+    RESULT_TYPE, "the shader returns {other} on line {line} and {got} here; all returns must "
+    "join to one of float, float3 or float4")
+RESULT_FUNCTION_JOIN = _message(
+    RESULT_TYPE, "function '{name}' returns {first} on line {line} and {got} here; its "
+    "returns must join to one type")
 RETURN_VALUE = _code(
     "return-value", "error", "'return' needs a value",
     "A bare `return` (the shader and every function return a value).",
@@ -150,20 +199,48 @@ DECL_PLACE = _code(
     "if T > 1:\n    thr = float_param(1, 0, 2, 'T')\nreturn 0\n",
 )
 DECL_ARGS = _code(
-    "decl-args", "error", "{message}",
+    "decl-args", "error", VARIES,
     "Wrong arguments in a declaration: not literals, missing, or of the wrong kind.",
     "thr = float_param(T, 0, 1, 'T')\nreturn thr\n",
 )
+DECL_ARGS_NOT_LITERAL = _message(
+    DECL_ARGS, "arguments of {func} must be literals (numbers, strings, True or False)")
+DECL_ARGS_PATH = _message(
+    DECL_ARGS, "{kind} takes one path string, as in {name} = {kind}('data/ct'), then keyword "
+    "options")
+DECL_ARGS_TOO_MANY = _message(DECL_ARGS, "{kind} takes at most {most} arguments ({names}), "
+                                         "got {got}")
+DECL_ARGS_KEYWORD = _message(DECL_ARGS, "'{key}' is {why} of {kind} (it takes {names})")
+DECL_ARGS_MISSING = _message(DECL_ARGS, "{kind} needs {missing}")
+DECL_ARGS_BOOL_DEFAULT = _message(
+    DECL_ARGS, "bool_param's default must be True or False, not {value!r}")
+DECL_ARGS_VALUE_TYPE = _message(DECL_ARGS, "{field} of {kind} must be {want}, not {value!r}")
 DECL_OPTION = _code(
-    "decl-option", "error", "{message}",
+    "decl-option", "error", VARIES,
     "An unknown dataset option, or an option value of the wrong kind.",
     "ct = data3d('ct', scale=2, smooth=True)\nreturn 0\n",
 )
+DECL_OPTION_UNKNOWN = _message(DECL_OPTION, "unknown option '{key}' for {kind}")
+DECL_OPTION_TYPE = _message(DECL_OPTION, "option '{key}' must be {want}, not {value!r}")
+DECL_OPTION_VALUE = _message(DECL_OPTION, "option '{key}' must be one of {allowed}, "
+                                          "not {value!r}")
+DECL_OPTION_PERIODIC = _message(DECL_OPTION, "option 'periodic' applies to data4d only, "
+                                             "not {kind}")
+DECL_OPTION_PREFILTER = _message(DECL_OPTION, "option 'prefilter' applies to data3d and data4d "
+                                              "only, not {kind}")
+DECL_OPTION_INT16_PREFILTER = _message(
+    DECL_OPTION, "dtype='int16' holds whole numbers, and prefilter=True stores B-spline "
+    "coefficients, which are not: use 'float32' or 'float16'")
 DECL_KEY = _code(
-    "decl-key", "error", "{message}",
+    "decl-key", "error", VARIES,
     "A parameter key that is not one character, or that another parameter already uses.",
     "a = float_param(1, 0, 2, 'A')\nb = float_param(1, 0, 2, 'A')\nreturn a + b\n",
 )
+DECL_KEY_LENGTH = _message(
+    DECL_KEY, "the key of '{name}' must be one character, as in 'T', not {key!r}")
+DECL_KEY_PRINTABLE = _message(
+    DECL_KEY, "the key of '{name}' must be a printable character, not {key!r}")
+DECL_KEY_TAKEN = _message(DECL_KEY, "key '{key}' is already used by parameter '{other}'")
 DUPLICATE = _code(
     "duplicate", "error", "'{name}' is already defined on line {line}",
     "Two declarations or functions with the same name.",
@@ -187,10 +264,14 @@ LOOP_VAR = _code(
     "t = 0.5\nfor t in linspace(0, 1, 10):\n    pass\nreturn t\n",
 )
 LOOP_FORM = _code(
-    "loop-form", "error", "{message}",
+    "loop-form", "error", VARIES,
     "A `for` loop over anything but `linspace(a, b, n)` or `range(...)`.",
     "for t in [0, 1]:\n    pass\nreturn 0\n",
 )
+LOOP_FORM_TARGET = _message(
+    LOOP_FORM, "a for loop has one loop variable, as in 'for t in ...'")
+LOOP_FORM_ITERABLE = _message(LOOP_FORM, "a for loop runs over linspace(a, b, n) or range(...)")
+LOOP_FORM_OUTSIDE = _message(LOOP_FORM, "{name}(...) may only be used as the range of a for loop")
 INT_RANGE = _code(
     "int-range", "error", "int literal {value} does not fit in 32 bits",
     "An integer literal outside the 32-bit range the kernels use.",
@@ -225,11 +306,18 @@ UNREACHABLE = _code(
     "return 1\nx = 2\n",
 )
 DATA_PATH = _code(
-    "data-path", "error", "{message}",
+    "data-path", "error", VARIES,
     "A dataset path that names no data file: empty, with control characters, too long, or "
     "in the folders of devices and system state (/dev, /proc, /sys).",
     "ct = data3d('/dev/zero')\nreturn 0\n",
 )
+DATA_PATH_EMPTY = _message(DATA_PATH, "a dataset path cannot be empty")
+DATA_PATH_CONTROL = _message(
+    DATA_PATH, "a dataset path cannot contain the control character {char!r}")
+DATA_PATH_TOO_LONG = _message(
+    DATA_PATH, "this dataset path has {length} characters; a path has at most {limit}")
+DATA_PATH_SYSTEM = _message(
+    DATA_PATH, "{path!r} is in {folder}, which holds devices and system state, not data")
 FLOAT_RANGE = _code(
     "float-range", "error", "float literal {value} does not fit in a 32-bit float",
     "A float literal beyond the 32-bit range the kernels use (about 3.4e38).",

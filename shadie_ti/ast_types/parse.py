@@ -27,6 +27,7 @@ import os
 import re
 import struct
 import warnings
+from typing import Protocol
 
 from . import messages as m
 from .builtins import (
@@ -96,6 +97,18 @@ _BITOPS = {ast.BitOr: "|", ast.BitAnd: "&", ast.BitXor: "^", ast.LShift: "<<",
 _CMPOPS = {ast.Eq: "==", ast.NotEq: "!=", ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">",
            ast.GtE: ">="}
 _SWIZZLE_SETS = ("xyzw", "rgba")
+#: what a declaration's argument may be
+LiteralValue = bool | int | float | str
+
+
+class _Located(Protocol):
+    """A Python AST node with a position: statements, expressions, arguments, keywords."""
+
+    lineno: int
+    col_offset: int
+    end_lineno: int | None
+    end_col_offset: int | None
+
 #: names a user function may not take besides the builtins: the loop forms and declarations
 RESERVED_CALLS = frozenset(("linspace", "range") + DATASET_KINDS + PARAM_KINDS)
 _CONTINUATION = re.compile(r"^(\*\*|//|[-+*/%@]|and\b|or\b|if\b|else\b|\.)")
@@ -129,16 +142,15 @@ def parse(source: str, path: str, sink: Sink) -> Module | None:
     except UnicodeEncodeError as err:  # a str from Python with a lone surrogate: not text
         line = source.count("\n", 0, err.start) + 1
         col = err.start - (source.rfind("\n", 0, err.start) + 1) + 1
-        sink.report(m.SYNTAX, Span(path, line, col, line, col + 1),
-                    message=f"the text contains {source[err.start]!r}, which is not a character")
+        sink.report(m.NOT_A_CHARACTER, Span(path, line, col, line, col + 1),
+                    char=source[err.start])
         return None
     nul = source.find("\x00")
     if nul >= 0:  # Python stops with no position; say where it is
         line = source.count("\n", 0, nul) + 1
         col = nul - (source.rfind("\n", 0, nul) + 1) + 1
-        sink.report(m.SYNTAX, Span(path, line, col, line, col + 1),
-                    ("a shader is text: remove the NUL, or save the file as UTF-8 text",),
-                    message="the file contains a NUL character (\\x00)")
+        sink.report(m.NUL_CHARACTER, Span(path, line, col, line, col + 1),
+                    ("a shader is text: remove the NUL, or save the file as UTF-8 text",))
         return None
     try:
         with warnings.catch_warnings():
@@ -166,8 +178,9 @@ def _report_syntax_error(err: SyntaxError, source: str, path: str, sink: Sink) -
     indent = len(text) - len(stripped)
     if isinstance(err, IndentationError) or col <= indent:
         col = indent + 1
-    end_col = len(text.rstrip()) + 1 if err.end_offset in (None, -1, 0) or \
-        (err.end_lineno or line) != line else max(err.end_offset, col + 1)
+    end_offset = err.end_offset
+    end_col = len(text.rstrip()) + 1 if end_offset is None or end_offset in (-1, 0) or \
+        (err.end_lineno or line) != line else max(end_offset, col + 1)
     if isinstance(err, IndentationError):
         end_col = len(text.rstrip()) + 1
     notes = []
@@ -245,8 +258,8 @@ def _int_value(node: Expr) -> int | None:
         value = _int_value(node.operand)
         return None if value is None else (-value if node.op == "-" else value)
     if isinstance(node, BinOp):
-        value = _folded_int(node.op, node.left, node.right)
-        return value if isinstance(value, int) else None
+        folded = _folded_int(node.op, node.left, node.right)
+        return folded if isinstance(folded, int) else None
     return None
 
 
@@ -290,7 +303,7 @@ class _Converter:
             self.char_cols[line] = cols
         return cols[min(byte_col, len(cols) - 1)] + 1
 
-    def span(self, node: ast.AST) -> Span:
+    def span(self, node: _Located) -> Span:
         line = node.lineno
         end_line = node.end_lineno or line
         col = self._char_col(line, node.col_offset)
@@ -305,18 +318,18 @@ class _Converter:
         text = self.line_bytes[span.line - 1].decode("utf-8", "replace").rstrip()
         return Span(self.path, span.line, span.col, span.line, len(text) + 1)
 
-    def segment(self, node: ast.AST) -> str:
+    def segment(self, node: _Located) -> str:
         """The source text of `node` (its first line), shortened for a message."""
-        line, end_line = node.lineno, node.end_lineno or node.lineno  # type: ignore[attr-defined]
+        line, end_line = node.lineno, node.end_lineno or node.lineno
         if not 1 <= line <= len(self.line_bytes):
             return "?"
         data = self.line_bytes[line - 1]
-        end = node.end_col_offset if end_line == line else len(data)  # type: ignore[attr-defined]
-        return _short(data[node.col_offset:end].decode("utf-8", "replace"))  # type: ignore[attr-defined]
+        end = node.end_col_offset if end_line == line else len(data)
+        return _short(data[node.col_offset:end].decode("utf-8", "replace"))
 
     # ------------------------------------------------------------------ errors
 
-    def unsupported(self, node: ast.AST, what: str | None = None,
+    def unsupported(self, node: _Located, what: str | None = None,
                     notes: tuple[str, ...] = ()) -> None:
         if what is None:
             what = _CONSTRUCT_NAMES.get(type(node), f"'{type(node).__name__}'")
@@ -331,11 +344,10 @@ class _Converter:
         body: list[Stmt] = []
         for node in tree.body:
             kind = _declaration_kind(node)
-            if kind is not None:
-                decl = self.declaration(node, kind)  # type: ignore[arg-type]
+            if kind is not None and isinstance(node, ast.Assign):
+                decl = self.declaration(node, kind)
                 if decl is None:
-                    self.poisoned.update(t.id for t in node.targets  # type: ignore[union-attr]
-                                         if isinstance(t, ast.Name))
+                    self.poisoned.update(t.id for t in node.targets if isinstance(t, ast.Name))
                 if isinstance(decl, DatasetDecl):
                     datasets.append(decl)
                 elif isinstance(decl, ParamDecl):
@@ -349,7 +361,7 @@ class _Converter:
         return Module(self.path, self.source, tuple(datasets), tuple(params), tuple(functions),
                       tuple(body), frozenset(self.poisoned))
 
-    def _claim_name(self, name: str, node: ast.AST, kind: str) -> bool:
+    def _claim_name(self, name: str, node: _Located, kind: str) -> bool:
         if name in PREDEFINED:
             self.sink.report(m.BUILTIN_NAME, self.span(node), name=name, kind=kind,
                              what=f"the predefined name {name} ({PREDEFINED[name][1]})")
@@ -406,15 +418,16 @@ class _Converter:
             self.sink.report(m.DECL_PLACE, self.span(node), func=kind, what=what)
             return None
         name = node.targets[0].id
-        args = [self.literal(a, kind) for a in call.args]
-        kwargs = {k.arg: (self.literal(k.value, kind), k) for k in call.keywords
-                  if k.arg is not None}
+        read = [self.literal(a, kind) for a in call.args]
+        read_kw = {k.arg: (self.literal(k.value, kind), k) for k in call.keywords
+                   if k.arg is not None}
         for k in call.keywords:
             if k.arg is None:
                 self.unsupported(k.value, "'**' unpacking")
                 return None
-        if any(isinstance(a, _Bad) for a in args) or any(
-                isinstance(v, _Bad) for v, _ in kwargs.values()):
+        args = [a for a in read if not isinstance(a, _Bad)]
+        kwargs = {key: (v, k) for key, (v, k) in read_kw.items() if not isinstance(v, _Bad)}
+        if len(args) != len(read) or len(kwargs) != len(read_kw):
             return None
         if not self._claim_name(name, node.targets[0], what):
             return None
@@ -422,8 +435,8 @@ class _Converter:
             return self.dataset(node, name, kind, args, kwargs)
         return self.parameter(node, name, kind, args, kwargs)
 
-    def literal(self, node: ast.expr, func: str) -> object:
-        value: object
+    def literal(self, node: ast.expr, func: str) -> LiteralValue | _Bad:
+        value: LiteralValue
         if isinstance(node, ast.Constant) and isinstance(node.value, (bool, int, float, str)):
             value = node.value
         elif (isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd))
@@ -432,10 +445,9 @@ class _Converter:
               and not isinstance(node.operand.value, bool)):
             value = -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
         else:
-            self.sink.report(m.DECL_ARGS, self.span(node), message=(
-                f"arguments of {func} must be literals (numbers, strings, True or False)"),
-                notes=("declarations are read before the shader runs, so they cannot "
-                       "use names or expressions",))
+            self.sink.report(m.DECL_ARGS_NOT_LITERAL, self.span(node), notes=(
+                "declarations are read before the shader runs, so they cannot use names or "
+                "expressions",), func=func)
             return _Bad()
         if isinstance(value, int) and not isinstance(value, bool) and not (
                 INT_MIN <= value <= INT_MAX):
@@ -446,54 +458,56 @@ class _Converter:
             return _Bad()
         return value
 
-    def dataset(self, node: ast.Assign, name: str, kind: str, args: list,
-                kwargs: dict) -> DatasetDecl | None:
+    def dataset(self, node: ast.Assign, name: str, kind: str, args: list[LiteralValue],
+                kwargs: dict[str, tuple[LiteralValue, ast.keyword]]) -> DatasetDecl | None:
         call = node.value
         if len(args) != 1 or not isinstance(args[0], str):
-            self.sink.report(m.DECL_ARGS, self.span(call), message=(
-                f"{kind} takes one path string, as in {name} = {kind}('data/ct'), "
-                "then keyword options"))
+            self.sink.report(m.DECL_ARGS_PATH, self.span(call), kind=kind, name=name)
             return None
         problem = _path_problem(args[0], self.path)
         if problem is not None:
-            message, notes = problem
-            self.sink.report(m.DATA_PATH, self.span(call.args[0]), notes, message=message)
+            assert isinstance(call, ast.Call)  # as `declaration` checked
+            message, notes, fields = problem
+            self.sink.report(message, self.span(call.args[0]), notes, **fields)
             return None
-        options = []
+        options: list[tuple[str, bool | int | float | str]] = []
         for key, (value, kw) in kwargs.items():
             if key not in DATASET_OPTIONS:
                 close = difflib.get_close_matches(key, DATASET_OPTIONS, n=1)
-                notes = [f"did you mean '{close[0]}'?"] if close else []
-                notes.append("options: " + ", ".join(DATASET_OPTIONS))
-                self.sink.report(m.DECL_OPTION, self.span(kw), notes,
-                                 message=f"unknown option '{key}' for {kind}")
+                hints = [f"did you mean '{close[0]}'?"] if close else []
+                hints.append("options: " + ", ".join(DATASET_OPTIONS))
+                self.sink.report(m.DECL_OPTION_UNKNOWN, self.span(kw), hints, key=key,
+                                 kind=kind)
                 continue
             want, _ = DATASET_OPTIONS[key]
             bad_bool = isinstance(value, bool) and want is not bool
             if bad_bool or not isinstance(value, want):
-                wanted = {bool: "True or False", str: "a string"}.get(want, "a number")  # type: ignore[call-overload]
-                self.sink.report(m.DECL_OPTION, self.span(kw.value),
-                                 message=f"option '{key}' must be {wanted}, not {value!r}")
+                wanted = "True or False" if want is bool else "a string" if want is str \
+                    else "a number"
+                self.sink.report(m.DECL_OPTION_TYPE, self.span(kw.value), key=key,
+                                 want=wanted, value=value)
                 continue
             allowed = DATASET_OPTION_VALUES.get(key)
             if allowed and value not in allowed:
-                self.sink.report(m.DECL_OPTION, self.span(kw.value), message=(
-                    f"option '{key}' must be one of {', '.join(map(repr, allowed))}, "
-                    f"not {value!r}"))
+                self.sink.report(m.DECL_OPTION_VALUE, self.span(kw.value), key=key,
+                                 allowed=", ".join(map(repr, allowed)), value=value)
                 continue
             if key == "periodic" and kind != "data4d":
-                self.sink.report(m.DECL_OPTION, self.span(kw),
-                                 message=f"option 'periodic' applies to data4d only, not {kind}")
+                self.sink.report(m.DECL_OPTION_PERIODIC, self.span(kw), kind=kind)
                 continue
             if key == "prefilter" and kind not in ("data3d", "data4d"):
-                self.sink.report(m.DECL_OPTION, self.span(kw), message=(
-                    f"option 'prefilter' applies to data3d and data4d only, not {kind}"))
+                self.sink.report(m.DECL_OPTION_PREFILTER, self.span(kw), kind=kind)
                 continue
             options.append((key, value))
+        chosen = dict(options)
+        if chosen.get("dtype") == "int16" and chosen.get("prefilter"):
+            # B-spline coefficients are not whole numbers: int16 would round them
+            self.sink.report(m.DECL_OPTION_INT16_PREFILTER, self.span(kwargs["dtype"][1].value))
+            options = [(k, v) for k, v in options if k != "dtype"]
         return DatasetDecl(name, kind, args[0], tuple(options), self.span(node))
 
-    def parameter(self, node: ast.Assign, name: str, kind: str, args: list,
-                  kwargs: dict) -> ParamDecl | None:
+    def parameter(self, node: ast.Assign, name: str, kind: str, args: list[LiteralValue],
+                  kwargs: dict[str, tuple[LiteralValue, ast.keyword]]) -> ParamDecl | None:
         call = node.value
         size = {"float2_param": 2, "float3_param": 3, "float4_param": 4}.get(kind, 1)
         if kind == "bool_param":
@@ -504,85 +518,82 @@ class _Converter:
             names = ["default", "min", "max", "key"]
         allowed_kw = (["default", "key"] if kind == "bool_param" else
                       ["min", "max", "key"] if size > 1 else names)
-        values: dict[str, object] = {}
+        values: dict[str, LiteralValue] = {}
         if len(args) > len(names):
-            self.sink.report(m.DECL_ARGS, self.span(call), message=(
-                f"{kind} takes at most {len(names)} arguments ({', '.join(names)}), "
-                f"got {len(args)}"))
+            self.sink.report(m.DECL_ARGS_TOO_MANY, self.span(call), kind=kind,
+                             most=len(names), names=", ".join(names), got=len(args))
             return None
         values.update(zip(names, args))
-        for key, (value, kw) in kwargs.items():
-            if key not in allowed_kw or key in values:
-                why = "given twice" if key in values else "not an option"
-                self.sink.report(m.DECL_ARGS, self.span(kw), message=(
-                    f"'{key}' is {why} of {kind} (it takes {', '.join(names)}"
-                    + (", min=, max=, key=" if size > 1 else "") + ")"))
+        for option, (value, kw) in kwargs.items():
+            if option not in allowed_kw or option in values:
+                why = "given twice" if option in values else "not an option"
+                self.sink.report(m.DECL_ARGS_KEYWORD, self.span(kw), key=option, why=why,
+                                 kind=kind, names=", ".join(names)
+                                 + (", min=, max=, key=" if size > 1 else ""))
                 return None
-            values[key] = value
+            values[option] = value
         numbers = names[:size] if size > 1 else ["default"]
         missing = [n for n in numbers if n not in values]
         if missing:
-            self.sink.report(m.DECL_ARGS, self.span(call), message=(
-                f"{kind} needs {' and '.join(missing)}"))
+            self.sink.report(m.DECL_ARGS_MISSING, self.span(call), kind=kind,
+                             missing=" and ".join(missing))
             return None
-        key = values.get("key")
-        if key is not None and not (isinstance(key, str) and len(key) == 1):
-            self.sink.report(m.DECL_KEY, self.span(call), message=(
-                f"the key of '{name}' must be one character, as in 'T', not {key!r}"))
+        raw_key = values.get("key")
+        if raw_key is not None and not (isinstance(raw_key, str) and len(raw_key) == 1):
+            self.sink.report(m.DECL_KEY_LENGTH, self.span(call), name=name, key=raw_key)
             return None
+        key = raw_key if isinstance(raw_key, str) else None
         if isinstance(key, str) and not key.isprintable():  # it is printed, in the panel too
-            self.sink.report(m.DECL_KEY, self.span(call), message=(
-                f"the key of '{name}' must be a printable character, not {key!r}"))
+            self.sink.report(m.DECL_KEY_PRINTABLE, self.span(call), name=name, key=key)
             return None
         if isinstance(key, str) and key in self.keys:
-            self.sink.report(m.DECL_KEY, self.span(call), message=(
-                f"key '{key}' is already used by parameter '{self.keys[key]}'"))
+            self.sink.report(m.DECL_KEY_TAKEN, self.span(call), key=key, other=self.keys[key])
             return None
         # Every value must be of the parameter's kind.
         if kind == "bool_param":
-            if not isinstance(values["default"], bool):
-                self.sink.report(m.DECL_ARGS, self.span(call), message=(
-                    f"bool_param's default must be True or False, not {values['default']!r}"))
+            flag = values["default"]
+            if not isinstance(flag, bool):
+                self.sink.report(m.DECL_ARGS_BOOL_DEFAULT, self.span(call), value=flag)
                 return None
             if key:
                 self.keys[key] = name
-            return ParamDecl(name, kind, values["default"], None, None, key, self.span(node),
-                             BOOLEAN)  # type: ignore[arg-type]
+            return ParamDecl(name, kind, flag, None, None, key, self.span(node), BOOLEAN)
         want_int = kind == "int_param"
+        numeric: dict[str, int | float] = {}
         for field in numbers + ["min", "max"]:
             if field not in values:
                 continue
             value = values[field]
-            ok = (isinstance(value, int) if want_int else isinstance(value, (int, float))) \
-                and not isinstance(value, bool)
-            if not ok:
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or (
+                    want_int and not isinstance(value, int)):
                 want = "an int" if want_int else "a number"
-                self.sink.report(m.DECL_ARGS, self.span(call), message=(
-                    f"{field} of {kind} must be {want}, not {value!r}"))
+                self.sink.report(m.DECL_ARGS_VALUE_TYPE, self.span(call), field=field,
+                                 kind=kind, want=want, value=value)
                 return None
-        components = [values[n] for n in numbers]
-        lo, hi = values.get("min"), values.get("max")
+            numeric[field] = value
+        components = [numeric[n] for n in numbers]
+        lo, hi = numeric.get("min"), numeric.get("max")
         if lo is None or hi is None:
             # No range given: a slider around the default (documented in docs/language.md).
-            lo = min(0, 2 * min(components)) if lo is None else lo  # type: ignore[type-var]
-            hi = max(1, 2 * max(components)) if hi is None else hi  # type: ignore[type-var]
+            lo = min(0, 2 * min(components)) if lo is None else lo
+            hi = max(1, 2 * max(components)) if hi is None else hi
             if want_int:  # the slider of an int stays within the ints the kernels hold
-                lo, hi = max(lo, INT_MIN), min(hi, INT_MAX)  # type: ignore[type-var]
-        widened_lo = min([lo, hi] + components)  # type: ignore[type-var]
-        widened_hi = max([lo, hi] + components)  # type: ignore[type-var]
+                lo, hi = max(lo, INT_MIN), min(hi, INT_MAX)
+        widened_lo = min([lo, hi, *components])
+        widened_hi = max([lo, hi, *components])
         if (widened_lo, widened_hi) != (lo, hi):
             self.sink.report(m.PARAM_RANGE, self.span(call), func=kind,
                              lo=_literal_text(widened_lo), hi=_literal_text(widened_hi),
                              notes=(f"the default lies outside [min, max] = "
                                     f"[{_literal_text(lo)}, {_literal_text(hi)}]"
-                                    if lo <= hi else  # type: ignore[operator]
-                                    "min is greater than max",))
+                                    if lo <= hi else "min is greater than max",))
         if key:
             self.keys[key] = name
-        default = tuple(float(c) for c in components) if size > 1 else components[0]
+        default: float | tuple[float, ...] = \
+            tuple(float(c) for c in components) if size > 1 else components[0]
         ptype = INT if want_int else (FLOAT if size == 1 else Vec("float", size))
-        return ParamDecl(name, kind, default, widened_lo, widened_hi, key,  # type: ignore[arg-type]
-                         self.span(node), ptype)
+        return ParamDecl(name, kind, default, widened_lo, widened_hi, key, self.span(node),
+                         ptype)
 
     # ------------------------------------------------------------------ statements
 
@@ -721,16 +732,14 @@ class _Converter:
         if node.orelse:
             self.unsupported(node.orelse[0], "'else' after a loop")
         if not isinstance(node.target, ast.Name):
-            self.sink.report(m.LOOP_FORM, self.span(node.target),
-                             message="a for loop has one loop variable, as in 'for t in ...'")
+            self.sink.report(m.LOOP_FORM_TARGET, self.span(node.target))
             self.statements(node.body)
             return None
         it = node.iter
         form = it.func.id if (isinstance(it, ast.Call) and isinstance(it.func, ast.Name)) else None
         if form not in ("linspace", "range"):
-            self.sink.report(m.LOOP_FORM, self.span(it), message=(
-                "a for loop runs over linspace(a, b, n) or range(...)"),
-                notes=("march a ray with 'for t in linspace(0.0, 1.0, steps):'",))
+            self.sink.report(m.LOOP_FORM_ITERABLE, self.span(it),
+                             ("march a ray with 'for t in linspace(0.0, 1.0, steps):'",))
             self.statements(node.body)
             return None
         assert isinstance(it, ast.Call)
@@ -832,7 +841,8 @@ class _Converter:
             return BinOp(op, left, right, span)
         if isinstance(node, ast.UnaryOp):
             if (isinstance(node.op, ast.USub) and isinstance(node.operand, ast.Constant)
-                    and type(node.operand.value) in (int, float)):
+                    and isinstance(node.operand.value, (int, float))
+                    and not isinstance(node.operand.value, bool)):
                 # a negative literal: folded first, so -2147483648 is in range
                 value = -node.operand.value
                 if isinstance(value, int) and not INT_MIN <= value <= INT_MAX:
@@ -867,7 +877,7 @@ class _Converter:
         if isinstance(node, ast.Call):
             return self.call(node)
         if isinstance(node, ast.Attribute):
-            value = self.expr(node.value)
+            base = self.expr(node.value)
             attr = node.attr
             if not (1 <= len(attr) <= 4 and set(attr) <= set("xyzwrgba")):
                 hint = (f"call '{attr}(...)' directly: Shadie has no modules"
@@ -878,28 +888,26 @@ class _Converter:
                 self.unsupported(node, f"attribute access '.{attr}'", notes=(hint,))
                 return None
             if not any(set(attr) <= set(letters) for letters in _SWIZZLE_SETS):
-                self.sink.report(m.SWIZZLE, span, message=(
-                    f"'.{attr}' mixes the letter sets xyzw and rgba"),
-                    notes=("use one set per swizzle: '.xyz' or '.rgb'",))
+                self.sink.report(m.SWIZZLE_MIXED, span,
+                                 ("use one set per swizzle: '.xyz' or '.rgb'",), components=attr)
                 return None
-            if value is None:
+            if base is None:
                 return None
-            return Swizzle(value, attr, span)
+            return Swizzle(base, attr, span)
         if isinstance(node, ast.Subscript):
-            value = self.expr(node.value)
+            base = self.expr(node.value)
             index = node.slice
             literal = index.value if isinstance(index, ast.Constant) else None
             if (isinstance(index, ast.UnaryOp) and isinstance(index.op, ast.USub)
                     and isinstance(index.operand, ast.Constant)):
                 literal = -index.operand.value if isinstance(index.operand.value, int) else None
             if not isinstance(literal, int) or isinstance(literal, bool):
-                self.sink.report(m.INDEX, self.span(index), message=(
-                    "a vector index must be a constant int, as in v[0]"),
-                    notes=("use a swizzle such as v.x, or an if/else over the components",))
+                self.sink.report(m.INDEX_NOT_CONSTANT, self.span(index), (
+                    "use a swizzle such as v.x, or an if/else over the components",))
                 return None
-            if value is None:
+            if base is None:
                 return None
-            return Index(value, literal, span)
+            return Index(base, literal, span)
         self.unsupported(node)
         return None
 
@@ -914,12 +922,13 @@ class _Converter:
                                  notes=("compare values with == or !=",))
                 return None
             ops.append(_CMPOPS[type(op)])
-        if any(o is None for o in operands):
+        checked = [o for o in operands if o is not None]
+        if len(checked) != len(operands):
             return None
         span = self.span(node)
         parts = [Compare(op, a, b, Span(span.file, a.span.line, a.span.col, b.span.end_line,
-                                         b.span.end_col))  # type: ignore[union-attr]
-                 for op, a, b in zip(ops, operands, operands[1:])]
+                                         b.span.end_col))
+                 for op, a, b in zip(ops, checked, checked[1:])]
         if len(parts) == 1:
             return parts[0]
         return BoolOp("and", tuple(parts), span)
@@ -943,9 +952,8 @@ class _Converter:
                 "dataset" if name in DATASET_KINDS else "parameter"))
             return None
         if name in ("linspace", "range"):
-            self.sink.report(m.LOOP_FORM, span, message=(
-                f"{name}(...) may only be used as the range of a for loop"),
-                notes=(f"write 'for t in {name}(...):'",))
+            self.sink.report(m.LOOP_FORM_OUTSIDE, span, (f"write 'for t in {name}(...):'",),
+                             name=name)
             return None
         ok = True
         for arg in node.args:
@@ -966,25 +974,26 @@ class _Bad:
     """A declaration argument that was already reported."""
 
 
-def _path_problem(path: str, shader: str) -> tuple[str, tuple[str, ...]] | None:
-    """Why the dataset path `path` of the shader at `shader` can name no data file, or None.
+def _path_problem(path: str, shader: str
+                  ) -> tuple[m.Message, tuple[str, ...], dict[str, object]] | None:
+    """Why the dataset path `path` of the shader at `shader` can name no data file (the
+    message, its notes and its fields), or None.
 
     Lexical only (nothing is opened): the readers refuse device files where they are.
     """
     if not path.strip():
-        return "a dataset path cannot be empty", (
-            "name the file or folder, relative to the shader's folder: data3d('data/ct')",)
+        return m.DATA_PATH_EMPTY, (
+            "name the file or folder, relative to the shader's folder: data3d('data/ct')",), {}
     control = next((c for c in path if ord(c) < 32 or 127 <= ord(c) < 160), None)
     if control is not None:
-        return f"a dataset path cannot contain the control character {control!r}", ()
+        return m.DATA_PATH_CONTROL, (), {"char": control}
     if len(path) > MAX_PATH_CHARS:
-        return (f"this dataset path has {len(path)} characters; a path has at most "
-                f"{MAX_PATH_CHARS}"), ()
+        return m.DATA_PATH_TOO_LONG, (), {"length": len(path), "limit": MAX_PATH_CHARS}
     full = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(shader)), path))
     for folder in SYSTEM_FOLDERS:
         if full == folder or full.startswith(folder + os.sep):
-            return (f"{_short(path)!r} is in {folder}, which holds devices and system state, "
-                    "not data"), ("datasets are read from regular files and folders",)
+            return m.DATA_PATH_SYSTEM, ("datasets are read from regular files and folders",), \
+                {"path": _short(path), "folder": folder}
     return None
 
 

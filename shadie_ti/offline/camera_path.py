@@ -14,12 +14,16 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..runtime import DEFAULT_DISTANCE, DEFAULT_FOV
 
 KEYS = ("yaw", "pitch", "distance", "fov", "pan_x", "pan_y")
+#: (T, the camera's values in KEYS order); the distance is None in every keyframe or in none
+#: (None: each frame framed, as `Shader.render` does)
+Keyframe = tuple[float, tuple[float | None, ...]]
 
 
 class PathError(ValueError):
@@ -33,10 +37,11 @@ class CameraPath:
     distance: float | None = DEFAULT_DISTANCE  # None: the box framed
     fov: float = DEFAULT_FOV
     orbit: float = 0.0
-    keyframes: tuple[tuple[float, tuple[float, ...]], ...] = ()  # (T, values in KEYS order)
+    keyframes: tuple[Keyframe, ...] = ()
 
     def at(self, i: int, count: int, time: float) -> dict:
         """The camera of frame i of `count`, shown at shader time `time` (render kwargs)."""
+        values: tuple[float | None, ...]
         if self.keyframes:
             values = _interpolate(self.keyframes, time)
         else:
@@ -63,8 +68,8 @@ def read_path(path: str | Path, start: CameraPath) -> CameraPath:
         raise PathError(f"{path}: error: not JSON: {err}") from None
     if not isinstance(entries, list) or not entries:
         raise PathError(f"{path}: error: a camera path is a non-empty JSON list of keyframes")
-    current = [start.yaw, start.pitch, start.distance, start.fov, 0.0, 0.0]
-    keyframes = []
+    current: list[float | None] = [start.yaw, start.pitch, start.distance, start.fov, 0.0, 0.0]
+    keyframes: list[Keyframe] = []
     for n, entry in enumerate(entries, 1):
         if not isinstance(entry, dict) or "time" not in entry:
             raise PathError(f"{path}: error: keyframe {n} is not an object with a \"time\"")
@@ -89,13 +94,14 @@ def read_path(path: str | Path, start: CameraPath) -> CameraPath:
         if "distance" in entry and keyframes and keyframes[0][1][2] is None:
             raise PathError(f"{path}: error: keyframe {n} gives a distance and the first "
                             "does not; give the first one a distance too (or --distance)")
-        if current[2] is not None and current[2] <= 0 or not 0 < current[3] < 180:
+        distance, fov = current[2], current[3]
+        if distance is not None and distance <= 0 or fov is None or not 0 < fov < 180:
             raise PathError(f"{path}: error: keyframe {n} needs distance > 0 and 0 < fov < 180")
         keyframes.append((time, tuple(current)))
     return CameraPath(start.yaw, start.pitch, start.distance, start.fov, 0.0, tuple(keyframes))
 
 
-def _interpolate(keyframes, time: float) -> tuple[float, ...]:
+def _interpolate(keyframes: Sequence[Keyframe], time: float) -> tuple[float | None, ...]:
     times = [t for t, _ in keyframes]
     if time <= times[0]:
         return keyframes[0][1]
@@ -108,14 +114,17 @@ def _interpolate(keyframes, time: float) -> tuple[float, ...]:
     s = (time - t0) / h
     h00, h10, h01, h11 = (2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2,
                           s**3 - s**2)
-    return tuple(None if a is None else  # no distance: every frame framed (Shader.render)
+    return tuple(None if a is None or b is None else  # no distance: every frame framed
                  h00 * a + h10 * h * _slope(keyframes, k, j) + h01 * b
                  + h11 * h * _slope(keyframes, k + 1, j) for j, (a, b) in enumerate(zip(p0, p1)))
 
 
-def _slope(keyframes, k: int, j: int) -> float:
+def _slope(keyframes: Sequence[Keyframe], k: int, j: int) -> float:
     """Central difference at keyframe k (0 at the ends: the camera eases in and out)."""
     if k == 0 or k == len(keyframes) - 1 or keyframes[k][1][j] is None:
         return 0.0
     (ta, a), (tb, b) = keyframes[k - 1], keyframes[k + 1]
-    return (b[j] - a[j]) / (tb - ta)
+    before, after = a[j], b[j]
+    if before is None or after is None:
+        return 0.0
+    return (after - before) / (tb - ta)

@@ -23,11 +23,15 @@ import logging
 import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from ..runtime import Shader
+
 RETRIES = 2
-_JOBS: dict[str, object] = {}  # in each worker process: job key -> loaded Shader
+_JOBS: dict[str, Shader] = {}  # in each worker process: job key -> loaded Shader
 
 
 class ClusterError(Exception):
@@ -141,7 +145,7 @@ class Cluster:
 
     def prepare(self, job: Job, paths: list[Path], params: dict) -> None:
         """Steps 1 and 2 of the module docstring, on every worker."""
-        wanted = [str(Path(p).resolve()) for p in [job.shader, *paths]]
+        wanted = [str(Path(p).resolve()) for p in [Path(job.shader), *paths]]
         for worker, missing in sorted(self.client.run(_missing_paths, wanted).items()):
             if missing:
                 raise ClusterError(f"shadie: error: Dask worker {worker} cannot read "

@@ -86,7 +86,8 @@ def make_gallery(out: Path, shaders: Path, data: Path | None = None, size: int =
                    f"--yaw {VIEW['yaw']:g} --pitch {VIEW['pitch']:g} --time {VIEW['time']:g}")
         log(command)
         shader = load(path, arch=arch, datasets=datasets)
-        shader.render(size, size, **VIEW).save(images / name)
+        shader.render(size, size, yaw=VIEW["yaw"], pitch=VIEW["pitch"],
+                      time=VIEW["time"]).save(images / name)
         if movie and path.name == MOVIE:
             movie_file = f"{path.stem}.gif"
             log(f"shadie movie {path.name} -o {movie_file} --size {movie_size}x{movie_size} "

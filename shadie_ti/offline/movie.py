@@ -137,7 +137,7 @@ def check(spec: MovieSpec) -> None:
 def data_paths(spec: MovieSpec) -> dict[str, Path]:
     """The data files the shader reads (its declarations and the overrides), resolved."""
     from ..pipeline import compile
-    from ..volumes4d.readers import resolve_path
+    from ..volumes4d.registry import resolve_path
 
     out = {}
     if spec.shader.name.endswith(".ti.py"):
@@ -154,7 +154,7 @@ def data_paths(spec: MovieSpec) -> dict[str, Path]:
 
 def settings(spec: MovieSpec) -> dict:
     """What makes the frames what they are (the work folder's settings.json)."""
-    from ..ui.watch import signature
+    from ..volumes4d.files import signature
 
     text = spec.shader.read_bytes()
     data = {name: [str(path), repr(signature(path))] for name, path in data_paths(spec).items()}

@@ -31,12 +31,13 @@ from __future__ import annotations
 import ast
 import re
 from dataclasses import dataclass
+from typing import TypeVar
 
 from .. import __version__
 from ..ast_types import nodes as n
 from ..ast_types.builtins import BUILTINS
 from ..ast_types.types import FLOAT, INT, DataType, Scalar, Type, Vec
-from . import skipping
+from . import resident, skipping
 from .rays import LoopFacts, RayFinder, RaySite, parse_query
 
 WHILE_CAP = 2**20
@@ -90,6 +91,8 @@ def emit(typed: n.TypedModule, skip: bool = True, count_samples: bool = False) -
 
 # ---------------------------------------------------------------------- ast helpers
 
+_S = TypeVar("_S", bound=ast.stmt)
+
 
 def _name(id_: str, ctx: ast.expr_context | None = None) -> ast.Name:
     return ast.Name(id_, ctx or ast.Load())
@@ -107,7 +110,7 @@ def _call(func: str, *args: ast.expr) -> ast.Call:
     return ast.Call(_attr(func), list(args), [])
 
 
-def _const(value: object) -> ast.Constant:
+def _const(value: bool | int | float | str | None) -> ast.Constant:
     return ast.Constant(value)
 
 
@@ -116,7 +119,12 @@ def _assign(target: str | ast.expr, value: ast.expr) -> ast.Assign:
     return ast.Assign([node], value, lineno=0)
 
 
-def _tagged(stmt: ast.stmt, line: int) -> ast.stmt:
+def _tuple_assign(targets: tuple[str, ...], value: ast.expr) -> ast.Assign:
+    store = ast.Tuple([_name(t, ast.Store()) for t in targets], ast.Store())
+    return ast.Assign([store], value, lineno=0)
+
+
+def _tagged(stmt: _S, line: int) -> _S:
     """Tag `stmt`, and the statements inside it that have no line yet, with `line`."""
     for node in ast.walk(stmt):
         if isinstance(node, ast.stmt) and (node is stmt or not hasattr(node, LINE_TAG)):
@@ -192,6 +200,8 @@ class _Emitter:
             functions.append(self.function(self.instance_names[key], inst.params,
                                            inst.param_types, inst.body, inst.result))
         functions.append(self.function("_s_shader", (), (), self.typed.body, self.typed.result))
+        known = resident.known_frames(self.typed)
+        probe, sites = self.probe(known) if known else (None, {})
         if self.reads_jitter:  # the footer passes the pixel's jitter (footer.pixel_jittered)
             for function in functions:
                 function.args.args.insert(2, ast.arg("u_jitter"))
@@ -214,6 +224,8 @@ class _Emitter:
             "skipping": sorted(self.skipping),
             "time": self.reads_time,
         }
+        if sites:  # the 4D frames `_s_probe` computes, per dataset: slots of ctx.wanted
+            table["frames_known"] = sites
         build_body: list[ast.stmt] = [
             _assign("_u", _attr("_ctx.uniforms")),
             _assign("_i", _attr("_ctx.int_uniforms")),
@@ -224,10 +236,16 @@ class _Emitter:
             for method in tables[d.name]:
                 build_body.append(_assign(f"_t_{d.name}_{method}", ast.Subscript(
                     _attr(f"_d_{d.name}.tables"), _const(method), ast.Load())))
+                build_body.append(_assign(f"_m_{d.name}_{method}",
+                                          _attr(f"_t_{d.name}_{method}.macro")))
         if self.count_samples:
             build_body.append(_assign("_s_counts", _attr("_ctx.counters")))
         build_body.append(_assign("_s_frames", _attr("_ctx.frames")))
         build_body.extend(functions)
+        if probe is not None:
+            build_body += [_assign("_s_wanted", _attr("_ctx.wanted")), probe,
+                           _assign(ast.Attribute(_name("_ctx"), "probe", ast.Store()),
+                                   _name("_s_probe"))]
         build_body.append(self.kernel())
         build_body.append(ast.Return(_name("_s_render")))
         build = ast.FunctionDef("build", ast.arguments([], [ast.arg("_ctx")], None, [], [], None,
@@ -258,6 +276,36 @@ class _Emitter:
         kernel = ast.parse(src).body[0]
         assert isinstance(kernel, ast.FunctionDef)
         return kernel
+
+    def probe(self, known: dict[str, resident.KnownFrames]
+              ) -> tuple[ast.FunctionDef, dict[str, list[int]]]:
+        """`_s_probe()`: the frame pair of every 4D query whose frame depends only on T
+        and parameters (resident.py), into `ctx.wanted`, computed as the shader does."""
+        self.params_read = set()
+        statements: list[ast.stmt] = []
+        assigned: set[int] = set()
+        sites: dict[str, list[int]] = {}
+        writes: list[ast.stmt] = []
+        for d in self.module_node.datasets:
+            if d.name not in known:
+                continue
+            for a in known[d.name].assignments:
+                if id(a) not in assigned:
+                    assigned.add(id(a))
+                    statements += [_tagged(x, a.span.line) for x in self.block((a,), loops=0)]
+            for frame in known[d.name].frames:
+                slot = ast.Subscript(_name("_s_wanted"), _const(len(writes)), ast.Store())
+                sites.setdefault(d.name, []).append(len(writes))
+                writes.append(_tagged(ast.Assign([slot], _call(
+                    "_sl.frame_pair", _name(f"_d_{d.name}"), self.expr(frame)), lineno=0),
+                    frame.span.line))
+        loads: list[ast.stmt] = [_assign(_user(p), self.param_value(p))
+                                 for p in sorted(self.params_read)]
+        line = min((getattr(w, LINE_TAG) for w in writes), default=1)
+        body = [_tagged(x, line) for x in loads] + statements + writes
+        kernel = ast.FunctionDef("_s_probe", ast.arguments([], [], None, [], [], None, []),
+                                 body, [_attr("ti.kernel")], None, lineno=0)
+        return kernel, sites
 
     def function(self, name: str, params: tuple[str, ...], types: tuple[Type, ...],
                  body: tuple[n.Stmt, ...], result: Type) -> ast.FunctionDef:
@@ -435,7 +483,8 @@ class _Emitter:
         result, self.result_after = self.result_after, None
         a, b, count, step, total = (self.fresh(s) for s in ("a", "b", "n", "h", "c"))
         line = stmt.span.line
-        head = [_assign(a, self.expr(stmt.start)), _assign(b, self.expr(stmt.stop)),
+        head: list[ast.stmt] = [_assign(a, self.expr(stmt.start)),
+                                _assign(b, self.expr(stmt.stop)),
                 _assign(count, self.expr(stmt.count)),
                 _assign(step, _call("_sl.linspace_step", _name(a), _name(b), _name(count))),
                 _assign(total, _call("_sl.linspace_count", _name(count)))]
@@ -452,43 +501,69 @@ class _Emitter:
             self.sites[call_id] = (site, index)
         t = _call("_sl.linspace_at", _name(a), _name(b), _name(count), _name(step), _name(index))
         flag = self.fresh("stop") if plan and _breaks(stmt.body) else None
-        body = [_tagged(_assign(_user(stmt.var.id), t), line)]
+        body: list[ast.stmt] = [_tagged(_assign(_user(stmt.var.id), t), line)]
         body += self.count(0, _const(1))
         body += self.loop_body(stmt.body, loops, flag)
         if plan is None:
-            loop = ast.For(_name(index, ast.Store()), _call("range", _name(total)), body, [])
-            return [_tagged(s, line) for s in head] + [loop]
+            plain = ast.For(_name(index, ast.Store()), _call("range", _name(total)), body, [])
+            return [_tagged(s, line) for s in head] + [plain]
         self.skipping.append(line)
         for dataset, method in plan.tables:
             self.tables.add((dataset, method))
-        chunk: list[ast.stmt] = []
-        if plan.stop is not None:  # the result can no longer change: stop the ray
-            rest = ast.BinOp(_name(total), ast.Sub(), _name(first))
-            chunk += plan.stop_prelude + [ast.If(plan.stop, self.count(1, rest) + [ast.Break()],
-                                                 [])]
+        # two levels: a macro brick's chunk is tested first (macro plan), and only where
+        # that proves nothing are its bricks' chunks tested (plan) and their samples run
+        mend = self.fresh("mend")
+        macro = skipping.plan(self, stmt, facts, rays, (a, b, count, step), first, mend,
+                              self.typed.instances, result, macro=True)
         lead = plan.lead
-        faces, spacing = self.fresh("faces"), self.fresh("spacing")
-        head.append(ast.Assign([ast.Tuple([_name(faces, ast.Store()), _name(spacing, ast.Store())],
-                                          ast.Store())],
-                               _call("_sl.chunk_steps", _name(f"_d_{lead.dataset}"),
-                                     *(_name(x) for x in (lead.start, lead.step, lead.inverse))),
-                               lineno=0))
-        chunk += [_assign(end, _call("_sl.chunk_end", _name(faces), _name(first), _name(total))),
-                  _assign(faces, _call("_sl.chunk_advance", _name(faces), _name(spacing),
-                                       _name(end)))]
-        chunk += plan.prelude
-        skipped = ast.BinOp(_name(end), ast.Sub(), _name(first))
-        chunk.append(ast.If(plan.condition, self.count(1, skipped) + [
-            _assign(first, _name(end)), ast.Continue()], []))
-        chunk.append(ast.For(_name(index, ast.Store()), _call("range", _name(first), _name(end)),
-                             body, []))
+        ray = (_name(f"_d_{lead.dataset}"), *(_name(x) for x in (lead.start, lead.step,
+                                                                 lead.inverse)))
+        if flag is None and plan.stop is not None:
+            flag = self.fresh("stop")
         if flag:
             head.append(_assign(flag, _const(0)))
-            stop = ast.BoolOp(ast.Or(), [ast.Compare(_name(flag), [ast.NotEq()], [_const(0)]),
-                                         ast.Compare(_name("_s_done"), [ast.NotEq()],
-                                                     [_const(0)])])
-            chunk.append(ast.If(stop, [ast.Break()], []))
-        chunk.append(_assign(first, _name(end)))
+        fine: list[ast.stmt] = []
+        if plan.stop is not None:  # the result can no longer change: stop the ray
+            assert flag is not None
+            rest = ast.BinOp(_name(total), ast.Sub(), _name(first))
+            fine += plan.stop_prelude + [ast.If(plan.stop, self.count(1, rest) + [
+                _assign(flag, _const(1)), ast.Break()], [])]
+        faces, spacing = self.fresh("faces"), self.fresh("spacing")
+        mfaces, mspacing = self.fresh("mfaces"), self.fresh("mspacing")
+        fine += [_assign(end, _call("_sl.chunk_end", _name(faces), _name(first), _name(mend))),
+                 _assign(faces, _call("_sl.chunk_advance", _name(faces), _name(spacing),
+                                      _name(end)))]
+        fine += plan.prelude
+        skipped = ast.BinOp(_name(end), ast.Sub(), _name(first))
+        fine.append(ast.If(plan.condition, self.count(1, skipped) + [
+            _assign(first, _name(end)), ast.Continue()], []))
+        fine.append(ast.For(_name(index, ast.Store()), _call("range", _name(first), _name(end)),
+                            body, []))
+        stopped = ast.BoolOp(ast.Or(), [ast.Compare(_name(flag), [ast.NotEq()], [_const(0)]),
+                                        ast.Compare(_name("_s_done"), [ast.NotEq()],
+                                                    [_const(0)])]) if flag else None
+        if stopped is not None:
+            fine.append(ast.If(stopped, [ast.Break()], []))
+        fine.append(_assign(first, _name(end)))
+        chunk: list[ast.stmt] = [
+            _assign(mend, _call("_sl.chunk_end", _name(mfaces), _name(first), _name(total))),
+            _assign(mfaces, _call("_sl.chunk_advance", _name(mfaces), _name(mspacing),
+                                  _name(mend)))]
+        if macro is not None:
+            for dataset, method in macro.tables:
+                self.tables.add((dataset, method))
+            chunk += macro.prelude
+            mskipped = ast.BinOp(_name(mend), ast.Sub(), _name(first))
+            chunk.append(ast.If(macro.condition, self.count(1, mskipped) + [
+                _assign(first, _name(mend)), ast.Continue()], []))
+        chunk.append(_tuple_assign((faces, spacing), _call(
+            "_sl.chunk_steps", *ray, _name(first), _attr("_sl.BRICK_BITS"))))
+        chunk.append(ast.While(ast.Compare(_name(first), [ast.Lt()], [_name(mend)]),
+                               [_tagged(s, line) for s in fine], []))
+        if stopped is not None:
+            chunk.append(ast.If(stopped, [ast.Break()], []))
+        head.append(_tuple_assign((mfaces, mspacing), _call(
+            "_sl.chunk_steps", *ray, _const(0), _attr("_sl.MACRO_BRICK_BITS"))))
         head.append(_assign(first, _const(0)))
         loop = ast.While(ast.Compare(_name(first), [ast.Lt()], [_name(total)]),
                          [_tagged(s, line) for s in chunk], [])
@@ -502,7 +577,7 @@ class _Emitter:
         s0, s1, s2, j = (self.fresh(x) for x in ("start", "stop", "stride", "j"))
         head = [_assign(s0, start), _assign(s1, stop), _assign(s2, stride)]
         value = ast.BinOp(_name(s0), ast.Add(), ast.BinOp(_name(j), ast.Mult(), _name(s2)))
-        body = [_tagged(_assign(_user(stmt.var.id), value), stmt.span.line)]
+        body: list[ast.stmt] = [_tagged(_assign(_user(stmt.var.id), value), stmt.span.line)]
         body += self.loop_body(stmt.body, loops)
         loop = ast.For(_name(j, ast.Store()), _call("range", _call(
             "_sl.range_count", _name(s0), _name(s1), _name(s2))), body, [])
@@ -683,18 +758,21 @@ def _element_name(t: Type) -> str:
 
 def _base_name(e: n.Expr) -> n.Name:
     while not isinstance(e, n.Name):
-        e = e.value  # type: ignore[union-attr]
+        assert isinstance(e, (n.Swizzle, n.Index)), e  # an assignment target
+        e = e.value
     return e
 
 
 def _literal(value: object) -> ast.expr:
     if isinstance(value, dict):
-        return ast.Dict([_const(k) for k in value], [_literal(v) for v in value.values()])
+        return ast.Dict([_literal(k) for k in value], [_literal(v) for v in value.values()])
     if isinstance(value, list):
         return ast.List([_literal(v) for v in value], ast.Load())
     if isinstance(value, (int, float)) and not isinstance(value, bool) and value < 0:
         return ast.UnaryOp(ast.USub(), _const(-value))
-    return _const(value)
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return _const(value)
+    raise TypeError(f"not a literal: {value!r}")
 
 
 def _display_path(path: str) -> str:

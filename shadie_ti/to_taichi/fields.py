@@ -26,7 +26,8 @@ from __future__ import annotations
 import numpy as np
 import taichi as ti
 
-from ..volumes4d.dataset import Dataset, Options
+from ..volumes4d.dataset import Dataset, Options, is_source
+from ..volumes4d.stream import FrameSource, Streamed, raw_source, stream_into
 from . import lib
 from .footer import CAMERA_SIZE
 
@@ -42,9 +43,12 @@ class Fields:
     finalized (`finalize`), freed together (`destroy`)."""
 
     def __init__(self):
-        self._builder = ti.FieldsBuilder()
+        # made at the first declaration: no kernel may run while a builder is open, and
+        # volumes stream in (`allocated`) before anything is declared here
+        self._builder: ti.FieldsBuilder | None = None
         self._fills: list = []
         self._tree = None
+        self._early: list = []  # trees of fields made at once (`allocated`)
 
     def scalar(self, dtype, shape: tuple[int, ...] | int):
         field = ti.field(dtype)
@@ -58,6 +62,8 @@ class Fields:
 
     def _place(self, field, shape: tuple[int, ...] | int) -> None:
         shape = (shape,) if isinstance(shape, int) else tuple(shape)
+        if self._builder is None:
+            self._builder = ti.FieldsBuilder()
         self._builder.dense(ti.axes(*range(len(shape))), shape).place(field)
 
     def fill(self, field, values: np.ndarray) -> None:
@@ -68,13 +74,42 @@ class Fields:
         """Call `run()` once the tree exists (to fill a field piece by piece)."""
         self._fills.append(run)
 
+    def declared_now(self, declare):
+        """`declare(fields)` on fields of their own, finalized and filled at once, freed
+        with these: what is made from a streamed volume (its brick tables)."""
+        own = Fields()
+        made = declare(own)
+        own.finalize()
+        self._early.append(own)
+        return made
+
+    def allocated(self, dtype, size: int):
+        """A 1D field made now, in a tree of its own, to be filled before the rest is
+        declared: a volume streams into it, and its brick tables, declared after, are
+        computed from it. Freed with the others (`destroy`)."""
+        builder = ti.FieldsBuilder()
+        field = ti.field(dtype)
+        builder.dense(ti.i, size).place(field)
+        self._early.append(builder.finalize())
+        return field
+
     def finalize(self) -> None:
+        if self._builder is None:
+            self._builder = ti.FieldsBuilder()
         self._tree = self._builder.finalize()
         fills, self._fills = self._fills, []
         for run in fills:
             run()
 
     def destroy(self) -> None:
+        early, self._early = self._early, []
+        for tree in early:
+            tree.destroy()
+        if self._tree is None and self._builder is not None:
+            # declared but never finalized (a load that failed): an open builder would
+            # stop every later kernel of the process, so close it
+            builder, self._builder = self._builder, None
+            self._tree = builder.finalize()
         if self._tree is not None:
             tree, self._tree = self._tree, None
             tree.destroy()
@@ -91,9 +126,40 @@ class BrickTable:
                  fields: Fields):
         volumes = values if frames else values[None]
         ranges = np.stack([brick_ranges(v, footprint) for v in volumes])
+        self.bits = lib.BRICK_BITS
         self.bricks = tuple(int(n) for n in ranges.shape[1:4])
         self.values = fields.vector(2, ti.f32, ranges[..., 0].size)
         fields.fill(self.values, ranges.reshape(-1, 2).astype(np.float32))
+        #: the same ranges over macro bricks of `lib.MACRO`^3 bricks: a march loop first
+        #: tests a macro brick, and steps its bricks only where that proves nothing
+        self.macro = MacroTable(ranges, fields)
+
+
+class MacroTable:
+    """Per macro brick (`lib.MACRO` bricks a side, per frame), the union of its bricks'
+    ranges: it bounds every value a brick's range bounds."""
+
+    def __init__(self, ranges: np.ndarray, fields: Fields):
+        self.bits = lib.BRICK_BITS + lib.MACRO_BITS
+        self.values_np = macro_ranges(ranges)
+        self.bricks = tuple(int(n) for n in self.values_np.shape[1:4])
+        self.values = fields.vector(2, ti.f32, self.values_np[..., 0].size)
+        fields.fill(self.values, self.values_np.reshape(-1, 2))
+
+
+def macro_ranges(ranges: np.ndarray, factor: int = 1 << lib.MACRO_BITS) -> np.ndarray:
+    """(F, bx, by, bz, 2) brick ranges -> (F, mx, my, mz, 2): min of the minima and max
+    of the maxima over each group of `factor`^3 bricks (fewer at the far edges)."""
+    frames, *bricks, _ = ranges.shape
+    macro = [-(-b // factor) for b in bricks]
+    lo = np.full([frames] + [m * factor for m in macro], np.inf, np.float32)
+    hi = np.full_like(lo, -np.inf)
+    lo[:, :bricks[0], :bricks[1], :bricks[2]] = ranges[..., 0]
+    hi[:, :bricks[0], :bricks[1], :bricks[2]] = ranges[..., 1]
+    shape = [frames] + [x for m in macro for x in (m, factor)]
+    lo = lo.reshape(shape).min(axis=(2, 4, 6))
+    hi = hi.reshape(shape).max(axis=(2, 4, 6))
+    return np.stack([lo, hi], axis=-1).astype(np.float32)
 
 
 def brick_ranges(volume: np.ndarray, footprint: tuple[int, int],
@@ -138,37 +204,64 @@ class GpuDataset:
         self.periodic = bool(options.periodic)
         self.grid_shape = tuple(int(n) for n in dataset.grid_shape)
         values = dataset.values
-        if options.prefilter and dataset.dims == 3:
-            values = bspline_coefficients(values, frames=dataset.frames)
-        low, high = dataset.value_range
+        #: what streaming the values found to say (NaN read as the outside value, ...)
+        self.warnings: list[str] = []
+        self.tables: dict[str, BrickTable] = {}
+        if dataset.dims == 3 and not dataset.rgba:
+            # streamed into the field as read: no whole copy of the values on the way
+            source: FrameSource = values if is_source(values) else raw_source(values)
+            streamed = self._store_volume(source, fields)
+            self.warnings = streamed.warnings
+            (low, high), non_finite = streamed.value_range, streamed.non_finite
+            if options.prefilter:
+                non_finite = self._prefilter(source.dtype)
+            for method in tables:
+                # ranges per frame, each frame read back from the field as it is needed;
+                # in a tree of its own, made at once: the next read-back is a kernel, and
+                # no kernel runs while a tree is being declared
+                self.tables[method] = fields.declared_now(
+                    lambda own, m=method: BrickTable(self._sink.frames_back(),
+                                                     max(self.frames, 1), FOOTPRINTS[m], own))
+        else:
+            if options.prefilter and dataset.dims == 3:
+                values = bspline_coefficients(values, frames=dataset.frames)
+            low, high = dataset.value_range
+            non_finite = not np.isfinite(values).all()
         self.outside = float(options.outside if options.outside is not None else low)
         #: bounds on every value a query of this dataset returns (docs: empty-space skipping)
         lo, hi = widen(np.array([min(low, self.outside)]), np.array([max(high, self.outside)]))
         self.range_all = (float(lo[0]), float(hi[0]))
-        if not np.isfinite(values).all():
+        if non_finite:
             self.range_all = (-np.inf, np.inf)
-        self.tables: dict[str, BrickTable] = {}
-        if dataset.rgba:
-            self.values = fields.vector(4, ti.f32, self.grid_shape)
-            fields.fill(self.values, values)
-        elif dataset.dims == 3:
-            self._store_volume(values, fields)
-            for method in tables:
-                self.tables[method] = BrickTable(values, self.frames, FOOTPRINTS[method],
-                                                 fields)
-        else:
-            self.values = fields.scalar(ti.f16 if values.dtype == np.float16 else ti.f32,
-                                        values.shape)
-            fields.fill(self.values, values)
+        self._pending = (dataset, values, tuple(tables))
         #: scene -> voxel coordinates, 3x4, as Python floats: a compile-time constant
         self.to_voxel = None if to_voxel is None else tuple(
             tuple(float(np.float32(v)) for v in row) for row in np.asarray(to_voxel))
         #: scene -> padded voxel coordinates (the stored layout), 3x4
-        self.to_padded = None if to_voxel is None else tuple(
+        self.to_padded = None if self.to_voxel is None else tuple(
             row[:3] + (float(np.float32(row[3] + lib.PAD)),) for row in self.to_voxel)
 
-    def _store_volume(self, values: np.ndarray, fields: Fields) -> None:
-        """One flat field: frames, then x, y, z (z contiguous), each volume padded."""
+    def declare(self, fields: Fields) -> None:
+        """Declare a table's field (1D, 2D, RGBA). A volume's field and brick tables were
+        made, and filled, when it was read (`__init__`), each in a tree of its own: Taichi
+        launches no kernel while a tree is being declared, so every volume of a shader
+        streams in before any table is declared here (`runtime.Shader`)."""
+        dataset, values, tables = self._pending
+        del self._pending  # the values: not kept here
+        if dataset.rgba:
+            self.values = fields.vector(4, ti.f32, self.grid_shape)
+            fields.fill(self.values, values)
+        elif dataset.dims != 3:
+            # tables are small: int16 ones are kept as f32, which their lookups read
+            if values.dtype == np.int16:
+                values = values.astype(np.float32)
+            self.values = fields.scalar(taichi_dtype(values.dtype), values.shape)
+            fields.fill(self.values, values)
+
+    def _store_volume(self, source: FrameSource, fields: Fields) -> Streamed:
+        """One flat field: frames, then x, y, z (z contiguous), each volume padded. The
+        field is made at once (`Fields.allocated`) and the values stream into it, a block
+        at a time, converted to its type as they arrive."""
         pad = lib.PAD
         padded_shape = tuple(n + 2 * pad for n in self.grid_shape)
         self.strides = (padded_shape[1] * padded_shape[2], padded_shape[2], 1)
@@ -177,21 +270,60 @@ class GpuDataset:
         if total > MAX_ELEMENTS:
             raise ValueError(f"{self.name}: {total} voxels with padding, more than Taichi's "
                              f"32-bit field index reaches ({MAX_ELEMENTS})")
-        self.values = fields.scalar(ti.f16 if values.dtype == np.float16 else ti.f32, total)
-        volumes = values if self.frames else values[None]
-        width = ((0, 0),) + ((pad, pad),) * 3
-        field, stride = self.values, self.frame_stride
+        self.values = fields.allocated(taichi_dtype(source.dtype), total)
+        self._sink: FieldSink = FieldSink(self.values, self.grid_shape, self.strides,
+                                          self.frame_stride, max(self.frames, 1))
+        return stream_into(source, self._sink)
 
-        def fill() -> None:
-            # one padded frame at a time, so the peak is one frame more than the data
-            for f, volume in enumerate(volumes):
-                frame = np.pad(volume[None], width, mode="edge").ravel()
-                if len(volumes) == 1:
-                    field.from_numpy(frame)
-                else:
-                    lib.copy_into(field, frame, f * stride)
+    def _prefilter(self, dtype: np.dtype) -> bool:
+        """`prefilter=True`: each frame's B-spline coefficients in place of its values (read
+        back, filtered, written again); whether any coefficient is not finite."""
+        non_finite = False
+        for frame, volume in enumerate(self._sink.frames_back()):
+            coefficients = bspline_coefficients(volume, frames=0).astype(dtype)
+            non_finite |= not np.isfinite(coefficients).all()
+            self._sink.write(frame, 0, 0, coefficients)
+        return non_finite
 
-        fields.fill_with(fill)
+
+class FieldSink:
+    """Where `stream.stream_into` puts a volume's blocks: the padded flat field. Each block
+    gets its edge copies (`lib.PAD` on each side of the grid) as it is written."""
+
+    def __init__(self, field, grid: tuple[int, ...], strides: tuple[int, ...],
+                 frame_stride: int, frames: int):
+        self.field, self.grid, self.strides = field, grid, strides
+        self.frame_stride, self.frames = frame_stride, frames
+
+    def write(self, frame: int, axis: int, start: int, block: np.ndarray) -> None:
+        pad = lib.PAD
+        end = start + block.shape[axis]
+        widths = [(pad, pad)] * 3
+        widths[axis] = (pad if start == 0 else 0, pad if end == self.grid[axis] else 0)
+        # f32 for the copy kernel, exact for float16 and int16 values
+        padded = np.pad(block.astype(np.float32, copy=False), widths, mode="edge")
+        corner = [0, 0, 0]
+        corner[axis] = start + pad - widths[axis][0]
+        offset = frame * self.frame_stride + sum(c * s for c, s in zip(corner, self.strides))
+        lib.write_block(self.field, np.ascontiguousarray(padded), offset, self.strides[0],
+                        self.strides[1])
+
+    def read_frame(self, frame: int) -> np.ndarray:
+        out = np.empty(self.grid, np.float32)
+        offset = frame * self.frame_stride + lib.PAD * sum(self.strides)
+        lib.read_block(self.field, out, offset, self.strides[0], self.strides[1])
+        return out
+
+    def frames_back(self):
+        """Each frame read back in turn (float32, unpadded), one in memory at a time."""
+        return (self.read_frame(frame) for frame in range(self.frames))
+
+
+def taichi_dtype(dtype: np.dtype):
+    """The field type of stored values: f32, f16 (`dtype='float16'`), i16 (`'int16'`);
+    queries read each as f32 (`lib._fetch`)."""
+    return {np.dtype(np.float16): ti.f16, np.dtype(np.int16): ti.i16}.get(np.dtype(dtype),
+                                                                          ti.f32)
 
 
 def bspline_coefficients(values: np.ndarray, frames: int) -> np.ndarray:
@@ -217,7 +349,7 @@ def bspline_coefficients(values: np.ndarray, frames: int) -> np.ndarray:
 
 class Context:
     def __init__(self, datasets: dict[str, GpuDataset], float_slots: int, int_slots: int,
-                 fields: Fields, dataset_count: int = 0):
+                 fields: Fields, dataset_count: int = 0, wanted_count: int = 0):
         self.datasets = datasets
         self.uniforms = fields.scalar(ti.f32, max(float_slots, 1))
         self.int_uniforms = fields.scalar(ti.i32, max(int_slots, 1))
@@ -227,3 +359,7 @@ class Context:
         #: per dataset (in declaration order), the 4D frame the last render showed, where
         #: one frame served the whole image (NaN otherwise)
         self.frames = fields.scalar(ti.f32, max(dataset_count, 1))
+        #: the frame pairs (f0, f1, w) `probe()` computed before a render, for the 4D
+        #: queries whose frame depends only on T and parameters (to_taichi/resident.py)
+        self.wanted = fields.vector(3, ti.f32, max(wanted_count, 1))
+        self.probe = None  # set by the module's build() where it has such queries

@@ -13,6 +13,8 @@ launch, so moving the camera never recompiles. Imports Taichi only.
 
 import taichi as ti
 
+# `x: ti.template()` tells Taichi how to pass an argument; it is no type mypy knows
+# (pyproject.toml turns that check off for the modules of Taichi functions)
 vec3 = ti.math.vec3
 vec4 = ti.math.vec4
 

@@ -58,6 +58,9 @@ PAD = 2
 #: voxels along each side of a brick of the min/max tables (a power of two)
 BRICK_BITS = 3
 BRICK = 1 << BRICK_BITS
+#: bricks along each side of a macro brick, the coarse level a march loop tests first
+MACRO_BITS = 2
+MACRO_BRICK_BITS = BRICK_BITS + MACRO_BITS
 #: how far a brick's range is widened (at load, fields.widen), relative to its magnitude,
 #: to hold every value an interpolation of its voxels can round to (64 taps of f32 with
 #: weights that sum to 1 within a few ulp, and a blend of two frames)
@@ -497,26 +500,28 @@ def frame_count(vol: ti.template()):
 
 
 @ti.func
-def _brick_of(vol: ti.template(), up):
-    """The brick of the voxel a sample at `up` interpolates from (its base voxel, clamped to
-    the grid: samples beyond the edge read edge values, which the edge bricks hold)."""
+def _brick_of(vol: ti.template(), up, bits: ti.template()):
+    """The brick (of 2^bits voxels a side) of the voxel a sample at `up` interpolates
+    from (its base voxel, clamped to the grid: samples beyond the edge read edge values,
+    which the edge bricks hold)."""
     n = ti.static(vol.grid_shape)
     top = vec3(ti.static(n[0] + PAD - 1.0), ti.static(n[1] + PAD - 1.0),
                ti.static(n[2] + PAD - 1.0))
-    return (ti.cast(ti.min(ti.max(up, ti.static(PAD + 0.0)), top), ti.i32) - PAD) >> BRICK_BITS
+    return (ti.cast(ti.min(ti.max(up, ti.static(PAD + 0.0)), top), ti.i32) - PAD) >> bits
 
 
 @ti.func
-def chunk_steps(vol: ti.template(), u0, du, inverse):
-    """Where the ray crosses brick faces, in samples, for stepping chunk by chunk (the
-    classic voxel traversal of Amanatides and Woo, on bricks): per axis, the sample
-    position of the next face ahead of sample 0, and the samples between two faces
-    (+inf on an axis the ray does not move along). Chunks found this way are an
-    estimate: `chunk_range` bounds whatever a chunk really covers."""
-    brick = _brick_of(vol, u0)
+def chunk_steps(vol: ti.template(), u0, du, inverse, k, bits: ti.template()):
+    """Where the ray crosses the faces of bricks of 2^bits voxels, in samples, for
+    stepping chunk by chunk (the classic voxel traversal of Amanatides and Woo, on
+    bricks): per axis, the sample position of the next face ahead of sample k, and the
+    samples between two faces (+inf on an axis the ray does not move along). Chunks
+    found this way are an estimate: `chunk_range` bounds whatever a chunk really covers."""
+    brick = _brick_of(vol, ray_point(u0, du, k), bits)
     ahead = ti.select(inverse >= 0.0, brick + 1, brick)
-    face = ti.cast(ahead * BRICK + PAD, ti.f32)
-    return (face - u0) * inverse, ti.abs(BRICK * inverse)
+    size = ti.static(1 << bits)
+    face = ti.cast(ahead * size + PAD, ti.f32)
+    return (face - u0) * inverse, ti.abs(size * inverse)
 
 
 @ti.func
@@ -562,7 +567,8 @@ def chunk_range(vol: ti.template(), table: ti.template(), u0, du, inside, k0, k1
     ends lie in the box."""
     first = ray_point(u0, du, k0)
     last = ray_point(u0, du, k1 - 1)
-    b0, b1 = _brick_of(vol, first), _brick_of(vol, last)
+    b0 = _brick_of(vol, first, ti.static(table.bits))
+    b1 = _brick_of(vol, last, ti.static(table.bits))
     lo, hi = ti.min(b0, b1), ti.max(b0, b1)
     r = _table_range(table, ti.cast(pair[0], ti.i32), lo, hi)
     if ti.static(vol.frames > 0):
@@ -950,3 +956,23 @@ def range_count(start, stop, stride):
     elif stride < 0 and stop < start:
         count = (start - stop - stride - 1) // (-stride)
     return count
+
+
+# ------------------------------------------------------------ streaming a volume in
+
+
+@ti.kernel
+def write_block(dst: ti.template(), src: ti.types.ndarray(), start: ti.i32, sx: ti.i32,
+                sy: ti.i32):
+    """A padded block of slices into a flat volume field at `start` (strides sx, sy, 1),
+    converted to the field's type (fields.FieldSink: values stream in as read)."""
+    for x, y, z in ti.ndrange(src.shape[0], src.shape[1], src.shape[2]):
+        dst[start + x * sx + y * sy + z] = ti.cast(src[x, y, z], dst.dtype)
+
+
+@ti.kernel
+def read_block(src: ti.template(), dst: ti.types.ndarray(), start: ti.i32, sx: ti.i32,
+               sy: ti.i32):
+    """A block of a flat volume field back as f32 (a frame, for its brick tables)."""
+    for x, y, z in ti.ndrange(dst.shape[0], dst.shape[1], dst.shape[2]):
+        dst[x, y, z] = ti.cast(src[start + x * sx + y * sy + z], ti.f32)

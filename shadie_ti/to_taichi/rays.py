@@ -265,8 +265,9 @@ def combine(op: str, left: Affine, right: Affine) -> Affine | None:
 
 
 def target_name(target: n.Expr) -> str:
-    while not isinstance(target, n.Name):
-        target = target.value  # type: ignore[union-attr]
+    while isinstance(target, (n.Swizzle, n.Index)):
+        target = target.value
+    assert isinstance(target, n.Name), target  # the only targets the parser accepts
     return target.id
 
 

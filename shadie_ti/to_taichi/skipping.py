@@ -113,12 +113,15 @@ class _Scope:
 
 def plan(emitter, loop: n.ForLinspace, facts: LoopFacts, rays: LoopRays,
          linspace: tuple[str, str, str, str], first: str, end: str,
-         instances: dict[str, n.FunctionInstance], result: n.Expr | None = None
-         ) -> SkipPlan | None:
+         instances: dict[str, n.FunctionInstance], result: n.Expr | None = None,
+         macro: bool = False) -> SkipPlan | None:
     """The skip plan of `loop` (its chunk is samples `first`..`end`-1), or None.
     `result` is the expression returned right after the loop, if that is all that
-    follows it."""
+    follows it. With `macro`, the condition reads the macro tables (`_m_...`, a chunk is
+    the samples in one macro brick) and the plan has no stopping condition: the fine
+    chunks inside a macro brick test that."""
     analysis = _Analysis(emitter, facts, rays, linspace, first, end, instances)
+    analysis.table_prefix = "_m_" if macro else "_t_"
     analysis.saturating = _saturating(loop.body, facts, result)
     try:
         condition = analysis.block(loop.body, _Scope())
@@ -128,7 +131,7 @@ def plan(emitter, loop: n.ForLinspace, facts: LoopFacts, rays: LoopRays,
         return None
     found = SkipPlan(analysis.lead, _needed(analysis.prelude, condition), condition,
                      analysis.tables)
-    if analysis.saturating is not None and _only_effect(
+    if not macro and analysis.saturating is not None and _only_effect(
             emitter, loop, facts, rays, linspace, first, end, instances, analysis.saturating):
         name, op = analysis.saturating[:2]
         current = ast.Name(f"u_{name}", ast.Load())
@@ -284,6 +287,8 @@ class _Analysis:
         #: (m, op, R) of step 3, and whether m's reductions count as no effect at all
         self.saturating: tuple[str, str, n.Expr] | None = None
         self.reductions_are_free = False
+        #: the brick tables' names: `_t_` (bricks) or `_m_` (macro bricks)
+        self.table_prefix = "_t_"
 
     def temp(self, value: ast.expr, stem: str = "iv") -> ast.expr:
         key = ast.dump(value)
@@ -487,7 +492,8 @@ class _Analysis:
                                                      ast.Load()), "vec3", ast.Load()),
                          [ast.Constant(0.0)], [])
             bounds = self.temp(_lib(
-                "chunk_range", dataset, ast.Name(f"_t_{data.id}_{method}", ast.Load()),
+                "chunk_range", dataset,
+                ast.Name(f"{self.table_prefix}{data.id}_{method}", ast.Load()),
                 *(ast.Name(x, ast.Load()) for x in (ray.start, ray.step, ray.inside,
                                                     self.first, self.end)), pair))
         else:
@@ -521,8 +527,8 @@ class _Analysis:
             value = self.temp(self.emitter.expr(e), "c")
             return value, ast.UnaryOp(ast.Not(), value)
         if isinstance(e, n.Name):
-            value = self.name(e, scope)
-            return value if isinstance(value, tuple) else None  # type: ignore[return-value]
+            known = self.name(e, scope)
+            return known if isinstance(known, tuple) else None  # type: ignore[return-value]
         if isinstance(e, n.UnaryOp) and e.op == "not":
             inner = self.condition(e.operand, scope)
             return None if inner is None else (inner[1], inner[0])

@@ -9,7 +9,12 @@ booleans toggle). Values are clamped to the declared range, typed ones too.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..runtime import ParamValue
 
 COARSE, FINE = 100.0, 1000.0
 
@@ -45,7 +50,7 @@ def controls_of(params) -> list[Control]:
 class Values:
     """The current parameter values, clamped, and which control is selected."""
 
-    def __init__(self, params, values: dict[str, object]):
+    def __init__(self, params, values: Mapping[str, ParamValue]):
         self.params = params
         self.controls = controls_of(params)
         self.values = dict(values)
@@ -53,7 +58,10 @@ class Values:
 
     def get(self, control: Control) -> float | int | bool:
         value = self.values[control.param]
-        return value[control.component] if control.component is not None else value  # type: ignore[index]
+        if isinstance(value, tuple):  # a vector parameter: a control per component
+            assert control.component is not None
+            return value[control.component]
+        return value
 
     def set(self, control: Control, value: float | int | bool) -> bool:
         """Set a control's value (clamped); True when it changed."""
@@ -67,7 +75,9 @@ class Values:
             changed = self.values[control.param] != value
             self.values[control.param] = value
         else:
-            vector = list(self.values[control.param])  # type: ignore[arg-type]
+            current = self.values[control.param]
+            assert isinstance(current, tuple)  # a control with a component is a vector's
+            vector = list(current)
             changed = vector[control.component] != value
             vector[control.component] = value
             self.values[control.param] = tuple(vector)

@@ -11,10 +11,14 @@ persist and is fastest from a `ti.Vector.field`; headless windows
 from __future__ import annotations
 
 import textwrap
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .viewer import Input, Viewer
+
+if TYPE_CHECKING:
+    from ..to_taichi.fields import Fields
 
 PANEL_PIXELS = 280  # wide enough for a slider and its label
 ERROR_WIDTH = 40    # characters of an error line the panel shows before wrapping
@@ -36,7 +40,8 @@ class Window:
                                    show_window=not headless, fps_limit=60)
         self.canvas = self.window.get_canvas()
         self.gui = self.window.get_gui()
-        self._display = None  # (shape, Fields, field)
+        #: (shape, its Fields, the Taichi field shown, the pixels written into it)
+        self._display: tuple[tuple[int, int], Fields, Any, np.ndarray] | None = None
 
     @property
     def running(self) -> bool:
@@ -101,6 +106,7 @@ class Window:
                 done.add(control.param)
                 sel = ">" if selected and selected.startswith(control.param + ".") else " "
                 rgb = values.values[control.param]
+                assert isinstance(rgb, tuple)  # a float3 parameter's value
                 got = g.color_edit_3(f"{sel} {control.param}{key}##{control.param}", rgb)
                 for i, (a, b) in enumerate(zip(got, rgb)):
                     if np.float32(a) != np.float32(b):
@@ -115,10 +121,12 @@ class Window:
                 if got != current:
                     changes[control.label] = got
             elif control.kind == "int":
+                assert control.lo is not None and control.hi is not None  # numbers have ranges
                 got = g.slider_int(label, int(current), int(control.lo), int(control.hi))
                 if got != current:
                     changes[control.label] = got
             else:
+                assert control.lo is not None and control.hi is not None
                 got = g.slider_float(label, float(current), float(control.lo), float(control.hi))
                 if np.float32(got) != np.float32(current):
                     changes[control.label] = got

@@ -23,10 +23,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..ast_types import CompileError, render_all
+from ..volumes4d.files import signature
 from .camera import Camera, Drag
 from .controls import Values
 from .progressive import Progressive, Shown
-from .watch import Watcher, signature
+from .watch import Watcher
+
+#: a whole image predicted to take longer than this is rendered in pieces
+PIECE_SECONDS = 0.25
 
 #: keys the viewer itself uses (parameter keys are letters)
 KEYS = {"Tab": "cycle", "Up": "up", "Down": "down", "Left": "left", "Right": "right",
@@ -99,7 +103,7 @@ class Viewer:
         return [(d.name, d.kind, d.path, d.option_dict) for d in compile(self.path).module.datasets]
 
     def _data_path(self, name: str, path: str) -> Path:
-        from ..volumes4d.readers import resolve_path
+        from ..volumes4d.registry import resolve_path
 
         where = Path(self.overrides[name]) if name in self.overrides else self.path.parent / path
         try:
@@ -262,8 +266,14 @@ class Viewer:
                 self.time if self.shader.uses_time else None)
 
     def render(self, width: int, height: int, rows=None):
-        frame = self.shader.render(width, height, **self.camera.render_kwargs(), time=self.time,
-                                   params=self.values.values, rows=rows)
+        kwargs = dict(self.camera.render_kwargs(), time=self.time, params=self.values.values)
+        cost = self.progressive.cost
+        if rows is None and (cost is None or cost * width * height > PIECE_SECONDS):
+            # a whole image that may be slow (nothing measured yet, or a runaway shader):
+            # in bounded pieces, so Ctrl-C and SIGTERM take effect between them
+            frame = self.shader.render_in_pieces(width, height, **kwargs)
+        else:
+            frame = self.shader.render(width, height, rows=rows, **kwargs)
         # a band of rows that misses the volume reports no frame: keep what others reported
         self.frames.update(frame.metadata.get("frames", {}))
         return frame.rgba
@@ -292,8 +302,8 @@ class Viewer:
         while (self.path.parent / f"{stem}-view{n}{suffix}").exists():
             n += 1
         out = self.path.parent / f"{stem}-view{n}{suffix}"
-        frame = self.shader.render(width, height, **self.camera.render_kwargs(), time=self.time,
-                                   params=self.values.values)
+        frame = self.shader.render_in_pieces(width, height, **self.camera.render_kwargs(),
+                                             time=self.time, params=self.values.values)
         frame.save(out)
         command = self.command(out)
         self.saved.append((out, command))

@@ -1,27 +1,16 @@
 """Watching the shader file and its data for changes, by polling (no Taichi, no window).
 
-A file's signature is its modification time and size; a folder's (a DICOM series)
-is that of every file in it. `changed()` says whether any signature differs from
+A path's signature (`volumes4d.files.signature`) is its modification time and size, a
+folder's that of every file in it. `changed()` says whether any signature differs from
 the last look, at most every `interval` seconds.
 """
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 
-
-def signature(path: Path) -> tuple:
-    try:
-        if path.is_dir():
-            with os.scandir(path) as entries:
-                return tuple(sorted((e.name, e.stat().st_mtime_ns, e.stat().st_size)
-                                    for e in entries if e.is_file()))
-        info = path.stat()
-        return (info.st_mtime_ns, info.st_size)
-    except OSError:
-        return ("missing",)
+from ..volumes4d.files import signature
 
 
 class Watcher:

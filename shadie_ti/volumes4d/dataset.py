@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field, replace
-from typing import NamedTuple, TypeVar
+from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 
@@ -69,7 +69,9 @@ def with_warnings(dataset: Dataset, *texts: str) -> Dataset:
 class Dataset:
     """Values on a regular grid, with where the grid lies in patient space.
 
-    `values` is float32 (or float16 with `dtype='float16'`):
+    `values` is float32 (or float16, int16 with `dtype=`), or for a volume read with
+    `stream=True` a `stream.FrameSource` (shape, dtype, nbytes; read when streamed,
+    `np.asarray` reads it all):
     - volumes: (X, Y, Z), 4D: (F, X, Y, Z), index axes i, j, k = scene x, y, z;
     - tables: (N,) or (N, 4) for 1D, (U, V) or (U, V, 4) for 2D (u along an
       image's columns, v along its rows from the top).
@@ -77,7 +79,9 @@ class Dataset:
     without geometry (`.npy`, images), which then has unit spacing.
     """
 
-    values: np.ndarray
+    #: an ndarray, or a `stream.FrameSource` standing in for one (shape, dtype, nbytes,
+    #: `np.asarray`): typed Any, as NumPy's stubs know no array-like that is not one
+    values: Any
     dims: int  # spatial dimensions: 1, 2 or 3
     frames: int = 0  # number of frames of 4D data; 0 otherwise
     spacing: tuple[float, ...] = (1.0, 1.0, 1.0)
@@ -100,6 +104,8 @@ class Dataset:
 
     @property
     def value_range(self) -> tuple[float, float]:
+        if is_source(self.values):  # streamed, not kept: `stream.FrameSource`
+            return self.values.value_range()
         finite = self.values[np.isfinite(self.values)]
         if finite.size == 0:
             return (0.0, 0.0)
@@ -133,11 +139,21 @@ class Options:
         return cls(**options)
 
 
+def is_source(values: object) -> bool:
+    """Whether `values` are still to be read (a `stream.FrameSource`), not an array."""
+    return hasattr(values, "with_options")
+
+
 def apply_value_options(dataset: Dataset, options: Options, stored_dtype: np.dtype,
                         where: object = "") -> Dataset:
     """value = stored * scale + offset, after `units='normalized'` (int16 -> [-1, 1],
     uint8 -> [0, 1], as CUDA textures did), in the requested dtype; NaN and infinite
-    values replaced as `finite_values` says (`where` names the file in its warning)."""
+    values replaced as `finite_values` says (`where` names the file in its warning).
+    Values still to be read (a `stream.FrameSource`) get the options to apply as they
+    stream, block by block."""
+    if is_source(dataset.values):
+        return replace(dataset, values=dataset.values.with_options(
+            options, stored_dtype, where or dataset.source))
     values = dataset.values.astype(np.float32, copy=False)
     if options.units == "normalized":
         if stored_dtype == np.int16:
@@ -149,9 +165,31 @@ def apply_value_options(dataset: Dataset, options: Options, stored_dtype: np.dty
     if options.scale != 1.0 or options.offset != 0.0:
         values = values * np.float32(options.scale) + np.float32(options.offset)
     values, warning = finite_values(values, options.outside, where or dataset.source)
-    dtype = np.float16 if options.dtype == "float16" else np.float32
+    dtype = STORAGE_DTYPES[options.dtype]
+    if dtype == np.int16:
+        check_whole_numbers(values, where or dataset.source)
     dataset = replace(dataset, values=np.ascontiguousarray(values, dtype=dtype))
     return with_warnings(dataset, warning) if warning else dataset
+
+
+#: the `dtype=` choices: what a voxel is stored as (docs/data.md, "Storage types")
+STORAGE_DTYPES: dict[str, np.dtype] = {"float32": np.dtype(np.float32),
+                                       "float16": np.dtype(np.float16),
+                                       "int16": np.dtype(np.int16)}
+INT16_RANGE = (-32768, 32767)
+
+
+def check_whole_numbers(values: np.ndarray, where: object) -> None:
+    """Raise `DataError` unless every value is a whole number int16 holds exactly (the
+    values after scale, offset and the format's rescale, NaN already replaced)."""
+    lo, hi = INT16_RANGE
+    for slab in _slabs(values):
+        bad = (slab != np.round(slab)) | (slab < lo) | (slab > hi)
+        if bad.any():
+            first = float(slab[bad].flat[0])
+            raise DataError(f"{where}: error: dtype='int16' stores whole numbers from {lo} "
+                            f"to {hi}, but this dataset holds {first:g}: use "
+                            f"dtype='float32' or 'float16'")
 
 
 def _slabs(values: np.ndarray):
@@ -185,11 +223,17 @@ def finite_range(values: np.ndarray) -> tuple[float, float] | None:
 def non_finite_text(values: np.ndarray, outside: float | None,
                     counts: tuple[int, int, int] | None = None) -> str | None:
     """What `finite_values` does to `values`, in words (None: nothing to do)."""
-    nan, pos, neg = non_finite_counts(values) if counts is None else counts
-    if not (nan or pos or neg):
+    counts = non_finite_counts(values) if counts is None else counts
+    if not any(counts):
         return None
-    found = finite_range(values)
-    total = int(np.prod(values.shape))
+    return non_finite_words(counts, finite_range(values), int(np.prod(values.shape)), outside)
+
+
+def non_finite_words(counts: tuple[int, int, int], found: tuple[float, float] | None,
+                     total: int, outside: float | None) -> str:
+    """`non_finite_text` from the counts (NaN, +inf, -inf), the finite range (None: no
+    finite value) and the number of values (`stream.stream_into` counts as it reads)."""
+    nan, pos, neg = counts
     if found is None:
         return f"all {total} values are NaN or infinite: nothing to show"
     lo, hi = found
@@ -279,15 +323,14 @@ def check_memory(path: object, shape: tuple[int, ...], dtype: str = "float32",
     """Raise `DataError` before allocating when `shape` in `dtype` does not fit.
 
     Readers call this with the shape they are about to read, before reading it. The
-    estimate is the peak: the float32 array read here plus the field of the chosen
-    dtype it is copied to; the message names both figures and the float16 hint.
+    estimate is the field of the chosen dtype: values stream into it a block at a time
+    (`stream.py`); the message names both figures and the float16 hint.
     """
-    itemsize = 2 if dtype == "float16" else 4
-    # readers build float32, then the requested dtype is copied into the field
-    needed = int(np.prod(shape, dtype=np.float64)) * (4 + itemsize)
+    itemsize = STORAGE_DTYPES.get(dtype, np.dtype(np.float32)).itemsize
+    needed = int(np.prod(shape, dtype=np.float64)) * itemsize
     have = available_memory() if available is None else available
     if needed > have:
-        hint = " (dtype='float16' keeps it in half the memory)" if dtype != "float16" else ""
+        hint = " (dtype='float16' keeps it in half the memory)" if dtype == "float32" else ""
         raise DataError(f"{path}: error: {'x'.join(map(str, shape))} as {dtype} needs about "
                         f"{format_bytes(needed)}, but only {format_bytes(have)} is available"
                         f"{hint}")

@@ -23,8 +23,10 @@ memory, their pixels taken from each dataset instead of its file):
 7. sort each frame by position along the normal cross(row, column direction), never
    by file name; check for missing slices, uneven spacing and positions off a line,
    and that every frame lies on the grid of the first.
-8. check memory for the final shape, then read the pixels slice by slice, each with
-   its own RescaleSlope/RescaleIntercept (or DoseGridScaling).
+8. check memory for the final shape; the pixels are read as they stream (`stream.py`),
+   slice by slice (several files at once, by threads), each with its own
+   RescaleSlope/RescaleIntercept (or DoseGridScaling); a classic uncompressed file's
+   pixels straight from the offset its header gave, without parsing it again.
 
 Voxel [i, j, k] is column i, row j, slice k, so pixel_array[row, col] lands at
 values[col, row, k]. The affine's columns: row direction * column spacing, column
@@ -49,14 +51,18 @@ from __future__ import annotations
 
 import os
 import struct
+from collections import deque
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from itertools import islice
 from pathlib import Path
+from typing import overload
 
 import numpy as np
 
-from .dataset import DataError, Dataset, Options, check_memory, progress
+from .dataset import DataError, Dataset, Options, check_memory
+from .stream import FrameSource, read_whole, slab_length
 
 POSITION_TOLERANCE_MM = 1e-3
 GAP_FACTOR = 1.5
@@ -71,6 +77,12 @@ SNIFF_FILES = 16  # a folder is DICOM when one of its first files is
 TEMPORAL_KEYS = ("TemporalPositionIdentifier", "TemporalPositionIndex", "TriggerTime",
                  "AcquisitionNumber")
 RT_DOSE_STORAGE = "1.2.840.10008.5.1.4.1.1.481.2"
+IMPLICIT_VR_LE = "1.2.840.10008.1.2"
+#: uncompressed little-endian transfer syntaxes, whose pixels are read straight
+NATIVE_LITTLE_ENDIAN = (IMPLICIT_VR_LE, "1.2.840.10008.1.2.1")
+#: threads reading pixel data (file reads and NumPy release the GIL; measured in
+#: benchmarks/clinical4d.py)
+READ_THREADS = max(1, min(8, os.cpu_count() or 1))
 # what SimpleITK (GDCM) takes for the geometry an image lacks, and how warnings say it
 ASSUMED = {"PixelSpacing": ((1.0, 1.0), "1 x 1 mm pixels"),
            "ImageOrientationPatient": ((1.0, 0.0, 0.0, 0.0, 1.0, 0.0),
@@ -123,6 +135,10 @@ class _Slice:
     #: the pydicom dataset itself, for datasets given in memory (`read_datasets`); the
     #: pixels of a file are read from `path`
     dataset: object = field(default=None, compare=False, repr=False)
+    #: where a classic file's native pixels lie: (offset of the Pixel Data element,
+    #: explicit VR, dtype), so they are read without parsing the header again; None
+    #: for anything else (compressed, big endian, multi-frame), which pydicom decodes
+    raw: tuple[int, bool, str] | None = None
 
     @property
     def name(self) -> str:
@@ -242,6 +258,11 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
     else:
         slices = [_classic_slice(ds, path)]
         units = "HU" if modality == "CT" else ""
+        if size is not None and str(syntax) in NATIVE_LITTLE_ENDIAN and not force and \
+                _integer(ds, "BitsStored", path, default=bits) == bits and bits in (8, 16, 32):
+            kind = f"<{'i' if _integer(ds, 'PixelRepresentation', path, 0) == 1 else 'u'}"
+            slices = [replace(slices[0], raw=(pixel_offset, str(syntax) != IMPLICIT_VR_LE,
+                                              f"{kind}{bits // 8}"))]
     metadata = {"modality": modality, "series_uid": str(ds.SeriesInstanceUID),
                 "series_description": str(ds.get("SeriesDescription", "") or ""),
                 "frame_of_reference_uid": str(ds.get("FrameOfReferenceUID", "") or ""),
@@ -300,6 +321,10 @@ def _numbers(ds, keyword: str, count: int, path: Path, where: str = "") -> np.nd
     return numbers
 
 
+@overload
+def _number(ds, keyword: str, path: Path, default: float) -> float: ...
+@overload
+def _number(ds, keyword: str, path: Path, default: None) -> float | None: ...
 def _number(ds, keyword: str, path: Path, default: float | None) -> float | None:
     value = ds.get(keyword) if ds is not None else None
     if value is None or value == "":
@@ -735,23 +760,91 @@ def _memory_pixels(ds, label: Path) -> np.ndarray:
         raise DataError(f"{label}: error: cannot read the pixel data ({_reason(err)})") from None
 
 
-def _read_pixels(frames: list[list[_Slice]], shape: tuple[int, ...], where: Path,
-                 force: bool) -> np.ndarray:
-    values = np.empty(shape, dtype=np.float32)
-    volumes = values if len(shape) == 4 else values[None]
-    jobs = [(f, k, s) for f, frame in enumerate(frames) for k, s in enumerate(frame)]
-    loaded_path, loaded = None, None
-    for f, k, s in progress(jobs, len(jobs), f"reading {where.name}"):
-        if s.path != loaded_path:  # a multi-frame file is decoded once for all its frames
-            loaded_path, loaded = s.path, (_pixel_array(s.path, force) if s.dataset is None
-                                           else _memory_pixels(s.dataset, s.path))
-        pixels = loaded if s.frame is None else loaded.reshape(-1, *loaded.shape[-2:])[s.frame]
-        if pixels.shape != (s.rows, s.columns):
-            raise DataError(f"{s.path}: error: pixel data of shape {pixels.shape} for "
-                            f"{s.columns}x{s.rows} pixels")
-        volumes[f, :, :, k] = pixels.T.astype(np.float32) * np.float32(s.slope) \
-            + np.float32(s.intercept)
-    return values
+def _raw_pixels(s: _Slice) -> np.ndarray | None:
+    """A classic file's native pixels read straight from where its header said they lie;
+    None when the bytes there are not what was expected (pydicom then reads the file and
+    says what is wrong)."""
+    offset, explicit, dtype = s.raw  # type: ignore[misc]
+    count = s.rows * s.columns
+    try:
+        with open(s.path, "rb") as f:
+            f.seek(offset)
+            head = f.read(12 if explicit else 8)
+            if len(head) < (12 if explicit else 8) or \
+                    struct.unpack("<HH", head[:4]) != (0x7FE0, 0x0010):
+                return None
+            length = struct.unpack("<I", head[8:12] if explicit else head[4:8])[0]
+            if length == 0xFFFFFFFF or length < count * np.dtype(dtype).itemsize:
+                return None
+            pixels = np.fromfile(f, dtype=dtype, count=count)
+    except OSError:
+        return None
+    return pixels.reshape(s.rows, s.columns) if pixels.size == count else None
+
+
+def _slice_values(s: _Slice, force: bool, loaded: dict) -> np.ndarray:
+    """One slice as float32 (columns, rows) with its own rescale: pixel_array[row, col]
+    lands at [col, row]. A multi-frame file is decoded once (`loaded`) for its frames."""
+    if s.frame is not None:
+        if s.path not in loaded:
+            loaded.clear()
+            loaded[s.path] = (_pixel_array(s.path, force) if s.dataset is None
+                              else _memory_pixels(s.dataset, s.path))
+        pixels = loaded[s.path].reshape(-1, *loaded[s.path].shape[-2:])[s.frame]
+    elif s.dataset is not None:
+        pixels = _memory_pixels(s.dataset, s.path)
+    else:
+        pixels = _raw_pixels(s) if s.raw is not None else None
+        if pixels is None:
+            pixels = _pixel_array(s.path, force)
+    if pixels.shape != (s.rows, s.columns):
+        raise DataError(f"{s.path}: error: pixel data of shape {pixels.shape} for "
+                        f"{s.columns}x{s.rows} pixels")
+    return pixels.T.astype(np.float32) * np.float32(s.slope) + np.float32(s.intercept)
+
+
+def _pixel_source(frames: list[list[_Slice]], shape: tuple[int, ...], where: Path,
+                  force: bool) -> FrameSource:
+    """Step 8: the pixels as a source, a block of consecutive slices at a time. The files
+    of a series are read by `READ_THREADS` threads, in order, a few blocks ahead."""
+    grid = shape[-3:]
+    step = slab_length(grid[0] * grid[1], grid[2])
+    loaded: dict = {}
+    single_file = len({s.path for frame in frames for s in frame}) == 1
+
+    def blocks(frame: int):
+        slices = frames[frame]
+        if single_file or READ_THREADS == 1:
+            values = (_slice_values(s, force, loaded) for s in slices)
+            yield from _slice_blocks(values, grid, step)
+            return
+        with ThreadPoolExecutor(READ_THREADS) as pool:
+            yield from _slice_blocks(_ordered(pool, lambda s: _slice_values(s, force, loaded),
+                                         slices, 2 * READ_THREADS + step), grid, step)
+
+    return FrameSource(tuple(shape), blocks, str(where))
+
+
+def _ordered(pool, work, items, ahead: int):
+    """`map(work, items)` on `pool`, in order, with at most `ahead` items in flight."""
+    pending: deque = deque()
+    for item in items:
+        pending.append(pool.submit(work, item))
+        if len(pending) >= ahead:
+            yield pending.popleft().result()
+    while pending:
+        yield pending.popleft().result()
+
+
+def _slice_blocks(slices, grid: tuple[int, ...], step: int):
+    """Consecutive (columns, rows) slices as blocks of `step` along k."""
+    block = np.empty((0, 0, 0), np.float32)
+    for k, values in enumerate(slices):
+        if k % step == 0:
+            block = np.empty((grid[0], grid[1], min(step, grid[2] - k)), np.float32)
+        block[:, :, k % step] = values
+        if k % step == block.shape[2] - 1:
+            yield 2, k - k % step, block
 
 
 def _assemble(images: list[_Image], where: Path, options: Options, kind: str,
@@ -779,7 +872,7 @@ def _assemble(images: list[_Image], where: Path, options: Options, kind: str,
     grid = (first.columns, first.rows, len(frames[0]))
     shape = (len(frames), *grid) if len(frames) > 1 else grid
     check_memory(where, shape, options.dtype)
-    values = _read_pixels(frames, shape, where, force)
+    values = _pixel_source(frames, shape, where, force)
     affine = _affine(frames[0], directions)
     head = images[0]
     count = f"{len(frames)} frames of {grid[2]} slices" if len(frames) > 1 else \
@@ -831,6 +924,9 @@ class DicomSeriesReader:
                 and str(ds.get("SOPClassUID", "")) != RT_DOSE_STORAGE)
 
     def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        return read_whole(self.open(path, options))
+
+    def open(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
         if path.is_file():
             return _read_file(path, options)
         files = _folder_files(path)
@@ -886,6 +982,9 @@ class DicomFileReader:
         return path.is_file() and (path.suffix.lower() in self.suffixes or has_preamble(path))
 
     def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        return read_whole(self.open(path, options))
+
+    def open(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
         return _read_file(path, options)
 
 
@@ -906,7 +1005,7 @@ def read_datasets(datasets: Sequence, where: str, options: Options
                             f"have it)")
         try:
             image = _interpret_header(ds, item, False, None, 0)
-        except (struct.error, UnicodeDecodeError, *_pydicom_errors()) as err:
+        except _pydicom_errors() + (UnicodeDecodeError,) as err:
             raise DataError(f"{item}: error: not a readable DICOM dataset ({_reason(err)})"
                             ) from None
         if image is None:

@@ -2,30 +2,34 @@
 
 Steps of `FrameFolderReader.read`:
 1. list the folder: hidden files (`.DS_Store`, `._f1.mha`) and sub-folders are skipped,
-   a file is a frame when a file reader of the registry claims it (`.npy`, `.mha`,
-   `.nii.gz`, ...; images are not volumes), anything else (README, .txt, .json) is
-   ignored; the `.img` of an Analyze `.hdr`/`.img` pair is part of its `.hdr` frame;
+   a file is a frame when one of the frame readers claims it (`.npy`, `.mha`,
+   `.nii.gz`, ...: the registry hands them over, less images, which are not volumes),
+   anything else (README, .txt, .json) is ignored; the `.img` of an Analyze
+   `.hdr`/`.img` pair is part of its `.hdr` frame;
 2. sort the frames naturally by name: `f2` before `f10`;
-3. read the first frame, check the memory for all of them, then read the others
-   one by one into the (F, X, Y, Z) array;
+3. read the first frame's header, check the memory for all of them, then the others'
+   headers; the voxels are read as they stream (`stream.py`), frame f from file f;
 4. check that every frame lies on the first frame's grid: the same shape, and an
    affine whose grid corners are within GRID_TOLERANCE_VOXELS of the first's.
 
 A folder holding DICOM files is not claimed (`sniff` is False), so the DICOM folder
-reader, asked earlier, reads it. Knows nothing of shaders or Taichi.
+reader, asked earlier, reads it. Imports no registry (`registry.py` makes this reader
+with its frame readers), and knows nothing of shaders or Taichi.
 """
 
 from __future__ import annotations
 
 import itertools
 import re
-from dataclasses import replace
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from .dataset import DataError, Dataset, Options, check_memory, progress, warnings_of
 from .dicom import has_preamble
+from .readers import Reader
+from .stream import FrameSource, array_source, read_whole
 
 # frames written by different tools round the geometry differently: a hundredth of a
 # voxel is far below anything a rendering shows, a real misregistration is far above it
@@ -45,7 +49,11 @@ class FrameFolderReader:
     """A folder of 3D volume files, one per frame, as a 4D dataset."""
 
     name = "frame folder"
-    suffixes = ()  # a folder is found by its own name
+    suffixes: tuple[str, ...] = ()  # a folder is found by its own name
+
+    def __init__(self, frame_readers: Sequence[Reader]):
+        #: the readers asked, in order, whether a file of the folder is a frame
+        self.frame_readers = tuple(frame_readers)
 
     def sniff(self, path: Path) -> bool:
         # any other folder is claimed, so that a folder without frames gets read's clear
@@ -53,6 +61,9 @@ class FrameFolderReader:
         return path.is_dir() and not any(_is_dicom(f) for f in _visible_files(path))
 
     def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        return read_whole(self.open(path, options))
+
+    def open(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
         frames = self.frame_files(path)
         if not frames:
             ignored = [f.name for f in _visible_files(path)]
@@ -61,17 +72,15 @@ class FrameFolderReader:
             raise DataError(f"{path}: error: no volume files in this folder; a 4D folder holds "
                             f"one 3D file per frame (.npy, .mha, .nii.gz, ...){listed}")
         (first_file, first_reader), rest = frames[0], frames[1:]
-        first, first_dtype = first_reader.read(first_file, options)
+        first, first_dtype = first_reader.open(first_file, options)
         _check_is_volume(first_file, first)
         shape = first.values.shape
         check_memory(path, (len(frames),) + shape, options.dtype)
-        values = np.empty((len(frames),) + shape, dtype=np.float32)
-        values[0] = first.values
-        first = replace(first, values=values[0])  # keep its geometry, not a second copy
+        # headers now, voxels as they stream: frame f's blocks are its file's
+        sources = [_as_source(first.values, first_file)]
         warnings = warnings_of(first)  # each frame's, naming its file
-        for index, (file, reader) in enumerate(
-                progress(rest, len(rest), f"reading {path.name}"), start=1):
-            frame, dtype = reader.read(file, options)
+        for file, reader in progress(rest, len(rest), f"reading {path.name}"):
+            frame, dtype = reader.open(file, options)
             _check_is_volume(file, frame)
             if frame.values.shape != shape:
                 raise DataError(f"{file}: error: frame {file.name} is "
@@ -83,9 +92,11 @@ class FrameFolderReader:
                 raise DataError(f"{file}: error: frame {file.name} stores {dtype} but the first "
                                 f"frame {first_file.name} stores {first_dtype}; "
                                 f"units='normalized' needs one stored type")
-            values[index] = frame.values
+            sources.append(_as_source(frame.values, file))
             warnings += warnings_of(frame)
         count = len(frames)
+        values = FrameSource((count,) + shape, lambda f: sources[f].blocks(0), str(path),
+                             stored=np.dtype(first_dtype))
         dataset = Dataset(values=values, dims=3, frames=count, spacing=first.spacing,
                           affine=first.affine, units=first.units,
                           source=f"Frame folder {path} ({_shape_text(shape)}, {count} frames "
@@ -94,23 +105,24 @@ class FrameFolderReader:
                                     **({"warnings": _merged(warnings)} if warnings else {})})
         return dataset, first_dtype
 
-    def frame_files(self, path: Path) -> list[tuple[Path, object]]:
+    def frame_files(self, path: Path) -> list[tuple[Path, Reader]]:
         """The frames of folder `path`, in natural order, each with the reader for it."""
-        from . import readers  # the registry imports this module
-
         files = sorted(_visible_files(path), key=lambda f: natural_key(f.name))
         names = {f.name.lower() for f in files}
-        frames = []
+        frames: list[tuple[Path, Reader]] = []
         for file in files:
             lower = file.name.lower()
             if lower.endswith(".img") and lower[:-4] + ".hdr" in names:
                 continue  # the data half of an Analyze pair: read through its .hdr
-            reader = next((r for r in readers.READERS
-                           if r is not self and not isinstance(r, readers.ImageReader)
-                           and r.sniff(file)), None)
+            reader = next((r for r in self.frame_readers if r.sniff(file)), None)
             if reader is not None:
                 frames.append((file, reader))
         return frames
+
+
+def _as_source(values, file: Path) -> FrameSource:
+    """A frame's values as a source (a reader that read them whole gave an array)."""
+    return values if isinstance(values, FrameSource) else array_source(values, file)
 
 
 def _merged(warnings: list[str]) -> list[str]:

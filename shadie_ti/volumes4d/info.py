@@ -6,14 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import Dataset, Options, format_bytes, non_finite_text, warnings_of
-from .readers import READERS, resolve_path
+from .dataset import DataError, Dataset, Options, format_bytes, non_finite_text, warnings_of
+from .registry import READERS, resolve_path
 
 
 def read_any(path: str | Path) -> tuple[Dataset, str]:
     """The dataset at `path` as its reader returns it (no declared kind), and the reader."""
-    from .dataset import DataError
-
     resolved = resolve_path(Path(path))
     for reader in READERS:
         if reader.sniff(resolved):

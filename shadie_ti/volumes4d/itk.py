@@ -16,11 +16,13 @@ May import SimpleITK and NumPy; knows nothing of shaders or Taichi.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from .dataset import DataError, Dataset, Options, check_memory, check_not_empty
+from .stream import FrameSource, array_source, read_whole, slab_length
 
 FORMAT_OF_SUFFIX = {".mha": "MetaImage", ".mhd": "MetaImage", ".nrrd": "NRRD", ".nhdr": "NRRD"}
 DETACHED = (".mhd", ".nhdr")  # headers whose voxels are in another file
@@ -38,6 +40,9 @@ class ItkReader:
         return path.is_file() and path.suffix.lower() in FORMAT_OF_SUFFIX
 
     def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        return read_whole(self.open(path, options))
+
+    def open(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
         import SimpleITK as sitk
 
         file_reader = sitk.ImageFileReader()
@@ -49,6 +54,8 @@ class ItkReader:
 
         size, direction, spacing, origin = _checked_header(
             file_reader, file_reader.GetNumberOfComponents(), path, options)
+        if _streams(path):
+            return _streamed_file(file_reader, size, direction, spacing, origin, path)
         try:
             image = file_reader.Execute()
         except RuntimeError as err:
@@ -114,10 +121,21 @@ def _dataset(image, size: tuple[int, ...], direction: np.ndarray, spacing: np.nd
     # drop the trailing axes of size 1 (leading in NumPy order), then reverse the rest
     stored = stored.reshape(stored.shape[len(size) - ndim:])
     order = (2, 1, 0) if ndim == 3 else (0, 3, 2, 1)
-    # a copy always: the values must not share memory with the image (a caller's, in
-    # memory), even where the transpose happens to be contiguous
-    values = np.array(stored.transpose(order), dtype=np.float32, order="C")
-    del stored
+    # streamed from the image a slab at a time (the view keeps it alive): every block is
+    # a copy, so the values never share memory with the image (a caller's, in memory)
+    values = array_source(stored.transpose(order), described)
+    read_blocks = values.blocks
+
+    def blocks(frame: int, _image=image):  # the view needs its image alive while read
+        return read_blocks(frame)
+
+    values = replace(values, blocks=blocks)
+    return _geometry(values, ndim, grid, direction, spacing, origin, described), stored_dtype
+
+
+def _geometry(values, ndim: int, grid: tuple[int, ...], direction: np.ndarray,
+              spacing: np.ndarray, origin: np.ndarray, described: str) -> Dataset:
+    """Step 4: the Dataset of `values` (an array source) with the image's geometry."""
 
     affine = np.eye(4)
     affine[:3, :3] = direction[:3, :3] @ np.diag(spacing[:3])
@@ -126,10 +144,60 @@ def _dataset(image, size: tuple[int, ...], direction: np.ndarray, spacing: np.nd
     frame_times = (tuple(float(t * spacing[3]) for t in range(frames)) if frames else None)
     counted = f", {frames} frames" if frames else ""
     source = f"{described} ({_shape_text(grid)}{counted})"
-    dataset = Dataset(values=values, dims=3, frames=frames,
-                      spacing=tuple(float(s) for s in np.linalg.norm(affine[:3, :3], axis=0)),
-                      affine=affine, frame_times=frame_times, source=source)
-    return dataset, stored_dtype
+    return Dataset(values=values, dims=3, frames=frames,
+                   spacing=tuple(float(s) for s in np.linalg.norm(affine[:3, :3], axis=0)),
+                   affine=affine, frame_times=frame_times, source=source)
+
+
+def _streams(path: Path) -> bool:
+    """Whether SimpleITK reads a region of the file without reading the rest: raw
+    (uncompressed) MetaImage and NRRD data. A compressed file is inflated from its start
+    for every region, so it is read whole instead (its stored type, not float32)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(8192).decode("latin-1").lower()
+    except OSError:
+        return False
+    if path.suffix.lower() in (".mha", ".mhd"):
+        return "compresseddata = true" not in head and "compresseddata=true" not in head
+    encoding = next((line.split(":", 1)[1].strip() for line in head.splitlines()
+                     if line.startswith("encoding:")), "raw")
+    return encoding == "raw"
+
+
+def _streamed_file(file_reader, size: tuple[int, ...], direction: np.ndarray,
+                   spacing: np.ndarray, origin: np.ndarray, path: Path
+                   ) -> tuple[Dataset, np.dtype]:
+    """Steps 3-4 for a raw file: each block a region of slices SimpleITK reads alone."""
+    import SimpleITK as sitk
+
+    ndim = _volume_ndim(size)
+    grid = tuple(size[:3])
+    extra = [0] * (len(size) - ndim)  # trailing axes of size 1: collapsed
+    step = slab_length(grid[0] * grid[1], grid[2])
+    what = ("its data file missing or truncated" if path.suffix.lower() in DETACHED
+            else "the file truncated")
+    stored_dtype = np.dtype(sitk.GetArrayViewFromImage(sitk.Image(
+        [1] * 3, file_reader.GetPixelID())).dtype)
+
+    def blocks(frame: int):
+        for start in range(0, grid[2], step):
+            n = min(step, grid[2] - start)
+            file_reader.SetExtractIndex([0, 0, start] + ([frame] if ndim == 4 else []) + extra)
+            file_reader.SetExtractSize([grid[0], grid[1], n] + ([0] if ndim == 4 else [])
+                                       + extra)
+            try:
+                region = file_reader.Execute()
+            except RuntimeError as err:
+                raise DataError(f"{path}: error: cannot read the image data, is {what}? "
+                                f"({_itk_reason(err)})") from None
+            slab = sitk.GetArrayViewFromImage(region).reshape(n, grid[1], grid[0])
+            yield 2, start, slab.transpose(2, 1, 0).astype(np.float32)
+
+    shape = grid if ndim == 3 else (size[3],) + grid
+    values = FrameSource(shape, blocks, str(path), stored=stored_dtype)
+    described = f"{FORMAT_OF_SUFFIX[path.suffix.lower()]} {path}"
+    return _geometry(values, ndim, grid, direction, spacing, origin, described), stored_dtype
 
 
 def _volume_ndim(size: tuple[int, ...]) -> int:

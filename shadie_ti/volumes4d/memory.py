@@ -25,6 +25,7 @@ import numpy as np
 
 from .dataset import DataError, Dataset, Options
 from .readers import array_dataset, as_declared
+from .stream import materialize
 
 #: what `read_object` takes, for messages
 ACCEPTED = ("a path, a NumPy array, shadie_ti.volume(array, ...), a nibabel or SimpleITK "
@@ -120,16 +121,20 @@ def _root(value) -> str:
     return type(value).__module__.split(".")[0]
 
 
-def read_object(value, kind: str, options: dict | Options | None, where: str) -> Dataset:
+def read_object(value, kind: str, options: dict | Options | None, where: str,
+                stream: bool = False) -> Dataset:
     """The dataset `value` holds, as its file would give it, checked against `kind`;
     `where` names it in messages ("dataset 'ct'"). A value of no accepted type is a
-    ValueError, a value that cannot be this dataset a `DataError`."""
+    ValueError, a value that cannot be this dataset a `DataError`. `stream=True`: a
+    volume's values are left to stream from `value` where they are kept, as
+    `read_dataset(..., stream=True)` leaves a file's."""
     opts = options if isinstance(options, Options) else Options.from_declaration(options or {})
     dataset, stored = _read(value, where, opts)
     if dataset.affine is not None and kind not in ("data3d", "data4d"):
         raise DataError(f"{where}: error: geometry (spacing, origin, affine) applies to data3d "
                         f"and data4d, not {kind}")
-    return as_declared(dataset, stored, kind, opts, where)
+    declared = as_declared(dataset, stored, kind, opts, where)
+    return declared if stream else materialize(declared)
 
 
 def _read(value, where: str, options: Options) -> tuple[Dataset, np.dtype]:
@@ -146,21 +151,21 @@ def _read(value, where: str, options: Options) -> tuple[Dataset, np.dtype]:
     if library == "nibabel":
         import nibabel as nib
 
-        from .nifti import read_image
+        from .nifti import read_image as read_nibabel_image
 
         if not isinstance(value, nib.analyze.AnalyzeImage):
             raise ValueError(f"{where}: a nibabel {type(value).__name__} is not a NIfTI or "
                              f"Analyze image; convert it with nibabel.Nifti1Image(image.dataobj, "
                              f"image.affine)")
-        return read_image(value, where, options, described=f"image {where}")
+        return read_nibabel_image(value, where, options, described=f"image {where}")
     if library == "SimpleITK":
         import SimpleITK as sitk
 
-        from .itk import read_image
+        from .itk import read_image as read_sitk_image
 
         if not isinstance(value, sitk.Image):
             raise ValueError(f"{where} takes a SimpleITK Image, not {type(value).__name__}")
-        return read_image(value, where, options)
+        return read_sitk_image(value, where, options)
     if library == "pydicom":
         from pydicom.dataset import Dataset as DicomDataset
 

@@ -6,10 +6,9 @@ made in memory):
 1. `nibabel.load`, which reads the header only; check it: real scalar voxels, 3 or 4
    axes once trailing axes of size 1 are dropped;
 2. `check_memory` with the final shape, before any voxel is read;
-3. read slab by slab (a k-slice of a volume, a frame of a 4D file) into the (X, Y, Z)
-   or (F, X, Y, Z) float32 array, so no second full-size copy is made; nibabel's
-   array proxy applies scl_slope and scl_inter, and takes a slope of 0 or NaN as no
-   scaling, as the NIfTI standard says;
+3. the voxels are read when they stream (`stream.py`), a slab of k-slices at a time in
+   file order; nibabel's array proxy applies scl_slope and scl_inter, and takes a slope
+   of 0 or NaN as no scaling, as the NIfTI standard says;
 4. the affine: nibabel's `img.affine`, which is the sform when sform_code > 0, else the
    qform when qform_code > 0, else (Analyze files) nibabel's fallback from pixdim alone
    (x flipped, centred on the grid: no real geometry), converted from NIfTI's RAS+ to
@@ -29,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import DataError, Dataset, Options, check_memory, check_not_empty, progress
+from .dataset import DataError, Dataset, Options, check_memory, check_not_empty
+from .stream import FrameSource, read_whole, slab_length
 
 RAS_TO_LPS = np.diag([-1.0, -1.0, 1.0, 1.0])
 MM_PER_SPACE_UNIT = {"mm": 1.0, "meter": 1000.0, "micron": 0.001, "unknown": 1.0}
@@ -59,6 +59,9 @@ class NiftiReader:
         return False
 
     def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        return read_whole(self.open(path, options))
+
+    def open(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
         import nibabel as nib
         from nibabel.filebasedimages import ImageFileError
         from nibabel.spatialimages import HeaderDataError
@@ -109,19 +112,23 @@ def read_image(image, path: str | Path, options: Options, described: str | None 
     shape = (frames,) + grid if frames else grid
     check_memory(path, shape, options.dtype)
 
-    values = np.empty(shape, dtype=np.float32)
     trailing = (0,) * (len(size) - ndim)  # the dropped axes of size 1
     proxy = image.dataobj
-    try:
-        if frames:
-            for t in progress(range(frames), frames, f"reading {Path(path).name}"):
-                values[t] = proxy[(slice(None),) * 3 + (t,) + trailing]
-        else:
-            for k in progress(range(grid[2]), grid[2], f"reading {Path(path).name}"):
-                values[:, :, k] = proxy[(slice(None),) * 2 + (k,) + trailing]
-    except unreadable as err:
-        raise DataError(f"{path}: error: cannot read the voxel data, is the file "
-                        f"truncated? ({_one_line(err)})") from None
+    step = slab_length(grid[0] * grid[1], grid[2])
+
+    def blocks(frame: int):
+        # k-slabs, in the order they lie in the file (a .nii.gz is read forwards once)
+        for start in range(0, grid[2], step):
+            index: tuple = (slice(None),) * 2 + (slice(start, start + step),)
+            index += ((frame,) if frames else ()) + trailing
+            try:
+                slab = np.asarray(proxy[index], dtype=np.float32)
+            except unreadable as err:
+                raise DataError(f"{path}: error: cannot read the voxel data, is the file "
+                                f"truncated? ({_one_line(err)})") from None
+            yield 2, start, slab
+
+    values = FrameSource(shape, blocks, str(path), stored=np.dtype(stored_dtype))
 
     space_unit, time_unit = _units(header)
     affine, warnings = _patient_affine(image, path)

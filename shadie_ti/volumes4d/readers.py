@@ -1,10 +1,9 @@
-"""The ordered registry of readers. Each has a cheap `sniff(path)` (a suffix, a magic
-number, a folder's first file) and a `read(path)` returning one `Dataset`.
+"""The readers of single files that need no library of their own (NumPy, images), the
+`Reader` protocol every reader follows, and `as_declared`, which checks what any reader
+read against the declared kind and applies the options.
 
-`read_dataset` resolves the path (a declared path may leave out the extension:
-`'../data/head_ct'` finds a `head_ct` folder, or else `head_ct.npy`, ...), asks
-each reader in order, checks the result against the declared kind and applies
-the options. Later readers (DICOM, NIfTI, MHA, ...) are added to `READERS`.
+The ordered list of readers and the dispatch by `sniff` are in `registry.py`: no reader
+imports the registry, so each reader module imports alone.
 """
 
 from __future__ import annotations
@@ -25,19 +24,30 @@ from .dataset import (
     finite_values,
     with_warnings,
 )
+from .stream import array_source, materialize, npy_file_source, read_whole
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 
 
 class Reader(Protocol):
-    name: str
-    suffixes: tuple[str, ...]
+    """What the registry asks of a reader. `name` and `suffixes` are read-only here, so
+    a class attribute such as `suffixes = (".npy", ".npz")` satisfies the protocol."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def suffixes(self) -> tuple[str, ...]: ...
 
     def sniff(self, path: Path) -> bool:
         """Cheaply: is `path` this reader's (a suffix, a magic number, a folder's files)?"""
 
     def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
         """The dataset as stored (values float32) and the stored dtype."""
+
+    def open(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        """As `read`, with a volume's values left to be read as they stream (a
+        `stream.FrameSource`): only the header is read here, and checked."""
 
 
 class NpyReader:
@@ -50,11 +60,20 @@ class NpyReader:
         return path.is_file() and path.suffix.lower() in self.suffixes
 
     def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+        return read_whole(self.open(path, options))
+
+    def open(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
         import zipfile
 
         # an empty or cut file is an EOFError, a cut .npz member a BadZipFile
         unreadable = (OSError, ValueError, EOFError, zipfile.BadZipFile)
         try:
+            streamed = npy_file_source(path)
+            if streamed is not None:
+                check_not_empty(path, streamed.shape)
+                check_memory(path, streamed.shape, options.dtype)
+                return Dataset(values=streamed, dims=3, source=f"NumPy array {path}"), \
+                    streamed.stored
             loaded = np.load(path, allow_pickle=False,
                              mmap_mode="r" if path.suffix.lower() == ".npy" else None)
             if isinstance(loaded, np.lib.npyio.NpzFile):
@@ -81,7 +100,8 @@ def array_dataset(array: np.ndarray, where: str | Path, options: Options, source
         raise DataError(f"{where}: error: array of {array.dtype} is not numeric")
     check_not_empty(where, array.shape)
     check_memory(where, array.shape, options.dtype)
-    values = array.astype(np.float32)
+    # a volume streams a slab at a time where it is kept (`stream.py`), never copied whole
+    values = array_source(array, where) if array.ndim in (3, 4) else array.astype(np.float32)
     return Dataset(values=values, dims=min(array.ndim, 3), source=source), array.dtype
 
 
@@ -111,58 +131,7 @@ class ImageReader:
                           metadata={"grey": grey, "image": True})
         return dataset, np.dtype(np.uint8)
 
-
-# imported here, not at the top: the frame-folder reader reads this module's registry
-from .dicom import DicomFileReader, DicomSeriesReader  # noqa: E402
-from .frame_folders import FrameFolderReader  # noqa: E402
-from .itk import ItkReader  # noqa: E402
-from .nifti import NiftiReader  # noqa: E402
-
-# folder readers: a DICOM folder reader goes before FrameFolderReader, which is the last
-READERS: list[Reader] = [DicomSeriesReader(), DicomFileReader(), NpyReader(), ImageReader(),
-                         ItkReader(), NiftiReader(),
-                         FrameFolderReader()]
-
-
-def resolve_path(path: Path) -> Path:
-    """`path` itself, or `path` plus a known suffix when the declaration left it out.
-
-    Only a regular file or a folder is returned: a device (`/dev/zero`, `/dev/stdin`), a
-    FIFO or a socket is refused before any reader opens it, since reading one may never
-    end (docs/language.md, "Dataset paths").
-    """
-    import stat
-
-    try:
-        found = path if path.exists() else next(
-            (candidate for reader in READERS for suffix in reader.suffixes
-             if (candidate := path.with_name(path.name + suffix)).exists()), None)
-        mode = found.stat().st_mode if found is not None else 0
-    except (OSError, ValueError) as err:  # a NUL in the path, a name too long, no access
-        raise DataError(f"{str(path)!r}: error: not a usable path ({err})") from None
-    if found is None:
-        raise DataError(f"{path}: error: no such file or folder")
-    if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
-        what = ("a character device" if stat.S_ISCHR(mode) else "a block device"
-                if stat.S_ISBLK(mode) else "a FIFO" if stat.S_ISFIFO(mode) else "a socket"
-                if stat.S_ISSOCK(mode) else "not a regular file")
-        raise DataError(f"{found}: error: {what}, not a data file; datasets are read from "
-                        "regular files and folders")
-    return found
-
-
-def read_dataset(path: str | Path, kind: str, options: dict | Options | None = None) -> Dataset:
-    """The dataset at `path`, checked against the declared `kind` (data1d ... data4d)."""
-    opts = options if isinstance(options, Options) else Options.from_declaration(options or {})
-    resolved = resolve_path(Path(path))
-    for reader in READERS:
-        if reader.sniff(resolved):
-            dataset, stored = reader.read(resolved, opts)
-            break
-    else:
-        raise DataError(f"{resolved}: error: no reader for this file or folder (known: "
-                        + ", ".join(s for r in READERS for s in r.suffixes) + ")")
-    return as_declared(dataset, stored, kind, opts, resolved)
+    open = read  # an image is small: read whole
 
 
 def as_declared(dataset: Dataset, stored: np.dtype, kind: str, options: Options,
@@ -170,6 +139,8 @@ def as_declared(dataset: Dataset, stored: np.dtype, kind: str, options: Options,
     """What a reader read (or `memory.read_object` converted), checked against the
     declared `kind`, with the value options applied."""
     check_not_empty(where, dataset.values.shape)
+    if kind not in ("data3d", "data4d"):  # tables are small: read whole, as they were
+        dataset = materialize(dataset)
     dataset = _as_kind(dataset, kind, where)
     if kind.endswith("_rgba"):
         # colours stay in [0, 1]; scale and units do not apply; NaN is transparent black

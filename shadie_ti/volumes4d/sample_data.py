@@ -127,7 +127,8 @@ class _Canvas:
         self.axes = grid.axes()
         self.spacing = tuple(np.float32(s) for s in grid.spacing)
 
-    def box(self, low: Sequence[float], high: Sequence[float]) -> tuple[slice, ...]:
+    def box(self, low: Sequence[float] | np.ndarray, high: Sequence[float] | np.ndarray
+            ) -> tuple[slice, ...]:
         """The voxels whose centres lie within a voxel of the box [low, high] (mm)."""
         return tuple(slice(int(np.searchsorted(c, lo - s)), int(np.searchsorted(c, hi + s)))
                      for c, s, lo, hi in zip(self.axes, self.spacing, low, high))
@@ -165,7 +166,7 @@ class _Canvas:
         box = self.box([max(c - r, lo) for c, r, lo in zip(centres, extent, low)],
                        [min(c + r, hi) for c, r, hi in zip(centres, extent, high)])
         mesh = self.mesh(box)
-        f = gradient = np.float32(0.0)
+        f = gradient = np.zeros((), np.float32)  # float32 zero, broadcast to the box
         for axis, (c, r) in enumerate(zip(centre, radii)):
             u = (mesh[axis] - np.float32(c)) / np.float32(r)
             f = f + u * u
@@ -205,6 +206,8 @@ def head_anatomy(grid: phantoms.Grid) -> np.ndarray:
     """`phantoms.head_ct` without its noise, with partial-volume edges (HU, float32)."""
     canvas = _Canvas(grid, AIR)
     paint, ellipsoid, along = canvas.paint, canvas.ellipsoid, canvas.along
+    centre: tuple[float, ...]  # (x, y) of a cylinder, (x, y, z) of an ellipsoid
+    radii: tuple[float, ...]
     # neck: a soft-tissue cylinder below the skull base, with spine and trachea
     neck = ellipsoid((0, 10), (58, 62), high=(_INF, _INF, -30))
     canvas.layers(neck, [(1.0, 30.0), (0.95, FAT), (0.80, MUSCLE)],

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import tempfile
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,12 @@ os.umask(_UMASK)
 
 def uid(*parts: int) -> str:
     return ".".join([UID_ROOT] + [str(p) for p in parts])
+
+
+def _write_dicom(ds, path: str) -> None:
+    from pydicom import dcmwrite
+
+    dcmwrite(path, ds, enforce_file_format=True)
 
 
 def atomic(path: Path, write: Callable[[str], None], suffix: str = "") -> None:
@@ -52,13 +59,13 @@ def _axes(affine: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
 def _base_dataset(sop_class: str, sop_instance: str, modality: str, study: str, series: str,
                   frame_of_reference: str, description: str):
     from pydicom.dataset import Dataset, FileMetaDataset
-    from pydicom.uid import ExplicitVRLittleEndian
+    from pydicom.uid import UID, ExplicitVRLittleEndian
 
     meta = FileMetaDataset()
-    meta.MediaStorageSOPClassUID = sop_class
-    meta.MediaStorageSOPInstanceUID = sop_instance
+    meta.MediaStorageSOPClassUID = UID(sop_class)
+    meta.MediaStorageSOPInstanceUID = UID(sop_instance)
     meta.TransferSyntaxUID = ExplicitVRLittleEndian
-    meta.ImplementationClassUID = uid(0, 1)
+    meta.ImplementationClassUID = UID(uid(0, 1))
     ds = Dataset()
     ds.file_meta = meta
     ds.SOPClassUID = sop_class
@@ -102,25 +109,30 @@ def _image_plane(ds, row_dir, col_dir, spacing, shape: tuple[int, ...], bits: in
 
 def write_dicom_series(folder: Path, hu: np.ndarray, affine: np.ndarray, *, study: str,
                        series: str, frame_of_reference: str, description: str,
-                       progress=None) -> list[Path]:
+                       progress=None, phase: int | None = None,
+                       trigger_ms: float | None = None) -> list[Path]:
     """A CT series, one file per slice, values stored as int16 with intercept -1024.
 
     `hu` is (X, Y, Z); slice k is the plane at origin + k * affine[:3, 2]; the pixel
-    array of a slice is [row j, column i].
+    array of a slice is [row j, column i]. `phase` (0-based) writes one temporal position
+    of a 4D series (TemporalPositionIdentifier phase + 1, TriggerTime `trigger_ms`) into
+    files named P<phase>_CT<k>.dcm; call it once per phase with the same `series`.
     """
-    from pydicom import dcmwrite
-
     row_dir, col_dir, spacing, origin = _axes(affine)
     stored = np.clip(np.round(hu + 1024.0), -32768, 32767).astype(np.int16)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
     for k in range(hu.shape[2]):
-        instance = uid(2, int(series.rsplit(".", 1)[-1]), k + 1)
+        number = k + 1 if phase is None else phase * 100_000 + k + 1
+        instance = uid(2, int(series.rsplit(".", 1)[-1]), number)
         ds = _base_dataset(CT_IMAGE_STORAGE, instance, "CT", study, series, frame_of_reference,
                            description)
         ds.ImageType = ["ORIGINAL", "PRIMARY", "AXIAL"]
         ds.PatientPosition = "HFS"
-        ds.InstanceNumber = k + 1
+        ds.InstanceNumber = number
+        if phase is not None:
+            ds.TemporalPositionIdentifier = phase + 1
+            ds.TriggerTime = _decimal(trigger_ms if trigger_ms is not None else 0.0)
         position = origin + k * affine[:3, 2]
         ds.ImagePositionPatient = [_decimal(v) for v in position]
         ds.SliceLocation = _decimal(position @ np.cross(row_dir, col_dir))
@@ -131,8 +143,9 @@ def write_dicom_series(folder: Path, hu: np.ndarray, affine: np.ndarray, *, stud
         ds.WindowCenter, ds.WindowWidth = "40", "400"
         ds.KVP = "120"
         ds.PixelData = np.ascontiguousarray(stored[:, :, k].T).tobytes()
-        path = folder / f"CT{k + 1:04d}.dcm"
-        atomic(path, lambda tmp, ds=ds: dcmwrite(tmp, ds, enforce_file_format=True), ".dcm")
+        path = folder / (f"CT{k + 1:04d}.dcm" if phase is None else
+                         f"P{phase:02d}_CT{k + 1:04d}.dcm")
+        atomic(path, partial(_write_dicom, ds), ".dcm")
         paths.append(path)
         if progress is not None:
             progress()

@@ -1,0 +1,371 @@
+"""Volume values read a block of slices at a time, straight into where they are kept
+(docs/data.md, "Memory").
+
+A volume reader returns a `FrameSource` as `Dataset.values`: the shape is known from the
+header, the values are read when they are streamed, a block at a time (a run of slices
+of one frame: a few DICOM files, a slab of an MHA or NIfTI file), so a whole-volume
+float32 copy is never made. It stands in for the array as nibabel's ArrayProxy does:
+`shape`, `dtype`, `nbytes`, and `np.asarray(source)` reads everything.
+
+Steps of `stream_into(source, sink)`:
+1. each frame's blocks from the reader, in order, float32 after the format's rescale;
+2. the declared value options (`units='normalized'`, `scale`, `offset`) on the block;
+3. NaN and infinity counted, the finite range kept; NaN becomes the `outside` value at
+   once when one is declared;
+4. the block converted to the storage dtype (`dtype=`; int16 checked to be whole numbers
+   in range) and handed to the sink: a NumPy array (`ArraySink`), or a Taichi field
+   (`to_taichi.fields`);
+5. values no declared option replaces (NaN without `outside=`, +-inf) are mended once the
+   whole range is known: the frames that held them are read back, mended and written
+   again, as `dataset.finite_values` mends a whole array.
+
+A progress bar with MB/s shows for long reads (`progress_bytes`). Imports NumPy only;
+knows nothing of shaders or Taichi.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field, replace
+from typing import Protocol
+
+import numpy as np
+
+from .dataset import (
+    INT16_RANGE,
+    STORAGE_DTYPES,
+    DataError,
+    Options,
+    check_whole_numbers,
+    non_finite_words,
+)
+
+#: (axis, start, values): slices start:start + n along `axis` (0 or 2) of one frame
+Block = tuple[int, int, np.ndarray]
+#: a block holds at most this many bytes as float32 (two DICOM slices of 512x512), and
+#: at most 1/BLOCKS_PER_FRAME of a frame: its temporaries (the slab read, its float32
+#: copy, the padded copy written) stay a few percent of the data
+BLOCK_BYTES = 2 << 20
+BLOCKS_PER_FRAME = 16
+#: reads of at least this many bytes show a progress bar on a terminal
+PROGRESS_BYTES = 256 << 20
+
+
+def slab_length(plane_voxels: int, length: int) -> int:
+    """Slices per block: about `BLOCK_BYTES` of float32 or 1/`BLOCKS_PER_FRAME` of the
+    frame, whichever is less; at least one."""
+    return max(1, min(length // BLOCKS_PER_FRAME, BLOCK_BYTES // max(4 * plane_voxels, 1)))
+
+
+@dataclass(frozen=True, eq=False)
+class FrameSource:
+    """Values of a 3D or 4D dataset, read when streamed.
+
+    `shape` is (X, Y, Z) or (F, X, Y, Z), as the array would be; `blocks(frame)` yields
+    the frame's blocks in any order that covers it once, float32, the format's rescale
+    applied. `options` (set by `with_options`) are the declared value options still to
+    apply, `dtype` the storage dtype they convert to."""
+
+    shape: tuple[int, ...]
+    blocks: Callable[[int], Iterator[Block]]
+    where: str = ""
+    dtype: np.dtype = np.dtype(np.float32)
+    options: Options | None = None
+    stored: np.dtype = np.dtype(np.float32)  # the file's type (units='normalized')
+    _range: list = field(default_factory=list, repr=False)  # value_range, once known
+
+    @property
+    def frames(self) -> int:
+        return self.shape[0] if len(self.shape) == 4 else 0
+
+    @property
+    def ndim(self) -> int:
+        return len(self.shape)
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape, dtype=np.int64))
+
+    @property
+    def itemsize(self) -> int:
+        return np.dtype(self.dtype).itemsize
+
+    @property
+    def nbytes(self) -> int:
+        return self.size * self.itemsize
+
+    @property
+    def grid(self) -> tuple[int, int, int]:
+        return tuple(self.shape[-3:])  # type: ignore[return-value]
+
+    def with_options(self, options: Options, stored: np.dtype, where: object) -> FrameSource:
+        return replace(self, options=options, stored=np.dtype(stored),
+                       dtype=STORAGE_DTYPES[options.dtype], where=str(where), _range=[])
+
+    def __array__(self, dtype=None, copy=None):
+        values, _ = read_all(self)
+        return values if dtype is None else values.astype(dtype)
+
+    def __getitem__(self, key):
+        return np.asarray(self)[key]
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def value_range(self) -> tuple[float, float]:
+        """The finite range of the stored values, streamed without keeping them."""
+        if not self._range:
+            self._range.append(stream_into(self, NullSink()).value_range)
+        return self._range[0]
+
+
+def array_source(array: np.ndarray, where: object = "") -> FrameSource:
+    """Blocks of an array in memory (a caller's, a `.npy` mapped, a SimpleITK view),
+    slabs along its slowest spatial axis, each converted to float32 as it is read."""
+    frames = array.ndim == 4
+    grid = array.shape[-3:]
+    # slabs along the axis slowest in memory: each block is then one contiguous run
+    axis = int(np.argmax([abs(stride) for stride in array.strides[-3:]]))
+    plane = int(np.prod(grid)) // grid[axis]
+    step = slab_length(plane, grid[axis])
+
+    def blocks(frame: int) -> Iterator[Block]:
+        volume = array[frame] if frames else array
+        for start in range(0, grid[axis], step):
+            index = [slice(None)] * 3
+            index[axis] = slice(start, start + step)
+            yield axis, start, np.asarray(volume[tuple(index)], dtype=np.float32)
+
+    return FrameSource(tuple(array.shape), blocks, str(where))
+
+
+def raw_source(array: np.ndarray) -> FrameSource:
+    """An array as it is (a `Dataset` made by hand, values already final): streamed in its
+    own dtype, no option applied, non-finite values kept."""
+    source = array_source(array)
+    kept = array.dtype if array.dtype in STORAGE_DTYPES.values() else np.dtype(np.float32)
+    return replace(source, dtype=np.dtype(kept))
+
+
+class Sink(Protocol):
+    def write(self, frame: int, axis: int, start: int, block: np.ndarray) -> None:
+        """Store `block` (the storage dtype) at slices start.. along `axis` of `frame`."""
+
+    def read_frame(self, frame: int) -> np.ndarray:
+        """One whole frame back, float32 (X, Y, Z): only to mend non-finite values."""
+
+
+class ArraySink:
+    """A NumPy array of the storage dtype: what `read_all` fills."""
+
+    def __init__(self, shape: tuple[int, ...], dtype: np.dtype):
+        self.values = np.empty(shape, dtype)
+        self._volumes = self.values if len(shape) == 4 else self.values[None]
+
+    def write(self, frame: int, axis: int, start: int, block: np.ndarray) -> None:
+        index = [slice(None)] * 3
+        index[axis] = slice(start, start + block.shape[axis])
+        self._volumes[frame][tuple(index)] = block
+
+    def read_frame(self, frame: int) -> np.ndarray:
+        return self._volumes[frame].astype(np.float32)
+
+
+class NullSink:
+    """Keeps nothing: for the statistics of a stream (`FrameSource.value_range`)."""
+
+    keeps = False
+
+    def write(self, frame: int, axis: int, start: int, block: np.ndarray) -> None:
+        pass
+
+    def read_frame(self, frame: int) -> np.ndarray:
+        raise AssertionError("a NullSink keeps no frame")
+
+
+@dataclass
+class Streamed:
+    """What streaming found: the stored values' finite range, whether they hold NaN or
+    infinity (only a raw source keeps them), and the warnings to show."""
+
+    value_range: tuple[float, float]
+    non_finite: bool = False
+    warnings: list[str] = field(default_factory=list)
+
+
+def read_all(source: FrameSource) -> tuple[np.ndarray, Streamed]:
+    """The whole source as one array of its storage dtype, and what streaming found."""
+    sink = ArraySink(source.shape, source.dtype)
+    streamed = stream_into(source, sink)
+    return sink.values, streamed
+
+
+def stream_into(source: FrameSource, sink) -> Streamed:
+    """Steps 1-5 of the module docstring: every block of `source` into `sink`."""
+    options = source.options
+    lo, hi = np.inf, -np.inf  # finite values as read (NaN's fill, the warning's figures)
+    stored_lo, stored_hi = np.inf, -np.inf  # finite values stored
+    counts = [0, 0, 0]  # NaN, +inf, -inf
+    to_mend: list[int] = []
+    fill = None if options is None or options.outside is None else np.float32(options.outside)
+    bar = progress_bytes(source.nbytes, f"reading {_short(source.where)}")
+    for frame in range(max(source.frames, 1)):
+        for axis, start, block in source.blocks(frame):
+            values = block if options is None else _apply(block, options, source.stored)
+            finite = np.isfinite(values)
+            whole = bool(finite.all())
+            if whole:
+                if values.size:
+                    lo, hi = min(lo, float(values.min())), max(hi, float(values.max()))
+            else:
+                if values is block:
+                    values = values.copy()  # the reader's block may be a view of its data
+                seen = values[finite]
+                if seen.size:
+                    lo, hi = min(lo, float(seen.min())), max(hi, float(seen.max()))
+                nan = np.isnan(values)
+                counts[0] += int(nan.sum())
+                counts[1] += int(np.isposinf(values).sum())
+                counts[2] += int(np.isneginf(values).sum())
+                if options is not None and fill is not None:
+                    values[nan] = fill
+                if options is not None and not np.isfinite(values).all():
+                    if frame not in to_mend:
+                        to_mend.append(frame)
+                    if source.dtype == np.int16:
+                        raise DataError(f"{source.where}: error: dtype='int16' stores whole "
+                                        f"numbers from {INT16_RANGE[0]} to {INT16_RANGE[1]}, "
+                                        f"but this dataset holds NaN or infinity (outside= "
+                                        f"sets the value NaN reads as)")
+            kept = values[np.isfinite(values)] if not whole else values
+            if kept.size:
+                stored_lo = min(stored_lo, float(kept.min()))
+                stored_hi = max(stored_hi, float(kept.max()))
+            if source.dtype == np.int16:
+                check_whole_numbers(values, source.where)
+            sink.write(frame, axis, start, values.astype(source.dtype, copy=False))
+            bar(block.nbytes * source.itemsize // 4)
+    bar(None)
+    total = source.size
+    found = (lo, hi) if lo <= hi else None
+    warnings = []
+    if any(counts) and options is not None:
+        text = non_finite_words((counts[0], counts[1], counts[2]), found, total,
+                                options.outside)
+        if found is None:
+            raise DataError(f"{source.where}: error: {text}")
+        warnings.append(f"{source.where}: warning: {text}")
+        for frame in to_mend if getattr(sink, "keeps", True) else ():
+            volume = sink.read_frame(frame)
+            volume[np.isnan(volume)] = lo if fill is None else fill
+            volume[np.isposinf(volume)] = hi
+            volume[np.isneginf(volume)] = lo
+            sink.write(frame, 0, 0, volume.astype(source.dtype))
+        stored_lo, stored_hi = min(stored_lo, lo), max(stored_hi, hi)
+    if stored_lo > stored_hi:
+        stored_lo = stored_hi = 0.0
+    cast = np.dtype(source.dtype).type
+    with np.errstate(over="ignore"):
+        value_range = (float(cast(stored_lo)), float(cast(stored_hi)))
+    return Streamed(value_range, non_finite=any(counts) and options is None,
+                    warnings=warnings)
+
+
+def _apply(block: np.ndarray, options: Options, stored: np.dtype) -> np.ndarray:
+    """Step 2, as `dataset.apply_value_options` does it to a whole array."""
+    values = block
+    if options.units == "normalized":
+        divisor = {np.dtype(np.int16): 32767.0, np.dtype(np.uint8): 255.0,
+                   np.dtype(np.uint16): 65535.0}.get(np.dtype(stored))
+        if divisor is not None:
+            values = values / np.float32(divisor)
+    if options.scale != 1.0 or options.offset != 0.0:
+        values = values * np.float32(options.scale) + np.float32(options.offset)
+    return values.astype(np.float32, copy=False)
+
+
+def _short(where: str) -> str:
+    return os.path.basename(where.rstrip("/")) or where
+
+
+def progress_bytes(total: int, description: str) -> Callable[[int | None], None]:
+    """A callback advancing a bar in bytes (with MB/s) on stderr for reads of at least
+    `PROGRESS_BYTES`, on a terminal (SHADIE_PROGRESS=1 forces it at any size);
+    `callback(None)` closes it."""
+    forced = os.environ.get("SHADIE_PROGRESS") == "1"
+    if total < PROGRESS_BYTES and not forced:
+        return lambda n: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=description, unit="B", unit_scale=True, unit_divisor=1 << 20,
+               leave=False, disable=False if forced else None)
+
+    def advance(n: int | None) -> None:
+        if n is None:
+            bar.close()
+        else:
+            bar.update(n)
+
+    return advance
+
+
+def materialize(dataset):
+    """`dataset` with its values read into one array of the storage dtype (a dataset
+    whose values are an array already is returned as it is), the warnings added."""
+    from .dataset import is_source, with_warnings
+
+    if not is_source(dataset.values):
+        return dataset
+    values, streamed = read_all(dataset.values)
+    return with_warnings(replace(dataset, values=values), *streamed.warnings)
+
+
+def npy_file_source(path) -> FrameSource | None:
+    """A 3D or 4D `.npy` file read a slab at a time with plain reads (a memory map would
+    count every page it touched in the process's memory); None for anything else
+    (`.npz`, Fortran order, object arrays, a file shorter than its header says), which
+    `np.load` reads and judges."""
+    from numpy.lib import format as npy
+
+    if str(path).lower().endswith(".npz"):
+        return None
+    try:
+        with open(path, "rb") as f:
+            version = npy.read_magic(f)
+            header = npy.read_array_header_1_0 if version == (1, 0) else \
+                npy.read_array_header_2_0
+            shape, fortran, dtype = header(f)
+            offset = f.tell()
+        size = os.path.getsize(path)
+    except (OSError, ValueError, EOFError):
+        return None
+    if (fortran or len(shape) not in (3, 4) or dtype.hasobject or dtype.fields is not None
+            or not (np.issubdtype(dtype, np.number) or dtype.kind == "b") or 0 in shape
+            or offset + int(np.prod(shape)) * dtype.itemsize > size):
+        return None
+    grid = shape[-3:]
+    row = int(grid[1] * grid[2])  # voxels of one x-slice: contiguous in C order
+    step = slab_length(row, grid[0])
+    frame_bytes = int(np.prod(grid)) * dtype.itemsize
+
+    def blocks(frame: int) -> Iterator[Block]:
+        with open(path, "rb") as f:
+            for start in range(0, grid[0], step):
+                n = min(step, grid[0] - start)
+                f.seek(offset + frame * frame_bytes + start * row * dtype.itemsize)
+                slab = np.fromfile(f, dtype=dtype, count=n * row)
+                if slab.size != n * row:
+                    raise DataError(f"{path}: error: not a readable NumPy file (it is "
+                                    f"shorter than its header says)")
+                yield 0, start, slab.reshape(n, grid[1], grid[2]).astype(np.float32)
+
+    return FrameSource(tuple(int(n) for n in shape), blocks, str(path),
+                       stored=np.dtype(dtype))
+
+
+def read_whole(opened: tuple) -> tuple:
+    """A reader's `read` from its `open`: the (dataset, stored dtype) pair with the values
+    read into one float32 array, as the format gives them."""
+    dataset, stored = opened
+    return materialize(dataset), stored
