@@ -175,6 +175,19 @@ def _shader_options(command: argparse.ArgumentParser, picture: str) -> None:
     command.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu",
                          help="where kernels run (default cpu; auto: CUDA, else Vulkan, "
                               "else CPU)")
+    command.add_argument("--max-memory", type=_memory_size, metavar="SIZE",
+                         help="device memory for the datasets (512M, 2G; on CUDA the GPU's "
+                              "free memory by default): a 4D dataset that does not fit keeps "
+                              "only the frames each picture reads there (docs/data.md)")
+
+
+def _memory_size(text: str) -> int:
+    from .runtime import parse_size
+
+    try:
+        return parse_size(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def _camera_options(command: argparse.ArgumentParser, yaw: str) -> None:
@@ -323,7 +336,8 @@ def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
             _report_not_finite(rgba, args.output)
             Frame(rgba).save(args.output)
             return 0
-        shader = load(args.file, arch=args.arch, datasets=dict(args.data), skip=not args.no_skip)
+        shader = load(args.file, arch=args.arch, datasets=dict(args.data), skip=not args.no_skip,
+                      max_memory=args.max_memory)
         _print_warnings(shader.warnings, args.file)
         if args.tiles:
             import numpy as np
@@ -390,7 +404,7 @@ def movie_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
         width, height = args.size
         spec = MovieSpec(Path(args.file), Path(args.output), args.start, args.duration,
                          args.fps, width, height, camera, params, dict(args.data), args.arch,
-                         args.exr, not args.no_skip)
+                         args.exr, not args.no_skip, args.max_memory)
         result = make_movie(spec, resume=args.resume, workers=args.workers,
                             scheduler=args.scheduler, progress=sys.stderr.isatty())
         print(f"rendered {result.rendered} frames ({result.reused} were there already)",
@@ -418,7 +432,7 @@ def view_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         try:
             return view(args.file, arch=args.arch, datasets=dict(args.data), sets=params,
                         time_=args.time, progressive=args.progressive, exr=args.exr,
-                        size=args.size)
+                        size=args.size, max_memory=args.max_memory)
         except KeyboardInterrupt:
             return 130
 

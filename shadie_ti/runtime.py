@@ -181,7 +181,8 @@ class Shader:
     """A compiled shader bound to its data: render it as often as you like."""
 
     def __init__(self, path: Path, module, datasets: dict[str, Dataset], scene: Scene,
-                 arch: str, warnings: list | None = None, counts_samples: bool = False):
+                 arch: str, warnings: list | None = None, counts_samples: bool = False,
+                 max_memory: int | None = None):
         from .to_taichi.fields import Context, Fields, GpuDataset
 
         self.path = path
@@ -209,12 +210,16 @@ class Shader:
                              p["slot"]) for p in table["params"]}
         self.datasets = datasets
         gpu = {}
+        #: frames on demand: the device slots of each 4D dataset that keeps only the frames
+        #: a render reads on the device (docs/data.md), and where its probe writes them
+        self.on_demand = _frames_on_demand(path, table, datasets, arch, max_memory)
+        self._frame_sites = {name: table["frames_known"][name] for name in self.on_demand}
         if datasets:
             from .volumes4d.dataset import check_device_memory
 
             largest = max(datasets, key=lambda name: datasets[name].values.nbytes)
-            check_device_memory(largest, str(path), sum(d.values.nbytes for d in
-                                                         datasets.values()), arch)
+            check_device_memory(largest, str(path), _device_bytes(datasets, self.on_demand),
+                                arch)
         self._fields: Fields | None = Fields()
         #: the dataset paths given to `load` in place of the declared ones (`_bind`)
         self.dataset_overrides: dict[str, Path] = {}
@@ -225,7 +230,8 @@ class Shader:
                 to_voxel = scene.to_voxel(name, data) if data.dims == 3 else None
                 # a volume's values stream from its file into its field here
                 gpu[name] = GpuDataset(name, data, Options.from_declaration(decl["options"]),
-                                       to_voxel, self._fields, tuple(decl.get("tables", ())))
+                                       to_voxel, self._fields, tuple(decl.get("tables", ())),
+                                       slots=self.on_demand.get(name, 0))
                 self.warnings += [DataWarning(text) for text in gpu[name].warnings]
             for made in gpu.values():  # then what is made from them (brick tables, ...)
                 made.declare(self._fields)
@@ -300,6 +306,9 @@ class Shader:
             raise ValueError(f"{Path(self.name).name} declares no dataset {name!r} (it "
                              f"declares: {', '.join(declarations) or 'none'})")
         decl = declarations[name]
+        if name in self.on_demand:
+            raise ValueError(f"set_data: dataset '{name}' keeps its frames on demand "
+                             f"(max_memory): load the shader again with the new data")
         if isinstance(value, (str, os.PathLike)):
             new = read_dataset(Path(value), decl["kind"], decl["options"])
         else:
@@ -463,6 +472,7 @@ class Shader:
         out = np.zeros((bottom - top, right - left, 4), np.float32)
         self.context.counters.fill(0)
         self.context.frames.fill(np.nan)
+        self._frames_wanted()
         self._launch(out)
         from .frames import not_finite
 
@@ -554,6 +564,21 @@ class Shader:
         values = self.context.frames.to_numpy()
         return {name: float(values[i]) for i, name in enumerate(self.datasets)
                 if self.datasets[name].frames and np.isfinite(values[i])}
+
+    def _frames_wanted(self) -> None:
+        """Frames on demand: the frames this render reads (the probe computes them from the
+        uniforms just written) into their datasets' slots."""
+        if not self.on_demand:
+            return
+        assert self.context.probe is not None  # build() sets it where frames are known
+        self.context.probe()
+        wanted = self.context.wanted.to_numpy().reshape(-1, 3)
+        for name, sites in self._frame_sites.items():
+            frames: set[int] = set()
+            for site in sites:
+                f0, f1, w = wanted[site]
+                frames |= {int(f0), int(f1)} if w != 0 else {int(f0)}
+            self.context.datasets[name].ensure(frames)
 
     def _launch(self, out: np.ndarray) -> None:
         import taichi as ti
@@ -735,7 +760,7 @@ def camera_values(width: int, height: int, *, yaw: float, pitch: float, distance
 
 def load(path: str | Path, arch: str = "cpu",
          datasets: Mapping[str, object] | None = None, skip: bool = True,
-         count_samples: bool = False) -> Shader:
+         count_samples: bool = False, max_memory: int | str | None = None) -> Shader:
     """Compile the shader at `path` (or import a `*.ti.py` module) and bind its data.
 
     `datasets` maps declared dataset names to what replaces the declared path: a path
@@ -745,7 +770,11 @@ def load(path: str | Path, arch: str = "cpu",
     datasets: docs/python.md), read as its file would be.
     `skip=False` compiles without empty-space skipping (the same image, every sample
     evaluated: for comparison); `count_samples=True` compiles loops that count the samples
-    they evaluate and skip, reported in `Frame.metadata["samples"]` (slower). Raises
+    they evaluate and skip, reported in `Frame.metadata["samples"]` (slower).
+    `max_memory` (bytes, or '512M', '2G'; on CUDA the GPU's free memory by default) bounds
+    the device memory of the datasets: 4D ones whose frames depend only on T and
+    parameters then keep only the frames a render reads there (frames on demand,
+    docs/data.md). Raises
     `CompileError` (diagnostics), `DataError` or `ShaderRuntimeError`; a dataset value of
     no accepted type is a `ValueError`.
     """
@@ -765,12 +794,14 @@ def load(path: str | Path, arch: str = "cpu",
         warnings = compiled.warnings
         assert compiled.generated is not None
         module_file = cached_module(compiled.generated, path.stem)
-    return _bind(path, module_file, warnings, arch, datasets, path.parent, count_samples)
+    return _bind(path, module_file, warnings, arch, datasets, path.parent, count_samples,
+                 max_memory=max_memory)
 
 
 def compile_source(text: str, name: str = "shader.py", arch: str = "cpu",
                    datasets: Mapping[str, object] | None = None, skip: bool = True,
-                   count_samples: bool = False, folder: str | Path | None = None) -> Shader:
+                   count_samples: bool = False, folder: str | Path | None = None,
+                   max_memory: int | str | None = None) -> Shader:
     """A shader from its text, as `load` makes one from a file (the same keywords).
 
     Diagnostics name `name` as the file (`name:LINE:COL: error[...]`). Relative dataset
@@ -790,9 +821,76 @@ def compile_source(text: str, name: str = "shader.py", arch: str = "cpu",
     module_file = cached_module(compiled.generated, Path(name).stem)
     base = Path(folder).resolve() if folder is not None else Path.cwd()
     shader = _bind(_source_file(text, name), module_file, compiled.warnings, arch, datasets,
-                   base, count_samples, record_paths=True)
+                   base, count_samples, record_paths=True, max_memory=max_memory)
     shader.name = name
     return shader
+
+
+_SIZE_UNITS = {"": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
+
+
+def parse_size(text: int | str) -> int:
+    """Bytes from 1000000, '512M', '1.5G', '2GiB' or '300MB' (binary units: a memory
+    budget); a ValueError that says what is accepted otherwise."""
+    if isinstance(text, int) and not isinstance(text, bool):
+        if text <= 0:
+            raise ValueError(f"a memory size must be positive, not {text}")
+        return text
+    match = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*([KMGT]?)(?:I?B)?\s*", str(text), re.I)
+    if match is None or float(match.group(1)) <= 0:
+        raise ValueError(f"not a memory size: {text!r} (give bytes, or a number with K, M, "
+                         f"G or T: 512M, 1.5G)")
+    return int(float(match.group(1)) * _SIZE_UNITS[match.group(2).upper()])
+
+
+def _volume_bytes(data: Dataset, frames: int | None = None) -> int:
+    """Device bytes of a dataset's values: padded by `lib.PAD` for volumes, `frames` of
+    them (all by default)."""
+    itemsize = np.dtype(data.values.dtype).itemsize
+    if data.dims != 3 or data.rgba:
+        return int(np.prod(data.values.shape)) * (4 if data.rgba else itemsize)
+    pad = 2  # lib.PAD, without importing Taichi here
+    frame = int(np.prod([n + 2 * pad for n in data.grid_shape])) * itemsize
+    return frame * (max(data.frames, 1) if frames is None else frames)
+
+
+def _device_bytes(datasets: Mapping[str, Dataset], on_demand: Mapping[str, int]) -> int:
+    return sum(_volume_bytes(d, on_demand.get(name)) for name, d in datasets.items())
+
+
+def _frames_on_demand(path: Path, table: dict, datasets: Mapping[str, Dataset], arch: str,
+                      budget: int | None) -> dict[str, int]:
+    """Which 4D datasets keep only the frames a render reads on the device, with how many
+    slots: none while everything fits `budget` (by default, the GPU's free memory on
+    CUDA); else the largest whose frames the compiler knows before a render
+    (`frames_known`: a pair per query site), until it fits. An error before anything is
+    allocated when it cannot fit."""
+    from .volumes4d.dataset import DataError, cuda_free_memory, format_bytes
+
+    if budget is None and arch == "cuda":
+        budget = cuda_free_memory()
+    if budget is None or not datasets:
+        return {}
+    chosen: dict[str, int] = {}
+    known = table.get("frames_known", {})
+    candidates = sorted((name for name in known if datasets[name].frames
+                         and datasets[name].dims == 3 and not datasets[name].rgba),
+                        key=lambda name: -_volume_bytes(datasets[name]))
+    for name in candidates:
+        if _device_bytes(datasets, chosen) <= budget:
+            break
+        slots = min(2 * len(known[name]), datasets[name].frames)
+        if slots < datasets[name].frames:
+            chosen[name] = slots
+    need = _device_bytes(datasets, chosen)
+    if need > budget:
+        resident = [name for name, d in datasets.items() if d.frames and name not in chosen]
+        why = (f"; {', '.join(map(repr, resident))} must keep every frame: a query reads a "
+               f"frame that depends on more than T and parameters" if resident else "")
+        raise DataError(f"{path}: error: the datasets need {format_bytes(need)} on the device"
+                        f"{' with frames on demand' if chosen else ''}, more than the "
+                        f"{format_bytes(budget)} allowed (--max-memory){why}")
+    return chosen
 
 
 def _source_file(text: str, name: str) -> Path:
@@ -811,7 +909,7 @@ def _source_file(text: str, name: str) -> Path:
 
 def _bind(path: Path, module_file: Path, warnings: list, arch: str,
           datasets: Mapping[str, object] | None, folder: Path, count_samples: bool,
-          record_paths: bool = False) -> Shader:
+          record_paths: bool = False, max_memory: int | str | None = None) -> Shader:
     """Import the generated module, read and place its datasets (declared paths relative
     to `folder`), build the Shader. `record_paths`: list every dataset file read in
     `dataset_overrides`, not only the overridden ones (a shader without a folder)."""
@@ -848,7 +946,8 @@ def _bind(path: Path, module_file: Path, warnings: list, arch: str,
     # the readers' warnings (what a file lacked and what was assumed), after the compiler's
     warnings = [*warnings, *(DataWarning(text) for data in loaded.values()
                              for text in data.metadata.get("warnings", ()))]
-    shader = Shader(path, module, loaded, scene, got_arch, warnings, count_samples)
+    shader = Shader(path, module, loaded, scene, got_arch, warnings, count_samples,
+                    parse_size(max_memory) if max_memory is not None else None)
     shader.dataset_overrides = paths
     return shader
 

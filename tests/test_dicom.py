@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import random
 import shutil
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ from pydicom.uid import (
     generate_uid,
 )
 
-from shadie_ti.volumes4d import dicom
+from shadie_ti.volumes4d import dicom, dicom_header
 from shadie_ti.volumes4d.dataset import DataError, Options
 from shadie_ti.volumes4d.dicom import DicomFileReader, DicomSeriesReader
 from shadie_ti.volumes4d.readers import NpyReader
@@ -619,3 +620,168 @@ def test_series_option_on_a_file():
     message = one_line_error(DicomFileReader().read, path, Options(series="1.2.3"))
     assert message.startswith(f"{path}: error: no series '1.2.3' here; the series are: "
                               f"1.2.777.777.77.7.7777.7777 (RTDOSE, 15 slices in one file)")
+
+
+# the fast header reader (dicom_header.py) against pydicom -------------------------------
+
+
+def pydicom_values(path: Path) -> tuple[dict, dict, int]:
+    """What the fast reader keeps, as pydicom reads it: the values, the file meta values
+    and where the Pixel Data element starts."""
+    with open(path, "rb") as f:
+        ds = pydicom.dcmread(f, stop_before_pixels=True)
+        offset = f.tell()
+    values = {keyword: ds.get(keyword) for keyword in dicom_header.TAGS if keyword in ds}
+    meta = {keyword: ds.file_meta.get(keyword) for keyword in dicom_header.META_TAGS
+            if keyword in ds.file_meta}
+    return values, meta, offset
+
+
+def assert_agrees_with_pydicom(path: Path) -> None:
+    header = dicom_header.read_header(path)
+    assert header is not None, path
+    values, meta, offset = pydicom_values(path)
+    assert set(header.values) == set(values)
+    for keyword, value in values.items():
+        ours = header.get(keyword)
+        if isinstance(value, (list, tuple, pydicom.multival.MultiValue)):
+            assert ours == tuple(float(v) for v in value), keyword
+        elif isinstance(value, float):  # DSfloat: its str keeps the file's text
+            assert type(ours) is float and ours == value, keyword
+        elif isinstance(value, int):  # IS and US
+            assert type(ours) is int and ours == value, keyword
+        else:
+            assert type(ours) is str and ours == str(value), keyword
+    assert header.file_meta.values == {k: str(v) for k, v in meta.items()}
+    assert header.pixel_offset == offset and header.size == path.stat().st_size
+
+
+def images_both_ways(path: Path, monkeypatch) -> tuple:
+    fast = dicom._read_header(path)
+    with monkeypatch.context() as patch:
+        patch.setattr(dicom, "read_fast_header", lambda path: None)
+        slow = dicom._read_header(path)
+    return fast, slow
+
+
+def assert_same_image(fast, slow) -> None:
+    assert (fast.series_uid, fast.sop_uid, fast.modality, fast.description, fast.stored,
+            fast.units, fast.metadata, fast.warnings, fast.multi_frame) == \
+        (slow.series_uid, slow.sop_uid, slow.modality, slow.description, slow.stored,
+         slow.units, slow.metadata, slow.warnings, slow.multi_frame)
+    for a, b in zip(fast.slices, slow.slices, strict=True):
+        for name in ("orientation", "position"):
+            assert np.array_equal(getattr(a, name), getattr(b, name))
+        for name in ("rows", "columns", "pixel_spacing", "thickness", "slope", "intercept",
+                     "temporal", "assumed", "instance", "between", "raw", "frame"):
+            assert getattr(a, name) == getattr(b, name), name
+
+
+@pytest.mark.parametrize("implicit", [False, True])
+def test_fast_header_agrees_with_pydicom(tmp_path, implicit, monkeypatch):
+    """The writer of `shadie sample-data` (a 4D phase: temporal tags) and the tests' own
+    series, explicit and implicit VR: every kept value, the pixel offset, and the image
+    `_interpret_header` makes of it are pydicom's."""
+    from pydicom.uid import ImplicitVRLittleEndian
+
+    from shadie_ti.volumes4d.writers import uid, write_dicom_series
+
+    affine = np.diag([0.98, 0.98, 2.0, 1.0])
+    affine[:3, 3] = (-250.0, -250.0, -150.0)
+    files = write_dicom_series(tmp_path / "sample", pattern(), affine, study=uid(1, 7),
+                               series=uid(1, 7, 1), frame_of_reference=uid(1, 7, 2),
+                               description="sample", phase=2, trigger_ms=800.0)
+    files += write_series(tmp_path / "own", pattern(), orientation=oblique_orientation(),
+                          slope=[1.0, 0.5] * 5, intercept=-1024.5, AcquisitionNumber=3,
+                          SpacingBetweenSlices="2.5")[:3]
+    if implicit:
+        for path in files:
+            ds = pydicom.dcmread(path)
+            ds.file_meta.TransferSyntaxUID = ImplicitVRLittleEndian
+            ds.save_as(path, implicit_vr=True, little_endian=True)
+    for path in files:
+        assert_agrees_with_pydicom(path)
+        fast, slow = images_both_ways(path, monkeypatch)
+        assert_same_image(fast, slow)
+        assert fast.slices[0].raw == (dicom_header.read_header(path).pixel_offset,
+                                      not implicit, "<i2")
+    dataset, _ = read_folder(tmp_path / "sample")
+    assert np.array_equal(dataset.values, pattern())
+
+
+def test_fast_header_skips_sequences(tmp_path, monkeypatch):
+    """Sequences of undefined and of defined length (a scanner's ReferencedImageSequence,
+    nested) are skipped, and what follows them is read."""
+    from pydicom.sequence import Sequence as DicomSequence
+
+    item = DicomDataset()
+    item.ReferencedSOPClassUID, item.ReferencedSOPInstanceUID = CTImageStorage, generate_uid()
+    inner = DicomDataset()
+    inner.CodeValue = "1"
+    item.PurposeOfReferenceCodeSequence = DicomSequence([inner])
+    for undefined in (True, False):
+        path = tmp_path / f"seq{undefined}.dcm"
+        write_slice(path, np.zeros((4, 5), np.int16), (0, 0, 0),
+                    ReferencedImageSequence=DicomSequence([item, item]))
+        ds = pydicom.dcmread(path)
+        for element in (ds["ReferencedImageSequence"],
+                        ds.ReferencedImageSequence[0]["PurposeOfReferenceCodeSequence"]):
+            element.is_undefined_length = undefined
+        ds.save_as(path)
+        assert_agrees_with_pydicom(path)
+        assert_same_image(*images_both_ways(path, monkeypatch))
+
+
+@pytest.mark.parametrize("name", ["MR_small_bigendian.dcm", "MR_small_RLE.dcm",
+                                  "MR_small_jp2klossless.dcm", "rtdose.dcm", "rtplan.dcm"])
+def test_fast_header_leaves_other_files_to_pydicom(name, monkeypatch):
+    """Big endian, compressed, an RT Dose, an object that is no image: None, and pydicom
+    reads the file (multi-frame images: `test_fast_header_leaves_odd_values_to_pydicom`
+    and the enhanced CT tests)."""
+    path = Path(get_testdata_file(name))
+    assert dicom_header.read_header(path) is None
+    calls = []
+    monkeypatch.setattr(dicom, "read_fast_header",
+                        lambda p: calls.append(p) or dicom_header.read_header(p))
+    try:
+        dicom._read_header(path)
+    except DataError:
+        pass
+    assert calls == [path]
+
+
+@pytest.mark.parametrize("extra", [{"PixelSpacing": "0.8"}, {"RescaleSlope": "1e999"},
+                                   {"InstanceNumber": "1.0"}, {"RescaleSlope": "1_0"},
+                                   {"SeriesDescription": "K\u00f6rper"},
+                                   {"SeriesDescription": "a\\b"}, {"NumberOfFrames": "2"},
+                                   {"Rows": None}])
+def test_fast_header_leaves_odd_values_to_pydicom(tmp_path, extra, monkeypatch):
+    """A value of another form or multiplicity than DICOM's, non-ASCII text, a missing
+    required tag: None, so pydicom reads (and words any error about) the file."""
+    path = tmp_path / "odd.dcm"
+    write_slice(path, np.zeros((4, 5), np.int16), (0, 0, 0))
+    ds = pydicom.dcmread(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # pydicom's own checks of the odd values
+        for keyword, value in extra.items():
+            if value is None:
+                del ds[keyword]
+            elif keyword == "SeriesDescription" and not value.isascii():
+                ds.SpecificCharacterSet = "ISO_IR 100"
+                ds.SeriesDescription = value
+            elif keyword in ds:
+                ds[keyword].value = value  # written as it is
+            else:
+                setattr(ds, keyword, value)
+        ds.save_as(path)
+    assert dicom_header.read_header(path) is None
+
+
+def test_fast_header_of_a_truncated_file_is_none(tmp_path):
+    path = tmp_path / "cut.dcm"
+    write_slice(path, np.zeros((4, 5), np.int16), (0, 0, 0))
+    data = path.read_bytes()
+    offset = dicom_header.read_header(path).pixel_offset
+    for end in (100, 140, 300, offset - 3, offset + 4):
+        path.write_bytes(data[:end])
+        assert dicom_header.read_header(path) is None, end

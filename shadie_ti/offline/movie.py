@@ -76,6 +76,8 @@ class MovieSpec:
     arch: str = "cpu"
     exr: bool = False
     skip: bool = True
+    #: the datasets' device memory budget in bytes (frames on demand; the same pictures)
+    max_memory: int | None = None
 
     @property
     def count(self) -> int:
@@ -266,7 +268,7 @@ def make_movie(spec: MovieSpec, *, resume: bool = False, shader=None, workers: i
                 from ..runtime import load
 
                 shader = load(spec.shader, arch=spec.arch, datasets=spec.datasets,
-                              skip=spec.skip)
+                              skip=spec.skip, max_memory=spec.max_memory)
             shader.param_values(spec.params)  # a value the shader cannot take: now
         missing = prepare(spec, resume)
         total, reused = spec.count, spec.count - len(missing)

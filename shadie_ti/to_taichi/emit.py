@@ -294,11 +294,11 @@ class _Emitter:
                     assigned.add(id(a))
                     statements += [_tagged(x, a.span.line) for x in self.block((a,), loops=0)]
             for frame in known[d.name].frames:
-                slot = ast.Subscript(_name("_s_wanted"), _const(len(writes)), ast.Store())
                 sites.setdefault(d.name, []).append(len(writes))
-                writes.append(_tagged(ast.Assign([slot], _call(
-                    "_sl.frame_pair", _name(f"_d_{d.name}"), self.expr(frame)), lineno=0),
-                    frame.span.line))
+                pair = _call("_sl.frame_pair", _name(f"_d_{d.name}"), self.expr(frame))
+                writes.append(_tagged(ast.Expr(_call("_sl.store3", _name("_s_wanted"),
+                                                     _const(len(writes)), pair)),
+                                      frame.span.line))
         loads: list[ast.stmt] = [_assign(_user(p), self.param_value(p))
                                  for p in sorted(self.params_read)]
         line = min((getattr(w, LINE_TAG) for w in writes), default=1)

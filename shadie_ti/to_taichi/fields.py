@@ -23,6 +23,8 @@ empty-space skipping reads. Both are built here, at load, with NumPy.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import taichi as ti
 
@@ -198,9 +200,13 @@ def widen(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 class GpuDataset:
     def __init__(self, name: str, dataset: Dataset, options: Options,
-                 to_voxel: np.ndarray | None, fields: Fields, tables: tuple[str, ...] = ()):
+                 to_voxel: np.ndarray | None, fields: Fields, tables: tuple[str, ...] = (),
+                 slots: int = 0):
         self.name = name
         self.frames = dataset.frames
+        #: frames on demand (docs/data.md): the device holds `slots` frames, the host all
+        #: of them; 0: every frame is on the device
+        self.slots = slots if dataset.frames and dataset.dims == 3 and not dataset.rgba else 0
         self.periodic = bool(options.periodic)
         self.grid_shape = tuple(int(n) for n in dataset.grid_shape)
         values = dataset.values
@@ -270,10 +276,49 @@ class GpuDataset:
         if total > MAX_ELEMENTS:
             raise ValueError(f"{self.name}: {total} voxels with padding, more than Taichi's "
                              f"32-bit field index reaches ({MAX_ELEMENTS})")
-        self.values = fields.allocated(taichi_dtype(source.dtype), total)
-        self._sink: FieldSink = FieldSink(self.values, self.grid_shape, self.strides,
-                                          self.frame_stride, max(self.frames, 1))
+        self._sink: FieldSink
+        if self.slots:
+            # frames on demand: all frames in host memory, `slots` of them in the field
+            self.host = np.zeros(total, np.dtype(source.dtype))
+            self.values = fields.allocated(taichi_dtype(source.dtype),
+                                           self.slots * self.frame_stride)
+            self.slot_of = fields.allocated(ti.i32, self.frames)
+            #: the frame each slot holds (-1: none yet), and when each was last wanted
+            self.in_slot = [-1] * self.slots
+            self._used = [0] * self.slots
+            self._uses = 0
+            self._sink = HostSink(self.host, self.grid_shape, self.strides, self.frame_stride,
+                                  self.frames)
+        else:
+            self.values = fields.allocated(taichi_dtype(source.dtype), total)
+            self._sink = FieldSink(self.values, self.grid_shape, self.strides,
+                                   self.frame_stride, max(self.frames, 1))
         return stream_into(source, self._sink)
+
+    def ensure(self, wanted: set[int]) -> int:
+        """Frames on demand: put the frames in `wanted` (at most `slots` of them) in the
+        field, in the slots of the frames wanted least recently; how many were uploaded."""
+        assert self.slots and len(wanted) <= self.slots, (wanted, self.slots)
+        self._uses += 1
+        uploaded = 0
+        for frame in sorted(wanted):
+            if frame in self.in_slot:
+                self._used[self.in_slot.index(frame)] = self._uses
+                continue
+            free = [k for k in range(self.slots) if self.in_slot[k] not in wanted]
+            slot = min(free, key=lambda k: self._used[k])
+            stride = self.frame_stride
+            lib.copy_into(self.values, self.host[frame * stride:(frame + 1) * stride],
+                          slot * stride)
+            self.in_slot[slot], self._used[slot] = frame, self._uses
+            uploaded += 1
+        if uploaded:
+            slot_of = np.zeros(self.frames, np.int32)
+            for slot, frame in enumerate(self.in_slot):
+                if frame >= 0:
+                    slot_of[frame] = slot
+            self.slot_of.from_numpy(slot_of)
+        return uploaded
 
     def _prefilter(self, dtype: np.dtype) -> bool:
         """`prefilter=True`: each frame's B-spline coefficients in place of its values (read
@@ -319,6 +364,32 @@ class FieldSink:
         return (self.read_frame(frame) for frame in range(self.frames))
 
 
+class HostSink(FieldSink):
+    """`FieldSink` into a flat host array of the same layout (frames on demand: the frames
+    stay in host memory, and go to the field when a render wants them)."""
+
+    def write(self, frame: int, axis: int, start: int, block: np.ndarray) -> None:
+        pad = lib.PAD
+        end = start + block.shape[axis]
+        widths = [(pad, pad)] * 3
+        widths[axis] = (pad if start == 0 else 0, pad if end == self.grid[axis] else 0)
+        padded = np.pad(block, widths, mode="edge")
+        corner = [0, 0, 0]
+        corner[axis] = start + pad - widths[axis][0]
+        view = self._frame(frame)
+        view[tuple(slice(c, c + n) for c, n in zip(corner, padded.shape))] = padded
+
+    def read_frame(self, frame: int) -> np.ndarray:
+        pad = lib.PAD
+        inner = self._frame(frame)[tuple(slice(pad, pad + n) for n in self.grid)]
+        return inner.astype(np.float32)
+
+    def _frame(self, frame: int) -> np.ndarray:
+        shape = tuple(n + 2 * lib.PAD for n in self.grid)
+        return self.field[frame * self.frame_stride:(frame + 1) * self.frame_stride].reshape(
+            shape)
+
+
 def taichi_dtype(dtype: np.dtype):
     """The field type of stored values: f32, f16 (`dtype='float16'`), i16 (`'int16'`);
     queries read each as f32 (`lib._fetch`)."""
@@ -361,5 +432,7 @@ class Context:
         self.frames = fields.scalar(ti.f32, max(dataset_count, 1))
         #: the frame pairs (f0, f1, w) `probe()` computed before a render, for the 4D
         #: queries whose frame depends only on T and parameters (to_taichi/resident.py)
-        self.wanted = fields.vector(3, ti.f32, max(wanted_count, 1))
-        self.probe = None  # set by the module's build() where it has such queries
+        #: (scalars, three a pair: a vector field in a tree that a failed load destroys
+        #: unfinalized would stop every later kernel of the process)
+        self.wanted = fields.scalar(ti.f32, 3 * max(wanted_count, 1))
+        self.probe: Callable[[], None] | None = None  # set by build() where it has them

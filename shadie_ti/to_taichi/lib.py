@@ -326,6 +326,13 @@ def frame_pair(vol: ti.template(), frame):
 
 
 @ti.func
+def store3(field: ti.template(), i, v):
+    """field[3i], field[3i + 1], field[3i + 2] = v: a vec3 in a scalar field."""
+    for c in ti.static(range(3)):
+        field[3 * i + c] = v[c]
+
+
+@ti.func
 def frame_position(pair):
     """Where in [0, frames) a frame pair lies: f0 + w."""
     return pair[0] + pair[2]
@@ -333,7 +340,12 @@ def frame_position(pair):
 
 @ti.func
 def _frame_offset(vol: ti.template(), f):
-    return ti.cast(f, ti.i32) * ti.static(vol.frame_stride)
+    offset = 0
+    if ti.static(vol.slots > 0):  # frames on demand: the slot the frame was put in
+        offset = vol.slot_of[ti.cast(f, ti.i32)] * ti.static(vol.frame_stride)
+    else:
+        offset = ti.cast(f, ti.i32) * ti.static(vol.frame_stride)
+    return offset
 
 
 @ti.func

@@ -33,7 +33,7 @@ def check_display(path="FILE") -> None:
 
 def view(path, *, arch: str = "cpu", datasets=None, sets=None, time_: float = 0.0,
          progressive: bool = False, exr: bool = False, size: tuple[int, int] = (512, 512),
-         frames: int | None = None) -> int:
+         frames: int | None = None, max_memory: int | None = None) -> int:
     """Open the viewer on the shader at `path` until the window closes; the exit status.
     `frames` stops after that many frames (for tests and benchmarks)."""
     from ..runtime import init_taichi
@@ -42,7 +42,7 @@ def view(path, *, arch: str = "cpu", datasets=None, sets=None, time_: float = 0.
     check_display(path)
     init_taichi(arch)
     viewer = Viewer(path, arch=arch, datasets=datasets, sets=sets, time=time_,
-                    progressive=progressive, exr=exr, size=size)
+                    progressive=progressive, exr=exr, size=size, max_memory=max_memory)
     title = f"shadie: {viewer.path.name}"
     try:
         from .ggui import Window

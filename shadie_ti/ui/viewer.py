@@ -66,9 +66,11 @@ class Viewer:
     def __init__(self, path: str | Path, *, arch: str = "cpu",
                  datasets: dict[str, str] | None = None, sets: dict[str, object] | None = None,
                  time: float = 0.0, progressive: bool = False, exr: bool = False,
-                 size: tuple[int, int] = (512, 512), log=None):
+                 size: tuple[int, int] = (512, 512), log=None,
+                 max_memory: int | None = None):
         self.path = Path(path)
         self.arch = arch
+        self.max_memory = max_memory
         self.overrides = dict(datasets or {})
         self.exr = exr
         self.log = log or (lambda line: print(line, file=sys.stderr))
@@ -126,7 +128,8 @@ class Viewer:
             cached = self.cache.get(key)
             if cached is not None and cached[0] == keys[name][1]:
                 datasets[name] = cached[1]
-        shader = shadie_ti.load(self.path, arch=self.arch, datasets=datasets)
+        shader = shadie_ti.load(self.path, arch=self.arch, datasets=datasets,
+                                max_memory=self.max_memory)
         for name, (key, sig) in keys.items():
             self.cache[key] = (sig, shader.datasets[name])
         shader.render(1, 1)

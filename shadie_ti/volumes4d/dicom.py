@@ -7,7 +7,9 @@ memory, their pixels taken from each dataset instead of its file):
 
 1. find the files: the regular files of the folder (not its subfolders, not hidden
    ones) whose bytes 128:132 are b"DICM"; others are skipped silently.
-2. read headers only (`stop_before_pixels`): a DICM file pydicom cannot read, whose
+2. read headers only: a classic uncompressed slice by `dicom_header.read_header` (a strict
+   reader of the common case, which leaves every other file to pydicom), else pydicom
+   (`stop_before_pixels`): a DICM file pydicom cannot read, whose
    header stops short, or whose pixel data is shorter than its header says, is an
    error naming it; objects that are not images (RT Structure Set, RT Plan, SR, SEG,
    DICOMDIR) are skipped.
@@ -49,6 +51,7 @@ Imports numpy and pydicom only; knows nothing of shaders or Taichi.
 
 from __future__ import annotations
 
+import functools
 import os
 import struct
 from collections import deque
@@ -62,6 +65,7 @@ from typing import overload
 import numpy as np
 
 from .dataset import DataError, Dataset, Options, check_memory
+from .dicom_header import read_header as read_fast_header
 from .stream import FrameSource, read_whole, slab_length
 
 POSITION_TOLERANCE_MM = 1e-3
@@ -83,6 +87,10 @@ NATIVE_LITTLE_ENDIAN = (IMPLICIT_VR_LE, "1.2.840.10008.1.2.1")
 #: threads reading pixel data (file reads and NumPy release the GIL; measured in
 #: benchmarks/clinical4d.py)
 READ_THREADS = max(1, min(8, os.cpu_count() or 1))
+#: a block of a series holds at most 1/BLOCK_SHARE of the dataset (as float32) and
+#: BLOCK_MAX_BYTES: with the few blocks in flight, a few percent of what the fields store
+BLOCK_SHARE = 64
+BLOCK_MAX_BYTES = 32 << 20
 # what SimpleITK (GDCM) takes for the geometry an image lacks, and how warnings say it
 ASSUMED = {"PixelSpacing": ((1.0, 1.0), "1 x 1 mm pixels"),
            "ImageOrientationPatient": ((1.0, 0.0, 0.0, 0.0, 1.0, 0.0),
@@ -179,6 +187,10 @@ def _read_header(path: Path, force: bool = False) -> _Image | None:
     import pydicom
     from pydicom.errors import BytesLengthException
 
+    if not force:
+        header = read_fast_header(path)  # None: pydicom reads the file, and judges it
+        if header is not None:
+            return _interpret_header(header, path, force, header.size, header.pixel_offset)
     try:
         size = path.stat().st_size
         with open(path, "rb") as f:
@@ -200,8 +212,6 @@ def _read_header(path: Path, force: bool = False) -> _Image | None:
 
 def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offset: int
                       ) -> _Image | None:
-    from pydicom.uid import UID
-
     meta = getattr(ds, "file_meta", None)
     syntax = meta.get("TransferSyntaxUID") if meta is not None else None
     sop_class = ds.get("SOPClassUID")
@@ -209,7 +219,7 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
         missing = "SOPClassUID" if sop_class is None else "TransferSyntaxUID"
         raise DataError(f"{path}: error: not a readable DICOM file, perhaps truncated (its "
                         f"header has no {missing})")
-    sop_class = UID(str(sop_class))
+    sop_class = _uid(str(sop_class))
     declared = str(meta.get("MediaStorageSOPClassUID", "")) if meta is not None else ""
     if declared != sop_class and declared.startswith(sop_class):  # cut inside the UID
         raise DataError(f"{path}: error: not a readable DICOM file, perhaps truncated (its "
@@ -232,10 +242,10 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
         raise DataError(f"{path}: error: colour images ({samples} samples per pixel) cannot be "
                         f"a volume")
     if syntax is not None:
-        _check_transfer_syntax(UID(str(syntax)), path)
-    if size is not None and syntax is not None and not UID(str(syntax)).is_compressed:
+        _check_transfer_syntax(_uid(str(syntax)), path)
+    if size is not None and syntax is not None and not _uid(str(syntax)).is_compressed:
         needed = (rows * columns * frames * bits + 7) // 8
-        tag_bytes = 8 if UID(str(syntax)).is_implicit_VR else 12
+        tag_bytes = 8 if _uid(str(syntax)).is_implicit_VR else 12
         if pixel_offset + tag_bytes + needed > size:
             raise DataError(f"{path}: error: truncated DICOM file: {size} bytes, but its "
                             f"{columns}x{rows}x{frames} pixels need "
@@ -276,9 +286,29 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
                   warnings=tuple(warnings))
 
 
+@functools.lru_cache(maxsize=256)
+def _uid(text: str):
+    """pydicom's UID of `text`, made once: a series repeats the same few (each made
+    anew costs pydicom's validation, a tenth of the fast header read)."""
+    from pydicom.uid import UID
+
+    return UID(text)
+
+
+#: transfer syntaxes found decodable, checked once per process
+_DECODABLE: set[str] = set()
+
+
 def _check_transfer_syntax(syntax, path: Path) -> None:
     """Before any pixel is read: a transfer syntax pydicom knows, with a decoder for
     its pixel data installed (JPEG 2000, JPEG-LS, ... need a plugin)."""
+    if syntax in _DECODABLE:
+        return
+    _check_decoder(syntax, path)
+    _DECODABLE.add(str(syntax))
+
+
+def _check_decoder(syntax, path: Path) -> None:
     if not syntax.is_transfer_syntax:
         raise DataError(f"{path}: error: unknown transfer syntax {syntax}: pydicom cannot "
                         f"decode its pixel data")
@@ -760,26 +790,34 @@ def _memory_pixels(ds, label: Path) -> np.ndarray:
         raise DataError(f"{label}: error: cannot read the pixel data ({_reason(err)})") from None
 
 
-def _raw_pixels(s: _Slice) -> np.ndarray | None:
-    """A classic file's native pixels read straight from where its header said they lie;
-    None when the bytes there are not what was expected (pydicom then reads the file and
-    says what is wrong)."""
+def _raw_pixels(s: _Slice, out: np.ndarray | None = None) -> np.ndarray | None:
+    """A classic file's native pixels read straight from where its header said they lie
+    (into `out`, rows x columns of its dtype, when given); None when the bytes there are
+    not what was expected (pydicom then reads the file and says what is wrong)."""
     offset, explicit, dtype = s.raw  # type: ignore[misc]
-    count = s.rows * s.columns
+    head_bytes = 12 if explicit else 8
+    nbytes = s.rows * s.columns * np.dtype(dtype).itemsize
+    pixels = np.empty((s.rows, s.columns), dtype) if out is None else out
     try:
-        with open(s.path, "rb") as f:
-            f.seek(offset)
-            head = f.read(12 if explicit else 8)
-            if len(head) < (12 if explicit else 8) or \
-                    struct.unpack("<HH", head[:4]) != (0x7FE0, 0x0010):
-                return None
-            length = struct.unpack("<I", head[8:12] if explicit else head[4:8])[0]
-            if length == 0xFFFFFFFF or length < count * np.dtype(dtype).itemsize:
-                return None
-            pixels = np.fromfile(f, dtype=dtype, count=count)
+        fd = os.open(s.path, os.O_RDONLY)
     except OSError:
         return None
-    return pixels.reshape(s.rows, s.columns) if pixels.size == count else None
+    try:
+        head = os.pread(fd, head_bytes, offset)
+        if len(head) < head_bytes or struct.unpack("<HH", head[:4]) != (0x7FE0, 0x0010):
+            return None
+        length = struct.unpack("<I", head[8:12] if explicit else head[4:8])[0]
+        if length == 0xFFFFFFFF or length < nbytes:
+            return None
+        # a plain read into the array: no copy, and the GIL is released while it runs
+        buffer = memoryview(pixels).cast("B")  # type: ignore[arg-type]
+        if os.preadv(fd, [buffer], offset + head_bytes) != nbytes:
+            return None
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
+    return pixels
 
 
 def _slice_values(s: _Slice, force: bool, loaded: dict) -> np.ndarray:
@@ -805,24 +843,39 @@ def _slice_values(s: _Slice, force: bool, loaded: dict) -> np.ndarray:
 
 def _pixel_source(frames: list[list[_Slice]], shape: tuple[int, ...], where: Path,
                   force: bool) -> FrameSource:
-    """Step 8: the pixels as a source, a block of consecutive slices at a time. The files
-    of a series are read by `READ_THREADS` threads, in order, a few blocks ahead."""
+    """Step 8: the pixels as a source, a block of consecutive slices at a time. The
+    blocks of a series are made by `READ_THREADS` threads, in order, a few ahead."""
     grid = shape[-3:]
-    step = slab_length(grid[0] * grid[1], grid[2])
+    step = _block_slices(grid, max(len(frames), 1))
     loaded: dict = {}
     single_file = len({s.path for frame in frames for s in frame}) == 1
 
     def blocks(frame: int):
-        slices = frames[frame]
+        runs = [frames[frame][k:k + step] for k in range(0, grid[2], step)]
         if single_file or READ_THREADS == 1:
-            values = (_slice_values(s, force, loaded) for s in slices)
-            yield from _slice_blocks(values, grid, step)
-            return
-        with ThreadPoolExecutor(READ_THREADS) as pool:
-            yield from _slice_blocks(_ordered(pool, lambda s: _slice_values(s, force, loaded),
-                                         slices, 2 * READ_THREADS + step), grid, step)
+            made = (_block(run, grid, force, loaded) for run in runs)
+        else:
+            pool = ThreadPoolExecutor(READ_THREADS)
+            made = _ordered(pool, lambda run: _block(run, grid, force, loaded), runs,
+                            READ_THREADS + 1)
+        try:
+            for k, block in zip(range(0, grid[2], step), made):
+                yield 2, k, block
+        finally:
+            if not (single_file or READ_THREADS == 1):
+                pool.shutdown(cancel_futures=True)
 
     return FrameSource(tuple(shape), blocks, str(where))
+
+
+def _block_slices(grid: tuple[int, ...], frames: int) -> int:
+    """Slices per block: `slab_length`'s, or more for a 4D series, up to 1/BLOCK_SHARE of
+    the whole dataset as float32 and BLOCK_MAX_BYTES. Each block's slices lie a frame's
+    depth apart in the (frame, i, j, k) layout, so a run of k written is a block long:
+    runs of 2 slices (512x512) cost about 13 ns a voxel to write, runs of 24 about 2.5."""
+    plane = grid[0] * grid[1]
+    share = min(4 * frames * plane * grid[2] // BLOCK_SHARE, BLOCK_MAX_BYTES) // (4 * plane)
+    return max(slab_length(plane, grid[2]), min(share, grid[2]))
 
 
 def _ordered(pool, work, items, ahead: int):
@@ -836,15 +889,40 @@ def _ordered(pool, work, items, ahead: int):
         yield pending.popleft().result()
 
 
-def _slice_blocks(slices, grid: tuple[int, ...], step: int):
-    """Consecutive (columns, rows) slices as blocks of `step` along k."""
-    block = np.empty((0, 0, 0), np.float32)
-    for k, values in enumerate(slices):
-        if k % step == 0:
-            block = np.empty((grid[0], grid[1], min(step, grid[2] - k)), np.float32)
-        block[:, :, k % step] = values
-        if k % step == block.shape[2] - 1:
-            yield 2, k - k % step, block
+def _block(run: list[_Slice], grid: tuple[int, ...], force: bool, loaded: dict
+           ) -> np.ndarray:
+    """Consecutive slices as one float32 (columns, rows, len(run)) block, each with its
+    own rescale. Native pixels are read into one stack and turned into the block at once
+    (`_transpose`), the arithmetic that of `_slice_values`; anything else (compressed,
+    multi-frame, in memory, not where its header said) a slice at a time."""
+    block = np.empty((grid[0], grid[1], len(run)), np.float32)
+    raw = [k for k, s in enumerate(run) if s.raw is not None]
+    dtypes = {run[k].raw[2] for k in raw}  # type: ignore[index]
+    others = [k for k in range(len(run)) if k not in raw] if len(dtypes) == 1 else \
+        list(range(len(run)))
+    if len(dtypes) == 1:
+        stack = np.empty((len(run), grid[1], grid[0]), dtypes.pop())
+        for k in raw:
+            if _raw_pixels(run[k], stack[k]) is None:
+                others.append(k)
+        _transpose(stack, block)
+        slopes = np.array([s.slope for s in run], np.float32)
+        intercepts = np.array([s.intercept for s in run], np.float32)
+        if not (slopes == 1).all():
+            np.multiply(block, slopes, out=block)
+        if not ((slopes == 1).all() and (intercepts == 0).all()):  # x + 0 would turn -0 into 0
+            np.add(block, intercepts, out=block)
+    for k in others:
+        block[:, :, k] = _slice_values(run[k], force, loaded)
+    return block
+
+
+def _transpose(stack: np.ndarray, block: np.ndarray) -> None:
+    """block[i, j, k] = stack[k, j, i] as float32, a row j at a time: each step then
+    reads and writes a run that stays in cache (NumPy's transposed copy of the whole
+    3D array is slower)."""
+    for j in range(stack.shape[1]):
+        block[:, j, :] = stack[:, j, :].T
 
 
 def _assemble(images: list[_Image], where: Path, options: Options, kind: str,

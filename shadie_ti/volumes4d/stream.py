@@ -213,12 +213,16 @@ def stream_into(source: FrameSource, sink) -> Streamed:
     for frame in range(max(source.frames, 1)):
         for axis, start, block in source.blocks(frame):
             values = block if options is None else _apply(block, options, source.stored)
-            finite = np.isfinite(values)
-            whole = bool(finite.all())
+            # the block's extremes are finite exactly when all its values are (NaN and
+            # infinity reach min or max): one pass fewer than np.isfinite(values).all()
+            low, high = (float(values.min()), float(values.max())) if values.size else (0, 0)
+            whole = bool(np.isfinite(low) and np.isfinite(high))
             if whole:
                 if values.size:
-                    lo, hi = min(lo, float(values.min())), max(hi, float(values.max()))
+                    lo, hi = min(lo, low), max(hi, high)
+                    stored_lo, stored_hi = min(stored_lo, low), max(stored_hi, high)
             else:
+                finite = np.isfinite(values)
                 if values is block:
                     values = values.copy()  # the reader's block may be a view of its data
                 seen = values[finite]
@@ -238,13 +242,12 @@ def stream_into(source: FrameSource, sink) -> Streamed:
                                         f"numbers from {INT16_RANGE[0]} to {INT16_RANGE[1]}, "
                                         f"but this dataset holds NaN or infinity (outside= "
                                         f"sets the value NaN reads as)")
-            kept = values[np.isfinite(values)] if not whole else values
-            if kept.size:
-                stored_lo = min(stored_lo, float(kept.min()))
-                stored_hi = max(stored_hi, float(kept.max()))
-            if source.dtype == np.int16:
-                check_whole_numbers(values, source.where)
-            sink.write(frame, axis, start, values.astype(source.dtype, copy=False))
+                kept = values[np.isfinite(values)]
+                if kept.size:
+                    stored_lo = min(stored_lo, float(kept.min()))
+                    stored_hi = max(stored_hi, float(kept.max()))
+            converted = _converted(values, source.dtype, whole, low, high, source.where)
+            sink.write(frame, axis, start, converted)
             bar(block.nbytes * source.itemsize // 4)
     bar(None)
     total = source.size
@@ -270,6 +273,21 @@ def stream_into(source: FrameSource, sink) -> Streamed:
         value_range = (float(cast(stored_lo)), float(cast(stored_hi)))
     return Streamed(value_range, non_finite=any(counts) and options is None,
                     warnings=warnings)
+
+
+def _converted(values: np.ndarray, dtype: np.dtype, whole: bool, low: float, high: float,
+               where: str) -> np.ndarray:
+    """Step 4: the block in the storage dtype. For int16, a block of finite values within
+    range whose cast compares equal to it holds whole numbers only (the cast is needed
+    anyway); any other is judged, and its message worded, by `check_whole_numbers`."""
+    if dtype != np.int16:
+        return values.astype(dtype, copy=False)
+    if whole and INT16_RANGE[0] <= low and high <= INT16_RANGE[1]:
+        converted = values.astype(np.int16)
+        if np.array_equal(converted, values):
+            return converted
+    check_whole_numbers(values, where)
+    return values.astype(np.int16)
 
 
 def _apply(block: np.ndarray, options: Options, stored: np.dtype) -> np.ndarray:
