@@ -54,7 +54,7 @@ def test_mip_equals_the_numpy_projection(sample_data):
     from scipy.ndimage import map_coordinates
 
     shader = shipped("mip.py", sample_data)
-    values = shader.datasets["ct"].values.astype(np.float64)
+    values = np.asarray(shader.datasets["ct"].values, dtype=np.float64)
     nx, ny, nz = values.shape
     got = shader.render(nx, ny, view="z").rgba[..., 0]
     # pixel (r, c) of the z view is the ray through voxel centres i = c, j = r; the

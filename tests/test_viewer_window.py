@@ -217,6 +217,10 @@ def test_the_window_answers_drags_keys_and_edits_and_quits_cleanly(screen, folde
     # saving an edited shader changes the picture
     shader.write_text(SHADER.replace("return tint * v", "return tint * v * 0.3"))
     edited = screen.shot(3.0)
+    for _ in range(10):  # the reload compiles a new kernel: seconds on a busy machine
+        if changed(keyed, edited, left):
+            break
+        edited = screen.shot(1.5)
     assert changed(keyed, edited, left)
 
     # a type error keeps the window alive, and says where

@@ -493,9 +493,10 @@ class _Emitter:
         head += rays.hoisted
         plan = None
         first, end = self.fresh("k"), self.fresh("end")
+        level = self.fresh("level") if self.skip and rays.rays else ""
         if self.skip and rays.rays:
             plan = skipping.plan(self, stmt, facts, rays, (a, b, count, step), first, end,
-                                 self.typed.instances, result)
+                                 self.typed.instances, result, level=level)
         index = self.fresh("kk") if plan else self.fresh("k")
         for call_id, site in rays.sites.items():
             self.sites[call_id] = (site, index)
@@ -510,61 +511,56 @@ class _Emitter:
         self.skipping.append(line)
         for dataset, method in plan.tables:
             self.tables.add((dataset, method))
-        # two levels: a macro brick's chunk is tested first (macro plan), and only where
-        # that proves nothing are its bricks' chunks tested (plan) and their samples run
-        mend = self.fresh("mend")
-        macro = skipping.plan(self, stmt, facts, rays, (a, b, count, step), first, mend,
-                              self.typed.instances, result, macro=True)
+        # Two levels in one loop: a chunk is a macro brick's samples while `level` is 1,
+        # a brick's while it is 0. A macro chunk the condition cannot skip is entered
+        # (level 0, its first brick next); past its end the loop goes back to level 1.
         lead = plan.lead
         ray = (_name(f"_d_{lead.dataset}"), *(_name(x) for x in (lead.start, lead.step,
                                                                  lead.inverse)))
-        if flag is None and plan.stop is not None:
-            flag = self.fresh("stop")
+        faces, spacing = self.fresh("faces"), self.fresh("spacing")
+        mfaces, mspacing, mend = self.fresh("mfaces"), self.fresh("mspacing"), self.fresh("mend")
+        up = ast.Compare(_name(level), [ast.NotEq()], [_const(0)])
+        chunk: list[ast.stmt] = [ast.If(
+            ast.BoolOp(ast.And(), [ast.Compare(_name(level), [ast.Eq()], [_const(0)]),
+                                   ast.Compare(_name(first), [ast.GtE()], [_name(mend)])]),
+            [_assign(level, _const(1))], [])]
+        if plan.stop is not None:  # the result can no longer change: stop the ray
+            rest = ast.BinOp(_name(total), ast.Sub(), _name(first))
+            chunk += plan.stop_prelude + [ast.If(plan.stop, self.count(1, rest) + [ast.Break()],
+                                                 [])]
+        chunk.append(ast.If(up, [
+            _assign(end, _call("_sl.chunk_end", _name(mfaces), _name(first), _name(total))),
+            _assign(mfaces, _call("_sl.chunk_advance", _name(mfaces), _name(mspacing),
+                                  _name(end))),
+            _assign(mend, _name(end))], [
+            _assign(end, _call("_sl.chunk_end", _name(faces), _name(first), _name(mend))),
+            _assign(faces, _call("_sl.chunk_advance", _name(faces), _name(spacing),
+                                 _name(end)))]))
+        chunk += plan.prelude
+        skipped = ast.BinOp(_name(end), ast.Sub(), _name(first))
+        chunk.append(ast.If(plan.condition, self.count(1, skipped) + [
+            _assign(first, _name(end)), ast.Continue()], []))
+        chunk.append(ast.If(up, [  # not provably empty: step its bricks
+            _assign(level, _const(0)),
+            _tuple_assign((faces, spacing), _call("_sl.chunk_steps", *ray, _name(first),
+                                                  _attr("_sl.BRICK_BITS"))),
+            ast.Continue()], []))
+        chunk.append(ast.For(_name(index, ast.Store()), _call("range", _name(first), _name(end)),
+                             body, []))
         if flag:
             head.append(_assign(flag, _const(0)))
-        fine: list[ast.stmt] = []
-        if plan.stop is not None:  # the result can no longer change: stop the ray
-            assert flag is not None
-            rest = ast.BinOp(_name(total), ast.Sub(), _name(first))
-            fine += plan.stop_prelude + [ast.If(plan.stop, self.count(1, rest) + [
-                _assign(flag, _const(1)), ast.Break()], [])]
-        faces, spacing = self.fresh("faces"), self.fresh("spacing")
-        mfaces, mspacing = self.fresh("mfaces"), self.fresh("mspacing")
-        fine += [_assign(end, _call("_sl.chunk_end", _name(faces), _name(first), _name(mend))),
-                 _assign(faces, _call("_sl.chunk_advance", _name(faces), _name(spacing),
-                                      _name(end)))]
-        fine += plan.prelude
-        skipped = ast.BinOp(_name(end), ast.Sub(), _name(first))
-        fine.append(ast.If(plan.condition, self.count(1, skipped) + [
-            _assign(first, _name(end)), ast.Continue()], []))
-        fine.append(ast.For(_name(index, ast.Store()), _call("range", _name(first), _name(end)),
-                            body, []))
-        stopped = ast.BoolOp(ast.Or(), [ast.Compare(_name(flag), [ast.NotEq()], [_const(0)]),
-                                        ast.Compare(_name("_s_done"), [ast.NotEq()],
-                                                    [_const(0)])]) if flag else None
-        if stopped is not None:
-            fine.append(ast.If(stopped, [ast.Break()], []))
-        fine.append(_assign(first, _name(end)))
-        chunk: list[ast.stmt] = [
-            _assign(mend, _call("_sl.chunk_end", _name(mfaces), _name(first), _name(total))),
-            _assign(mfaces, _call("_sl.chunk_advance", _name(mfaces), _name(mspacing),
-                                  _name(mend)))]
-        if macro is not None:
-            for dataset, method in macro.tables:
-                self.tables.add((dataset, method))
-            chunk += macro.prelude
-            mskipped = ast.BinOp(_name(mend), ast.Sub(), _name(first))
-            chunk.append(ast.If(macro.condition, self.count(1, mskipped) + [
-                _assign(first, _name(mend)), ast.Continue()], []))
-        chunk.append(_tuple_assign((faces, spacing), _call(
-            "_sl.chunk_steps", *ray, _name(first), _attr("_sl.BRICK_BITS"))))
-        chunk.append(ast.While(ast.Compare(_name(first), [ast.Lt()], [_name(mend)]),
-                               [_tagged(s, line) for s in fine], []))
-        if stopped is not None:
-            chunk.append(ast.If(stopped, [ast.Break()], []))
-        head.append(_tuple_assign((mfaces, mspacing), _call(
-            "_sl.chunk_steps", *ray, _const(0), _attr("_sl.MACRO_BRICK_BITS"))))
-        head.append(_assign(first, _const(0)))
+            stop = ast.BoolOp(ast.Or(), [ast.Compare(_name(flag), [ast.NotEq()], [_const(0)]),
+                                         ast.Compare(_name("_s_done"), [ast.NotEq()],
+                                                     [_const(0)])])
+            chunk.append(ast.If(stop, [ast.Break()], []))
+        chunk.append(_assign(first, _name(end)))
+        head += [
+            _tuple_assign((mfaces, mspacing), _call("_sl.chunk_steps", *ray, _const(0),
+                                                    _attr("_sl.MACRO_BRICK_BITS"))),
+            _tuple_assign((faces, spacing), ast.Tuple([_name(mfaces), _name(mspacing)],
+                                                      ast.Load())),
+            _assign(level, _const(1)), _assign(mend, _const(0)), _assign(end, _const(0)),
+            _assign(first, _const(0))]
         loop = ast.While(ast.Compare(_name(first), [ast.Lt()], [_name(total)]),
                          [_tagged(s, line) for s in chunk], [])
         return [_tagged(s, line) for s in head] + [_tagged(loop, line)]

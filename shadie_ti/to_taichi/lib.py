@@ -572,6 +572,29 @@ def _table_range(table: ti.template(), frame, lo, hi):
 
 
 @ti.func
+def _one_brick_range(table: ti.template(), frame, lo, hi):
+    """`_table_range` of a macro table: one macro brick (the usual case), or the whole
+    line (a chunk that rounding let reach into the next one proves nothing). No loops:
+    cheaper to compile, and a macro chunk almost always lies in one macro brick."""
+    nb = ti.static(table.bricks)
+    r = vec2(-INF, INF)
+    if all(lo == hi):
+        r = table.values[frame * ti.static(nb[0] * nb[1] * nb[2])
+                         + (lo[0] * nb[1] + lo[1]) * nb[2] + lo[2]]
+    return r
+
+
+@ti.func
+def _range_of(table: ti.template(), frame, lo, hi):
+    r = vec2(0.0)
+    if ti.static(table.bits > BRICK_BITS):
+        r = _one_brick_range(table, frame, lo, hi)
+    else:
+        r = _table_range(table, frame, lo, hi)
+    return r
+
+
+@ti.func
 def chunk_range(vol: ti.template(), table: ti.template(), u0, du, inside, k0, k1, pair):
     """Bounds on every value the query of `table`'s footprint returns at samples k0..k1-1
     of a voxel ray: the table's (widened) range over the bricks between the chunk's two
@@ -582,16 +605,28 @@ def chunk_range(vol: ti.template(), table: ti.template(), u0, du, inside, k0, k1
     b0 = _brick_of(vol, first, ti.static(table.bits))
     b1 = _brick_of(vol, last, ti.static(table.bits))
     lo, hi = ti.min(b0, b1), ti.max(b0, b1)
-    r = _table_range(table, ti.cast(pair[0], ti.i32), lo, hi)
+    r = _range_of(table, ti.cast(pair[0], ti.i32), lo, hi)
     if ti.static(vol.frames > 0):
         if pair[2] != 0.0:
-            r2 = _table_range(table, ti.cast(pair[1], ti.i32), lo, hi)
+            r2 = _range_of(table, ti.cast(pair[1], ti.i32), lo, hi)
             r = vec2(ti.min(r[0], r2[0]), ti.max(r[1], r2[1]))
     all_inside = inside
     if not all_inside:
         all_inside = inside_box(vol, first) and inside_box(vol, last)
     if not all_inside:
         r = with_outside(vol, r)
+    return r
+
+
+@ti.func
+def level_range(vol: ti.template(), table: ti.template(), macro: ti.template(), level, u0, du,
+                inside, k0, k1, pair):
+    """`chunk_range` over the macro table where `level` is not 0, else over the bricks'."""
+    r = vec2(0.0)
+    if level != 0:
+        r = chunk_range(vol, macro, u0, du, inside, k0, k1, pair)
+    else:
+        r = chunk_range(vol, table, u0, du, inside, k0, k1, pair)
     return r
 
 

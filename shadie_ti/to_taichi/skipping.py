@@ -114,14 +114,14 @@ class _Scope:
 def plan(emitter, loop: n.ForLinspace, facts: LoopFacts, rays: LoopRays,
          linspace: tuple[str, str, str, str], first: str, end: str,
          instances: dict[str, n.FunctionInstance], result: n.Expr | None = None,
-         macro: bool = False) -> SkipPlan | None:
+         level: str | None = None) -> SkipPlan | None:
     """The skip plan of `loop` (its chunk is samples `first`..`end`-1), or None.
     `result` is the expression returned right after the loop, if that is all that
-    follows it. With `macro`, the condition reads the macro tables (`_m_...`, a chunk is
-    the samples in one macro brick) and the plan has no stopping condition: the fine
-    chunks inside a macro brick test that."""
+    follows it. With `level` (the name of the loop's level variable), chunk bounds read
+    the macro tables (`_m_...`) where it is not 0 and the brick tables where it is: the
+    same condition tests a macro brick first, then its bricks."""
     analysis = _Analysis(emitter, facts, rays, linspace, first, end, instances)
-    analysis.table_prefix = "_m_" if macro else "_t_"
+    analysis.level = level
     analysis.saturating = _saturating(loop.body, facts, result)
     try:
         condition = analysis.block(loop.body, _Scope())
@@ -131,7 +131,7 @@ def plan(emitter, loop: n.ForLinspace, facts: LoopFacts, rays: LoopRays,
         return None
     found = SkipPlan(analysis.lead, _needed(analysis.prelude, condition), condition,
                      analysis.tables)
-    if not macro and analysis.saturating is not None and _only_effect(
+    if analysis.saturating is not None and _only_effect(
             emitter, loop, facts, rays, linspace, first, end, instances, analysis.saturating):
         name, op = analysis.saturating[:2]
         current = ast.Name(f"u_{name}", ast.Load())
@@ -287,8 +287,8 @@ class _Analysis:
         #: (m, op, R) of step 3, and whether m's reductions count as no effect at all
         self.saturating: tuple[str, str, n.Expr] | None = None
         self.reductions_are_free = False
-        #: the brick tables' names: `_t_` (bricks) or `_m_` (macro bricks)
-        self.table_prefix = "_t_"
+        #: the loop's level variable (macro bricks where not 0), or None: bricks only
+        self.level: str | None = None
 
     def temp(self, value: ast.expr, stem: str = "iv") -> ast.expr:
         key = ast.dump(value)
@@ -491,11 +491,15 @@ class _Analysis:
                 ast.Call(ast.Attribute(ast.Attribute(ast.Name("ti", ast.Load()), "math",
                                                      ast.Load()), "vec3", ast.Load()),
                          [ast.Constant(0.0)], [])
-            bounds = self.temp(_lib(
-                "chunk_range", dataset,
-                ast.Name(f"{self.table_prefix}{data.id}_{method}", ast.Load()),
-                *(ast.Name(x, ast.Load()) for x in (ray.start, ray.step, ray.inside,
-                                                    self.first, self.end)), pair))
+            table = ast.Name(f"_t_{data.id}_{method}", ast.Load())
+            ends = [ast.Name(x, ast.Load()) for x in (ray.start, ray.step, ray.inside,
+                                                     self.first, self.end)]
+            if self.level is None:
+                bounds = self.temp(_lib("chunk_range", dataset, table, *ends, pair))
+            else:  # the macro brick's range, or the brick's, by the loop's level
+                macro = ast.Name(f"_m_{data.id}_{method}", ast.Load())
+                bounds = self.temp(_lib("level_range", dataset, table, macro,
+                                        ast.Name(self.level, ast.Load()), *ends, pair))
         else:
             bounds = self.temp(_lib("dataset_range", dataset))
         if what == "cut":

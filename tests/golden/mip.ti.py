@@ -24,60 +24,53 @@ def build(_ctx):
         _s_h4 = _sl.linspace_step(_s_a1, _s_b2, _s_n3)  # shader line 6
         _s_c5 = _sl.linspace_count(_s_n3)  # shader line 6
         _s_u6, _s_du7, _s_in8, _s_inv9 = _sl.voxel_ray(_d_ct, ti.math.vec3(1.0 - _s_a1) * u_S + ti.math.vec3(_s_a1) * u_E, ti.math.vec3(-_s_h4) * u_S + ti.math.vec3(_s_h4) * u_E, _s_c5)  # shader line 6
-        _s_stop40 = 0  # shader line 6
-        _s_mfaces43, _s_mspacing44 = _sl.chunk_steps(_d_ct, _s_u6, _s_du7, _s_inv9, 0, _sl.MACRO_BRICK_BITS)  # shader line 6
+        _s_mfaces33, _s_mspacing34 = _sl.chunk_steps(_d_ct, _s_u6, _s_du7, _s_inv9, 0, _sl.MACRO_BRICK_BITS)  # shader line 6
+        _s_faces31, _s_spacing32 = (_s_mfaces33, _s_mspacing34)  # shader line 6
+        _s_level12 = 1  # shader line 6
+        _s_mend35 = 0  # shader line 6
+        _s_end11 = 0  # shader line 6
         _s_k10 = 0  # shader line 6
         while _s_k10 < _s_c5:  # shader line 6
-            _s_mend30 = _sl.chunk_end(_s_mfaces43, _s_k10, _s_c5)  # shader line 6
-            _s_mfaces43 = _sl.chunk_advance(_s_mfaces43, _s_mspacing44, _s_mend30)  # shader line 6
-            _s_iv31 = _sl.chunk_range(_d_ct, _m_ct_cubic, _s_u6, _s_du7, _s_in8, _s_k10, _s_mend30, ti.math.vec3(0.0))  # shader line 6
-            _s_iv32 = _sl.iv_after_max(u_m, _s_iv31)  # shader line 6
-            _s_iv33 = _sl.iv_point(1000.0)  # shader line 6
-            _s_iv34 = _sl.iv_add(_s_iv32, _s_iv33)  # shader line 6
-            _s_iv35 = _sl.iv_point(u_window + 1000.0)  # shader line 6
-            _s_iv36 = _sl.iv_div(_s_iv34, _s_iv35)  # shader line 6
-            _s_iv37 = _sl.iv_point(0.0)  # shader line 6
-            _s_iv38 = _sl.iv_point(1.0)  # shader line 6
-            _s_iv39 = _sl.iv_clamp(_s_iv36, _s_iv37, _s_iv38)  # shader line 6
-            if _s_iv31[1] <= u_m or _s_iv39[0] == _s_iv39[1]:  # shader line 6
-                _s_k10 = _s_mend30  # shader line 6
-                continue  # shader line 6
-            _s_faces41, _s_spacing42 = _sl.chunk_steps(_d_ct, _s_u6, _s_du7, _s_inv9, _s_k10, _sl.BRICK_BITS)  # shader line 6
-            while _s_k10 < _s_mend30:  # shader line 6
-                _s_iv21 = _sl.iv_at_least(u_m)  # shader line 6
-                _s_iv22 = _sl.iv_point(1000.0)  # shader line 6
-                _s_iv23 = _sl.iv_add(_s_iv21, _s_iv22)  # shader line 6
-                _s_iv24 = _sl.iv_point(u_window + 1000.0)  # shader line 6
-                _s_iv25 = _sl.iv_div(_s_iv23, _s_iv24)  # shader line 6
-                _s_iv26 = _sl.iv_point(0.0)  # shader line 6
-                _s_iv27 = _sl.iv_point(1.0)  # shader line 6
-                _s_iv28 = _sl.iv_clamp(_s_iv25, _s_iv26, _s_iv27)  # shader line 6
-                if _s_iv28[0] == _s_iv28[1]:  # shader line 6
-                    _s_stop40 = 1  # shader line 6
-                    break  # shader line 6
-                _s_end11 = _sl.chunk_end(_s_faces41, _s_k10, _s_mend30)  # shader line 6
-                _s_faces41 = _sl.chunk_advance(_s_faces41, _s_spacing42, _s_end11)  # shader line 6
-                _s_iv12 = _sl.chunk_range(_d_ct, _t_ct_cubic, _s_u6, _s_du7, _s_in8, _s_k10, _s_end11, ti.math.vec3(0.0))  # shader line 6
-                _s_iv13 = _sl.iv_after_max(u_m, _s_iv12)  # shader line 6
-                _s_iv14 = _sl.iv_point(1000.0)  # shader line 6
-                _s_iv15 = _sl.iv_add(_s_iv13, _s_iv14)  # shader line 6
-                _s_iv16 = _sl.iv_point(u_window + 1000.0)  # shader line 6
-                _s_iv17 = _sl.iv_div(_s_iv15, _s_iv16)  # shader line 6
-                _s_iv18 = _sl.iv_point(0.0)  # shader line 6
-                _s_iv19 = _sl.iv_point(1.0)  # shader line 6
-                _s_iv20 = _sl.iv_clamp(_s_iv17, _s_iv18, _s_iv19)  # shader line 6
-                if _s_iv12[1] <= u_m or _s_iv20[0] == _s_iv20[1]:  # shader line 6
-                    _s_k10 = _s_end11  # shader line 6
-                    continue  # shader line 6
-                for _s_kk29 in range(_s_k10, _s_end11):  # shader line 6
-                    u_t = _sl.linspace_at(_s_a1, _s_b2, _s_n3, _s_h4, _s_kk29)  # shader line 6
-                    u_P = ti.math.vec3(1.0 - u_t) * u_S + ti.math.vec3(u_t) * u_E  # shader line 7
-                    u_m = ti.max(u_m, _sl.ray_query(_d_ct, _sl.ray_point(_s_u6, _s_du7, _s_kk29), _s_in8, ti.math.vec3(0.0), 'cubic'))  # shader line 8
-                if _s_stop40 != 0 or _s_done != 0:  # shader line 6
-                    break  # shader line 6
-                _s_k10 = _s_end11  # shader line 6
-            if _s_stop40 != 0 or _s_done != 0:  # shader line 6
+            if _s_level12 == 0 and _s_k10 >= _s_mend35:  # shader line 6
+                _s_level12 = 1  # shader line 6
+            _s_iv22 = _sl.iv_at_least(u_m)  # shader line 6
+            _s_iv23 = _sl.iv_point(1000.0)  # shader line 6
+            _s_iv24 = _sl.iv_add(_s_iv22, _s_iv23)  # shader line 6
+            _s_iv25 = _sl.iv_point(u_window + 1000.0)  # shader line 6
+            _s_iv26 = _sl.iv_div(_s_iv24, _s_iv25)  # shader line 6
+            _s_iv27 = _sl.iv_point(0.0)  # shader line 6
+            _s_iv28 = _sl.iv_point(1.0)  # shader line 6
+            _s_iv29 = _sl.iv_clamp(_s_iv26, _s_iv27, _s_iv28)  # shader line 6
+            if _s_iv29[0] == _s_iv29[1]:  # shader line 6
                 break  # shader line 6
+            if _s_level12 != 0:  # shader line 6
+                _s_end11 = _sl.chunk_end(_s_mfaces33, _s_k10, _s_c5)  # shader line 6
+                _s_mfaces33 = _sl.chunk_advance(_s_mfaces33, _s_mspacing34, _s_end11)  # shader line 6
+                _s_mend35 = _s_end11  # shader line 6
+            else:
+                _s_end11 = _sl.chunk_end(_s_faces31, _s_k10, _s_mend35)  # shader line 6
+                _s_faces31 = _sl.chunk_advance(_s_faces31, _s_spacing32, _s_end11)  # shader line 6
+            _s_iv13 = _sl.level_range(_d_ct, _t_ct_cubic, _m_ct_cubic, _s_level12, _s_u6, _s_du7, _s_in8, _s_k10, _s_end11, ti.math.vec3(0.0))  # shader line 6
+            _s_iv14 = _sl.iv_after_max(u_m, _s_iv13)  # shader line 6
+            _s_iv15 = _sl.iv_point(1000.0)  # shader line 6
+            _s_iv16 = _sl.iv_add(_s_iv14, _s_iv15)  # shader line 6
+            _s_iv17 = _sl.iv_point(u_window + 1000.0)  # shader line 6
+            _s_iv18 = _sl.iv_div(_s_iv16, _s_iv17)  # shader line 6
+            _s_iv19 = _sl.iv_point(0.0)  # shader line 6
+            _s_iv20 = _sl.iv_point(1.0)  # shader line 6
+            _s_iv21 = _sl.iv_clamp(_s_iv18, _s_iv19, _s_iv20)  # shader line 6
+            if _s_iv13[1] <= u_m or _s_iv21[0] == _s_iv21[1]:  # shader line 6
+                _s_k10 = _s_end11  # shader line 6
+                continue  # shader line 6
+            if _s_level12 != 0:  # shader line 6
+                _s_level12 = 0  # shader line 6
+                _s_faces31, _s_spacing32 = _sl.chunk_steps(_d_ct, _s_u6, _s_du7, _s_inv9, _s_k10, _sl.BRICK_BITS)  # shader line 6
+                continue  # shader line 6
+            for _s_kk30 in range(_s_k10, _s_end11):  # shader line 6
+                u_t = _sl.linspace_at(_s_a1, _s_b2, _s_n3, _s_h4, _s_kk30)  # shader line 6
+                u_P = ti.math.vec3(1.0 - u_t) * u_S + ti.math.vec3(u_t) * u_E  # shader line 7
+                u_m = ti.max(u_m, _sl.ray_query(_d_ct, _sl.ray_point(_s_u6, _s_du7, _s_kk30), _s_in8, ti.math.vec3(0.0), 'cubic'))  # shader line 8
+            _s_k10 = _s_end11  # shader line 6
         _s_result = _sl.clamp((u_m + 1000.0) / (u_window + 1000.0), 0.0, 1.0)  # shader line 9
         _s_done = 1  # shader line 9
         return _s_result
