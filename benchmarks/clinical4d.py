@@ -196,9 +196,31 @@ def child(datasets: dict[str, str], tiny: dict[str, str], width: int, frames: in
         if hasattr(gpu, "frame_stride"):
             itemsize = {ti.f16: 2, ti.i16: 2}.get(gpu.values.dtype, 4)
             stored += gpu.frame_stride * max(gpu.frames, 1) * itemsize
+    shader.close()
     return {"base_kib": base, "peak_kib": peak,
             "stored_bytes": stored, "load_s": loaded, "first_frame_s": first,
-            "next_frame_s": nexts}
+            "next_frame_s": nexts, "playback_fps": playback_fps(path, datasets, width)}
+
+
+def playback_fps(path: Path, datasets: dict[str, str], width: int, frames: int = 20) -> float:
+    """Frames a second of the viewer playing the breathing cycle with `-p` (one ray per
+    2x2 pixels or coarser while the time moves, the view's own budget), each frame the
+    viewer's whole step without the display: after the peak was taken."""
+    from shadie_ti.ui.viewer import Input, Viewer
+
+    size = (width, width)
+    viewer = Viewer(path, datasets=datasets, size=size, progressive=True, log=lambda line: None)
+    try:
+        now = 0.0
+        viewer.step(Input(size, now=now))  # the kernel: compiled, cached
+        viewer.playing = True
+        start = time.perf_counter()
+        for _ in range(frames):
+            now += 1 / 30
+            viewer.step(Input(size, now=now))
+        return frames / (time.perf_counter() - start)
+    finally:
+        viewer.shader.close()
 
 
 def data_peak(datasets: dict[str, str], tiny: dict[str, str], other: dict[str, str],
@@ -274,6 +296,8 @@ def report(case: Case, times: dict[str, list[float]], measured: dict, command: s
         f"{measured['first_frame_s']:.2f} s |",
         f"| next frames (median of {len(measured['next_frame_s'])}) | "
         f"{np.median(measured['next_frame_s']):.2f} s |",
+        f"| viewer playing the cycle with -p, frames a second (no display) | "
+        f"{measured['playback_fps']:.1f} |",
         "",
     ]
     return "\n".join(lines)

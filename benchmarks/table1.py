@@ -101,6 +101,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=HERE / "results")
     parser.add_argument("--update-docs", type=Path, metavar="MD",
                         help="replace the results section of this Markdown file")
+    parser.add_argument("--no-counts", action="store_true",
+                        help="leave out the Table 1 column of samples evaluated (a second "
+                             "compile of each shader, built to count)")
     parser.add_argument("--skip-numpy", action="store_true",
                         help="leave out the (slow) NumPy MIP")
     args = parser.parse_args(argv)
@@ -112,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     arch = init_taichi(args.arch)
     machine = describe_machine(arch)
     print(f"# Table 1 benchmark on {machine}", flush=True)
-    table = table1_rows(args.data, args.small_data, args.size, frames)
+    table = table1_rows(args.data, args.small_data, args.size, frames, not args.no_counts)
     equal, agreement = equal_work_rows(args.volume, args.size, rounds, not args.skip_numpy)
     rows = table + equal
     command = "python -m benchmarks " + " ".join(argv if argv is not None else sys.argv[1:])
@@ -130,7 +133,8 @@ def main(argv: list[str] | None = None) -> int:
 # ---------------------------------------------------------------------- part 1: Table 1
 
 
-def table1_rows(data: Path, small: bool, size: int, frames: int) -> list[Row]:
+def table1_rows(data: Path, small: bool, size: int, frames: int, counts: bool = True
+                ) -> list[Row]:
     import shadie_ti
     from shadie_ti.pipeline import compile
 
@@ -143,12 +147,15 @@ def table1_rows(data: Path, small: bool, size: int, frames: int) -> list[Row]:
         declared = compile(path).module.datasets
         datasets = {d.name: data / d.path.removeprefix("../data/") for d in declared}
         shader = shadie_ti.load(path, datasets=datasets)
-        counted = shadie_ti.load(path, datasets=datasets, count_samples=True)
-        samples = counted.render(size, size, yaw=30, pitch=15, time=1.0).metadata["samples"]
-        total = samples["evaluated"] + samples["skipped"]
+        evaluated = None
+        if counts:
+            counted = shadie_ti.load(path, datasets=datasets, count_samples=True)
+            got = counted.render(size, size, yaw=30, pitch=15, time=1.0).metadata["samples"]
+            total = got["evaluated"] + got["skipped"]
+            evaluated = got["evaluated"] / total if total else None
+            counted.close()
         row = Row("table1", name, f"shaders/{stem}.py", paper=paper,
-                  data=data_sizes(shader), step=step_size(shader),
-                  evaluated=samples["evaluated"] / total if total else None)
+                  data=data_sizes(shader), step=step_size(shader), evaluated=evaluated)
         shader.render(size, size, yaw=0, pitch=15)  # compiled, caches warm
         rows.append(row)
         shaders.append(shader)

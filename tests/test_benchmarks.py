@@ -21,8 +21,10 @@ def results(tmp_path_factory):
     folder = tmp_path_factory.mktemp("bench")
     docs = folder / "benchmarks.md"
     docs.write_text(f"# Benchmarks\n\n{table1.MARK_BEGIN}\nold\n{table1.MARK_END}\nkept\n")
+    # without the Table 1 column of samples evaluated: a second compile of each shader
+    # (counting is tested with the equal-work rows here, and in test_skipping.py)
     status = table1.main(["--size", "20", "--volume", "20", "--frames", "2", "--rounds", "1",
-                          "--data", str(folder / "data"), "--small-data",
+                          "--no-counts", "--data", str(folder / "data"), "--small-data",
                           "--out", str(folder / "out"), "--update-docs", str(docs)])
     assert status == 0
     with (folder / "out" / "table1.csv").open() as f:
@@ -38,7 +40,10 @@ def test_every_table1_example_is_measured_beside_the_paper(results):
         assert float(row["median_s"]) > 0 and float(row["fps"]) > 0
         assert float(row["paper_c1060_s"]) > 0
         assert "x" in row["data"] and "voxel" in row["step"]
-        assert 0 < float(row["evaluated_fraction"]) <= 1
+        assert row["evaluated_fraction"] == ""  # --no-counts
+    equal = [r for r in rows if r["section"] == "equal" and r["contender"] == "Shadie-Ti"]
+    fractions = [float(r["evaluated_fraction"]) for r in equal]
+    assert len(fractions) == 2 and all(0 <= f <= 1 for f in fractions) and max(fractions) > 0
 
 
 def test_equal_work_has_every_contender(results):
@@ -106,6 +111,7 @@ def test_clinical4d_smoke(tmp_path):
     measured.update(width=8, data_peak=measured["stored_bytes"],
                     data_stored=measured["stored_bytes"])
     text = clinical4d.report(case, times, measured, "python -m benchmarks.clinical4d")
+    assert measured["playback_fps"] > 0
     for figure in ("SimpleITK ImageSeriesReader", "x stored", "first frame at 8x8",
-                   "next frames", "16 files"):
+                   "next frames", "16 files", "viewer playing the cycle"):
         assert figure in text

@@ -621,12 +621,34 @@ def chunk_range(vol: ti.template(), table: ti.template(), u0, du, inside, k0, k1
 @ti.func
 def level_range(vol: ti.template(), table: ti.template(), macro: ti.template(), level, u0, du,
                 inside, k0, k1, pair):
-    """`chunk_range` over the macro table where `level` is not 0, else over the bricks'."""
+    """`chunk_range` over the macro table where `level` is not 0, else over the bricks'
+    (one copy of the chunk's ends, bricks and box test; only the table read differs)."""
+    first = ray_point(u0, du, k0)
+    last = ray_point(u0, du, k1 - 1)
+    shift = BRICK_BITS + level * MACRO_BITS
+    b0 = _brick_of(vol, first, shift)
+    b1 = _brick_of(vol, last, shift)
+    lo, hi = ti.min(b0, b1), ti.max(b0, b1)
+    r = _level_table_range(table, macro, level, ti.cast(pair[0], ti.i32), lo, hi)
+    if ti.static(vol.frames > 0):
+        if pair[2] != 0.0:
+            r2 = _level_table_range(table, macro, level, ti.cast(pair[1], ti.i32), lo, hi)
+            r = vec2(ti.min(r[0], r2[0]), ti.max(r[1], r2[1]))
+    all_inside = inside
+    if not all_inside:
+        all_inside = inside_box(vol, first) and inside_box(vol, last)
+    if not all_inside:
+        r = with_outside(vol, r)
+    return r
+
+
+@ti.func
+def _level_table_range(table: ti.template(), macro: ti.template(), level, frame, lo, hi):
     r = vec2(0.0)
     if level != 0:
-        r = chunk_range(vol, macro, u0, du, inside, k0, k1, pair)
+        r = _one_brick_range(macro, frame, lo, hi)
     else:
-        r = chunk_range(vol, table, u0, du, inside, k0, k1, pair)
+        r = _table_range(table, frame, lo, hi)
     return r
 
 
