@@ -585,44 +585,12 @@ def _one_brick_range(table: ti.template(), frame, lo, hi):
 
 
 @ti.func
-def _range_of(table: ti.template(), frame, lo, hi):
-    r = vec2(0.0)
-    if ti.static(table.bits > BRICK_BITS):
-        r = _one_brick_range(table, frame, lo, hi)
-    else:
-        r = _table_range(table, frame, lo, hi)
-    return r
-
-
-@ti.func
-def chunk_range(vol: ti.template(), table: ti.template(), u0, du, inside, k0, k1, pair):
-    """Bounds on every value the query of `table`'s footprint returns at samples k0..k1-1
-    of a voxel ray: the table's (widened) range over the bricks between the chunk's two
-    ends (each coordinate is monotone in k), joined with the outside value unless both
-    ends lie in the box."""
-    first = ray_point(u0, du, k0)
-    last = ray_point(u0, du, k1 - 1)
-    b0 = _brick_of(vol, first, ti.static(table.bits))
-    b1 = _brick_of(vol, last, ti.static(table.bits))
-    lo, hi = ti.min(b0, b1), ti.max(b0, b1)
-    r = _range_of(table, ti.cast(pair[0], ti.i32), lo, hi)
-    if ti.static(vol.frames > 0):
-        if pair[2] != 0.0:
-            r2 = _range_of(table, ti.cast(pair[1], ti.i32), lo, hi)
-            r = vec2(ti.min(r[0], r2[0]), ti.max(r[1], r2[1]))
-    all_inside = inside
-    if not all_inside:
-        all_inside = inside_box(vol, first) and inside_box(vol, last)
-    if not all_inside:
-        r = with_outside(vol, r)
-    return r
-
-
-@ti.func
-def level_range(vol: ti.template(), table: ti.template(), macro: ti.template(), level, u0, du,
+def chunk_range(vol: ti.template(), table: ti.template(), macro: ti.template(), level, u0, du,
                 inside, k0, k1, pair):
-    """`chunk_range` over the macro table where `level` is not 0, else over the bricks'
-    (one copy of the chunk's ends, bricks and box test; only the table read differs)."""
+    """Bounds on every value the query of the tables' footprint returns at samples
+    k0..k1-1 of a voxel ray: the range of `macro` (level 1) or `table` (level 0) over the
+    (macro) bricks between the chunk's two ends (each coordinate is monotone in k),
+    joined with the outside value unless both ends lie in the box."""
     first = ray_point(u0, du, k0)
     last = ray_point(u0, du, k1 - 1)
     shift = BRICK_BITS + level * MACRO_BITS

@@ -114,12 +114,12 @@ class _Scope:
 def plan(emitter, loop: n.ForLinspace, facts: LoopFacts, rays: LoopRays,
          linspace: tuple[str, str, str, str], first: str, end: str,
          instances: dict[str, n.FunctionInstance], result: n.Expr | None = None,
-         level: str | None = None) -> SkipPlan | None:
+         level: str = "_s_level") -> SkipPlan | None:
     """The skip plan of `loop` (its chunk is samples `first`..`end`-1), or None.
     `result` is the expression returned right after the loop, if that is all that
-    follows it. With `level` (the name of the loop's level variable), chunk bounds read
-    the macro tables (`_m_...`) where it is not 0 and the brick tables where it is: the
-    same condition tests a macro brick first, then its bricks."""
+    follows it. `level` names the loop's level variable: chunk bounds read the macro
+    tables (`_m_...`) where it is not 0 and the brick tables where it is, so the same
+    condition tests a macro brick first, then its bricks."""
     analysis = _Analysis(emitter, facts, rays, linspace, first, end, instances)
     analysis.level = level
     analysis.saturating = _saturating(loop.body, facts, result)
@@ -287,8 +287,8 @@ class _Analysis:
         #: (m, op, R) of step 3, and whether m's reductions count as no effect at all
         self.saturating: tuple[str, str, n.Expr] | None = None
         self.reductions_are_free = False
-        #: the loop's level variable (macro bricks where not 0), or None: bricks only
-        self.level: str | None = None
+        #: the loop's level variable (macro bricks where not 0, bricks where 0)
+        self.level = "_s_level"
 
     def temp(self, value: ast.expr, stem: str = "iv") -> ast.expr:
         key = ast.dump(value)
@@ -494,12 +494,9 @@ class _Analysis:
             table = ast.Name(f"_t_{data.id}_{method}", ast.Load())
             ends = [ast.Name(x, ast.Load()) for x in (ray.start, ray.step, ray.inside,
                                                      self.first, self.end)]
-            if self.level is None:
-                bounds = self.temp(_lib("chunk_range", dataset, table, *ends, pair))
-            else:  # the macro brick's range, or the brick's, by the loop's level
-                macro = ast.Name(f"_m_{data.id}_{method}", ast.Load())
-                bounds = self.temp(_lib("level_range", dataset, table, macro,
-                                        ast.Name(self.level, ast.Load()), *ends, pair))
+            macro = ast.Name(f"_m_{data.id}_{method}", ast.Load())
+            bounds = self.temp(_lib("chunk_range", dataset, table, macro,
+                                    ast.Name(self.level, ast.Load()), *ends, pair))
         else:
             bounds = self.temp(_lib("dataset_range", dataset))
         if what == "cut":

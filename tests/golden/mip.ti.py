@@ -50,7 +50,7 @@ def build(_ctx):
             else:
                 _s_end11 = _sl.chunk_end(_s_faces31, _s_k10, _s_mend35)  # shader line 6
                 _s_faces31 = _sl.chunk_advance(_s_faces31, _s_spacing32, _s_end11)  # shader line 6
-            _s_iv13 = _sl.level_range(_d_ct, _t_ct_cubic, _m_ct_cubic, _s_level12, _s_u6, _s_du7, _s_in8, _s_k10, _s_end11, ti.math.vec3(0.0))  # shader line 6
+            _s_iv13 = _sl.chunk_range(_d_ct, _t_ct_cubic, _m_ct_cubic, _s_level12, _s_u6, _s_du7, _s_in8, _s_k10, _s_end11, ti.math.vec3(0.0))  # shader line 6
             _s_iv14 = _sl.iv_after_max(u_m, _s_iv13)  # shader line 6
             _s_iv15 = _sl.iv_point(1000.0)  # shader line 6
             _s_iv16 = _sl.iv_add(_s_iv14, _s_iv15)  # shader line 6
