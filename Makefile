@@ -51,7 +51,7 @@ docs: $(STAMP)
 .PHONY: fuzz
 fuzz: $(STAMP)
 	FUZZ_CASES=$${FUZZ_CASES:-100000} FUZZ_RENDERS=$${FUZZ_RENDERS:-500} \
-		$(PY) -m pytest -q -s tests/test_fuzz.py
+		$(PY) -m pytest -q -s tests/test_fuzz.py tests/test_fuzz_renders.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

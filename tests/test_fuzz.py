@@ -22,8 +22,9 @@ that point into the file. Any other exception, a diagnostic of an unknown code (
 prints the reproducing source.
 
 `FUZZ_CASES` (default 2000) cases go through the front end and the code generator,
-`FUZZ_RENDERS` (default 40) of the clean ones are rendered; `FUZZ_SEED` (default 11)
-picks another sequence. `make fuzz` runs 100,000 cases and 500 renders.
+`FUZZ_RENDERS` (default 100) of the clean ones are rendered, half here and half in
+tests/test_fuzz_renders.py (so the two pytest workers share them); `FUZZ_SEED`
+(default 11) picks another sequence. `make fuzz` runs 100,000 cases and 500 renders.
 """
 
 from __future__ import annotations
@@ -51,8 +52,10 @@ from .test_properties import Node
 SEED = int(os.environ.get("FUZZ_SEED", "11"))
 CASES = int(os.environ.get("FUZZ_CASES", "2000"))
 #: each render compiles a kernel of its own (0.7 s for `return T` on a 2-core machine, two
-#: or three for the average case): 40 keep the test near a minute and a half
-RENDERS = int(os.environ.get("FUZZ_RENDERS", "40"))
+#: or three for the average case): 100, in two halves, near two minutes each
+RENDERS = int(os.environ.get("FUZZ_RENDERS", "100"))
+#: the test files the renders are shared between (this one and test_fuzz_renders.py)
+RENDER_PARTS = 2
 SHIPPED = {p.name: p.read_text(encoding="utf-8")
            for p in sorted((Path(__file__).resolve().parent.parent / "shaders").glob("*.py"))}
 
@@ -580,15 +583,17 @@ def render_case(folder: Path, k: int, name: str, compiled, rng: random.Random,
     return True
 
 
-def test_clean_cases_render(fuzz_data):
-    """FUZZ_RENDERS of the clean cases (from their own sequence), rendered at 4x4: no
-    exception but DataError, ValueError and a ShaderRuntimeError that is no Taichi error."""
+def render_clean_cases(folder: Path, part: int, parts: int = RENDER_PARTS) -> None:
+    """Part `part` of the FUZZ_RENDERS clean cases (from their own sequence; every
+    `parts`-th of them), rendered at 4x4: no exception but DataError, ValueError and a
+    ShaderRuntimeError that is no Taichi error."""
+    wanted = RENDERS // parts + (1 if part < RENDERS % parts else 0)
     failures: list[Failure] = []
-    rng = random.Random(SEED + 1)
-    rendered = shipped = 0
+    rng = random.Random(SEED + 1 + part)
+    rendered = shipped = eligible = 0
     start = time.perf_counter()
     for k, (name, source) in enumerate(cases(SEED + 1, 40 * RENDERS)):
-        if rendered == RENDERS:
+        if rendered == wanted:
             break
         # Taichi compiles every case anew (about a second each, a shipped shader several):
         # small random shaders, and a shipped one for a fifth of the renders
@@ -598,13 +603,22 @@ def test_clean_cases_render(fuzz_data):
         compiled = check_case(name, source, failures)
         if compiled is None:
             continue
+        eligible += 1
+        if eligible % parts != part:
+            continue  # the other part's
         rendered += 1
         shipped += is_shipped
-        render_case(fuzz_data, k, name, compiled, rng, failures)
+        render_case(folder, k, name, compiled, rng, failures)
     seconds = time.perf_counter() - start
-    print(f"\nfuzz: rendered {rendered} cases in {seconds:.1f} s, {len(failures)} failures")
-    assert rendered == RENDERS
+    print(f"\nfuzz: rendered {rendered} cases (part {part + 1} of {parts}) in {seconds:.1f} s, "
+          f"{len(failures)} failures")
+    assert rendered == wanted
     assert not failures, report(failures, rendered)
+
+
+def test_clean_cases_render(fuzz_data):
+    """The first half of the FUZZ_RENDERS renders (the second: test_fuzz_renders.py)."""
+    render_clean_cases(fuzz_data, 0)
 
 
 # ====================================================================== regressions

@@ -340,15 +340,21 @@ class FieldSink:
         self.field, self.grid, self.strides = field, grid, strides
         self.frame_stride, self.frames = frame_stride, frames
 
-    def write(self, frame: int, axis: int, start: int, block: np.ndarray) -> None:
+    def padded(self, axis: int, start: int, block: np.ndarray
+               ) -> tuple[np.ndarray, list[int]]:
+        """The block with the edge copies it gets (on the grid's sides it touches), and
+        the padded coordinates of its first voxel."""
         pad = lib.PAD
         end = start + block.shape[axis]
         widths = [(pad, pad)] * 3
         widths[axis] = (pad if start == 0 else 0, pad if end == self.grid[axis] else 0)
-        # f32 for the copy kernel, exact for float16 and int16 values
-        padded = np.pad(block.astype(np.float32, copy=False), widths, mode="edge")
         corner = [0, 0, 0]
         corner[axis] = start + pad - widths[axis][0]
+        return np.pad(block, widths, mode="edge"), corner
+
+    def write(self, frame: int, axis: int, start: int, block: np.ndarray) -> None:
+        # f32 for the copy kernel, exact for float16 and int16 values
+        padded, corner = self.padded(axis, start, block.astype(np.float32, copy=False))
         offset = frame * self.frame_stride + sum(c * s for c, s in zip(corner, self.strides))
         lib.write_block(self.field, np.ascontiguousarray(padded), offset, self.strides[0],
                         self.strides[1])
@@ -369,13 +375,7 @@ class HostSink(FieldSink):
     stay in host memory, and go to the field when a render wants them)."""
 
     def write(self, frame: int, axis: int, start: int, block: np.ndarray) -> None:
-        pad = lib.PAD
-        end = start + block.shape[axis]
-        widths = [(pad, pad)] * 3
-        widths[axis] = (pad if start == 0 else 0, pad if end == self.grid[axis] else 0)
-        padded = np.pad(block, widths, mode="edge")
-        corner = [0, 0, 0]
-        corner[axis] = start + pad - widths[axis][0]
+        padded, corner = self.padded(axis, start, block)
         view = self._frame(frame)
         view[tuple(slice(c, c + n) for c, n in zip(corner, padded.shape))] = padded
 
