@@ -849,8 +849,9 @@ def _volume_bytes(data: Dataset, frames: int | None = None) -> int:
     itemsize = np.dtype(data.values.dtype).itemsize
     if data.dims != 3 or data.rgba:
         return int(np.prod(data.values.shape)) * (4 if data.rgba else itemsize)
-    pad = 2  # lib.PAD, without importing Taichi here
-    frame = int(np.prod([n + 2 * pad for n in data.grid_shape])) * itemsize
+    from .to_taichi.lib import PAD  # Taichi is loaded: this runs as a Shader is made
+
+    frame = int(np.prod([n + 2 * PAD for n in data.grid_shape])) * itemsize
     return frame * (max(data.frames, 1) if frames is None else frames)
 
 
