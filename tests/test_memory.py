@@ -50,7 +50,11 @@ def _write(folder, fmt: str, frames: int, size: int):
 
 @pytest.mark.parametrize("fmt, dtype", [("npy", "float32"), ("mha", "float16"),
                                         ("dicom", "int16")])
-def test_load_and_render_peak_is_within_1_2_of_the_stored_size(tmp_path, fmt, dtype):
+def test_load_and_render_peak_is_within_1_2_of_the_stored_size(tmp_path, fmt, dtype,
+                                                               monkeypatch):
+    # what users run: Taichi's default configuration (conftest.py turns its advanced
+    # optimisations off for the tests, and unoptimised compiles peak higher)
+    monkeypatch.delenv("TI_ADVANCED_OPTIMIZATION", raising=False)
     shader = tmp_path / "sum.py"
     options = "" if dtype == "float32" else f", dtype='{dtype}'"
     shader.write_text(SHADER.format(options=options), encoding="utf-8")

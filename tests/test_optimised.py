@@ -1,0 +1,70 @@
+"""The tests compile with Taichi's advanced optimisations off (tests/conftest.py sets
+TI_ADVANCED_OPTIMIZATION=0: half the compile time, the suite within its 10 minutes);
+users run with them on. Here, shipped shaders rendered in a subprocess on the default
+configuration equal the renders of this process to float32 rounding: with IEEE
+arithmetic (fast_math off) the optimisations change no result the other tests check.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import shadie_ti
+
+from .render_helpers import shipped_datasets
+
+SHADER_DIR = Path(__file__).parent.parent / "shaders"
+#: shading with gradients, 4D with two volumes and a cut, 4D skipping, a MIP, an
+#: implicit surface: the kinds of code the generator emits
+SHADERS = ("tf_phong.py", "dose4d_cut.py", "lung_phases.py", "mip.py", "implicit_phong.py")
+VIEW = {"yaw": 30.0, "pitch": 10.0, "time": 0.3}
+
+CHILD = """
+import json, sys
+import numpy as np
+import shadie_ti
+from shadie_ti.runtime import init_taichi
+import taichi as ti
+init_taichi("cpu")
+jobs = json.loads(sys.argv[1])
+out = {"advanced_optimization": bool(ti.lang.impl.current_cfg().advanced_optimization)}
+images = {}
+for name, datasets in jobs["shaders"].items():
+    shader = shadie_ti.load(jobs["dir"] + "/" + name, datasets=datasets)
+    images[name] = shader.render(40, 32, **jobs["view"]).rgba
+    shader.close()
+np.savez(jobs["out"], **images)
+print(json.dumps(out))
+"""
+
+
+def test_optimised_kernels_render_what_the_tests_render(sample_data, tmp_path):
+    import taichi as ti
+
+    shadie_ti.load(SHADER_DIR / "mip.py", datasets=shipped_datasets(SHADER_DIR / "mip.py",
+                                                                     sample_data)).close()
+    assert not ti.lang.impl.current_cfg().advanced_optimization  # what conftest asked for
+    jobs = {"dir": str(SHADER_DIR), "view": VIEW, "out": str(tmp_path / "optimised.npz"),
+            "shaders": {name: {k: str(v) for k, v in
+                               shipped_datasets(SHADER_DIR / name, sample_data).items()}
+                        for name in SHADERS}}
+    env = {k: v for k, v in os.environ.items() if k != "TI_ADVANCED_OPTIMIZATION"}
+    env["TI_OFFLINE_CACHE_FILE_PATH"] = str(tmp_path / "ticache")  # compiled afresh
+    done = subprocess.run([sys.executable, "-c", CHILD, json.dumps(jobs)], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert json.loads(done.stdout.strip().splitlines()[-1])["advanced_optimization"] is True
+    optimised = np.load(tmp_path / "optimised.npz")
+    for name in SHADERS:
+        shader = shadie_ti.load(SHADER_DIR / name,
+                                datasets=shipped_datasets(SHADER_DIR / name, sample_data))
+        here = shader.render(40, 32, **VIEW).rgba
+        shader.close()
+        assert here.std() > 0.01, name  # a picture, not a blank
+        np.testing.assert_allclose(here, optimised[name], rtol=0, atol=1e-5, err_msg=name)
