@@ -785,3 +785,55 @@ def test_fast_header_of_a_truncated_file_is_none(tmp_path):
     for end in (100, 140, 300, offset - 3, offset + 4):
         path.write_bytes(data[:end])
         assert dicom_header.read_header(path) is None, end
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float16", "int16"])
+@pytest.mark.parametrize("share", [64, 4, 1], ids=["1-slice", "5-slices", "frame"])
+def test_series_streams_into_the_field_as_pydicom_reads_it(tmp_path, monkeypatch, dtype,
+                                                           share):
+    """The pixels go into the field as read (`stream.Slices`: turned, rescaled and
+    converted by a kernel, then edge copies made): equal to pydicom's pixel arrays,
+    rescaled in float32, converted to the storage type with NumPy, padded by np.pad."""
+    import taichi as ti
+
+    from shadie_ti.runtime import init_taichi
+    from shadie_ti.to_taichi import lib
+    from shadie_ti.to_taichi.fields import FieldSink, taichi_dtype
+    from shadie_ti.volumes4d.stream import Slices, stream_into
+
+    init_taichi("cpu")
+    monkeypatch.setattr(dicom, "BLOCK_SHARE", share)
+    shape = (19, 7, 10)  # 19 columns: two whole tiles of lib.TURN and a part
+    if dtype == "int16":  # whole numbers: slopes of 1, whole intercepts
+        slopes, intercepts = np.ones(10), np.where(np.arange(10) % 3, -1024.0, -1000.0)
+    else:
+        slopes = np.array([0.37, 1.0, 2.5, 0.05, 1.0, 0.37, 3.3, 1.0, 0.5, -0.5])
+        intercepts = np.array([-1024.3, 0.0, -1000.0, 0.0, 7.25, -1024.3, 0.0, 1.5, -1.0, 0.0])
+    for frame in range(2):
+        write_series(tmp_path / "ct", pattern(shape, frame), slope=slopes,
+                     intercept=intercepts, names=[f"f{frame}_{k:02d}.dcm" for k in range(10)],
+                     TemporalPositionIdentifier=frame + 1)
+    source = read_dataset(tmp_path / "ct", "data4d", {"dtype": dtype}, stream=True).values
+    assert all(isinstance(block, Slices) for _, _, block in source.blocks(1))
+    pad = lib.PAD
+    padded = tuple(n + 2 * pad for n in shape)
+    field = ti.field(taichi_dtype(np.dtype(dtype)), shape=2 * int(np.prod(padded)))
+    sink = FieldSink(field, shape, (padded[1] * padded[2], padded[2], 1),
+                     int(np.prod(padded)), 2)
+    streamed = stream_into(source, sink)
+
+    expected = np.empty((2, *shape), np.float32)
+    for path in sorted((tmp_path / "ct").iterdir()):
+        ds = pydicom.dcmread(path)
+        frame, k = int(path.name[1]), int(path.name[3:5])
+        expected[frame, :, :, k] = ds.pixel_array.T.astype(np.float32) * \
+            np.float32(ds.RescaleSlope) + np.float32(ds.RescaleIntercept)
+    stored = expected.astype(dtype)
+    want = np.stack([np.pad(v, pad, mode="edge") for v in stored])
+    got = field.to_numpy().reshape(2, *padded)
+    np.testing.assert_array_equal(got, want)
+    assert streamed.value_range == (float(stored.min()), float(stored.max()))
+    # and the same values through NumPy (read_dataset's array: `ArraySink.write_slices`)
+    array = read_dataset(tmp_path / "ct", "data4d", {"dtype": dtype}).values
+    assert array.dtype == np.dtype(dtype)
+    np.testing.assert_array_equal(array, stored)

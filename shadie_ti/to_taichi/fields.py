@@ -29,7 +29,7 @@ import numpy as np
 import taichi as ti
 
 from ..volumes4d.dataset import Dataset, Options, is_source
-from ..volumes4d.stream import FrameSource, Streamed, raw_source, stream_into
+from ..volumes4d.stream import FrameSource, Slices, Streamed, raw_source, stream_into
 from . import lib
 from .footer import CAMERA_SIZE
 
@@ -358,6 +358,16 @@ class FieldSink:
         offset = frame * self.frame_stride + sum(c * s for c, s in zip(corner, self.strides))
         lib.write_block(self.field, np.ascontiguousarray(padded), offset, self.strides[0],
                         self.strides[1])
+
+    def write_slices(self, frame: int, start: int, block: Slices) -> None:
+        """Slices as read (`stream.Slices`), turned, rescaled and converted by the kernel
+        as they go into the field, then their edge copies."""
+        offset = frame * self.frame_stride
+        inner = offset + lib.PAD * sum(self.strides) + start
+        lib.write_slices(self.field, np.ascontiguousarray(block.pixels), block.slopes,
+                         block.intercepts, inner, self.strides[0], self.strides[1])
+        lib.pad_block(self.field, offset, self.strides[0], self.strides[1], *self.grid,
+                      start, start + block.pixels.shape[0])
 
     def read_frame(self, frame: int) -> np.ndarray:
         out = np.empty(self.grid, np.float32)

@@ -1007,6 +1007,60 @@ def write_block(dst: ti.template(), src: ti.types.ndarray(), start: ti.i32, sx: 
         dst[start + x * sx + y * sy + z] = ti.cast(src[x, y, z], dst.dtype)
 
 
+#: x voxels a thread turns at once in `write_slices`
+TURN = 8
+
+
+@ti.kernel
+def write_slices(dst: ti.template(), src: ti.types.ndarray(), slopes: ti.types.ndarray(),
+                 intercepts: ti.types.ndarray(), start: ti.i32, sx: ti.i32, sy: ti.i32):
+    """Slices as a DICOM reader has them (`stream.Slices`: src[k, row, column]) into a
+    flat volume field, turned and rescaled on the way: the voxel (column, row, k) at
+    `start` + column * sx + row * sy + k gets src[k, row, column] * slopes[k] +
+    intercepts[k] in f32, converted to the field's type. Each thread takes TURN columns
+    of a row through every slice: its reads and its writes stay in a few cache lines
+    (measured in benchmarks/clinical4d.py). The edge copies: `pad_block`."""
+    n, rows, columns = src.shape[0], src.shape[1], src.shape[2]
+    for row, tile in ti.ndrange(rows, (columns + TURN - 1) // TURN):
+        x0 = tile * TURN
+        base = start + x0 * sx + row * sy
+        if x0 + TURN <= columns:
+            for k in range(n):
+                slope, intercept = slopes[k], intercepts[k]
+                for i in ti.static(range(TURN)):
+                    dst[base + i * sx + k] = ti.cast(
+                        ti.cast(src[k, row, x0 + i], ti.f32) * slope + intercept, dst.dtype)
+        else:
+            for i in range(columns - x0):
+                for k in range(n):
+                    dst[base + i * sx + k] = ti.cast(
+                        ti.cast(src[k, row, x0 + i], ti.f32) * slopes[k] + intercepts[k],
+                        dst.dtype)
+
+
+@ti.kernel
+def pad_block(dst: ti.template(), start: ti.i32, sx: ti.i32, sy: ti.i32, nx: ti.i32,
+              ny: ti.i32, nz: ti.i32, z0: ti.i32, z1: ti.i32):
+    """The edge copies (PAD voxels each side, as `np.pad(mode='edge')`) of the slices
+    z0 <= z < z1 of one padded frame at `start` whose inner voxels were written: first
+    the sides in x and y, then, where the slices reach an end of the grid in z, that
+    end's copies for the whole padded plane."""
+    for x, y in ti.ndrange(nx + 2 * PAD, ny + 2 * PAD):
+        if x < PAD or x >= nx + PAD or y < PAD or y >= ny + PAD:
+            xs = ti.min(ti.max(x, PAD), nx + PAD - 1)
+            ys = ti.min(ti.max(y, PAD), ny + PAD - 1)
+            for z in range(z0 + PAD, z1 + PAD):
+                dst[start + x * sx + y * sy + z] = dst[start + xs * sx + ys * sy + z]
+    for x, y in ti.ndrange(nx + 2 * PAD, ny + 2 * PAD):
+        base = start + x * sx + y * sy
+        if z0 == 0:
+            for z in ti.static(range(PAD)):
+                dst[base + z] = dst[base + PAD]
+        if z1 == nz:
+            for z in ti.static(range(PAD)):
+                dst[base + nz + PAD + z] = dst[base + nz + PAD - 1]
+
+
 @ti.kernel
 def read_block(src: ti.template(), dst: ti.types.ndarray(), start: ti.i32, sx: ti.i32,
                sy: ti.i32):

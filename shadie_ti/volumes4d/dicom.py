@@ -66,7 +66,7 @@ import numpy as np
 
 from .dataset import DataError, Dataset, Options, check_memory
 from .dicom_header import read_header as read_fast_header
-from .stream import FrameSource, read_whole, slab_length
+from .stream import FrameSource, Slices, read_whole, slab_length
 
 POSITION_TOLERANCE_MM = 1e-3
 GAP_FACTOR = 1.5
@@ -890,39 +890,23 @@ def _ordered(pool, work, items, ahead: int):
 
 
 def _block(run: list[_Slice], grid: tuple[int, ...], force: bool, loaded: dict
-           ) -> np.ndarray:
-    """Consecutive slices as one float32 (columns, rows, len(run)) block, each with its
-    own rescale. Native pixels are read into one stack and turned into the block at once
-    (`_transpose`), the arithmetic that of `_slice_values`; anything else (compressed,
-    multi-frame, in memory, not where its header said) a slice at a time."""
-    block = np.empty((grid[0], grid[1], len(run)), np.float32)
-    raw = [k for k, s in enumerate(run) if s.raw is not None]
-    dtypes = {run[k].raw[2] for k in raw}  # type: ignore[index]
-    others = [k for k in range(len(run)) if k not in raw] if len(dtypes) == 1 else \
-        list(range(len(run)))
-    if len(dtypes) == 1:
+           ) -> np.ndarray | Slices:
+    """Consecutive slices as one block (columns, rows, len(run)), each with its own
+    rescale. Native pixels of one type are read into one stack, handed on as they are
+    (`stream.Slices`: the sink turns and rescales them); anything else (compressed,
+    multi-frame, in memory, not where its header said) is read a slice at a time into a
+    float32 block, the arithmetic that of `Slices.values`."""
+    slopes = np.array([s.slope for s in run], np.float32)
+    intercepts = np.array([s.intercept for s in run], np.float32)
+    dtypes = {s.raw[2] for s in run if s.raw is not None}
+    if len(dtypes) == 1 and all(s.raw is not None for s in run):
         stack = np.empty((len(run), grid[1], grid[0]), dtypes.pop())
-        for k in raw:
-            if _raw_pixels(run[k], stack[k]) is None:
-                others.append(k)
-        _transpose(stack, block)
-        slopes = np.array([s.slope for s in run], np.float32)
-        intercepts = np.array([s.intercept for s in run], np.float32)
-        if not (slopes == 1).all():
-            np.multiply(block, slopes, out=block)
-        if not ((slopes == 1).all() and (intercepts == 0).all()):  # x + 0 would turn -0 into 0
-            np.add(block, intercepts, out=block)
-    for k in others:
-        block[:, :, k] = _slice_values(run[k], force, loaded)
+        if all(_raw_pixels(s, stack[k]) is not None for k, s in enumerate(run)):
+            return Slices(stack, slopes, intercepts)
+    block = np.empty((grid[0], grid[1], len(run)), np.float32)
+    for k, s in enumerate(run):
+        block[:, :, k] = _slice_values(s, force, loaded)
     return block
-
-
-def _transpose(stack: np.ndarray, block: np.ndarray) -> None:
-    """block[i, j, k] = stack[k, j, i] as float32, a row j at a time: each step then
-    reads and writes a run that stays in cache (NumPy's transposed copy of the whole
-    3D array is slower)."""
-    for j in range(stack.shape[1]):
-        block[:, j, :] = stack[:, j, :].T
 
 
 def _assemble(images: list[_Image], where: Path, options: Options, kind: str,

@@ -42,7 +42,7 @@ from .dataset import (
 )
 
 #: (axis, start, values): slices start:start + n along `axis` (0 or 2) of one frame
-Block = tuple[int, int, np.ndarray]
+Block = tuple[int, int, "np.ndarray | Slices"]
 #: a block holds at most this many bytes as float32 (two DICOM slices of 512x512), and
 #: at most 1/BLOCKS_PER_FRAME of a frame: its temporaries (the slab read, its float32
 #: copy, the padded copy written) stay a few percent of the data
@@ -50,6 +50,87 @@ BLOCK_BYTES = 2 << 20
 BLOCKS_PER_FRAME = 16
 #: reads of at least this many bytes show a progress bar on a terminal
 PROGRESS_BYTES = 256 << 20
+
+
+@dataclass(frozen=True, eq=False)
+class Slices:
+    """A block of whole slices as a DICOM reader has them: `pixels` (n, rows, columns) in
+    the file's integer type; slice k's values are `pixels[k].T * slopes[k] + intercepts[k]`
+    in float32 arithmetic (the multiply left out where every slope is 1, both where the
+    rescale is the identity). It stands for the float32 block (columns, rows, n) that
+    `values()` makes. A sink with `write_slices` takes it as it is, and turns, rescales
+    and converts it in one pass, without that block (`stream_into`)."""
+
+    pixels: np.ndarray
+    slopes: np.ndarray  # float32, one per slice
+    intercepts: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        n, rows, columns = self.pixels.shape
+        return columns, rows, n
+
+    @property
+    def size(self) -> int:
+        return int(self.pixels.size)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the float32 block it stands for."""
+        return 4 * self.size
+
+    @property
+    def scaled(self) -> bool:
+        return not bool((self.slopes == 1).all())
+
+    @property
+    def shifted(self) -> bool:
+        # x + 0 would turn -0 into 0: the rescale adds only where it is not the identity
+        return self.scaled or not bool((self.intercepts == 0).all())
+
+    def values(self) -> np.ndarray:
+        """The float32 (columns, rows, n) block."""
+        block = np.empty(self.shape, np.float32)
+        # a row at a time: each step reads and writes runs that stay in cache (NumPy's
+        # transposed copy of the whole 3D array is slower)
+        for j in range(self.pixels.shape[1]):
+            block[:, j, :] = self.pixels[:, j, :].T
+        if self.scaled:
+            np.multiply(block, self.slopes, out=block)
+        if self.shifted:
+            np.add(block, self.intercepts, out=block)
+        return block
+
+    def extremes(self) -> tuple[float, float]:
+        """The least and the greatest of `values()`, without making it: each slice's
+        extreme pixels rescaled as `values()` rescales them (the float32 rescale is
+        monotonic, increasing or decreasing with the slope's sign)."""
+        if not self.size:
+            return 0.0, 0.0
+        flat = self.pixels.reshape(len(self.pixels), -1)
+        ends = np.stack([flat.min(axis=1), flat.max(axis=1)]).astype(np.float32)
+        if self.scaled:
+            ends = ends * self.slopes
+        if self.shifted:
+            ends = ends + self.intercepts
+        return float(ends.min()), float(ends.max())
+
+    def whole_numbers(self) -> bool:
+        """Whether every value is a whole number however the pixels read: slopes of 1
+        and whole intercepts (pixels are integers)."""
+        return not self.scaled and bool((self.intercepts == np.round(self.intercepts)).all())
+
+
+def _direct(block: Slices, options: Options | None, dtype: np.dtype, sink) -> bool:
+    """Whether `block` goes to `sink` as it is (`Slices`): the sink takes slices, no
+    declared option changes the values (any other order of float32 arithmetic would
+    round differently), and for int16 storage they are whole numbers."""
+    if not hasattr(sink, "write_slices"):
+        return False
+    if options is not None and (options.units == "normalized" or options.scale != 1.0
+                                or options.offset != 0.0):
+        return False
+    return dtype != np.int16 or block.whole_numbers()
 
 
 def slab_length(plane_voxels: int, length: int) -> int:
@@ -168,6 +249,22 @@ class ArraySink:
         index[axis] = slice(start, start + block.shape[axis])
         self._volumes[frame][tuple(index)] = block
 
+    def write_slices(self, frame: int, start: int, block: Slices) -> None:
+        """`block` turned into place a row at a time, rescaled there (float32) or in a
+        float32 row first (float16, int16: converted as `values()` would be)."""
+        out = self._volumes[frame][:, :, start:start + block.pixels.shape[0]]
+        row = None if out.dtype == np.float32 else np.empty((out.shape[0], out.shape[2]),
+                                                            np.float32)
+        for j in range(block.pixels.shape[1]):
+            target = out[:, j, :] if row is None else row
+            target[...] = block.pixels[:, j, :].T
+            if block.scaled:
+                np.multiply(target, block.slopes, out=target)
+            if block.shifted:
+                np.add(target, block.intercepts, out=target)
+            if row is not None:
+                out[:, j, :] = row
+
     def read_frame(self, frame: int) -> np.ndarray:
         return self._volumes[frame].astype(np.float32)
 
@@ -178,6 +275,9 @@ class NullSink:
     keeps = False
 
     def write(self, frame: int, axis: int, start: int, block: np.ndarray) -> None:
+        pass
+
+    def write_slices(self, frame: int, start: int, block: Slices) -> None:
         pass
 
     def read_frame(self, frame: int) -> np.ndarray:
@@ -212,6 +312,17 @@ def stream_into(source: FrameSource, sink) -> Streamed:
     bar = progress_bytes(source.nbytes, f"reading {_short(source.where)}")
     for frame in range(max(source.frames, 1)):
         for axis, start, block in source.blocks(frame):
+            if isinstance(block, Slices):
+                if _direct(block, options, source.dtype, sink):
+                    low, high = block.extremes()  # integer pixels: finite values
+                    if source.dtype != np.int16 or (INT16_RANGE[0] <= low
+                                                    and high <= INT16_RANGE[1]):
+                        lo, hi = min(lo, low), max(hi, high)
+                        stored_lo, stored_hi = min(stored_lo, low), max(stored_hi, high)
+                        sink.write_slices(frame, start, block)
+                        bar(block.nbytes * source.itemsize // 4)
+                        continue
+                block = block.values()  # (the int16 range is judged below, as for any block)
             values = block if options is None else _apply(block, options, source.stored)
             # the block's extremes are finite exactly when all its values are (NaN and
             # infinity reach min or max): one pass fewer than np.isfinite(values).all()
