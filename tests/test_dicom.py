@@ -833,7 +833,9 @@ def test_series_streams_into_the_field_as_pydicom_reads_it(tmp_path, monkeypatch
     got = field.to_numpy().reshape(2, *padded)
     np.testing.assert_array_equal(got, want)
     assert streamed.value_range == (float(stored.min()), float(stored.max()))
-    # and the same values through NumPy (read_dataset's array: `ArraySink.write_slices`)
+    # and the same values through NumPy (read_dataset's array: `ArraySink.write_slices`),
+    # each frame x fastest in memory, as the slices are
     array = read_dataset(tmp_path / "ct", "data4d", {"dtype": dtype}).values
-    assert array.dtype == np.dtype(dtype)
+    assert array.dtype == np.dtype(dtype) and array.shape == (2, *shape)
+    assert array[1].flags.f_contiguous
     np.testing.assert_array_equal(array, stored)

@@ -255,7 +255,9 @@ class ReaderContract:
     def test_values_shape_and_frames(self, written: Written):
         dataset, stored = self.reader_for(written.path).read(written.path, Options())
         assert dataset.values.dtype == np.float32
-        assert dataset.values.flags.c_contiguous
+        # C order, or each frame x fastest (F order: DICOM slices, as read)
+        frames = dataset.values if dataset.values.ndim == 4 else dataset.values[None]
+        assert dataset.values.flags.c_contiguous or all(f.flags.f_contiguous for f in frames)
         assert dataset.values.shape == written.values.shape
         np.testing.assert_allclose(dataset.values, written.values.astype(np.float32),
                                    rtol=written.tolerance, atol=0)

@@ -317,3 +317,36 @@ def test_a_windowed_mip_skips_what_it_cannot_show_and_stops_when_saturated(tmp_p
     assert samples["evaluated"] + samples["skipped"] == 8 * 8 * 64
     # the air cannot show (it is below `low`), and once past `high` nothing can change
     assert samples["evaluated"] < 0.3 * 8 * 8 * 64
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float16", "int16"])
+def test_brick_ranges_on_the_field_equal_numpys(dtype):
+    """The kernel that makes the brick tables on the field (`FieldSink.brick_ranges`,
+    `lib.brick_extremes`) gives what `brick_ranges` gives on the same frame in NumPy
+    (itself checked against the oracle above): every footprint, NaN and infinity, a
+    grid that is no multiple of the brick, two frames."""
+    import taichi as ti
+
+    from shadie_ti.runtime import init_taichi
+    from shadie_ti.to_taichi.fields import FieldSink, taichi_dtype
+    from shadie_ti.volumes4d.stream import raw_source, stream_into
+
+    init_taichi("cpu")
+    rng = np.random.default_rng(11)
+    shape = (2, 21, 16, 11)
+    values = np.round(rng.normal(0.0, 300.0, shape)).astype(dtype)
+    if dtype != "int16":
+        values[0, 3, 4, 5] = np.nan
+        values[1, 20, 15, 10] = np.inf
+        values[1, 0, 0, 0] = -np.inf
+    pad = lib.PAD
+    padded = tuple(n + 2 * pad for n in shape[1:])
+    field = ti.field(taichi_dtype(np.dtype(dtype)), shape=2 * int(np.prod(padded)))
+    sink = FieldSink(field, shape[1:], (padded[1] * padded[2], padded[2], 1),
+                     int(np.prod(padded)), 2)
+    stream_into(raw_source(values), sink)
+    for method, footprint in FOOTPRINTS.items():
+        for frame in range(2):
+            want = brick_ranges(values[frame].astype(np.float32), footprint)
+            np.testing.assert_array_equal(sink.brick_ranges(frame, footprint), want,
+                                          err_msg=f"{method} frame {frame}")

@@ -124,10 +124,8 @@ class BrickTable:
     them rounds to. NaN anywhere in the footprint makes the range the whole line, so a
     brick with NaN is never skipped."""
 
-    def __init__(self, values: np.ndarray, frames: int, footprint: tuple[int, int],
-                 fields: Fields):
-        volumes = values if frames else values[None]
-        ranges = np.stack([brick_ranges(v, footprint) for v in volumes])
+    def __init__(self, ranges: np.ndarray, fields: Fields):
+        """`ranges`: (frames, bx, by, bz, 2), each frame's `brick_ranges`."""
         self.bits = lib.BRICK_BITS
         self.bricks = tuple(int(n) for n in ranges.shape[1:4])
         self.values = fields.vector(2, ti.f32, ranges[..., 0].size)
@@ -177,6 +175,12 @@ def brick_ranges(volume: np.ndarray, footprint: tuple[int, int],
         index = np.clip(index, 0, n - 1)
         lo = np.take(lo, index, axis=axis).min(axis=axis + 1)
         hi = np.take(hi, index, axis=axis).max(axis=axis + 1)
+    return finished_ranges(lo, hi)
+
+
+def finished_ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Per-brick extremes (NaN where the footprint holds NaN) as `brick_ranges` gives
+    them: NaN made the whole line, each range widened (`widen`); (..., 2)."""
     unknown = np.isnan(lo) | np.isnan(hi)
     lo = np.where(unknown, -np.inf, lo)
     hi = np.where(unknown, np.inf, hi)
@@ -222,12 +226,13 @@ class GpuDataset:
             if options.prefilter:
                 non_finite = self._prefilter(source.dtype)
             for method in tables:
-                # ranges per frame, each frame read back from the field as it is needed;
-                # in a tree of its own, made at once: the next read-back is a kernel, and
-                # no kernel runs while a tree is being declared
+                # ranges per frame, by a kernel on the field; each table in a tree of its
+                # own, made at once: the next table's kernels run before it is declared
+                # (no kernel runs while a tree is being declared)
+                ranges = np.stack([self._sink.brick_ranges(frame, FOOTPRINTS[method])
+                                   for frame in range(max(self.frames, 1))])
                 self.tables[method] = fields.declared_now(
-                    lambda own, m=method: BrickTable(self._sink.frames_back(),
-                                                     max(self.frames, 1), FOOTPRINTS[m], own))
+                    lambda own, r=ranges: BrickTable(r, own))
         else:
             if options.prefilter and dataset.dims == 3:
                 values = bspline_coefficients(values, frames=dataset.frames)
@@ -369,6 +374,14 @@ class FieldSink:
         lib.pad_block(self.field, offset, self.strides[0], self.strides[1], *self.grid,
                       start, start + block.pixels.shape[0])
 
+    def brick_ranges(self, frame: int, footprint: tuple[int, int]) -> np.ndarray:
+        """`brick_ranges` of one frame, computed on the field (`lib.brick_extremes`)."""
+        extremes = np.empty([-(-n // lib.BRICK) for n in self.grid] + [2], np.float32)
+        inner = frame * self.frame_stride + lib.PAD * sum(self.strides)
+        lib.brick_extremes(self.field, extremes, inner, self.strides[0], self.strides[1],
+                           *self.grid, *footprint)
+        return finished_ranges(extremes[..., 0], extremes[..., 1])
+
     def read_frame(self, frame: int) -> np.ndarray:
         out = np.empty(self.grid, np.float32)
         offset = frame * self.frame_stride + lib.PAD * sum(self.strides)
@@ -388,6 +401,9 @@ class HostSink(FieldSink):
         padded, corner = self.padded(axis, start, block)
         view = self._frame(frame)
         view[tuple(slice(c, c + n) for c, n in zip(corner, padded.shape))] = padded
+
+    def brick_ranges(self, frame: int, footprint: tuple[int, int]) -> np.ndarray:
+        return brick_ranges(self.read_frame(frame), footprint)
 
     def read_frame(self, frame: int) -> np.ndarray:
         pad = lib.PAD

@@ -66,6 +66,7 @@ MACRO_BRICK_BITS = BRICK_BITS + MACRO_BITS
 #: weights that sum to 1 within a few ulp, and a blend of two frames)
 RANGE_SLACK = 1e-4
 INF = float("inf")
+NAN = float("nan")
 
 
 @ti.kernel
@@ -1059,6 +1060,36 @@ def pad_block(dst: ti.template(), start: ti.i32, sx: ti.i32, sy: ti.i32, nx: ti.
         if z1 == nz:
             for z in ti.static(range(PAD)):
                 dst[base + nz + PAD + z] = dst[base + nz + PAD - 1]
+
+
+@ti.kernel
+def brick_extremes(src: ti.template(), out: ti.types.ndarray(), start: ti.i32, sx: ti.i32,
+                   sy: ti.i32, nx: ti.i32, ny: ti.i32, nz: ti.i32, below: ti.i32,
+                   above: ti.i32):
+    """Per brick b of one frame of a flat padded volume field (its voxel (0, 0, 0) at
+    `start`), the minimum and maximum, as f32, of the voxels b * BRICK + below ...
+    b * BRICK + BRICK - 1 + above on each axis, clipped to the grid: out[b] = (min, max),
+    or (NaN, NaN) when one of them is NaN (`fields.brick_ranges` in NumPy, on the
+    field as it is: no copy of the frame)."""
+    for bx, by, bz in ti.ndrange(out.shape[0], out.shape[1], out.shape[2]):
+        x0, x1 = ti.max(bx * BRICK + below, 0), ti.min(bx * BRICK + BRICK + above, nx)
+        y0, y1 = ti.max(by * BRICK + below, 0), ti.min(by * BRICK + BRICK + above, ny)
+        z0, z1 = ti.max(bz * BRICK + below, 0), ti.min(bz * BRICK + BRICK + above, nz)
+        lo, hi = ti.f32(INF), ti.f32(-INF)
+        nan = 0
+        for x in range(x0, x1):
+            for y in range(y0, y1):
+                row = start + x * sx + y * sy
+                for z in range(z0, z1):
+                    v = ti.cast(src[row + z], ti.f32)
+                    if ti.math.isnan(v):
+                        nan = 1
+                    lo = ti.min(lo, v)
+                    hi = ti.max(hi, v)
+        if nan:
+            lo, hi = ti.f32(NAN), ti.f32(NAN)
+        out[bx, by, bz, 0] = lo
+        out[bx, by, bz, 1] = hi
 
 
 @ti.kernel

@@ -865,7 +865,7 @@ def _pixel_source(frames: list[list[_Slice]], shape: tuple[int, ...], where: Pat
             if not (single_file or READ_THREADS == 1):
                 pool.shutdown(cancel_futures=True)
 
-    return FrameSource(tuple(shape), blocks, str(where))
+    return FrameSource(tuple(shape), blocks, str(where), order="F")
 
 
 def _block_slices(grid: tuple[int, ...], frames: int) -> int:

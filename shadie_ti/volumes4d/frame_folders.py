@@ -96,7 +96,8 @@ class FrameFolderReader:
             warnings += warnings_of(frame)
         count = len(frames)
         values = FrameSource((count,) + shape, lambda f: sources[f].blocks(0), str(path),
-                             stored=np.dtype(first_dtype))
+                             stored=np.dtype(first_dtype),
+                             order="F" if all(s.order == "F" for s in sources) else "C")
         dataset = Dataset(values=values, dims=3, frames=count, spacing=first.spacing,
                           affine=first.affine, units=first.units,
                           source=f"Frame folder {path} ({_shape_text(shape)}, {count} frames "

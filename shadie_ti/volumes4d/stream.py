@@ -154,6 +154,10 @@ class FrameSource:
     dtype: np.dtype = np.dtype(np.float32)
     options: Options | None = None
     stored: np.dtype = np.dtype(np.float32)  # the file's type (units='normalized')
+    #: the memory order of each frame `np.asarray` (`read_all`) makes: "C", or "F" (x
+    #: fastest, as DICOM slices are read and as nibabel's arrays are): the blocks then
+    #: go in without being turned
+    order: str = "C"
     _range: list = field(default_factory=list, repr=False)  # value_range, once known
 
     @property
@@ -240,8 +244,13 @@ class Sink(Protocol):
 class ArraySink:
     """A NumPy array of the storage dtype: what `read_all` fills."""
 
-    def __init__(self, shape: tuple[int, ...], dtype: np.dtype):
-        self.values = np.empty(shape, dtype)
+    def __init__(self, shape: tuple[int, ...], dtype: np.dtype, order: str = "C"):
+        if order == "F":  # each frame (X, Y, Z) with x fastest: (F, Z, Y, X) in memory
+            self._slices = np.empty((int(np.prod(shape[:-3])), *shape[:-4:-1]), dtype)
+            volumes = self._slices.transpose(0, 3, 2, 1)
+            self.values = volumes if len(shape) == 4 else volumes[0]
+        else:
+            self.values = np.empty(shape, dtype)
         self._volumes = self.values if len(shape) == 4 else self.values[None]
 
     def write(self, frame: int, axis: int, start: int, block: np.ndarray) -> None:
@@ -250,9 +259,21 @@ class ArraySink:
         self._volumes[frame][tuple(index)] = block
 
     def write_slices(self, frame: int, start: int, block: Slices) -> None:
-        """`block` turned into place a row at a time, rescaled there (float32) or in a
-        float32 row first (float16, int16: converted as `values()` would be)."""
-        out = self._volumes[frame][:, :, start:start + block.pixels.shape[0]]
+        """`block` into place, rescaled there (float32) or in float32 first (float16,
+        int16: converted as `values()` would be): slice by slice into an "F" array,
+        turned a row at a time into a "C" one."""
+        count = block.pixels.shape[0]
+        if hasattr(self, "_slices"):
+            out = self._slices[frame, start:start + count]
+            if out.dtype == np.float32:
+                _rescaled(block, block.pixels, np.s_[:, None, None], out)
+            else:
+                plane = np.empty(out.shape[1:], np.float32)
+                for k in range(count):
+                    _rescaled(block, block.pixels[k], k, plane)
+                    out[k] = plane
+            return
+        out = self._volumes[frame][:, :, start:start + count]
         row = None if out.dtype == np.float32 else np.empty((out.shape[0], out.shape[2]),
                                                             np.float32)
         for j in range(block.pixels.shape[1]):
@@ -267,6 +288,17 @@ class ArraySink:
 
     def read_frame(self, frame: int) -> np.ndarray:
         return self._volumes[frame].astype(np.float32)
+
+
+def _rescaled(block: Slices, pixels: np.ndarray, which, out: np.ndarray) -> None:
+    """`pixels` (of `block`, slopes and intercepts indexed by `which`) rescaled into
+    `out` in float32, the operations of `Slices.values`."""
+    if block.scaled:
+        np.multiply(pixels, block.slopes[which], out=out, dtype=np.float32)
+    else:
+        np.copyto(out, pixels)
+    if block.shifted:
+        np.add(out, block.intercepts[which], out=out)
 
 
 class NullSink:
@@ -296,7 +328,7 @@ class Streamed:
 
 def read_all(source: FrameSource) -> tuple[np.ndarray, Streamed]:
     """The whole source as one array of its storage dtype, and what streaming found."""
-    sink = ArraySink(source.shape, source.dtype)
+    sink = ArraySink(source.shape, source.dtype, source.order)
     streamed = stream_into(source, sink)
     return sink.values, streamed
 
