@@ -115,16 +115,43 @@ def phase_files(case: Case) -> list[list[str]]:
             for phase in range(case.phases)]
 
 
+#: a CT-only shader with empty-space skipping: its load is what `shadie view` does before
+#: the first frame's compile (the field made, the series streamed in, brick tables)
+RENDERER_SHADER = """ct = data4d('ct')
+brightest = -2000.0
+for t in linspace(0.0, 1.0, 64):
+    brightest = max(brightest, linear_query_4d(ct, (1 - t) * S + t * E, T * frame_count(ct)))
+return brightest
+"""
+
+#: the rows of the load table, in the order they run in each round
+LOADS = {
+    "read_dataset: a float32 NumPy array": "numpy",
+    "read_dataset, dtype='int16'": "int16",
+    "into the renderer: shadie_ti.load (field, brick tables)": "renderer",
+    "SimpleITK ImageSeriesReader (an image per phase)": "simpleitk",
+}
+
+
 def load_times(case: Case, rounds: int) -> dict[str, list[float]]:
-    """Step 2: seconds per load, ours (float32 and int16) and SimpleITK's, interleaved."""
+    """Step 2: seconds per load, ours (read_dataset into NumPy, float32 and int16, and
+    into the renderer) and SimpleITK's, interleaved round by round."""
     import SimpleITK as sitk
 
+    import shadie_ti
+    from shadie_ti.runtime import init_taichi
     from shadie_ti.volumes4d import read_dataset
 
     lists = phase_files(case)
+    shader = case.folder / "ct_only.py"
+    shader.write_text(RENDERER_SHADER, encoding="utf-8")
+    init_taichi("cpu")
 
     def ours(dtype: str) -> None:
         read_dataset(case.ct, "data4d", {"dtype": dtype})
+
+    def renderer() -> None:
+        shadie_ti.load(shader, arch="cpu", datasets={"ct": str(case.ct)}).close()
 
     def simpleitk() -> None:
         for files in lists:
@@ -132,9 +159,9 @@ def load_times(case: Case, rounds: int) -> dict[str, list[float]]:
             reader.SetFileNames(files)
             reader.Execute()
 
-    runs = {"Shadie-Ti (float32)": lambda: ours("float32"),
-            "Shadie-Ti (int16)": lambda: ours("int16"),
-            "SimpleITK ImageSeriesReader": simpleitk}
+    how = {"numpy": lambda: ours("float32"), "int16": lambda: ours("int16"),
+           "renderer": renderer, "simpleitk": simpleitk}
+    runs = {name: how[key] for name, key in LOADS.items()}
     times: dict[str, list[float]] = {name: [] for name in runs}
     for run in runs.values():  # warm the page cache for everyone
         run()
@@ -273,12 +300,14 @@ def report(case: Case, times: dict[str, list[float]], measured: dict, command: s
         "",
         "## Load time (median of the interleaved rounds)",
         "",
-        "| reader | median | min | rounds |",
-        "| --- | --- | --- | --- |",
+        "| load | median | min | its time / SimpleITK's, round by round | rounds |",
+        "| --- | --- | --- | --- | --- |",
     ]
+    reference = times[next(name for name in times if name.startswith("SimpleITK"))]
     for name, values in times.items():
+        ratios = [a / b for a, b in zip(values, reference)]
         lines.append(f"| {name} | {np.median(values):.2f} s | {min(values):.2f} s | "
-                     f"{len(values)} |")
+                     f"{min(ratios):.2f}-{max(ratios):.2f} x | {len(values)} |")
     peak, stored = measured["data_peak"], measured["data_stored"]
     lines += [
         "",

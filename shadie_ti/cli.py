@@ -332,7 +332,8 @@ def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
 
             rgba = render_tiles(args.file, dict(args.data), args.arch, not args.no_skip,
                                 width, height, camera, args.tiles or 16,
-                                workers=args.workers, scheduler=args.scheduler)
+                                workers=args.workers, scheduler=args.scheduler,
+                                max_memory=args.max_memory)
             _report_not_finite(rgba, args.output)
             Frame(rgba).save(args.output)
             return 0

@@ -104,14 +104,14 @@ def test_clinical4d_smoke(tmp_path):
     np.testing.assert_array_equal(ct.values[1], clinical4d.synthetic_ct((20, 20, 8), 1, 2))
     assert ct.frame_times == (0.0, 0.4)
     times = clinical4d.load_times(case, rounds=1)
-    assert set(times) == {"Shadie-Ti (float32)", "Shadie-Ti (int16)",
-                          "SimpleITK ImageSeriesReader"}
+    assert list(times) == list(clinical4d.LOADS) and all(len(t) == 1 for t in times.values())
     measured = clinical4d.measure_in_subprocess(case.datasets(), case.datasets(), 8, 1)
     assert measured["stored_bytes"] == 2 * 24 * 24 * 12 * 4 + 2 * 9 * 9 * 8 * 4
     measured.update(width=8, data_peak=measured["stored_bytes"],
                     data_stored=measured["stored_bytes"])
     text = clinical4d.report(case, times, measured, "python -m benchmarks.clinical4d")
     assert measured["playback_fps"] > 0
-    for figure in ("SimpleITK ImageSeriesReader", "x stored", "first frame at 8x8",
+    for figure in ("SimpleITK ImageSeriesReader", "into the renderer", "x stored",
+                   "first frame at 8x8",
                    "next frames", "16 files", "viewer playing the cycle"):
         assert figure in text

@@ -256,6 +256,21 @@ def test_workers_render_bit_identical_frames(movie_shader, expected, tmp_path, c
     np.testing.assert_array_equal(read_folder(out), rgb8(expected))
 
 
+def test_workers_keep_the_memory_budget(movie_shader, expected, tmp_path, capsys):
+    """--max-memory reaches every worker: there the 4D CT (10 frames of 80 KiB with
+    padding) keeps two frames on the device, and the frames are the same; a budget the
+    two frames do not fit in is refused by the workers before any frame."""
+    out = tmp_path / "budget"
+    assert main(movie_args(movie_shader, out, "--workers", "2", "--max-memory", "300K")) == 0
+    np.testing.assert_array_equal(read_folder(out), rgb8(expected))
+    capsys.readouterr()
+    assert run(movie_args(movie_shader, tmp_path / "none", "--workers", "2",
+                          "--max-memory", "100K")) != 0
+    err = capsys.readouterr().err
+    assert "cannot load the shader" in err and "(--max-memory)" in err, err
+    assert not (tmp_path / "none").exists() or not list((tmp_path / "none").glob("frame_*"))
+
+
 def test_scheduler_cluster_survives_a_killed_worker(movie_shader, expected, tmp_path):
     """A real `dask scheduler` and two `dask worker`s on 127.0.0.1; one worker is killed
     after the first frames arrive, and the movie still completes, identical."""

@@ -47,6 +47,8 @@ class Job:
     arch: str
     skip: bool
     threads: int | None
+    #: each worker's device memory budget for the datasets (frames on demand), bytes
+    max_memory: int | None = None
 
     @property
     def key(self) -> str:
@@ -61,7 +63,8 @@ def _loaded(job: Job):
         init_taichi(job.arch, threads=job.threads)
         for old in list(_JOBS):  # one job at a time per worker: free the last one's fields
             _JOBS.pop(old).close()
-        shader = load(job.shader, arch=job.arch, datasets=dict(job.datasets), skip=job.skip)
+        shader = load(job.shader, arch=job.arch, datasets=dict(job.datasets), skip=job.skip,
+                      max_memory=job.max_memory)
         _JOBS[job.key] = shader
     return shader
 
@@ -138,10 +141,11 @@ class Cluster:
         if self.local is not None:
             self.local.close()
 
-    def job(self, shader: Path, datasets: dict, arch: str, skip: bool) -> Job:
+    def job(self, shader: Path, datasets: dict, arch: str, skip: bool,
+            max_memory: int | None = None) -> Job:
         return Job(str(Path(shader).resolve()),
                    tuple(sorted((k, str(Path(v).resolve())) for k, v in datasets.items())),
-                   arch, skip, self.threads)
+                   arch, skip, self.threads, max_memory)
 
     def prepare(self, job: Job, paths: list[Path], params: dict) -> None:
         """Steps 1 and 2 of the module docstring, on every worker."""
@@ -161,7 +165,7 @@ class Cluster:
         """The movie's job, loaded on every worker (steps 1 and 2)."""
         from .movie import data_paths
 
-        job = self.job(spec.shader, spec.datasets, spec.arch, spec.skip)
+        job = self.job(spec.shader, spec.datasets, spec.arch, spec.skip, spec.max_memory)
         self.prepare(job, list(data_paths(spec).values()), spec.params)
         return job
 
@@ -189,11 +193,12 @@ class Cluster:
             yield index, data, None
 
     def tiles(self, shader: Path, datasets: dict, arch: str, skip: bool, render: dict,
-              bands: list[tuple[int, int]], params_check: dict, data: list[Path]):
+              bands: list[tuple[int, int]], params_check: dict, data: list[Path],
+              max_memory: int | None = None):
         """Render row bands of one image on the cluster; yield (top, rgba band)."""
         from distributed import as_completed
 
-        job = self.job(shader, datasets, arch, skip)
+        job = self.job(shader, datasets, arch, skip, max_memory)
         self.prepare(job, data, params_check)
         futures = [self.client.submit(_tile, job, render, top, bottom, pure=False,
                                       retries=RETRIES) for top, bottom in bands]

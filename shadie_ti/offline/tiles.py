@@ -21,7 +21,7 @@ def bands(height: int, count: int) -> list[tuple[int, int]]:
 
 def render_tiles(shader: str | Path, datasets: dict, arch: str, skip: bool, width: int,
                  height: int, camera: dict, tiles: int, *, workers: int | None = None,
-                 scheduler: str | None = None) -> np.ndarray:
+                 scheduler: str | None = None, max_memory: int | None = None) -> np.ndarray:
     """The width x height image, rendered as `tiles` bands on a Dask cluster."""
     from .cluster import Cluster
     from .movie import MovieSpec, check_params, data_paths
@@ -33,6 +33,6 @@ def render_tiles(shader: str | Path, datasets: dict, arch: str, skip: bool, widt
     data = list(data_paths(MovieSpec(Path(shader), Path("x"), datasets=datasets)).values())
     with Cluster(workers=workers, scheduler=scheduler) as cluster:
         for top, band in cluster.tiles(Path(shader), datasets, arch, skip, render,
-                                       bands(height, tiles), params, data):
+                                       bands(height, tiles), params, data, max_memory):
             image[top:top + band.shape[0]] = band
     return image
