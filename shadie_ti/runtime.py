@@ -214,6 +214,8 @@ class Shader:
         #: a render reads on the device (docs/data.md), and where its probe writes them
         self.on_demand = _frames_on_demand(path, table, datasets, arch, max_memory)
         self._frame_sites = {name: table["frames_known"][name] for name in self.on_demand}
+        #: the frames the last render read, per dataset with frames on demand
+        self._shown: dict[str, set[int]] = {}
         if datasets:
             from .volumes4d.dataset import check_device_memory
 
@@ -450,17 +452,7 @@ class Shader:
             raise ValueError(f"cols must be within 0..{width} and not empty, not {cols!r}")
         if self._fields is None:
             raise ShaderRuntimeError(f"{self.path.name}: the shader was closed")
-        values = self.param_values(params)
-        self._float_values[0] = time
-        for name, value in values.items():
-            p = self.params[name]
-            if p.field == "_u":
-                self._float_values[p.slot:p.slot + p.size] = value
-            else:  # the int uniforms hold int and bool parameters, never a vector
-                assert not isinstance(value, tuple)
-                self._int_values[p.slot] = int(value)
-        self.context.uniforms.from_numpy(self._float_values)
-        self.context.int_uniforms.from_numpy(self._int_values)
+        values = self._write_uniforms(time, params)
         if distance is None and view is None:
             distance = self.framing_distance(width, height, fov)
         camera = camera_values(width, height, yaw=yaw, pitch=pitch, distance=distance, fov=fov,
@@ -485,6 +477,34 @@ class Shader:
             evaluated, skipped = (int(v) for v in self.context.counters.to_numpy())
             metadata["samples"] = {"evaluated": evaluated, "skipped": skipped}
         return Frame(out, metadata)
+
+    def _write_uniforms(self, time: float, params: Mapping[str, object] | None) -> dict:
+        """T and the parameters (checked, defaults filled in) into the uniform fields."""
+        values = self.param_values(params)
+        self._float_values[0] = time
+        for name, value in values.items():
+            p = self.params[name]
+            if p.field == "_u":
+                self._float_values[p.slot:p.slot + p.size] = value
+            else:  # the int uniforms hold int and bool parameters, never a vector
+                assert not isinstance(value, tuple)
+                self._int_values[p.slot] = int(value)
+        self.context.uniforms.from_numpy(self._float_values)
+        self.context.int_uniforms.from_numpy(self._int_values)
+        return values
+
+    def prefetch(self, time: float = 0.0, params: Mapping[str, object] | None = None) -> int:
+        """Frames on demand: upload now the frames a render at `time` (with `params`) will
+        read, so that render uploads none. Only into slots the last render's frames do not
+        hold (a dataset without enough of them is left as it is). The viewer calls it
+        while playing, once a frame is shown; how many frames it uploaded."""
+        if not self.on_demand or self._fields is None:
+            return 0
+        self._write_uniforms(time, params)
+        return sum(self.context.datasets[name].ensure(frames, keep=self._shown.get(name, set()))
+                   for name, frames in self._frames_read().items()
+                   if len(frames | self._shown.get(name, set())) <=
+                   self.context.datasets[name].slots)
 
     def movie(self, output: str | Path | None = None, *, start: float = 0.0,
               duration: float = 4.0, fps: float = 10.0, width: int = 512, height: int = 512,
@@ -566,19 +586,27 @@ class Shader:
                 if self.datasets[name].frames and np.isfinite(values[i])}
 
     def _frames_wanted(self) -> None:
-        """Frames on demand: the frames this render reads (the probe computes them from the
-        uniforms just written) into their datasets' slots."""
+        """Frames on demand: the frames this render reads into their datasets' slots."""
         if not self.on_demand:
             return
+        self._shown = self._frames_read()
+        for name, frames in self._shown.items():
+            self.context.datasets[name].ensure(frames)
+
+    def _frames_read(self) -> dict[str, set[int]]:
+        """Per dataset with frames on demand, the frames a render with the uniforms just
+        written reads (the probe kernel computes them)."""
         assert self.context.probe is not None  # build() sets it where frames are known
         self.context.probe()
         wanted = self.context.wanted.to_numpy().reshape(-1, 3)
+        read: dict[str, set[int]] = {}
         for name, sites in self._frame_sites.items():
             frames: set[int] = set()
             for site in sites:
                 f0, f1, w = wanted[site]
                 frames |= {int(f0), int(f1)} if w != 0 else {int(f0)}
-            self.context.datasets[name].ensure(frames)
+            read[name] = frames
+        return read
 
     def _launch(self, out: np.ndarray) -> None:
         import taichi as ti
@@ -864,7 +892,8 @@ def _frames_on_demand(path: Path, table: dict, datasets: Mapping[str, Dataset], 
     """Which 4D datasets keep only the frames a render reads on the device, with how many
     slots: none while everything fits `budget` (by default, the GPU's free memory on
     CUDA); else the largest whose frames the compiler knows before a render
-    (`frames_known`: a pair per query site), until it fits. An error before anything is
+    (`frames_known`: a pair per query site), until it fits; then two pairs per site
+    where the budget allows (`Shader.prefetch` fills the second). An error before anything is
     allocated when it cannot fit."""
     from .volumes4d.dataset import DataError, cuda_free_memory, format_bytes
 
@@ -884,6 +913,10 @@ def _frames_on_demand(path: Path, table: dict, datasets: Mapping[str, Dataset], 
         if slots < datasets[name].frames:
             chosen[name] = slots
     need = _device_bytes(datasets, chosen)
+    for name in chosen:  # room for the next pair too (`Shader.prefetch`) where it fits
+        wider = {**chosen, name: min(4 * len(known[name]), datasets[name].frames - 1)}
+        if wider[name] > chosen[name] and _device_bytes(datasets, wider) <= budget:
+            chosen, need = wider, _device_bytes(datasets, wider)
     if need > budget:
         resident = [name for name, d in datasets.items() if d.frames and name not in chosen]
         why = (f"; {', '.join(map(repr, resident))} must keep every frame: a query reads a "

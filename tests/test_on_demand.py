@@ -110,3 +110,63 @@ def test_max_memory_is_checked_by_the_cli(capsys):
         cli.main(["render", "x.py", "-o", "x.png", "--max-memory", "lots"])
     assert err.value.code == 2
     assert "not a memory size: 'lots'" in capsys.readouterr().err
+
+
+ONE_SITE = """\
+ct = data4d('x.npy')
+m = 0.0
+for t in linspace(0, 1, 30):
+    m = max(m, linear_query_4d(ct, (1 - t) * S + t * E, T * 2))
+return m
+"""
+
+
+def test_prefetched_frames_make_the_next_render_upload_none(frames):
+    """Room for two pairs: `prefetch` uploads the next time's pair beside the pair on
+    show, the render at that time then uploads nothing and is the resident one; with
+    room for one pair only, prefetch leaves the frames on show alone."""
+    resident = shadie_ti.compile_source(ONE_SITE, datasets={"ct": frames})
+    roomy = shadie_ti.compile_source(ONE_SITE, datasets={"ct": frames},
+                                     max_memory=4 * FRAME_BYTES + 1000)
+    tight = shadie_ti.compile_source(ONE_SITE, datasets={"ct": frames},
+                                     max_memory=2 * FRAME_BYTES + 1000)
+    assert roomy.on_demand == {"ct": 4} and tight.on_demand == {"ct": 2}
+    data = roomy.context.datasets["ct"]
+    for now, ahead in ((0.1, 0.6), (0.6, 1.1), (1.1, 2.9), (2.9, 0.2)):
+        np.testing.assert_array_equal(roomy.render(16, 12, time=now).rgba,
+                                      resident.render(16, 12, time=now).rgba)
+        shown = roomy._shown["ct"]  # the frames the render read
+        assert len(shown) == 2 and shown <= set(data.in_slot)
+        before = data.uploads
+        assert roomy.prefetch(ahead) == data.uploads - before > 0
+        assert shown <= {f for f in data.in_slot if f >= 0}  # the frames on show kept
+        before = data.uploads
+        np.testing.assert_array_equal(roomy.render(16, 12, time=ahead).rgba,
+                                      resident.render(16, 12, time=ahead).rgba)
+        assert data.uploads == before  # all there already
+    tight.render(16, 12, time=0.1)
+    held = list(tight.context.datasets["ct"].in_slot)
+    assert tight.prefetch(0.6) == 0 and tight.context.datasets["ct"].in_slot == held
+    assert resident.prefetch(0.6) == 0
+    for shader in (resident, roomy, tight):
+        shader.close()
+
+
+def test_the_viewer_prefetches_while_playing(frames, tmp_path):
+    """A playing viewer asks for the next step's frames once a frame is shown, so its
+    next render (at the time it predicted) uploads nothing."""
+    from shadie_ti.ui.viewer import Input, Viewer
+
+    np.save(tmp_path / "x.npy", frames)
+    (tmp_path / "view.py").write_text(ONE_SITE, encoding="utf-8")
+    viewer = Viewer(tmp_path / "view.py", size=(16, 12), log=lambda line: None,
+                    max_memory=4 * FRAME_BYTES + 1000)
+    data = viewer.shader.context.datasets["ct"]
+    viewer.playing = True
+    viewer.step(Input((16, 12), now=0.0))
+    viewer.step(Input((16, 12), now=0.3))  # T = 0.3, and T = 0.6 prefetched
+    assert {1} <= {f for f in data.in_slot if f >= 0}  # T * 2 = 1.2: frames 1 and 2
+    before = data.uploads
+    viewer.step(Input((16, 12), now=0.6))  # renders T = 0.6, frames 1 and 2: there
+    assert data.uploads == before
+    viewer.shader.close()

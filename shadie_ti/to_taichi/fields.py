@@ -23,7 +23,7 @@ empty-space skipping reads. Both are built here, at load, with NumPy.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Set
 
 import numpy as np
 import taichi as ti
@@ -292,6 +292,8 @@ class GpuDataset:
             self.in_slot = [-1] * self.slots
             self._used = [0] * self.slots
             self._uses = 0
+            #: frames uploaded so far (renders and prefetches)
+            self.uploads = 0
             self._sink = HostSink(self.host, self.grid_shape, self.strides, self.frame_stride,
                                   self.frames)
         else:
@@ -300,23 +302,25 @@ class GpuDataset:
                                    self.frame_stride, max(self.frames, 1))
         return stream_into(source, self._sink)
 
-    def ensure(self, wanted: set[int]) -> int:
+    def ensure(self, wanted: set[int], keep: Set[int] = frozenset()) -> int:
         """Frames on demand: put the frames in `wanted` (at most `slots` of them) in the
-        field, in the slots of the frames wanted least recently; how many were uploaded."""
-        assert self.slots and len(wanted) <= self.slots, (wanted, self.slots)
+        field, in the slots of the frames wanted least recently, never those of `keep`
+        (a prefetch keeps the frames on show); how many were uploaded."""
+        assert self.slots and len(wanted | keep) <= self.slots, (wanted, keep, self.slots)
         self._uses += 1
         uploaded = 0
         for frame in sorted(wanted):
             if frame in self.in_slot:
                 self._used[self.in_slot.index(frame)] = self._uses
                 continue
-            free = [k for k in range(self.slots) if self.in_slot[k] not in wanted]
+            free = [k for k in range(self.slots) if self.in_slot[k] not in wanted | keep]
             slot = min(free, key=lambda k: self._used[k])
             stride = self.frame_stride
             lib.copy_into(self.values, self.host[frame * stride:(frame + 1) * stride],
                           slot * stride)
             self.in_slot[slot], self._used[slot] = frame, self._uses
             uploaded += 1
+        self.uploads += uploaded
         if uploaded:
             slot_of = np.zeros(self.frames, np.int32)
             for slot, frame in enumerate(self.in_slot):

@@ -205,7 +205,12 @@ class Viewer:
         if self.watcher.changed():
             self.reload()
         self._follow_size(inp.size, inp.now)
-        return self.render_step()
+        shown = self.render_step()
+        if self.playing and self.shader.uses_time and self.shader.on_demand and dt > 0:
+            # frames on demand: the next step's frames go up now, once this one is done
+            ahead = (self.time + dt * self.speed) % self.span
+            self.shader.prefetch(ahead, params=self.values.values)
+        return shown
 
     def _follow_size(self, size: tuple[int, int], now: float) -> None:
         """Render at the window's size once it has stopped changing (a resize drag would
