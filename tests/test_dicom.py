@@ -798,7 +798,7 @@ def test_series_streams_into_the_field_as_pydicom_reads_it(tmp_path, monkeypatch
 
     from shadie_ti.runtime import init_taichi
     from shadie_ti.to_taichi import lib
-    from shadie_ti.to_taichi.fields import FieldSink, taichi_dtype
+    from shadie_ti.to_taichi.fields import FieldSink, HostSink, taichi_dtype
     from shadie_ti.volumes4d.stream import Slices, stream_into
 
     init_taichi("cpu")
@@ -833,6 +833,10 @@ def test_series_streams_into_the_field_as_pydicom_reads_it(tmp_path, monkeypatch
     got = field.to_numpy().reshape(2, *padded)
     np.testing.assert_array_equal(got, want)
     assert streamed.value_range == (float(stored.min()), float(stored.max()))
+    # frames on demand keep them in host memory, in the same layout (`HostSink`)
+    host = np.zeros(field.shape, np.dtype(dtype))
+    stream_into(source, HostSink(host, shape, sink.strides, sink.frame_stride, 2))
+    np.testing.assert_array_equal(host.reshape(2, *padded), want)
     # and the same values through NumPy (read_dataset's array: `ArraySink.write_slices`),
     # each frame x fastest in memory, as the slices are
     array = read_dataset(tmp_path / "ct", "data4d", {"dtype": dtype}).values

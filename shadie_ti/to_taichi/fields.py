@@ -29,7 +29,14 @@ import numpy as np
 import taichi as ti
 
 from ..volumes4d.dataset import Dataset, Options, is_source
-from ..volumes4d.stream import FrameSource, Slices, Streamed, raw_source, stream_into
+from ..volumes4d.stream import (
+    FrameSource,
+    Slices,
+    Streamed,
+    raw_source,
+    stream_into,
+    turn_into,
+)
 from . import lib
 from .footer import CAMERA_SIZE
 
@@ -405,6 +412,22 @@ class HostSink(FieldSink):
         padded, corner = self.padded(axis, start, block)
         view = self._frame(frame)
         view[tuple(slice(c, c + n) for c, n in zip(corner, padded.shape))] = padded
+
+    def write_slices(self, frame: int, start: int, block: Slices) -> None:
+        """Slices as read, turned into the host frame (`stream.turn_into`), then the edge
+        copies of the slices written, as `np.pad(mode='edge')` makes them."""
+        pad, (nx, ny, nz) = lib.PAD, self.grid
+        view = self._frame(frame)
+        zs = slice(pad + start, pad + start + block.pixels.shape[0])
+        turn_into(block, view[pad:pad + nx, pad:pad + ny, zs])
+        view[:pad, pad:pad + ny, zs] = view[pad:pad + 1, pad:pad + ny, zs]
+        view[pad + nx:, pad:pad + ny, zs] = view[pad + nx - 1:pad + nx, pad:pad + ny, zs]
+        view[:, :pad, zs] = view[:, pad:pad + 1, zs]
+        view[:, pad + ny:, zs] = view[:, pad + ny - 1:pad + ny, zs]
+        if zs.start == pad:
+            view[:, :, :pad] = view[:, :, pad:pad + 1]
+        if zs.stop == pad + nz:
+            view[:, :, pad + nz:] = view[:, :, pad + nz - 1:pad + nz]
 
     def brick_ranges(self, frame: int, footprint: tuple[int, int]) -> np.ndarray:
         return brick_ranges(self.read_frame(frame), footprint)

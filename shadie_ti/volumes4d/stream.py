@@ -273,21 +273,27 @@ class ArraySink:
                     _rescaled(block, block.pixels[k], k, plane)
                     out[k] = plane
             return
-        out = self._volumes[frame][:, :, start:start + count]
-        row = None if out.dtype == np.float32 else np.empty((out.shape[0], out.shape[2]),
-                                                            np.float32)
-        for j in range(block.pixels.shape[1]):
-            target = out[:, j, :] if row is None else row
-            target[...] = block.pixels[:, j, :].T
-            if block.scaled:
-                np.multiply(target, block.slopes, out=target)
-            if block.shifted:
-                np.add(target, block.intercepts, out=target)
-            if row is not None:
-                out[:, j, :] = row
+        turn_into(block, self._volumes[frame][:, :, start:start + count])
 
     def read_frame(self, frame: int) -> np.ndarray:
         return self._volumes[frame].astype(np.float32)
+
+
+def turn_into(block: Slices, out: np.ndarray) -> None:
+    """`block`'s values into `out`, a (columns, rows, n) view of any storage dtype, a row
+    at a time: each row rescaled in float32 as `Slices.values` does (in place for a
+    float32 `out`), then converted."""
+    row = None if out.dtype == np.float32 else np.empty((out.shape[0], out.shape[2]),
+                                                        np.float32)
+    for j in range(block.pixels.shape[1]):
+        target = out[:, j, :] if row is None else row
+        target[...] = block.pixels[:, j, :].T
+        if block.scaled:
+            np.multiply(target, block.slopes, out=target)
+        if block.shifted:
+            np.add(target, block.intercepts, out=target)
+        if row is not None:
+            out[:, j, :] = row
 
 
 def _rescaled(block: Slices, pixels: np.ndarray, which, out: np.ndarray) -> None:
