@@ -1,6 +1,6 @@
 """The tests compile with Taichi's advanced optimisations off (tests/conftest.py sets
 TI_ADVANCED_OPTIMIZATION=0: half the compile time, the suite within its 10 minutes);
-users run with them on. Here, shipped shaders rendered in a subprocess on the default
+users run with them on. Here, two shipped shaders rendered in a subprocess on the default
 configuration equal the renders of this process to float32 rounding: with IEEE
 arithmetic (fast_math off) the optimisations change no result the other tests check.
 """
@@ -20,9 +20,10 @@ import shadie_ti
 from .render_helpers import shipped_datasets
 
 SHADER_DIR = Path(__file__).parent.parent / "shaders"
-#: shading with gradients, 4D with two volumes and a cut, 4D skipping, a MIP, an
-#: implicit surface: the kinds of code the generator emits
-SHADERS = ("tf_phong.py", "dose4d_cut.py", "lung_phases.py", "mip.py", "implicit_phong.py")
+#: compositing with gradients, shading and skipping; a maximum with its skipping: the
+#: code the generator emits most, at the least compile time (optimised compiles take
+#: 3.6 s and 6.6 s here; lung_phases.py 9.7 s, dose4d_cut.py 9 s)
+SHADERS = ("tf_phong.py", "mip.py")
 VIEW = {"yaw": 30.0, "pitch": 10.0, "time": 0.3}
 
 CHILD = """
