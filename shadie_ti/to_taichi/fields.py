@@ -18,7 +18,9 @@ them.
 Volumes (3D and 4D) are stored flat, padded by `lib.PAD` edge copies on every
 side (docs/compiled.md, "Lean sampling"), and may carry `BrickTable`s: the
 minimum and maximum over each 8^3 brick, widened by a query's footprint, which
-empty-space skipping reads. Both are built here, at load, with NumPy.
+empty-space skipping reads. Both are built here, at load: the values streamed in a
+block at a time (`FieldSink`; DICOM slices as read, turned by a kernel), the brick
+tables by a kernel on the field (NumPy on the host frames with frames on demand).
 """
 
 from __future__ import annotations

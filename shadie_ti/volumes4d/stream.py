@@ -8,7 +8,10 @@ float32 copy is never made. It stands in for the array as nibabel's ArrayProxy d
 `shape`, `dtype`, `nbytes`, and `np.asarray(source)` reads everything.
 
 Steps of `stream_into(source, sink)`:
-1. each frame's blocks from the reader, in order, float32 after the format's rescale;
+1. each frame's blocks from the reader, in order, float32 after the format's rescale,
+   or, from a DICOM series, the native slices with their rescale (`Slices`): where no
+   declared option changes them, a sink that takes slices gets them as they are (steps
+   2-4 are then their extremes and, for int16, the whole-number test of their rescale);
 2. the declared value options (`units='normalized'`, `scale`, `offset`) on the block;
 3. NaN and infinity counted, the finite range kept; NaN becomes the `outside` value at
    once when one is declared;
