@@ -341,8 +341,9 @@ class Shader:
 
         before = gpu[name]
         tables = tuple(decl.get("tables", ()))
-        refill = _Refill([before.values] + [f for m in tables for f in (
-            before.tables[m].values, before.tables[m].macro.values)])
+        kept = list({id(before.tables[m]): before.tables[m] for m in tables}.values())
+        refill = _Refill([before.values] + [f for table in kept  # one per footprint
+                                            for f in (table.values, table.macro.values)])
         # `_Refill` answers the calls `GpuDataset` makes of a `Fields` (a duck type)
         after = GpuDataset(name, new, Options.from_declaration(decl["options"]),
                            scene.to_voxel(name, new) if new.dims == 3 else None,

@@ -534,3 +534,31 @@ def test_compile_source_renders_as_the_same_file(tmp_path, monkeypatch):
     assert from_cwd.dataset_overrides == {"vol": tmp_path / "vol.npy"}
     with pytest.raises(ValueError, match="^mip.py has no parameter 'x'"):
         from_folder.render(4, 4, params={"x": 1})
+
+
+def test_methods_of_one_footprint_share_a_brick_table_and_set_data_refills_it():
+    """nearest and linear queries read the same voxels around a sample: one brick table
+    serves both, and `set_data` refills that one table (as a new load makes it)."""
+    source = """ct = data3d('x.npy')
+m = 0.0
+for t in linspace(0, 1, 20):
+    P = (1 - t) * S + t * E
+    m = max(m, nearest_query_3d(ct, P) + linear_query_3d(ct, P))
+return m
+"""
+    rng = np.random.default_rng(0)
+    first = rng.random((12, 10, 9)).astype(np.float32)
+    second = (first * 0.5 + 0.1).astype(np.float32)
+    shader = shadie_ti.compile_source(source, datasets={"ct": first})
+    tables = shader.context.datasets["ct"].tables
+    assert set(tables) == {"nearest", "linear"} and tables["nearest"] is tables["linear"]
+    shader.set_data("ct", second)
+    fresh = shadie_ti.compile_source(source, datasets={"ct": second})
+    np.testing.assert_array_equal(shader.render(16, 12, yaw=20.0).rgba,
+                                  fresh.render(16, 12, yaw=20.0).rgba)
+    np.testing.assert_array_equal(shader.context.datasets["ct"].tables["linear"].values
+                                  .to_numpy(),
+                                  fresh.context.datasets["ct"].tables["linear"].values
+                                  .to_numpy())
+    shader.close()
+    fresh.close()

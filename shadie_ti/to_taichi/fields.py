@@ -234,14 +234,19 @@ class GpuDataset:
             (low, high), non_finite = streamed.value_range, streamed.non_finite
             if options.prefilter:
                 non_finite = self._prefilter(source.dtype)
+            by_footprint: dict[tuple[int, int], BrickTable] = {}
             for method in tables:
                 # ranges per frame, by a kernel on the field; each table in a tree of its
                 # own, made at once: the next table's kernels run before it is declared
-                # (no kernel runs while a tree is being declared)
-                ranges = np.stack([self._sink.brick_ranges(frame, FOOTPRINTS[method])
-                                   for frame in range(max(self.frames, 1))])
-                self.tables[method] = fields.declared_now(
-                    lambda own, r=ranges: BrickTable(r, own))
+                # (no kernel runs while a tree is being declared); methods of one
+                # footprint (nearest, linear) share a table
+                footprint = FOOTPRINTS[method]
+                if footprint not in by_footprint:
+                    ranges = np.stack([self._sink.brick_ranges(frame, footprint)
+                                       for frame in range(max(self.frames, 1))])
+                    by_footprint[footprint] = fields.declared_now(
+                        lambda own, r=ranges: BrickTable(r, own))
+                self.tables[method] = by_footprint[footprint]
         else:
             if options.prefilter and dataset.dims == 3:
                 values = bspline_coefficients(values, frames=dataset.frames)

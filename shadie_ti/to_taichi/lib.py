@@ -1003,9 +1003,12 @@ def range_count(start, stop, stride):
 def write_block(dst: ti.template(), src: ti.types.ndarray(), start: ti.i32, sx: ti.i32,
                 sy: ti.i32):
     """A padded block of slices into a flat volume field at `start` (strides sx, sy, 1),
-    converted to the field's type (fields.FieldSink: values stream in as read)."""
-    for x, y, z in ti.ndrange(src.shape[0], src.shape[1], src.shape[2]):
-        dst[start + x * sx + y * sy + z] = ti.cast(src[x, y, z], dst.dtype)
+    converted to the field's type (fields.FieldSink: values stream in as read). A thread
+    copies whole z runs (a 3D ndrange divides per voxel: twice the time)."""
+    for x, y in ti.ndrange(src.shape[0], src.shape[1]):
+        row = start + x * sx + y * sy
+        for z in range(src.shape[2]):
+            dst[row + z] = ti.cast(src[x, y, z], dst.dtype)
 
 
 #: x voxels a thread turns at once in `write_slices`
