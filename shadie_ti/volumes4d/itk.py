@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .dataset import DataError, Dataset, Options, check_memory, check_not_empty
-from .stream import FrameSource, array_source, read_whole, slab_length
+from .stream import FrameSource, Slices, array_source, read_whole, slab_length
 
 FORMAT_OF_SUFFIX = {".mha": "MetaImage", ".mhd": "MetaImage", ".nrrd": "NRRD", ".nhdr": "NRRD"}
 DETACHED = (".mhd", ".nhdr")  # headers whose voxels are in another file
@@ -192,10 +192,16 @@ def _streamed_file(file_reader, size: tuple[int, ...], direction: np.ndarray,
                 raise DataError(f"{path}: error: cannot read the image data, is {what}? "
                                 f"({_itk_reason(err)})") from None
             slab = sitk.GetArrayViewFromImage(region).reshape(n, grid[1], grid[0])
-            yield 2, start, slab.transpose(2, 1, 0).astype(np.float32)
+            if whole:  # integer pixels go on as they lie, x fastest (`stream.Slices`)
+                yield 2, start, Slices(np.array(slab), np.ones(n, np.float32),
+                                       np.zeros(n, np.float32))
+            else:
+                yield 2, start, slab.transpose(2, 1, 0).astype(np.float32)
 
+    whole = stored_dtype.kind in "iu" and stored_dtype.itemsize <= 4
     shape = grid if ndim == 3 else (size[3],) + grid
-    values = FrameSource(shape, blocks, str(path), stored=stored_dtype)
+    values = FrameSource(shape, blocks, str(path), stored=stored_dtype,
+                         order="F" if whole else "C")
     described = f"{FORMAT_OF_SUFFIX[path.suffix.lower()]} {path}"
     return _geometry(values, ndim, grid, direction, spacing, origin, described), stored_dtype
 
