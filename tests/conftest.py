@@ -27,22 +27,6 @@ settings.register_profile("dev", print_blob=True)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
 
 
-#: the test files that take longest (worker seconds in `pytest --durations` runs), which
-#: run first, so that the two workers finish together: with --no-loadscope-reorder
-#: (Makefile) xdist hands out whole files in collection order, two ahead per worker; by
-#: default it would order them by their number of tests, leaving the single-test fuzz
-#: file of 80 s for last
-SLOWEST_FIRST = ("test_fuzz.py", "test_fuzz_renders.py", "test_skipping.py", "test_movies.py",
-                 "test_memory.py", "test_benchmarks.py", "test_shaders_render.py",
-                 "test_hostile.py", "test_gallery.py", "test_codegen_properties.py",
-                 "test_viewer_window.py", "test_python_data.py")
-
-
-def pytest_collection_modifyitems(session, config, items):
-    rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files kept whole
-
-
 def pytest_addoption(parser):
     parser.addoption("--update-golden", action="store_true", default=False,
                      help="rewrite tests/golden/*.ti.py from the current code generator "
