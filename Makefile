@@ -28,10 +28,11 @@ demo: $(STAMP) $(DATA_STAMP)
 	$(VENV)/bin/shadie gallery out/gallery --shaders shaders --data data
 	@echo "open the gallery: $(CURDIR)/out/gallery/index.html"
 
-# Two pytest workers, each test file on one of them (one Taichi runtime per worker).
+# Two pytest workers, each test file on one of them (one Taichi runtime per worker), the
+# slowest files first (tests/conftest.py: SLOWEST_FIRST).
 TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
 
 # ruff, then mypy with the settings of pyproject.toml ([tool.mypy]: the shadie_ti package)
 lint: $(STAMP)

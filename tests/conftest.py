@@ -5,6 +5,7 @@ hypothesis runs derandomized, so a run is reproducible; locally it explores new
 examples each time.
 """
 
+import gc
 import os
 
 import pytest
@@ -25,6 +26,32 @@ os.environ.setdefault("TI_ADVANCED_OPTIMIZATION", "0")
 settings.register_profile("ci", derandomize=True, print_blob=True)
 settings.register_profile("dev", print_blob=True)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
+
+
+#: the test files that take longest (worker seconds in `pytest --durations` runs), which
+#: run first, so that the two workers finish together: with --no-loadscope-reorder
+#: (Makefile) xdist hands out whole files in collection order, two ahead per worker; by
+#: default it would order them by their number of tests, leaving the single-test fuzz
+#: file of 80 s for last
+SLOWEST_FIRST = ("test_fuzz.py", "test_fuzz_renders.py", "test_skipping.py", "test_movies.py",
+                 "test_memory.py", "test_benchmarks.py", "test_shaders_render.py",
+                 "test_hostile.py", "test_gallery.py", "test_codegen_properties.py",
+                 "test_viewer_window.py", "test_python_data.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files kept whole
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _collect_earlier_shaders():
+    """Shaders an earlier module left to the garbage collector are freed before this
+    module's own are made: freeing a shader destroys its Taichi SNode trees, and Taichi
+    then drops every kernel compiled in the process (`SNodeTree.destroy`), so a later
+    render would compile again and a test's `compile_count` would move."""
+    gc.collect()
+    yield
 
 
 def pytest_addoption(parser):
