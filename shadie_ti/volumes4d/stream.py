@@ -92,16 +92,9 @@ class Slices:
         return self.scaled or not bool((self.intercepts == 0).all())
 
     def values(self) -> np.ndarray:
-        """The float32 (columns, rows, n) block."""
+        """The float32 (columns, rows, n) block (`turn_into`)."""
         block = np.empty(self.shape, np.float32)
-        # a row at a time: each step reads and writes runs that stay in cache (NumPy's
-        # transposed copy of the whole 3D array is slower)
-        for j in range(self.pixels.shape[1]):
-            block[:, j, :] = self.pixels[:, j, :].T
-        if self.scaled:
-            np.multiply(block, self.slopes, out=block)
-        if self.shifted:
-            np.add(block, self.intercepts, out=block)
+        turn_into(self, block)
         return block
 
     def extremes(self) -> tuple[float, float]:
@@ -284,7 +277,8 @@ class ArraySink:
 
 def turn_into(block: Slices, out: np.ndarray) -> None:
     """`block`'s values into `out`, a (columns, rows, n) view of any storage dtype, a row
-    at a time: each row rescaled in float32 as `Slices.values` does (in place for a
+    at a time (each step reads and writes runs that stay in cache; NumPy's transposed
+    copy of the whole 3D array is slower): each row rescaled in float32 (in place for a
     float32 `out`), then converted."""
     row = None if out.dtype == np.float32 else np.empty((out.shape[0], out.shape[2]),
                                                         np.float32)
