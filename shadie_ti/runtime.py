@@ -18,13 +18,14 @@ import io
 import math
 import os
 import re
+import weakref
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import cast
 
 import numpy as np
 
+from .pieces import PIECE_SECONDS, PieceSizer, centre_floor, pieces
 from .pipeline import compile as compile_shader
 from .volumes4d import read_dataset
 from .volumes4d.dataset import Dataset, DataWarning, Options
@@ -53,8 +54,9 @@ def framing_distance(box_lo, box_hi, width: int, height: int, fov: float = DEFAU
     return float(half[1] + max(half[0] / (fill * tan * aspect), half[2] / (fill * tan)))
 
 
-#: seconds of work in one kernel launch of `Shader.render_in_pieces` (the time Ctrl-C waits)
-PIECE_SECONDS = 0.25
+#: pixels a GPU launch computes at once, for sizing pieces (`pieces.centre_floor`): not
+#: measured (no GPU here); pieces then follow their measured cost
+GPU_PARALLEL = 4096
 
 
 class Stopped(Exception):
@@ -123,6 +125,9 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")  # no request to the network
     import taichi as ti
 
+    from .to_taichi.frontend_speedups import install
+
+    install()  # Taichi's front end without two of its costs (to_taichi/frontend_speedups.py)
     if _taichi_arch is None and ti.lang.impl.get_runtime().prog is not None:
         _taichi_arch = _adopt_callers_runtime(ti, arch)
     if _taichi_arch is not None:
@@ -132,13 +137,19 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
                 f"{arch} (start a new process, or load every shader with the same arch)")
         return _taichi_arch
     wanted = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan, "auto": ti.gpu}[arch]
+    options = {"cpu_max_num_threads": threads} if threads else {}
+    if not os.environ.get("TI_ADVANCED_OPTIMIZATION"):
+        # Taichi's advanced optimisations off: kernels compile in a third to a half of the
+        # time and render as fast on the CPU (docs/compiled.md, measured); the variable
+        # TI_ADVANCED_OPTIMIZATION=1 turns them on
+        options["advanced_optimization"] = False
     try:
         with contextlib.redirect_stdout(io.StringIO()):  # "[Taichi] Starting on arch=..."
             # fast_math off: IEEE arithmetic, so NaN tests and the interval bounds of
             # empty-space skipping hold (it made no measurable difference to speed)
             ti.init(arch=wanted, default_fp=ti.f32, default_ip=ti.i32, offline_cache=True,
                     log_level=ti.WARN, enable_fallback=arch == "auto", fast_math=False,
-                    **({"cpu_max_num_threads": threads} if threads else {}))
+                    **options)
     except Exception as err:
         raise ShaderRuntimeError(f"error: arch {arch} is not available here ({err})") from None
     got = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
@@ -183,7 +194,7 @@ class Shader:
     def __init__(self, path: Path, module, datasets: dict[str, Dataset], scene: Scene,
                  arch: str, warnings: list | None = None, counts_samples: bool = False,
                  max_memory: int | None = None):
-        from .to_taichi.fields import Context, Fields, GpuDataset
+        from .to_taichi.fields import Context, DeviceArrays
 
         self.path = path
         #: what messages and `_repr_html_` call the shader: its path, or the `name` given to
@@ -222,29 +233,36 @@ class Shader:
             largest = max(datasets, key=lambda name: datasets[name].values.nbytes)
             check_device_memory(largest, str(path), _device_bytes(datasets, self.on_demand),
                                 arch)
-        self._fields: Fields | None = Fields()
+        self._fields: DeviceArrays | None = DeviceArrays()
         #: the dataset paths given to `load` in place of the declared ones (`_bind`)
         self.dataset_overrides: dict[str, Path] = {}
         try:
             for decl in table["datasets"]:
                 name = decl["name"]
                 data = datasets[name]
-                to_voxel = scene.to_voxel(name, data) if data.dims == 3 else None
-                # a volume's values stream from its file into its field here
-                gpu[name] = GpuDataset(name, data, Options.from_declaration(decl["options"]),
-                                       to_voxel, self._fields, tuple(decl.get("tables", ())),
-                                       slots=self.on_demand.get(name, 0))
+                # a volume's values stream from its file into its array here, unless a
+                # shader alive shares them
+                gpu[name] = _uploaded(name, data, decl, scene,
+                                      slots=self.on_demand.get(name, 0))
+                gpu[name].users += 1
                 self.warnings += [DataWarning(text) for text in gpu[name].warnings]
-            for made in gpu.values():  # then what is made from them (brick tables, ...)
-                made.declare(self._fields)
         except BaseException:
-            self._fields.destroy()  # the fields a read that failed midway had made
+            for made in gpu.values():
+                made.release()
             raise
         floats = 1 + sum(p.size for p in self.params.values() if p.field == "_u")
         ints = sum(1 for p in self.params.values() if p.field == "_i")
         wanted = sum(len(slots) for slots in table.get("frames_known", {}).values())
-        self.context = Context(gpu, floats, ints, self._fields, len(table["datasets"]), wanted)
-        self._fields.finalize()
+        try:
+            self.context = Context(gpu, floats, ints, self._fields, table["datasets"], wanted)
+        except ValueError as err:
+            for made in gpu.values():
+                made.release()
+            raise ShaderRuntimeError(f"{path}: error: {err}") from None
+        #: launches of the render kernel so far (tests count them: pieces, warm-ups)
+        self.launches = 0
+        #: seconds of an empty launch, once the kernel is ready (`warm_up`)
+        self._overhead: float | None = None
         self._float_values = np.zeros(max(floats, 1), np.float32)
         self._int_values = np.zeros(max(ints, 1), np.int32)
         try:
@@ -253,11 +271,14 @@ class Shader:
             raise ShaderRuntimeError(f"{path}: error: build() failed: {err}") from err
 
     def close(self) -> None:
-        """Free the shader's fields (its data on the device); it cannot render after this.
-        Also done when the shader is garbage-collected."""
+        """Free the shader's arrays (its data on the device, unless another shader alive
+        shares it); it cannot render after this. Also done when the shader is
+        garbage-collected. No other shader's kernel is affected."""
         fields, self._fields = getattr(self, "_fields", None), None
         if fields is not None:
             fields.destroy()
+            for made in self.context.datasets.values():
+                made.release()
 
     def __del__(self):
         try:
@@ -337,24 +358,21 @@ class Shader:
                     f"origin or direction) and would move {moved} in the scene; give the old "
                     f"one (shadie_ti.volume(array, affine=shader.datasets['{name}'].affine)) or "
                     f"load the shader again")
-        from .to_taichi.fields import Fields, GpuDataset
+        from .to_taichi.fields import GpuDataset
 
         before = gpu[name]
-        tables = tuple(decl.get("tables", ()))
-        kept = list({id(before.tables[m]): before.tables[m] for m in tables}.values())
-        refill = _Refill([before.values] + [f for table in kept  # one per footprint
-                                            for f in (table.values, table.macro.values)])
-        # `_Refill` answers the calls `GpuDataset` makes of a `Fields` (a duck type)
+        # new arrays: a read that fails midway leaves the old data as it was
         after = GpuDataset(name, new, Options.from_declaration(decl["options"]),
                            scene.to_voxel(name, new) if new.dims == 3 else None,
-                           cast(Fields, refill), tables)
-        after.declare(cast(Fields, refill))
-        refill.check_used()
+                           tuple(decl.get("tables", ())))
+        after.users = 1
         rebuild = not _same_number(after.outside, before.outside)
         if "dataset_range" in Path(self.module.__file__).read_text(encoding="utf-8"):
             rebuild |= not (after.range_all[0] >= before.range_all[0]
                             and after.range_all[1] <= before.range_all[1])
-        refill.run()
+        # another shader alive renders with `before` (it took it from this one): a kernel
+        # of this shader's own reads `after`
+        rebuild |= before.users > 1
         self.datasets[name] = new
         self.scene = scene
         overrides = getattr(self, "dataset_overrides", {})
@@ -365,8 +383,14 @@ class Shader:
         if rebuild:
             # the kernel read `before`'s constants when it compiled: a new one reads `after`
             gpu[name] = after
+            before.release()
+            self.context.rebind()
             self._earlier_compiles = self.compile_count
+            self._overhead = None
             self.kernel = self.module.build(self.context)
+        else:
+            before.take(after)
+            self.context.rebind()
         return rebuild
 
     def framing_distance(self, width: int, height: int, fov: float = DEFAULT_FOV) -> float:
@@ -379,54 +403,31 @@ class Shader:
         """`render(width, height, **kwargs)` in pieces of about `budget` seconds each, so
         that Ctrl-C, SIGTERM or `stop()` (a callable asked between pieces: True raises
         `Stopped`) take effect within about that: a running Taichi kernel cannot be
-        interrupted. Pieces are sized by the dearest pixel seen (the centre's, timed
-        first, or the most per pixel any piece took), growing at most 4 times from one
-        pixel: runs of a row while a row would take longer than `budget`, bands of whole
-        rows after that. The image equals `render`'s."""
+        interrupted. The kernel is made ready first (compiled or loaded: `warm_up`), then
+        the pieces are sized by what a pixel costs now (`pieces.py`: the centre ray timed
+        alone sets the floor, each piece's measured cost the next one's size). The image
+        equals `render`'s."""
         import time as _time
 
+        image = self._begin(width, height, **kwargs)
         out = np.empty((height, width, 4), np.float32)
-        metadata: dict = {}
-        evaluated = skipped = 0
-        # the cost of a pixel, pessimistically: the centre's ray (through the middle of
-        # the box, about the longest) and the dearest piece so far, per pixel
+        overhead = self.warm_up()
         began = _time.perf_counter()
-        self.render(width, height, rows=(height // 2, height // 2 + 1),
-                    cols=(width // 2, width // 2 + 1), **kwargs)
-        worst = _time.perf_counter() - began
-        pixels = 1  # the next piece's size
-        row, col = 0, 0
-        while row < height:
+        self._launch_region(image, out, (height // 2, height // 2 + 1),
+                            (width // 2, width // 2 + 1))
+        floor = centre_floor(_time.perf_counter() - began, overhead, self._parallel())
+        self.context.counters.fill(0)  # the centre pixel is counted with its piece
+        sizer = PieceSizer(budget, overhead, floor)
+        done = 0
+        for rows, cols in pieces(width, height, sizer):
             if stop is not None and stop():
-                raise Stopped(f"stopped after {row * width + col} of {width * height} pixels")
-            if col == 0 and pixels >= width:
-                rows, cols = (row, min(height, row + pixels // width)), None
-            else:
-                rows, cols = (row, row + 1), (col, min(width, col + pixels))
+                raise Stopped(f"stopped after {done} of {width * height} pixels")
             began = _time.perf_counter()
-            frame = self.render(width, height, rows=rows, cols=cols, **kwargs)
-            spent = _time.perf_counter() - began
-            left, right = cols if cols is not None else (0, width)
-            out[rows[0]:rows[1], left:right] = frame.rgba
-            # a piece that misses the volume reports no 4D frame: keep what others did
-            metadata = dict(frame.metadata,
-                            frames={**metadata.get("frames", {}), **frame.metadata["frames"]})
-            if "samples" in metadata:
-                evaluated += metadata["samples"]["evaluated"]
-                skipped += metadata["samples"]["skipped"]
-            done = (rows[1] - rows[0]) * (right - left)
-            worst = max(worst, spent / done)
-            pixels = max(1, min(int(budget / max(worst, 1e-9)), 4 * done))
-            if right == width:
-                row, col = rows[1], 0
-            else:
-                col = right
-        from .frames import not_finite
-
-        metadata = dict(metadata, not_finite=int(not_finite(out).sum()))
-        if "samples" in metadata:
-            metadata["samples"] = {"evaluated": evaluated, "skipped": skipped}
-        return Frame(out, metadata)
+            self._launch_region(image, out, rows, cols)
+            count = (rows[1] - rows[0]) * (cols[1] - cols[0])
+            sizer.record(_time.perf_counter() - began, count)
+            done += count
+        return self._finish(image, out)
 
     def render(self, width: int = 512, height: int = 512, *, yaw: float = 0.0,
                pitch: float = 0.0, distance: float | None = DEFAULT_DISTANCE,
@@ -443,37 +444,84 @@ class Shader:
         `rows=(top, bottom)` and `cols=(left, right)` render only that part of the
         width x height image (`rgba` of shape (bottom - top, right - left, 4)): the same
         pixels as the full image has there, for rendering a frame in pieces."""
-        if width < 1 or height < 1:
-            raise ValueError(f"image size must be at least 1x1, not {width}x{height}")
-        top, bottom = rows if rows is not None else (0, height)
+        top, bottom = rows if rows is not None else (0, max(height, 1))
+        left, right = cols if cols is not None else (0, max(width, 1))
+        image = self._begin(width, height, yaw=yaw, pitch=pitch, distance=distance, fov=fov,
+                            pan=pan, view=view, time=time, params=params,
+                            background=background)
         if not 0 <= top < bottom <= height:
             raise ValueError(f"rows must be within 0..{height} and not empty, not {rows!r}")
-        left, right = cols if cols is not None else (0, width)
         if not 0 <= left < right <= width:
             raise ValueError(f"cols must be within 0..{width} and not empty, not {cols!r}")
+        out = np.empty((bottom - top, right - left, 4), np.float32)
+        self._launch_region(image, out, (top, bottom), (left, right), offset=(top, left))
+        return self._finish(image, out)
+
+    def warm_up(self) -> float:
+        """Compile the kernel (or load it from the offline cache) and make it ready, by a
+        launch over no pixels; the seconds an empty launch takes, measured once."""
+        import time as _time
+
+        if self._overhead is None:
+            self._check_open()
+            empty = np.empty((0, 1, 4), np.float32)
+            self._launch(empty)  # compiles: not timed
+            began = _time.perf_counter()
+            self._launch(empty)
+            self._overhead = _time.perf_counter() - began
+        return self._overhead
+
+    def _parallel(self) -> int:
+        """Pixels a launch computes at once: the CPU's threads, or a GPU's many."""
+        if self.arch != "cpu":
+            return GPU_PARALLEL
+        import taichi as ti
+
+        return max(int(ti.lang.impl.current_cfg().cpu_max_num_threads), 1)
+
+    def _check_open(self) -> None:
         if self._fields is None:
-            raise ShaderRuntimeError(f"{self.path.name}: the shader was closed")
+            raise ShaderRuntimeError(f"{Path(self.name).name}: the shader was closed")
+
+    def _begin(self, width: int, height: int, *, yaw: float = 0.0, pitch: float = 0.0,
+               distance: float | None = DEFAULT_DISTANCE, fov: float = DEFAULT_FOV,
+               pan: Sequence[float] = (0.0, 0.0), view: str | None = None,
+               time: float = 0.0, params: Mapping[str, object] | None = None,
+               background: Sequence[float] = (0.0, 0.0, 0.0)) -> _Image:
+        """One image's uniforms, camera and frames written, its counters reset: what every
+        launch of its pixels shares."""
+        if width < 1 or height < 1:
+            raise ValueError(f"image size must be at least 1x1, not {width}x{height}")
+        self._check_open()
         values = self._write_uniforms(time, params)
         if distance is None and view is None:
             distance = self.framing_distance(width, height, fov)
         camera = camera_values(width, height, yaw=yaw, pitch=pitch, distance=distance, fov=fov,
                                pan=pan, view=view, scene=self.scene, background=background)
-        from .to_taichi.footer import CAMERA_SLOTS
-
-        camera[CAMERA_SLOTS["region"]:CAMERA_SLOTS["region"] + 4] = (top, left, height, width)
-        self.context.camera.from_numpy(camera)
-        out = np.zeros((bottom - top, right - left, 4), np.float32)
         self.context.counters.fill(0)
         self.context.frames.fill(np.nan)
         self._frames_wanted()
-        self._launch(out)
+        return _Image(width, height, camera, {"time": time, "view": view, "yaw": yaw,
+                                              "pitch": pitch, "params": values})
+
+    def _launch_region(self, image: _Image, out: np.ndarray, rows: tuple[int, int],
+                       cols: tuple[int, int], offset: tuple[int, int] = (0, 0)) -> None:
+        """Pixels rows x cols of the image into `out[rows - offset, cols - offset]`."""
+        from .to_taichi.footer import CAMERA_SLOTS
+
+        region = CAMERA_SLOTS["region"]
+        image.camera[region:region + 4] = (rows[0], cols[0], image.height, image.width)
+        self.context.camera.from_numpy(image.camera)
+        self._launch(out[rows[0] - offset[0]:rows[1] - offset[0],
+                         cols[0] - offset[1]:cols[1] - offset[1]])
+
+    def _finish(self, image: _Image, out: np.ndarray) -> Frame:
         from .frames import not_finite
 
-        metadata: dict[str, object] = {
-            "time": time, "view": view, "yaw": yaw, "pitch": pitch, "params": values,
-            "frames": self._frames_shown(),
+        metadata: dict[str, object] = dict(
+            image.metadata, frames=self._frames_shown(),
             # pixels whose colour is NaN or infinite: magenta in PNG and on screen
-            "not_finite": int(not_finite(out).sum())}
+            not_finite=int(not_finite(out).sum()))
         if self.counts_samples:
             evaluated, skipped = (int(v) for v in self.context.counters.to_numpy())
             metadata["samples"] = {"evaluated": evaluated, "skipped": skipped}
@@ -598,7 +646,7 @@ class Shader:
         """Per dataset with frames on demand, the frames a render with the uniforms just
         written reads (the probe kernel computes them)."""
         assert self.context.probe is not None  # build() sets it where frames are known
-        self.context.probe()
+        self.context.probe(*self.context.arrays)
         wanted = self.context.wanted.to_numpy().reshape(-1, 3)
         read: dict[str, set[int]] = {}
         for name, sites in self._frame_sites.items():
@@ -612,61 +660,22 @@ class Shader:
     def _launch(self, out: np.ndarray) -> None:
         import taichi as ti
 
+        self.launches += 1
         try:
-            self.kernel(out)
+            self.kernel(out, *self.context.arrays)
         except ti.TaichiCompilationError as err:
             raise ShaderRuntimeError(_taichi_error_at_shader_line(err, Path(self.name),
                                                                   self.module)) from err
 
 
-class _Refill:
-    """Stands in for `to_taichi.fields.Fields` when `set_data` makes a `GpuDataset` again:
-    hands back the dataset's existing fields in the order it asks for them (values, then
-    its brick tables) and keeps the fills until `run`, so nothing is written before the
-    new data is known to fit."""
+@dataclass
+class _Image:
+    """What the launches of one image share (`Shader._begin`)."""
 
-    def __init__(self, existing: list):
-        self._existing = list(existing)
-        self._given = 0
-        self._fills: list = []
-
-    def _next(self, n: int | None, shape):
-        field = self._existing[self._given]
-        self._given += 1
-        shape = (shape,) if isinstance(shape, int) else tuple(shape)
-        if tuple(field.shape) != shape or getattr(field, "n", None) != n:
-            raise AssertionError(f"set_data: field {self._given} is {field.shape}, not {shape}")
-        return field
-
-    def scalar(self, dtype, shape):
-        return self._next(None, shape)
-
-    def declared_now(self, declare):
-        return declare(self)
-
-    def allocated(self, dtype, size: int):
-        # the new values stream into the old field at once: they were read whole first
-        # (`set_data` reads its data before anything is written), so nothing can fail
-        return self._next(None, size)
-
-    def vector(self, n: int, dtype, shape):
-        return self._next(n, shape)
-
-    def fill(self, field, values: np.ndarray) -> None:
-        self._fills.append(lambda: field.from_numpy(np.ascontiguousarray(values)))
-
-    def fill_with(self, run) -> None:
-        self._fills.append(run)
-
-    def check_used(self) -> None:
-        if self._given != len(self._existing):
-            raise AssertionError(f"set_data: {self._given} of {len(self._existing)} fields "
-                                 "made again")
-
-    def run(self) -> None:
-        fills, self._fills = self._fills, []
-        for run in fills:
-            run()
+    width: int
+    height: int
+    camera: np.ndarray
+    metadata: dict
 
 
 def _float32_matrix(matrix: np.ndarray) -> tuple:
@@ -928,6 +937,29 @@ def _frames_on_demand(path: Path, table: dict, datasets: Mapping[str, Dataset], 
     return chosen
 
 
+#: datasets on the device, by what they were made from, while a shader uses them
+#: (`_uploaded`)
+_UPLOADED: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+
+
+def _uploaded(name: str, data: Dataset, decl: dict, scene: Scene, slots: int):
+    """The dataset on the device: the one a shader alive made from this very `Dataset`
+    with the same declaration, placement and slots (the viewer's reload passes the
+    `Dataset`s of the shader it replaces: nothing is uploaded again), else a new one."""
+    from .to_taichi.fields import GpuDataset
+
+    to_voxel = scene.to_voxel(name, data) if data.dims == 3 else None
+    key = (id(data), repr(sorted(decl["options"].items())), tuple(decl.get("tables", ())),
+           None if to_voxel is None else _float32_matrix(to_voxel), slots)
+    found = _UPLOADED.get(key)
+    if found is not None and found.dataset is data and found.users > 0:
+        return found
+    made = GpuDataset(name, data, Options.from_declaration(decl["options"]), to_voxel,
+                      tuple(decl.get("tables", ())), slots=slots)
+    _UPLOADED[key] = made
+    return made
+
+
 def _source_file(text: str, name: str) -> Path:
     """The shader's text in the cache folder, under its own name (a real file)."""
     import hashlib
@@ -955,6 +987,13 @@ def _bind(path: Path, module_file: Path, warnings: list, arch: str,
     if not hasattr(module, "SHADIE") or not hasattr(module, "build"):
         raise ShaderRuntimeError(f"{path}: error: a .ti.py module must define SHADIE and "
                                  "build(ctx), as `shadie compile` writes them")
+    from .to_taichi.emit import FORMAT_VERSION
+
+    if module.SHADIE.get("format") != FORMAT_VERSION:
+        raise ShaderRuntimeError(
+            f"{path}: error: a module of format {module.SHADIE.get('format')!r}; this "
+            f"shadie-ti runs format {FORMAT_VERSION} (its kernels take the shader's arrays as "
+            f"arguments, docs/compiled.md): write it again from `shadie compile`")
     overrides = dict(datasets or {})
     declared = {d["name"] for d in module.SHADIE["datasets"]}
     unknown = sorted(set(overrides) - declared)

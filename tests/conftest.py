@@ -17,12 +17,6 @@ if os.environ.get("PYTEST_XDIST_WORKER") and "TI_OFFLINE_CACHE_FILE_PATH" not in
     os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = os.path.join(
         os.path.expanduser("~"), ".cache", "taichi", f"ticache-{os.environ['PYTEST_XDIST_WORKER']}")
 
-# Kernels compile with Taichi's advanced optimisations off: half the compile time, which
-# is most of the suite's. Users run with them on; tests/test_optimised.py checks in a
-# subprocess that the shipped shaders then render the same (to float32 rounding), and
-# tests/test_memory.py measures its subprocesses on the default configuration.
-os.environ.setdefault("TI_ADVANCED_OPTIMIZATION", "0")
-
 settings.register_profile("ci", derandomize=True, print_blob=True)
 settings.register_profile("dev", print_blob=True)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")

@@ -817,7 +817,7 @@ def test_series_streams_into_the_field_as_pydicom_reads_it(tmp_path, monkeypatch
     assert all(isinstance(block, Slices) for _, _, block in source.blocks(1))
     pad = lib.PAD
     padded = tuple(n + 2 * pad for n in shape)
-    field = ti.field(taichi_dtype(np.dtype(dtype)), shape=2 * int(np.prod(padded)))
+    field = ti.ndarray(taichi_dtype(np.dtype(dtype)), 2 * int(np.prod(padded)))
     sink = FieldSink(field, shape, (padded[1] * padded[2], padded[2], 1),
                      int(np.prod(padded)), 2)
     streamed = stream_into(source, sink)

@@ -499,7 +499,7 @@ def corpus_run(tmp_path_factory):
                # Taichi's start posts a version check (test_starting_taichi_makes_no_network
                # _request); without this the network check below would see it, not a shader
                TI_SKIP_VERSION_CHECK="ON")
-    if "TI_ADVANCED_OPTIMIZATION" in os.environ:  # the tests' compile setting (conftest.py)
+    if "TI_ADVANCED_OPTIMIZATION" in os.environ:  # a compile setting asked for
         env["TI_ADVANCED_OPTIMIZATION"] = os.environ["TI_ADVANCED_OPTIMIZATION"]
     reports = {}
     for command in ("check", "render"):

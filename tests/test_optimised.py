@@ -1,7 +1,7 @@
-"""The tests compile with Taichi's advanced optimisations off (tests/conftest.py sets
-TI_ADVANCED_OPTIMIZATION=0: half the compile time, the suite within its 10 minutes);
-users run with them on. Here, two shipped shaders rendered in a subprocess on the default
-configuration equal the renders of this process to float32 rounding: with IEEE
+"""Kernels compile with Taichi's advanced optimisations off (runtime.init_taichi: a third
+to a half of the compile time, the same frame times, docs/compiled.md);
+TI_ADVANCED_OPTIMIZATION=1 turns them on. Here, two shipped shaders rendered in a
+subprocess with them on equal the renders of this process to float32 rounding: with IEEE
 arithmetic (fast_math off) the optimisations change no result the other tests check.
 """
 
@@ -50,12 +50,12 @@ def test_optimised_kernels_render_what_the_tests_render(sample_data, tmp_path):
 
     shadie_ti.load(SHADER_DIR / "mip.py", datasets=shipped_datasets(SHADER_DIR / "mip.py",
                                                                      sample_data)).close()
-    assert not ti.lang.impl.current_cfg().advanced_optimization  # what conftest asked for
+    assert not ti.lang.impl.current_cfg().advanced_optimization  # the default
     jobs = {"dir": str(SHADER_DIR), "view": VIEW, "out": str(tmp_path / "optimised.npz"),
             "shaders": {name: {k: str(v) for k, v in
                                shipped_datasets(SHADER_DIR / name, sample_data).items()}
                         for name in SHADERS}}
-    env = {k: v for k, v in os.environ.items() if k != "TI_ADVANCED_OPTIMIZATION"}
+    env = dict(os.environ, TI_ADVANCED_OPTIMIZATION="1")
     env["TI_OFFLINE_CACHE_FILE_PATH"] = str(tmp_path / "ticache")  # compiled afresh
     done = subprocess.run([sys.executable, "-c", CHILD, json.dumps(jobs)], env=env,
                           capture_output=True, text=True, timeout=300)

@@ -321,7 +321,7 @@ def test_a_windowed_mip_skips_what_it_cannot_show_and_stops_when_saturated(tmp_p
 
 @pytest.mark.parametrize("dtype", ["float32", "float16", "int16"])
 def test_brick_ranges_on_the_field_equal_numpys(dtype):
-    """The kernel that makes the brick tables on the field (`FieldSink.brick_ranges`,
+    """The kernel that makes the brick tables on the array (`FieldSink.brick_ranges`,
     `lib.brick_extremes`) gives what `brick_ranges` gives on the same frame in NumPy
     (itself checked against the oracle above): every footprint, NaN and infinity, a
     grid that is no multiple of the brick, two frames."""
@@ -341,7 +341,7 @@ def test_brick_ranges_on_the_field_equal_numpys(dtype):
         values[1, 0, 0, 0] = -np.inf
     pad = lib.PAD
     padded = tuple(n + 2 * pad for n in shape[1:])
-    field = ti.field(taichi_dtype(np.dtype(dtype)), shape=2 * int(np.prod(padded)))
+    field = ti.ndarray(taichi_dtype(np.dtype(dtype)), 2 * int(np.prod(padded)))
     sink = FieldSink(field, shape[1:], (padded[1] * padded[2], padded[2], 1),
                      int(np.prod(padded)), 2)
     stream_into(raw_source(values), sink)

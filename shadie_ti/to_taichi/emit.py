@@ -38,13 +38,15 @@ from ..ast_types import nodes as n
 from ..ast_types.builtins import BUILTINS
 from ..ast_types.types import FLOAT, INT, DataType, Scalar, Type, Vec
 from . import resident, skipping
+from .arguments import kernel_arrays
 from .rays import LoopFacts, RayFinder, RaySite, parse_query
 
 WHILE_CAP = 2**20
 #: `if _s_done == 0:` guards nested in a function before its body runs in a loop instead
 MAX_GUARDS = 16
 LINE_TAG = "shadie_line"
-FORMAT_VERSION = 1
+#: 2: the kernels take the shader's arrays as arguments (arguments.py); 1 read fields
+FORMAT_VERSION = 2
 
 _ELEMENTWISE = {
     "abs": "ti.abs", "floor": "ti.floor", "ceil": "ti.ceil", "sqrt": "ti.sqrt", "exp": "ti.exp",
@@ -200,6 +202,13 @@ class _Emitter:
             functions.append(self.function(self.instance_names[key], inst.params,
                                            inst.param_types, inst.body, inst.result))
         functions.append(self.function("_s_shader", (), (), self.typed.body, self.typed.result))
+        tables = {d.name: sorted(method for name, method in self.tables if name == d.name)
+                  for d in m.datasets}
+        declarations = [{"name": d.name, "kind": d.kind, "path": d.path,
+                         "options": d.option_dict, "tables": tables[d.name]}
+                        for d in m.datasets]
+        #: the kernels' array parameters (arguments.py)
+        self.arrays = [parameter for parameter, *_ in kernel_arrays(declarations)]
         known = resident.known_frames(self.typed)
         probe, sites = self.probe(known) if known else (None, {})
         if self.reads_jitter:  # the footer passes the pixel's jitter (footer.pixel_jittered)
@@ -207,15 +216,11 @@ class _Emitter:
                 function.args.args.insert(2, ast.arg("u_jitter"))
             for call in self.instance_calls:
                 call.args.insert(2, _name("u_jitter"))
-        tables = {d.name: sorted(method for name, method in self.tables if name == d.name)
-                  for d in m.datasets}
         table = {
             "format": FORMAT_VERSION,
             "compiler": f"shadie-ti {__version__}",
             "result": str(self.typed.result),
-            "datasets": [{"name": d.name, "kind": d.kind, "path": d.path,
-                          "options": d.option_dict, "tables": tables[d.name]}
-                         for d in m.datasets],
+            "datasets": declarations,
             "params": [{"name": p.name, "kind": p.kind, "type": str(p.type),
                         "default": list(p.default) if isinstance(p.default, tuple) else p.default,
                         "min": p.min, "max": p.max, "key": p.key,
@@ -265,10 +270,14 @@ class _Emitter:
         return _with_line_comments(tree)
 
     def kernel(self) -> ast.FunctionDef:
-        """`_s_render(out)`: one launch over the image; the footer does the camera work."""
+        """`_s_render(out, arrays...)`: one launch over the image; the footer does the
+        camera work. Its first statement binds the shader's arrays to its parameters
+        (`fields.Context.bind`)."""
         src = (
             "@ti.kernel\n"
-            "def _s_render(out: ti.types.ndarray(dtype=ti.math.vec4, ndim=2)):\n"
+            f"def _s_render(out: ti.types.ndarray(dtype=ti.math.vec4, ndim=2), "
+            f"{self.array_parameters()}):\n"
+            f"    ti.static(_ctx.bind({', '.join(self.arrays)}))\n"
             "    for row, col in ti.ndrange(out.shape[0], out.shape[1]):\n"
             f"        out[row, col] = _sf.{'pixel_jittered' if self.reads_jitter else 'pixel'}"
             f"(_s_shader, _ctx.camera, "
@@ -276,6 +285,9 @@ class _Emitter:
         kernel = ast.parse(src).body[0]
         assert isinstance(kernel, ast.FunctionDef)
         return kernel
+
+    def array_parameters(self) -> str:
+        return ", ".join(f"{name}: _sl.ARRAY" for name in self.arrays)
 
     def probe(self, known: dict[str, resident.KnownFrames]
               ) -> tuple[ast.FunctionDef, dict[str, list[int]]]:
@@ -302,9 +314,12 @@ class _Emitter:
         loads: list[ast.stmt] = [_assign(_user(p), self.param_value(p))
                                  for p in sorted(self.params_read)]
         line = min((getattr(w, LINE_TAG) for w in writes), default=1)
-        body = [_tagged(x, line) for x in loads] + statements + writes
-        kernel = ast.FunctionDef("_s_probe", ast.arguments([], [], None, [], [], None, []),
-                                 body, [_attr("ti.kernel")], None, lineno=0)
+        header = ast.parse(f"def _s_probe({self.array_parameters()}):\n"
+                           f"    ti.static(_ctx.bind({', '.join(self.arrays)}))\n").body[0]
+        assert isinstance(header, ast.FunctionDef)
+        body = header.body + [_tagged(x, line) for x in loads] + statements + writes
+        kernel = ast.FunctionDef("_s_probe", header.args, body, [_attr("ti.kernel")], None,
+                                 lineno=0)
         return kernel, sites
 
     def function(self, name: str, params: tuple[str, ...], types: tuple[Type, ...],

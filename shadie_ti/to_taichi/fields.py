@@ -1,34 +1,42 @@
-"""The Taichi side of a shader's inputs: datasets as fields, and the uniforms.
+"""The Taichi side of a shader's inputs: datasets as device arrays, and the uniforms.
 
-A `GpuDataset` holds a dataset's values as a field, and the facts the query
+A `GpuDataset` holds a dataset's values as a device array, and the facts the query
 library reads at compile time (`grid_shape`, `frames`, `periodic`, `outside`,
 the scene-to-voxel matrix, the layout of the stored values): a kernel is built
-for its data, and new data means new fields, which means a new kernel anyway.
+for its data, and new data means new arrays, which means a new kernel anyway.
 `Context` is what a generated module's `build(ctx)` receives: datasets by name,
-the f32 and i32 uniform fields (time and parameters) and the camera field.
-Changing a parameter, the camera or the time writes these fields; it never
+the f32 and i32 uniforms (time and parameters) and the camera.
+Changing a parameter, the camera or the time writes these arrays; it never
 recompiles.
 
-All fields of one shader live in one SNode tree (`Fields`), freed together when
-the shader is closed: Taichi allows 512 trees per process (and crashes past
-them), and a field made after the first kernel launch is a tree of its own, so a
-process that loads many shaders (the tests, the viewer's live reload) must free
-them.
+Every array is a Taichi ndarray (`DeviceArray`), which the kernels take as arguments
+(`Context.arrays`, in the order of `kernel_arrays`), never a field of an SNode tree:
+
+- a compiled kernel refers to its arguments by position, not to fields by their
+  process-wide ids, so Taichi's offline cache finds a kernel again whatever the process
+  made before it (another shader, a reload in the viewer, a test module), and a kernel
+  compiled in another process is found too;
+- freeing a shader frees its arrays and nothing else: destroying an SNode tree makes
+  Taichi drop every compiled kernel of the process (`SNodeTree.destroy`), so closing one
+  shader made every other one compile again;
+- the library's kernels that stream a volume in (`lib.write_block`, ...) take an ndarray
+  argument too, so they are compiled once per element type, not once per field.
 
 Volumes (3D and 4D) are stored flat, padded by `lib.PAD` edge copies on every
 side (docs/compiled.md, "Lean sampling"), and may carry `BrickTable`s: the
 minimum and maximum over each 8^3 brick, widened by a query's footprint, which
 empty-space skipping reads. Both are built here, at load: the values streamed in a
 block at a time (`FieldSink`; DICOM slices as read, turned by a kernel), the brick
-tables by a kernel on the field (NumPy on the host frames with frames on demand).
+tables by a kernel on the array (NumPy on the host frames with frames on demand).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Set
+from collections.abc import Callable, Sequence, Set
 
 import numpy as np
 import taichi as ti
+from taichi.lang import impl
 
 from ..volumes4d.dataset import Dataset, Options, is_source
 from ..volumes4d.stream import (
@@ -40,90 +48,96 @@ from ..volumes4d.stream import (
     turn_into,
 )
 from . import lib
+from .arguments import FOOTPRINTS, MAX_KERNEL_ARRAYS, kernel_arrays, table_footprints
 from .footer import CAMERA_SIZE
 
-#: voxels a query reads below and above its base voxel (floor of the coordinate), per
-#: method: the footprint a brick's range must cover (nearest rounds up at most one)
-FOOTPRINTS = {"nearest": (0, 1), "linear": (0, 1), "cubic": (-1, 2)}
-#: Taichi indexes fields with 32-bit integers
+#: Taichi indexes arrays with 32-bit integers
 MAX_ELEMENTS = 2**31 - 1
 
 
-class Fields:
-    """The fields of one shader in one SNode tree: declared first, filled once the tree is
-    finalized (`finalize`), freed together (`destroy`)."""
+class DeviceArray:
+    """A Taichi ndarray that kernels take as an argument, under a name the generated code
+    and the query library use (`ctx.uniforms`, `vol.values`, ...).
 
-    def __init__(self):
-        # made at the first declaration: no kernel may run while a builder is open, and
-        # volumes stream in (`allocated`) before anything is declared here
-        self._builder: ti.FieldsBuilder | None = None
-        self._fills: list = []
-        self._tree = None
-        self._early: list = []  # trees of fields made at once (`allocated`)
+    From Python it is the array: `from_numpy`, `to_numpy`, `fill`, `shape`, indexing.
+    While Taichi compiles a kernel that takes it, indexing it means that kernel's
+    argument: the kernel's first statement binds every array it takes to its parameter
+    (`Context.bind`), so the functions it calls read `vol.values[i]` as they would a
+    field, and the compiled kernel holds no reference to this particular array."""
 
-    def scalar(self, dtype, shape: tuple[int, ...] | int):
-        field = ti.field(dtype)
-        self._place(field, shape)
-        return field
+    __slots__ = ("array", "_argument")
 
-    def vector(self, n: int, dtype, shape: tuple[int, ...] | int):
-        field = ti.Vector.field(n, dtype)
-        self._place(field, shape)
-        return field
+    def __init__(self, array):
+        self.array = array
+        self._argument = None
 
-    def _place(self, field, shape: tuple[int, ...] | int) -> None:
-        shape = (shape,) if isinstance(shape, int) else tuple(shape)
-        if self._builder is None:
-            self._builder = ti.FieldsBuilder()
-        self._builder.dense(ti.axes(*range(len(shape))), shape).place(field)
+    def __getitem__(self, index):
+        if impl.inside_kernel():
+            if self._argument is None:
+                raise RuntimeError("a kernel reads a device array it does not take as an "
+                                   "argument (kernel_arrays)")
+            indices = index if isinstance(index, tuple) else (index,)
+            return impl.subscript(None, self._argument, *indices)
+        return self.array[index]
 
-    def fill(self, field, values: np.ndarray) -> None:
-        """Copy `values` into `field` once the tree exists."""
-        self._fills.append(lambda: field.from_numpy(np.ascontiguousarray(values)))
+    def __setitem__(self, index, value):
+        self.array[index] = value
 
-    def fill_with(self, run) -> None:
-        """Call `run()` once the tree exists (to fill a field piece by piece)."""
-        self._fills.append(run)
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(self.array.shape)
 
-    def declared_now(self, declare):
-        """`declare(fields)` on fields of their own, finalized and filled at once, freed
-        with these: what is made from a streamed volume (its brick tables)."""
-        own = Fields()
-        made = declare(own)
-        own.finalize()
-        self._early.append(own)
+    @property
+    def n(self) -> int | None:
+        """Components of a vector element (None for scalars)."""
+        return getattr(self.array, "n", None)
+
+    @property
+    def dtype(self):
+        return self.array.dtype
+
+    def from_numpy(self, values: np.ndarray) -> None:
+        self.array.from_numpy(np.ascontiguousarray(values))
+
+    def to_numpy(self) -> np.ndarray:
+        return self.array.to_numpy()
+
+    def fill(self, value) -> None:
+        self.array.fill(value)
+
+
+class DeviceArrays:
+    """Device arrays made together and freed together (`destroy`: their memory only; no
+    compiled kernel is dropped, unlike an SNode tree's destruction)."""
+
+    def __init__(self) -> None:
+        self._arrays: list[DeviceArray] = []
+
+    def scalar(self, dtype, shape: tuple[int, ...] | int) -> DeviceArray:
+        return self._made(ti.ndarray(dtype, _shape(shape)))
+
+    def vector(self, n: int, dtype, shape: tuple[int, ...] | int) -> DeviceArray:
+        return self._made(ti.Vector.ndarray(n, dtype, _shape(shape)))
+
+    def filled(self, array: DeviceArray, values: np.ndarray) -> DeviceArray:
+        array.from_numpy(values)
+        return array
+
+    def _made(self, array) -> DeviceArray:
+        made = DeviceArray(array)
+        self._arrays.append(made)
         return made
 
-    def allocated(self, dtype, size: int):
-        """A 1D field made now, in a tree of its own, to be filled before the rest is
-        declared: a volume streams into it, and its brick tables, declared after, are
-        computed from it. Freed with the others (`destroy`)."""
-        builder = ti.FieldsBuilder()
-        field = ti.field(dtype)
-        builder.dense(ti.i, size).place(field)
-        self._early.append(builder.finalize())
-        return field
-
-    def finalize(self) -> None:
-        if self._builder is None:
-            self._builder = ti.FieldsBuilder()
-        self._tree = self._builder.finalize()
-        fills, self._fills = self._fills, []
-        for run in fills:
-            run()
-
     def destroy(self) -> None:
-        early, self._early = self._early, []
-        for tree in early:
-            tree.destroy()
-        if self._tree is None and self._builder is not None:
-            # declared but never finalized (a load that failed): an open builder would
-            # stop every later kernel of the process, so close it
-            builder, self._builder = self._builder, None
-            self._tree = builder.finalize()
-        if self._tree is not None:
-            tree, self._tree = self._tree, None
-            tree.destroy()
+        """Free the arrays now: a kernel that took them last keeps no reference Taichi
+        frees them by (its generated module keeps the `DeviceArray`s, not their memory)."""
+        arrays, self._arrays = self._arrays, []
+        for made in arrays:
+            made.array = None
+
+
+def _shape(shape: tuple[int, ...] | int) -> tuple[int, ...]:
+    return (shape,) if isinstance(shape, int) else tuple(int(n) for n in shape)
 
 
 class BrickTable:
@@ -133,27 +147,27 @@ class BrickTable:
     them rounds to. NaN anywhere in the footprint makes the range the whole line, so a
     brick with NaN is never skipped."""
 
-    def __init__(self, ranges: np.ndarray, fields: Fields):
+    def __init__(self, ranges: np.ndarray, arrays: DeviceArrays):
         """`ranges`: (frames, bx, by, bz, 2), each frame's `brick_ranges`."""
         self.bits = lib.BRICK_BITS
         self.bricks = tuple(int(n) for n in ranges.shape[1:4])
-        self.values = fields.vector(2, ti.f32, ranges[..., 0].size)
-        fields.fill(self.values, ranges.reshape(-1, 2).astype(np.float32))
+        self.values = arrays.filled(arrays.vector(2, ti.f32, ranges[..., 0].size),
+                                    ranges.reshape(-1, 2).astype(np.float32))
         #: the same ranges over macro bricks of `lib.MACRO`^3 bricks: a march loop first
         #: tests a macro brick, and steps its bricks only where that proves nothing
-        self.macro = MacroTable(ranges, fields)
+        self.macro = MacroTable(ranges, arrays)
 
 
 class MacroTable:
     """Per macro brick (`lib.MACRO` bricks a side, per frame), the union of its bricks'
     ranges: it bounds every value a brick's range bounds."""
 
-    def __init__(self, ranges: np.ndarray, fields: Fields):
+    def __init__(self, ranges: np.ndarray, arrays: DeviceArrays):
         self.bits = lib.BRICK_BITS + lib.MACRO_BITS
         self.values_np = macro_ranges(ranges)
         self.bricks = tuple(int(n) for n in self.values_np.shape[1:4])
-        self.values = fields.vector(2, ti.f32, self.values_np[..., 0].size)
-        fields.fill(self.values, self.values_np.reshape(-1, 2))
+        self.values = arrays.filled(arrays.vector(2, ti.f32, self.values_np[..., 0].size),
+                                    self.values_np.reshape(-1, 2))
 
 
 def macro_ranges(ranges: np.ndarray, factor: int = 1 << lib.MACRO_BITS) -> np.ndarray:
@@ -212,10 +226,18 @@ def widen(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class GpuDataset:
+    """One dataset on the device: its arrays (`arrays`: values, the slots of frames on
+    demand, brick tables) and the facts its queries compile in. Shaders may share one
+    (`users`: a viewer's reload takes the data of the shader it replaces); the last to
+    `release` it frees its arrays."""
+
     def __init__(self, name: str, dataset: Dataset, options: Options,
-                 to_voxel: np.ndarray | None, fields: Fields, tables: tuple[str, ...] = (),
-                 slots: int = 0):
+                 to_voxel: np.ndarray | None, tables: tuple[str, ...] = (), slots: int = 0):
         self.name = name
+        self.dataset = dataset
+        self.arrays = DeviceArrays()
+        #: shaders that render with it (`runtime.Shader`)
+        self.users = 0
         self.frames = dataset.frames
         #: frames on demand (docs/data.md): the device holds `slots` frames, the host all
         #: of them; 0: every frame is on the device
@@ -226,39 +248,39 @@ class GpuDataset:
         #: what streaming the values found to say (NaN read as the outside value, ...)
         self.warnings: list[str] = []
         self.tables: dict[str, BrickTable] = {}
-        if dataset.dims == 3 and not dataset.rgba:
-            # streamed into the field as read: no whole copy of the values on the way
-            source: FrameSource = values if is_source(values) else raw_source(values)
-            streamed = self._store_volume(source, fields)
-            self.warnings = streamed.warnings
-            (low, high), non_finite = streamed.value_range, streamed.non_finite
-            if options.prefilter:
-                non_finite = self._prefilter(source.dtype)
-            by_footprint: dict[tuple[int, int], BrickTable] = {}
-            for method in tables:
-                # ranges per frame, by a kernel on the field; each table in a tree of its
-                # own, made at once: the next table's kernels run before it is declared
-                # (no kernel runs while a tree is being declared); methods of one
-                # footprint (nearest, linear) share a table
-                footprint = FOOTPRINTS[method]
-                if footprint not in by_footprint:
+        #: the tables in the order of `table_footprints` (the kernels' arguments)
+        self.tables_by_footprint: list[BrickTable] = []
+        try:
+            if dataset.dims == 3 and not dataset.rgba:
+                # streamed into the array as read: no whole copy of the values on the way
+                source: FrameSource = values if is_source(values) else raw_source(values)
+                streamed = self._store_volume(source)
+                self.warnings = streamed.warnings
+                (low, high), non_finite = streamed.value_range, streamed.non_finite
+                if options.prefilter:
+                    non_finite = self._prefilter(source.dtype)
+                by_footprint: dict[tuple[int, int], BrickTable] = {}
+                for footprint in table_footprints(tables):  # ranges per frame, by a kernel
                     ranges = np.stack([self._sink.brick_ranges(frame, footprint)
                                        for frame in range(max(self.frames, 1))])
-                    by_footprint[footprint] = fields.declared_now(
-                        lambda own, r=ranges: BrickTable(r, own))
-                self.tables[method] = by_footprint[footprint]
-        else:
-            if options.prefilter and dataset.dims == 3:
-                values = bspline_coefficients(values, frames=dataset.frames)
-            low, high = dataset.value_range
-            non_finite = not np.isfinite(values).all()
+                    by_footprint[footprint] = BrickTable(ranges, self.arrays)
+                self.tables = {method: by_footprint[FOOTPRINTS[method]] for method in tables}
+                self.tables_by_footprint = list(by_footprint.values())
+            else:
+                if options.prefilter and dataset.dims == 3:
+                    values = bspline_coefficients(values, frames=dataset.frames)
+                low, high = dataset.value_range
+                non_finite = not np.isfinite(values).all()
+                self._store_table(dataset, values)
+        except BaseException:
+            self.arrays.destroy()  # what a read that failed midway had made
+            raise
         self.outside = float(options.outside if options.outside is not None else low)
         #: bounds on every value a query of this dataset returns (docs: empty-space skipping)
         lo, hi = widen(np.array([min(low, self.outside)]), np.array([max(high, self.outside)]))
         self.range_all = (float(lo[0]), float(hi[0]))
         if non_finite:
             self.range_all = (-np.inf, np.inf)
-        self._pending = (dataset, values, tuple(tables))
         #: scene -> voxel coordinates, 3x4, as Python floats: a compile-time constant
         self.to_voxel = None if to_voxel is None else tuple(
             tuple(float(np.float32(v)) for v in row) for row in np.asarray(to_voxel))
@@ -266,27 +288,36 @@ class GpuDataset:
         self.to_padded = None if self.to_voxel is None else tuple(
             row[:3] + (float(np.float32(row[3] + lib.PAD)),) for row in self.to_voxel)
 
-    def declare(self, fields: Fields) -> None:
-        """Declare a table's field (1D, 2D, RGBA). A volume's field and brick tables were
-        made, and filled, when it was read (`__init__`), each in a tree of its own: Taichi
-        launches no kernel while a tree is being declared, so every volume of a shader
-        streams in before any table is declared here (`runtime.Shader`)."""
-        dataset, values, tables = self._pending
-        del self._pending  # the values: not kept here
+    def take(self, other: GpuDataset) -> None:
+        """`other`'s arrays and facts in place of this one's own, which are freed
+        (`Shader.set_data`): the kernels built for this object read them from their next
+        launch."""
+        users, arrays = self.users, self.arrays
+        self.__dict__.update(other.__dict__)
+        self.users = users
+        arrays.destroy()
+
+    def release(self) -> None:
+        """A shader that used it is closed: the last one frees the arrays."""
+        self.users -= 1
+        if self.users <= 0:
+            self.arrays.destroy()
+
+    def _store_table(self, dataset: Dataset, values: np.ndarray) -> None:
+        """A table (1D, 2D, RGBA) as it is."""
         if dataset.rgba:
-            self.values = fields.vector(4, ti.f32, self.grid_shape)
-            fields.fill(self.values, values)
-        elif dataset.dims != 3:
+            self.values = self.arrays.filled(self.arrays.vector(4, ti.f32, self.grid_shape),
+                                             values)
+        else:
             # tables are small: int16 ones are kept as f32, which their lookups read
             if values.dtype == np.int16:
                 values = values.astype(np.float32)
-            self.values = fields.scalar(taichi_dtype(values.dtype), values.shape)
-            fields.fill(self.values, values)
+            self.values = self.arrays.filled(
+                self.arrays.scalar(taichi_dtype(values.dtype), values.shape), values)
 
-    def _store_volume(self, source: FrameSource, fields: Fields) -> Streamed:
-        """One flat field: frames, then x, y, z (z contiguous), each volume padded. The
-        field is made at once (`Fields.allocated`) and the values stream into it, a block
-        at a time, converted to its type as they arrive."""
+    def _store_volume(self, source: FrameSource) -> Streamed:
+        """One flat array: frames, then x, y, z (z contiguous), each volume padded. The
+        values stream into it, a block at a time, converted to its type as they arrive."""
         pad = lib.PAD
         padded_shape = tuple(n + 2 * pad for n in self.grid_shape)
         self.strides = (padded_shape[1] * padded_shape[2], padded_shape[2], 1)
@@ -294,14 +325,14 @@ class GpuDataset:
         total = self.frame_stride * max(self.frames, 1)
         if total > MAX_ELEMENTS:
             raise ValueError(f"{self.name}: {total} voxels with padding, more than Taichi's "
-                             f"32-bit field index reaches ({MAX_ELEMENTS})")
+                             f"32-bit array index reaches ({MAX_ELEMENTS})")
         self._sink: FieldSink
         if self.slots:
-            # frames on demand: all frames in host memory, `slots` of them in the field
+            # frames on demand: all frames in host memory, `slots` of them in the array
             self.host = np.zeros(total, np.dtype(source.dtype))
-            self.values = fields.allocated(taichi_dtype(source.dtype),
-                                           self.slots * self.frame_stride)
-            self.slot_of = fields.allocated(ti.i32, self.frames)
+            self.values = self.arrays.scalar(taichi_dtype(source.dtype),
+                                             self.slots * self.frame_stride)
+            self.slot_of = self.arrays.scalar(ti.i32, self.frames)
             #: the frame each slot holds (-1: none yet), and when each was last wanted
             self.in_slot = [-1] * self.slots
             self._used = [0] * self.slots
@@ -311,14 +342,16 @@ class GpuDataset:
             self._sink = HostSink(self.host, self.grid_shape, self.strides, self.frame_stride,
                                   self.frames)
         else:
-            self.values = fields.allocated(taichi_dtype(source.dtype), total)
+            self.values = self.arrays.scalar(taichi_dtype(source.dtype), total)
+            if self.frames:  # a kernel argument of every 4D dataset, read only on demand
+                self.slot_of = self.arrays.scalar(ti.i32, 1)
             self._sink = FieldSink(self.values, self.grid_shape, self.strides,
                                    self.frame_stride, max(self.frames, 1))
         return stream_into(source, self._sink)
 
     def ensure(self, wanted: set[int], keep: Set[int] = frozenset()) -> int:
         """Frames on demand: put the frames in `wanted` (at most `slots` of them) in the
-        field, in the slots of the frames wanted least recently, never those of `keep`
+        array, in the slots of the frames wanted least recently, never those of `keep`
         (a prefetch keeps the frames on show); how many were uploaded."""
         assert self.slots and len(wanted | keep) <= self.slots, (wanted, keep, self.slots)
         self._uses += 1
@@ -330,7 +363,7 @@ class GpuDataset:
             free = [k for k in range(self.slots) if self.in_slot[k] not in wanted | keep]
             slot = min(free, key=lambda k: self._used[k])
             stride = self.frame_stride
-            lib.copy_into(self.values, self.host[frame * stride:(frame + 1) * stride],
+            lib.copy_into(self.values.array, self.host[frame * stride:(frame + 1) * stride],
                           slot * stride)
             self.in_slot[slot], self._used[slot] = frame, self._uses
             uploaded += 1
@@ -355,12 +388,14 @@ class GpuDataset:
 
 
 class FieldSink:
-    """Where `stream.stream_into` puts a volume's blocks: the padded flat field. Each block
-    gets its edge copies (`lib.PAD` on each side of the grid) as it is written."""
+    """Where `stream.stream_into` puts a volume's blocks: the padded flat array (a
+    `DeviceArray` or a Taichi ndarray). Each block gets its edge copies (`lib.PAD` on each
+    side of the grid) as it is written."""
 
     def __init__(self, field, grid: tuple[int, ...], strides: tuple[int, ...],
                  frame_stride: int, frames: int):
-        self.field, self.grid, self.strides = field, grid, strides
+        self.field = field.array if isinstance(field, DeviceArray) else field
+        self.grid, self.strides = grid, strides
         self.frame_stride, self.frames = frame_stride, frames
 
     def padded(self, axis: int, start: int, block: np.ndarray
@@ -479,8 +514,12 @@ def bspline_coefficients(values: np.ndarray, frames: int) -> np.ndarray:
 
 
 class Context:
+    """What a generated module's `build(ctx)` receives: the datasets by name, the uniforms,
+    the camera and what a render reports back, each a `DeviceArray` (`arrays`)."""
+
     def __init__(self, datasets: dict[str, GpuDataset], float_slots: int, int_slots: int,
-                 fields: Fields, dataset_count: int = 0, wanted_count: int = 0):
+                 fields: DeviceArrays, declarations: Sequence[dict] = (),
+                 wanted_count: int = 0):
         self.datasets = datasets
         self.uniforms = fields.scalar(ti.f32, max(float_slots, 1))
         self.int_uniforms = fields.scalar(ti.i32, max(int_slots, 1))
@@ -489,10 +528,45 @@ class Context:
         self.counters = fields.scalar(ti.i32, 2)
         #: per dataset (in declaration order), the 4D frame the last render showed, where
         #: one frame served the whole image (NaN otherwise)
-        self.frames = fields.scalar(ti.f32, max(dataset_count, 1))
+        self.frames = fields.scalar(ti.f32, max(len(declarations), 1))
         #: the frame pairs (f0, f1, w) `probe()` computed before a render, for the 4D
-        #: queries whose frame depends only on T and parameters (to_taichi/resident.py)
-        #: (scalars, three a pair: a vector field in a tree that a failed load destroys
-        #: unfinalized would stop every later kernel of the process)
+        #: queries whose frame depends only on T and parameters (to_taichi/resident.py),
+        #: three scalars a pair
         self.wanted = fields.scalar(ti.f32, 3 * max(wanted_count, 1))
-        self.probe: Callable[[], None] | None = None  # set by build() where it has them
+        #: the one-thread kernel that computes `wanted` (set by build() where it has it);
+        #: launched with `arrays`, as the render kernel is
+        self.probe: Callable[..., None] | None = None
+        self._declarations = list(declarations)
+        self.rebind()
+        if len(self._refs) > MAX_KERNEL_ARRAYS:
+            raise ValueError(f"the shader's datasets and their tables make {len(self._refs)} "
+                             f"arrays, more than the {MAX_KERNEL_ARRAYS} a Taichi kernel takes "
+                             f"beside its image: declare fewer datasets")
+
+    def _array(self, what: str, name: str, footprint: int) -> DeviceArray:
+        if not name:
+            return getattr(self, what)
+        data = self.datasets[name]
+        if what == "values":
+            return data.values
+        if what == "slots":
+            return data.slot_of
+        table = data.tables_by_footprint[footprint]
+        return table.values if what == "bricks" else table.macro.values
+
+    def rebind(self) -> None:
+        """The arrays of `kernel_arrays`, found again (a dataset's were replaced)."""
+        self._refs = [self._array(what, name, j)
+                      for _, what, name, j in kernel_arrays(self._declarations)]
+
+    @property
+    def arrays(self) -> list:
+        """The ndarrays the kernels take after their image, in `kernel_arrays` order."""
+        return [ref.array for ref in self._refs]
+
+    def bind(self, *arguments) -> None:
+        """Called by a kernel's first statement while Taichi compiles it: each array it
+        takes stands for that kernel's parameter (`DeviceArray`)."""
+        assert len(arguments) == len(self._refs), (len(arguments), len(self._refs))
+        for ref, argument in zip(self._refs, arguments):
+            ref._argument = argument

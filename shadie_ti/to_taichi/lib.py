@@ -1,7 +1,7 @@
 """The query library: the Taichi functions generated shaders call (docs/rendering.md).
 
 Every query takes its dataset as a `ti.template()`: a `GpuDataset` (see
-`fields.py`) whose fields and static facts (shape, padding, strides, frame
+`fields.py`) whose arrays and static facts (shape, padding, strides, frame
 count, outside value, periodicity, the scene-to-voxel matrix) are read at
 compile time, so the generated module stays the same for any data.
 Conventions, shared with the NumPy oracles of the tests:
@@ -67,11 +67,14 @@ MACRO_BRICK_BITS = BRICK_BITS + MACRO_BITS
 RANGE_SLACK = 1e-4
 INF = float("inf")
 NAN = float("nan")
+#: the annotation of a generated kernel's array parameters (any element type and shape:
+#: the arrays of `fields.Context.arrays`)
+ARRAY = ti.types.ndarray()
 
 
 @ti.kernel
-def copy_into(dst: ti.template(), src: ti.types.ndarray(), start: ti.i32):
-    """dst[start:start + len(src)] = src: filling a field a frame at a time."""
+def copy_into(dst: ti.types.ndarray(), src: ti.types.ndarray(), start: ti.i32):
+    """dst[start:start + len(src)] = src: filling an array a frame at a time."""
     for i in range(src.shape[0]):
         dst[start + i] = src[i]
 
@@ -327,10 +330,10 @@ def frame_pair(vol: ti.template(), frame):
 
 
 @ti.func
-def store3(field: ti.template(), i, v):
-    """field[3i], field[3i + 1], field[3i + 2] = v: a vec3 in a scalar field."""
+def store3(array: ti.template(), i, v):
+    """array[3i], array[3i + 1], array[3i + 2] = v: a vec3 in a scalar array."""
     for c in ti.static(range(3)):
-        field[3 * i + c] = v[c]
+        array[3 * i + c] = v[c]
 
 
 @ti.func
@@ -1000,15 +1003,15 @@ def range_count(start, stop, stride):
 
 
 @ti.kernel
-def write_block(dst: ti.template(), src: ti.types.ndarray(), start: ti.i32, sx: ti.i32,
+def write_block(dst: ti.types.ndarray(), src: ti.types.ndarray(), start: ti.i32, sx: ti.i32,
                 sy: ti.i32):
-    """A padded block of slices into a flat volume field at `start` (strides sx, sy, 1),
-    converted to the field's type (fields.FieldSink: values stream in as read). A thread
+    """A padded block of slices into a flat volume array at `start` (strides sx, sy, 1),
+    converted to the array's type (fields.FieldSink: values stream in as read). A thread
     copies whole z runs (a 3D ndrange divides per voxel: twice the time)."""
     for x, y in ti.ndrange(src.shape[0], src.shape[1]):
         row = start + x * sx + y * sy
         for z in range(src.shape[2]):
-            dst[row + z] = ti.cast(src[x, y, z], dst.dtype)
+            dst[row + z] = ti.cast(src[x, y, z], dst.get_type().element_type)
 
 
 #: x voxels a thread turns at once in `write_slices`
@@ -1016,12 +1019,12 @@ TURN = 8
 
 
 @ti.kernel
-def write_slices(dst: ti.template(), src: ti.types.ndarray(), slopes: ti.types.ndarray(),
+def write_slices(dst: ti.types.ndarray(), src: ti.types.ndarray(), slopes: ti.types.ndarray(),
                  intercepts: ti.types.ndarray(), start: ti.i32, sx: ti.i32, sy: ti.i32):
     """Slices as a DICOM reader has them (`stream.Slices`: src[k, row, column]) into a
-    flat volume field, turned and rescaled on the way: the voxel (column, row, k) at
+    flat volume array, turned and rescaled on the way: the voxel (column, row, k) at
     `start` + column * sx + row * sy + k gets src[k, row, column] * slopes[k] +
-    intercepts[k] in f32, converted to the field's type. Each thread takes TURN columns
+    intercepts[k] in f32, converted to the array's type. Each thread takes TURN columns
     of a row through every slice: its reads and its writes stay in a few cache lines
     (measured in benchmarks/clinical4d.py). The edge copies: `pad_block`."""
     n, rows, columns = src.shape[0], src.shape[1], src.shape[2]
@@ -1033,17 +1036,18 @@ def write_slices(dst: ti.template(), src: ti.types.ndarray(), slopes: ti.types.n
                 slope, intercept = slopes[k], intercepts[k]
                 for i in ti.static(range(TURN)):
                     dst[base + i * sx + k] = ti.cast(
-                        ti.cast(src[k, row, x0 + i], ti.f32) * slope + intercept, dst.dtype)
+                        ti.cast(src[k, row, x0 + i], ti.f32) * slope + intercept,
+                        dst.get_type().element_type)
         else:
             for i in range(columns - x0):
                 for k in range(n):
                     dst[base + i * sx + k] = ti.cast(
                         ti.cast(src[k, row, x0 + i], ti.f32) * slopes[k] + intercepts[k],
-                        dst.dtype)
+                        dst.get_type().element_type)
 
 
 @ti.kernel
-def pad_block(dst: ti.template(), start: ti.i32, sx: ti.i32, sy: ti.i32, nx: ti.i32,
+def pad_block(dst: ti.types.ndarray(), start: ti.i32, sx: ti.i32, sy: ti.i32, nx: ti.i32,
               ny: ti.i32, nz: ti.i32, z0: ti.i32, z1: ti.i32):
     """The edge copies (PAD voxels each side, as `np.pad(mode='edge')`) of the slices
     z0 <= z < z1 of one padded frame at `start` whose inner voxels were written: first
@@ -1066,14 +1070,14 @@ def pad_block(dst: ti.template(), start: ti.i32, sx: ti.i32, sy: ti.i32, nx: ti.
 
 
 @ti.kernel
-def brick_extremes(src: ti.template(), out: ti.types.ndarray(), start: ti.i32, sx: ti.i32,
+def brick_extremes(src: ti.types.ndarray(), out: ti.types.ndarray(), start: ti.i32, sx: ti.i32,
                    sy: ti.i32, nx: ti.i32, ny: ti.i32, nz: ti.i32, below: ti.i32,
                    above: ti.i32):
-    """Per brick b of one frame of a flat padded volume field (its voxel (0, 0, 0) at
+    """Per brick b of one frame of a flat padded volume array (its voxel (0, 0, 0) at
     `start`), the minimum and maximum, as f32, of the voxels b * BRICK + below ...
     b * BRICK + BRICK - 1 + above on each axis, clipped to the grid: out[b] = (min, max),
     or (NaN, NaN) when one of them is NaN (`fields.brick_ranges` in NumPy, on the
-    field as it is: no copy of the frame)."""
+    array as it is: no copy of the frame)."""
     for bx, by, bz in ti.ndrange(out.shape[0], out.shape[1], out.shape[2]):
         x0, x1 = ti.max(bx * BRICK + below, 0), ti.min(bx * BRICK + BRICK + above, nx)
         y0, y1 = ti.max(by * BRICK + below, 0), ti.min(by * BRICK + BRICK + above, ny)
@@ -1096,8 +1100,8 @@ def brick_extremes(src: ti.template(), out: ti.types.ndarray(), start: ti.i32, s
 
 
 @ti.kernel
-def read_block(src: ti.template(), dst: ti.types.ndarray(), start: ti.i32, sx: ti.i32,
+def read_block(src: ti.types.ndarray(), dst: ti.types.ndarray(), start: ti.i32, sx: ti.i32,
                sy: ti.i32):
-    """A block of a flat volume field back as f32 (a frame, for its brick tables)."""
+    """A block of a flat volume array back as f32 (a frame, for its brick tables)."""
     for x, y, z in ti.ndrange(dst.shape[0], dst.shape[1], dst.shape[2]):
         dst[x, y, z] = ti.cast(src[start + x * sx + y * sy + z], ti.f32)

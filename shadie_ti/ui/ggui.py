@@ -11,19 +11,20 @@ persist and is fastest from a `ti.Vector.field`; headless windows
 from __future__ import annotations
 
 import textwrap
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from .viewer import Input, Viewer
 
-if TYPE_CHECKING:
-    from ..to_taichi.fields import Fields
-
 PANEL_PIXELS = 280  # wide enough for a slider and its label
 ERROR_WIDTH = 40    # characters of an error line the panel shows before wrapping
 MOUSE_KEYS = {"LMB", "RMB", "MMB"}
 MODIFIERS = {"Shift", "Control", "Alt", "CapsLock"}
+#: display fields kept, one per window size shown: a field is an SNode tree, and freeing
+#: one makes Taichi drop every compiled kernel of the process (the shader's too), so they
+#: are freed only past this many sizes
+DISPLAY_SIZES = 16
 
 
 class Window:
@@ -40,8 +41,9 @@ class Window:
                                    show_window=not headless, fps_limit=60)
         self.canvas = self.window.get_canvas()
         self.gui = self.window.get_gui()
-        #: (shape, its Fields, the Taichi field shown, the pixels written into it)
-        self._display: tuple[tuple[int, int], Fields, Any, np.ndarray] | None = None
+        #: per shape shown: the field's SNode tree, the Taichi field shown, the pixels
+        #: written into it (oldest first)
+        self._display: dict[tuple[int, int], tuple[Any, Any, np.ndarray]] = {}
 
     @property
     def running(self) -> bool:
@@ -133,23 +135,24 @@ class Window:
 
     def show(self, image: np.ndarray) -> None:
         """Put the view, an (H, W, 4) image (row 0 at the top), right of the panel."""
-        from ..to_taichi.fields import Fields
-
+        ti = self.ti
         height, width = image.shape[:2]
         shape = (width + PANEL_PIXELS, height)
-        if self._display is None or self._display[0] != shape:
-            if self._display is not None:
-                self._display[1].destroy()
-            fields = Fields()
-            target = fields.vector(3, self.ti.f32, shape)
-            fields.finalize()
-            self._display = (shape, fields, target, np.zeros(shape + (3,), np.float32))
-        pixels = self._display[3]
+        if shape not in self._display:
+            if len(self._display) >= DISPLAY_SIZES:
+                oldest = next(iter(self._display))
+                self._display.pop(oldest)[0].destroy()
+            builder = ti.FieldsBuilder()
+            target = ti.Vector.field(3, ti.f32)
+            builder.dense(ti.ij, shape).place(target)
+            self._display[shape] = (builder.finalize(), target,
+                                    np.zeros(shape + (3,), np.float32))
+        _, target, pixels = self._display[shape]
         from ..frames import displayable
 
         pixels[PANEL_PIXELS:] = displayable(image[::-1]).transpose(1, 0, 2)
-        self._display[2].from_numpy(pixels)
-        self.canvas.set_image(self._display[2])
+        target.from_numpy(pixels)
+        self.canvas.set_image(target)
 
     def grab(self) -> np.ndarray:
         """What the view area shows, (H, W, 3) float, row 0 at the top (before `present`)."""
@@ -161,7 +164,5 @@ class Window:
             self.window.show()
 
     def close(self) -> None:
-        if self._display is not None:
-            self._display[1].destroy()
-            self._display = None
+        self._display = {}  # freed with the process: destroying them would recompile
         self.window.destroy()

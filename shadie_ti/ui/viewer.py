@@ -23,14 +23,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..ast_types import CompileError, render_all
+from ..pieces import PIECE_SECONDS
 from ..volumes4d.files import signature
 from .camera import Camera, Drag
 from .controls import Values
 from .progressive import Progressive, Shown
 from .watch import Watcher
-
-#: a whole image predicted to take longer than this is rendered in pieces
-PIECE_SECONDS = 0.25
 
 #: keys the viewer itself uses (parameter keys are letters)
 KEYS = {"Tab": "cycle", "Up": "up", "Down": "down", "Left": "left", "Right": "right",
@@ -114,8 +112,10 @@ class Viewer:
             return where
 
     def _load(self):
-        """Compile and load the shader, reusing datasets whose files have not changed, and
-        launch it once (compiles the kernel; a Taichi error shows here, not later)."""
+        """Compile and load the shader, reusing datasets whose files have not changed (and,
+        while the shader they came from is alive, their arrays on the device: nothing is
+        uploaded again), and make its kernel ready (`Shader.warm_up`: a Taichi error shows
+        here, not later)."""
         import shadie_ti
 
         datasets: dict[str, object] = dict(self.overrides)
@@ -132,7 +132,7 @@ class Viewer:
                                 max_memory=self.max_memory)
         for name, (key, sig) in keys.items():
             self.cache[key] = (sig, shader.datasets[name])
-        shader.render(1, 1)
+        shader.warm_up()
         return shader
 
     def _watched(self) -> list[Path]:

@@ -1,0 +1,130 @@
+"""Two costs of Taichi 1.7's Python front end, taken away without changing what it makes.
+
+Before Taichi compiles a kernel it transforms the Python AST of the kernel and of every
+`@ti.func` call in it (each call is inlined: transformed again). Measured on the shipped
+shaders, most of that transform (`Kernel.materialize`, paid on every compile and every
+load from the offline cache, in the Python thread) went to two things:
+
+1. `ASTTransformerContext.get_pos_info`, the source position of every node visited (the
+   text an error would show), wraps the source line and a caret line with a new
+   `textwrap.TextWrapper` each time: a third of the transform. Here the wrapping of a
+   line is remembered, and a line of at most 80 printable characters is not wrapped at
+   all (it would come back as it is, its trailing blanks dropped); the text is the same.
+2. `kernel_impl._get_tree_and_ctx` reads the function's source with `inspect` (the
+   tokenizer) and cleans it line by line for every call site: a fifth. Here the source
+   of each code object is read once; the tree is still parsed afresh for each call,
+   since the transform writes into it.
+
+`install()` applies both (idempotent), only to the Taichi minor version they were read
+from (pyproject.toml pins taichi < 1.8); tests/test_frontend_speedups.py holds the texts
+and the kernels equal to Taichi's own.
+"""
+
+from __future__ import annotations
+
+import ast
+import functools
+import inspect
+import textwrap
+
+TAICHI_VERSION = (1, 7)
+_WRAPPER = textwrap.TextWrapper(width=80)
+_installed = False
+
+
+@functools.lru_cache(maxsize=8192)
+def wrapped(text: str) -> tuple[str, ...]:
+    """`textwrap.TextWrapper(width=80).wrap(text)`, remembered."""
+    if len(text) <= 80 and text.isprintable():
+        stripped = text.rstrip()
+        return (stripped,) if stripped.strip() else ()
+    return tuple(_WRAPPER.wrap(text))
+
+
+def get_pos_info(self, node) -> str:
+    """`ASTTransformerContext.get_pos_info` of Taichi 1.7.4 with `wrapped` for its wraps."""
+    msg = (f'File "{self.file}", line {node.lineno + self.lineno_offset}, in '
+           f'{self.func.func.__name__}:\n')
+    col_offset = self.indent + node.col_offset
+    end_col_offset = self.indent + node.end_col_offset
+
+    def gen_line(code: str, hint: str) -> str:
+        hint += " " * (len(code) - len(hint))
+        code_lines, hint_lines = wrapped(code), wrapped(hint)
+        if not code_lines:
+            return "\n\n"
+        return "".join(c + "\n" + h + "\n" for c, h in zip(code_lines, hint_lines))
+
+    if node.lineno == node.end_lineno:
+        hint = " " * col_offset + "^" * (end_col_offset - col_offset)
+        return msg + gen_line(self.src[node.lineno - 1], hint)
+    if node.__class__.__name__ in ("For", "While", "FunctionDef", "If"):
+        end_lineno = max(node.body[0].lineno - 1, node.lineno)
+    else:
+        end_lineno = node.end_lineno
+    for i in range(node.lineno - 1, end_lineno):
+        line = self.src[i]
+        last = len(line)
+        while last > 0 and (line[last - 1].isspace() or not line[last - 1].isprintable()):
+            last -= 1
+        first = 0
+        while first < len(line) and (line[first].isspace() or not line[first].isprintable()):
+            first += 1
+        if i == node.lineno - 1:
+            hint = " " * col_offset + "^" * (last - col_offset)
+        elif i == node.end_lineno - 1:
+            hint = " " * first + "^" * (end_col_offset - first)
+        elif first < last:
+            hint = " " * first + "^" * (last - first)
+        else:
+            hint = ""
+        msg += gen_line(line, hint)
+    return msg
+
+
+@functools.lru_cache(maxsize=4096)
+def _source(code) -> tuple[str | None, list[str], int, str]:
+    """A code object's file, source lines (as Taichi cleans them), first line, and the
+    dedented text to parse."""
+    file = inspect.getsourcefile(code)
+    lines, start = inspect.getsourcelines(code)
+    src = [textwrap.fill(line, tabsize=4, width=9999) for line in lines]
+    return file, src, start, textwrap.dedent("\n".join(src))
+
+
+def _get_tree_and_ctx(self, excluded_parameters=(), is_kernel=True, arg_features=None,
+                      args=None, ast_builder=None, is_real_function=False):
+    """`kernel_impl._get_tree_and_ctx` of Taichi 1.7.4, the source read once per code."""
+    from taichi.lang.ast.ast_transformer_utils import ASTTransformerContext
+    from taichi.lang.kernel_impl import _get_global_vars
+
+    file, src, start_lineno, text = _source(self.func.__code__)
+    tree = ast.parse(text)
+    tree.body[0].decorator_list = []
+    global_vars = _get_global_vars(self.func)
+    if is_kernel or is_real_function:
+        # inject template parameters into globals
+        for i in self.template_slot_locations:
+            global_vars[self.arguments[i].name] = args[i]
+    return tree, ASTTransformerContext(
+        excluded_parameters=excluded_parameters, is_kernel=is_kernel, func=self,
+        arg_features=arg_features, global_vars=global_vars, argument_data=args,
+        src=list(src), start_lineno=start_lineno, file=file, ast_builder=ast_builder,
+        is_real_function=is_real_function)
+
+
+def install() -> bool:
+    """Put both in place in the Taichi this process imported; whether they are."""
+    global _installed
+    import taichi as ti
+    from taichi.lang import kernel_impl
+    from taichi.lang.ast import ast_transformer_utils
+
+    if _installed:
+        return True
+    if tuple(ti.__version__[:2]) != TAICHI_VERSION:
+        return False
+    ast_transformer_utils.ASTTransformerContext.get_pos_info = get_pos_info
+    kernel_impl._get_tree_and_ctx = _get_tree_and_ctx
+    _installed = True
+    return True
