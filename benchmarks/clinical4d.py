@@ -185,12 +185,20 @@ def _high_water_kib() -> int:
     return _status_kib("VmHWM")
 
 
+def _reset_high_water() -> int:
+    """Start the peak RSS (VmHWM) afresh at the RSS of now (Linux: /proc/self/clear_refs,
+    5), so the next peak read is a phase's own; the RSS of now, KiB."""
+    with open("/proc/self/clear_refs", "w", encoding="ascii") as f:
+        f.write("5")
+    return _status_kib("VmRSS")
+
+
 def child(datasets: dict[str, str], tiny: dict[str, str], width: int, frames: int,
           shader_path: str | None = None) -> dict:
-    """Load and render `tiny` (Taichi, LLVM, a kernel compiled: the base), then
-    `datasets`: the process's peak memory, the stored size and the frame times.
-    `data_peak` compares this with the same run on the tiny data, in another process: what
-    is left is what the data costs."""
+    """Load and render `tiny` (Taichi, LLVM, the kernels that stream data of its kind in:
+    compiled), then, each phase's peak RSS measured from its start (`_reset_high_water`):
+    load `datasets` (what the data cost: nothing is compiled), compile the kernel
+    (`Shader.warm_up`: not the data's), render. The stored size and the frame times."""
     import taichi as ti
 
     import shadie_ti
@@ -203,10 +211,15 @@ def child(datasets: dict[str, str], tiny: dict[str, str], width: int, frames: in
     warm = shadie_ti.load(path, arch="cpu", datasets=tiny)
     warm.render(width, width, time=0.0)
     warm.close()
-    base = _high_water_kib()
+    base = _reset_high_water()
     start = time.perf_counter()
     shader = shadie_ti.load(path, arch="cpu", datasets=datasets)
     loaded = time.perf_counter() - start
+    load_peak, after_load = _high_water_kib(), _status_kib("VmRSS")
+    start = time.perf_counter()
+    shader.warm_up()
+    compiled = time.perf_counter() - start
+    before_render = _reset_high_water()
     start = time.perf_counter()
     shader.render(width, width, time=0.0)
     first = time.perf_counter() - start
@@ -217,16 +230,28 @@ def child(datasets: dict[str, str], tiny: dict[str, str], width: int, frames: in
         start = time.perf_counter()
         shader.render(width, width, time=n * per_frame)
         nexts.append(time.perf_counter() - start)
-    peak = _high_water_kib()
+    render_peak = _high_water_kib()
     stored = 0
     for gpu in shader.context.datasets.values():
         if hasattr(gpu, "frame_stride"):
             itemsize = {ti.f16: 2, ti.i16: 2}.get(gpu.values.dtype, 4)
             stored += gpu.frame_stride * max(gpu.frames, 1) * itemsize
     shader.close()
-    return {"base_kib": base, "peak_kib": peak,
-            "stored_bytes": stored, "load_s": loaded, "first_frame_s": first,
-            "next_frame_s": nexts, "playback_fps": playback_fps(path, datasets, width)}
+    return {"base_kib": base, "load_peak_kib": load_peak, "after_load_kib": after_load,
+            "before_render_kib": before_render,
+            "render_peak_kib": render_peak, "stored_bytes": stored, "load_s": loaded,
+            "compile_s": compiled, "first_frame_s": first, "next_frame_s": nexts,
+            "playback_fps": playback_fps(path, datasets, width)}
+
+
+def data_costs(measured: dict) -> tuple[int, int]:
+    """From `child`'s figures, bytes: the load's peak beyond the base (the data), and the
+    peak of load and render together beyond the base, the compile left out (what the load
+    left resident, and the render's peak beyond what it started from)."""
+    load = (measured["load_peak_kib"] - measured["base_kib"]) * 1024
+    render = (measured["after_load_kib"] - measured["base_kib"]
+              + measured["render_peak_kib"] - measured["before_render_kib"]) * 1024
+    return load, max(load, render)
 
 
 def playback_fps(path: Path, datasets: dict[str, str], width: int, frames: int = 20) -> float:
@@ -248,19 +273,6 @@ def playback_fps(path: Path, datasets: dict[str, str], width: int, frames: int =
         return frames / (time.perf_counter() - start)
     finally:
         viewer.shader.close()
-
-
-def data_peak(datasets: dict[str, str], tiny: dict[str, str], other: dict[str, str],
-              width: int, shader: Path | None = None) -> tuple[int, int, dict]:
-    """The peak memory the data of `datasets` costs, and their stored size: two
-    processes that do the same (load and render `tiny`, then a dataset), one with
-    `datasets`, one with `other`, a tiny dataset of another shape (so its kernel is
-    compiled anew too, not found in the cache); every cost but the data's (Taichi, LLVM,
-    the kernels compiled, the copy kernels of new fields) is the same in both."""
-    big = measure_in_subprocess(datasets, tiny, width, 1, shader)
-    small = measure_in_subprocess(other, tiny, width, 1, shader)
-    return ((big["peak_kib"] - small["peak_kib"]) * 1024,
-            big["stored_bytes"] - small["stored_bytes"], big)
 
 
 def measure_in_subprocess(datasets: dict[str, str], tiny: dict[str, str], width: int,
@@ -308,7 +320,8 @@ def report(case: Case, times: dict[str, list[float]], measured: dict, command: s
         ratios = [a / b for a, b in zip(values, reference)]
         lines.append(f"| {name} | {np.median(values):.2f} s | {min(values):.2f} s | "
                      f"{min(ratios):.2f}-{max(ratios):.2f} x | {len(values)} |")
-    peak, stored = measured["data_peak"], measured["data_stored"]
+    _, peak = data_costs(measured)
+    stored = measured["stored_bytes"]
     lines += [
         "",
         "## Peak memory and frames (shaders/dose4d_cut.py, one subprocess)",
@@ -316,12 +329,13 @@ def report(case: Case, times: dict[str, list[float]], measured: dict, command: s
         "| figure | value |",
         "| --- | --- |",
         f"| raw size, float32 | {_mib(case.raw_bytes)} |",
-        f"| stored (fields, padded, float32) | {_mib(stored)} |",
-        f"| peak RSS the data cost (against the same run on a tiny case) | {_mib(peak)} "
-        f"({peak / stored:.2f} x stored, {peak / case.raw_bytes:.2f} x raw) |",
-        f"| peak RSS of the process, all in | {_mib(measured['peak_kib'] * 1024)} |",
-        f"| load (read and stream into the fields) | {measured['load_s']:.2f} s |",
-        f"| first frame at {measured['width']}x{measured['width']} (with the compile) | "
+        f"| stored (arrays, padded, float32) | {_mib(stored)} |",
+        f"| peak RSS of load and render beyond the process's base (the compile left out) | "
+        f"{_mib(peak)} ({peak / stored:.2f} x stored, {peak / case.raw_bytes:.2f} x raw) |",
+        f"| peak RSS of the process, all in | {_mib(measured['render_peak_kib'] * 1024)} |",
+        f"| load (read and stream into the arrays) | {measured['load_s']:.2f} s |",
+        f"| compile (no offline cache) | {measured['compile_s']:.2f} s |",
+        f"| first frame at {measured['width']}x{measured['width']} | "
         f"{measured['first_frame_s']:.2f} s |",
         f"| next frames (median of {len(measured['next_frame_s'])}) | "
         f"{np.median(measured['next_frame_s']):.2f} s |",
@@ -342,11 +356,7 @@ def run(phases: int, size: int, slices: int, width: int, rounds: int, out: Path,
         tiny = write_case(folder / "tiny", 2, 16, 8)
         times = load_times(case, rounds)
         measured = measure_in_subprocess(case.datasets(), tiny.datasets(), width)
-        other = write_case(folder / "other", 3, 12, 10)
-        small = measure_in_subprocess(other.datasets(), tiny.datasets(), width)
-        measured.update(width=width,
-                        data_peak=(measured["peak_kib"] - small["peak_kib"]) * 1024,
-                        data_stored=measured["stored_bytes"] - small["stored_bytes"])
+        measured.update(width=width)
         command = (f"python -m benchmarks.clinical4d --phases {phases} --size {size} "
                    f"--slices {slices} --width {width} --rounds {rounds}")
         text = report(case, times, measured, command)

@@ -1,22 +1,26 @@
-"""Peak memory of a load (docs/data.md, "Memory"): values stream from the file into the
-field a block at a time, so loading and rendering a 4D dataset needs at most 1.2 times
-what the fields store, beyond the process's fixed base.
+"""Peak memory of a load (docs/data.md, "Memory"): values stream from the file into their
+array a block at a time, so loading and rendering a 4D dataset needs at most 1.2 times
+what the arrays store, beyond the process's base.
 
-Each case runs twice, each in a subprocess of its own
-(`benchmarks.clinical4d.data_peak`: peak RSS is per process): load and render a tiny
-dataset, then the 4D dataset, or another tiny one of another shape. Both do the same
-but for the data (Taichi and LLVM, the kernels compiled with no offline cache, the copy
-kernels of new fields: several MiB each), so the difference of their peaks is what the
-data costs; 1 MiB is allowed for the allocator's rounding (one malloc arena, so the
-DICOM reads' threads do not add arenas of their own). No time is asserted.
+Each case runs in a subprocess of its own (`benchmarks.clinical4d.child`), on an empty
+cache (no offline cache): it loads and renders a tiny dataset of the same format and
+type first (Taichi and LLVM started, the kernels that stream such data in compiled), then
+measures each phase's own peak RSS from the phase's start (Linux resets the peak:
+/proc/self/clear_refs): the load of the 4D dataset, which compiles nothing, and the
+render after its kernel was compiled (`Shader.warm_up`, left out: a compile costs the
+same whatever the data). What is left is what the data cost; 1 MiB is allowed for the
+allocator's rounding (one malloc arena, so the DICOM reads' threads do not add arenas of
+their own). No time is asserted.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from benchmarks.clinical4d import data_peak, synthetic_ct
+from benchmarks.clinical4d import data_costs, measure_in_subprocess, synthetic_ct
 from shadie_ti.volumes4d.writers import uid, write_dicom_series, write_mha
 
 FRAMES, SIZE = 4, 96
@@ -50,22 +54,20 @@ def _write(folder, fmt: str, frames: int, size: int):
 
 @pytest.mark.parametrize("fmt, dtype", [("npy", "float32"), ("mha", "float16"),
                                         ("dicom", "int16")])
-def test_load_and_render_peak_is_within_1_2_of_the_stored_size(tmp_path, fmt, dtype,
-                                                               monkeypatch):
-    # what users run: Taichi's default configuration (conftest.py turns its advanced
-    # optimisations off for the tests, and unoptimised compiles peak higher)
-    monkeypatch.delenv("TI_ADVANCED_OPTIMIZATION", raising=False)
+def test_load_and_render_peak_is_within_1_2_of_the_stored_size(tmp_path, fmt, dtype):
+    if not Path("/proc/self/clear_refs").exists():
+        pytest.skip("the peak of a phase needs Linux's /proc/self/clear_refs")
     shader = tmp_path / "sum.py"
     options = "" if dtype == "float32" else f", dtype='{dtype}'"
     shader.write_text(SHADER.format(options=options), encoding="utf-8")
     big = _write(tmp_path / "big", fmt, FRAMES, SIZE)
     tiny = _write(tmp_path / "tiny", fmt, 2, 12)
-    other = _write(tmp_path / "other", fmt, 3, 10)
-    peak, stored, got = data_peak({"ct": str(big)}, {"ct": str(tiny)}, {"ct": str(other)}, 32,
-                                  shader=shader)
+    got = measure_in_subprocess({"ct": str(big)}, {"ct": str(tiny)}, 32, 1, shader)
+    load, peak = data_costs(got)
+    stored = got["stored_bytes"]
     itemsize = 4 if dtype == "float32" else 2
-    assert stored == (FRAMES * (SIZE + 4) ** 3 - 3 * 14 ** 3) * itemsize  # padded by 2
+    assert stored == FRAMES * (SIZE + 4) ** 3 * itemsize  # padded by 2
+    assert load <= 1.2 * stored + 2**20, (load / stored, got)
     assert peak <= 1.2 * stored + 2**20, (peak / stored, got)
-    # and the data are measured at all (less than stored where the field reuses memory
-    # the tiny load had freed)
-    assert peak >= 0.5 * stored, (peak / stored, got)
+    # and the data are measured at all
+    assert load >= 0.9 * stored, (load / stored, got)
