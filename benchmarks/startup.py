@@ -1,16 +1,35 @@
-"""Time from `shadie render` start to the written file, cold and with the caches warm.
+"""Time to picture: per shipped shader, `shadie render` as a user runs it, the Python API,
+and an edit in the viewer until the new picture shows.
 
-    python benchmarks/startup.py [SHADER] [--repeat 5] [--size 256x256]
+    python -m benchmarks.startup [--shaders mip tf ...] [--rounds 3] [--edits 20]
+                                 [--size 512] [--update-docs docs/benchmarks.md]
 
-Cold: empty generated-module and Taichi offline caches for every run (fresh
-SHADIE_CACHE_DIR and TI_OFFLINE_CACHE_FILE_PATH). Warm: the caches of one earlier
-run. Both read the same data; the default shader is shaders/mip.py on the sample
-data in data/ (written first if missing, with `shadie sample-data`).
+On the sample data (written to data/ first if missing), each figure a whole process's
+wall time unless it says otherwise, the shaders taking turns round by round:
+
+- **cold render**: `shadie render SHADER -o out.png --size 512x512` with empty caches
+  (a fresh SHADIE_CACHE_DIR and TI_OFFLINE_CACHE_FILE_PATH each run);
+- **warm render**: the same with the caches of an earlier run;
+- **API**: a Python process that runs `shadie_ti.load(SHADER)` and
+  `render(512, 512).save(...)`, warm caches, right after the warm render (their ratio
+  is taken round by round); inside it, the import, `load`, the first frame and the save
+  (the process without the interpreter's start);
+- **next frame**: in this process, after a load and a first frame, another frame at
+  another yaw;
+- **edit** (in this process, the viewer's step without a window): the shader saved with
+  one more line (`edit_marker = N.5`) `--edits` times in a row; from the save to the
+  first picture of the new shader, to its refined picture, and the longest step
+  (the window does not answer during a step); the first and the last edit's time;
+- **diagnostics**: a save with an undefined name until the viewer shows the error.
+
+Writes benchmarks/results/startup.md, and with `--update-docs` the "Time to picture"
+section of that page.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -20,41 +39,226 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+SHADERS = ("mip", "position", "implicit_phong", "tf", "tf_phong", "dose4d_cut",
+           "mip_tumour", "lung_phases", "dose_std", "lq_survival")
+API = """
+import json, sys, time
+start = time.perf_counter()
+import shadie_ti
+shader = shadie_ti.load(sys.argv[1], datasets=json.loads(sys.argv[3]))
+shader.render({w}, {h}).save(sys.argv[2])
+print(json.dumps({{"load_and_first": time.perf_counter() - start}}))
+"""
+SECTION = "## Time to picture"
 
 
-def run(command: list[str], env: dict[str, str]) -> float:
+def run(command: list[str], env: dict[str, str]) -> tuple[float, str]:
     start = time.perf_counter()
-    subprocess.run(command, check=True, env=env, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - start
+    done = subprocess.run(command, env=env, capture_output=True, text=True, check=True)
+    return time.perf_counter() - start, done.stdout
 
 
-def main() -> int:
+def caches(folder: Path) -> dict[str, str]:
+    return dict(os.environ, SHADIE_CACHE_DIR=str(folder / "shadie"),
+                TI_OFFLINE_CACHE_FILE_PATH=str(folder / "taichi"))
+
+
+def time_commands(shaders: list[str], data: Path, size: tuple[int, int], rounds: int,
+                  scratch: Path) -> dict[str, dict[str, list]]:
+    from benchmarks.sample import shipped_datasets
+
+    warm = caches(scratch / "warm")
+    out = scratch / "out.png"
+    found: dict[str, dict[str, list]] = {s: {"cold": [], "warm": [], "api": [], "ratio": [],
+                                             "inside": []} for s in shaders}
+    script = API.format(w=size[0], h=size[1])
+    for r in range(rounds + 1):  # round 0 fills the warm caches, uncounted
+        for stem in shaders:
+            path = ROOT / "shaders" / f"{stem}.py"
+            datasets = shipped_datasets(path, data)
+            overrides = [f"--data={name}={where}" for name, where in datasets.items()]
+            render = [sys.executable, "-m", "shadie_ti", "render", str(path), "-o", str(out),
+                      f"--size={size[0]}x{size[1]}", *overrides]
+            api = [sys.executable, "-c", script, str(path), str(out), json.dumps(datasets)]
+            cold, _ = run(render, caches(Path(tempfile.mkdtemp(dir=scratch))))
+            warm_render, _ = run(render, warm)
+            api_seconds, printed = run(api, warm)
+            if r == 0:
+                continue
+            entry = found[stem]
+            entry["cold"].append(cold)
+            entry["warm"].append(warm_render)
+            entry["api"].append(api_seconds)
+            entry["ratio"].append(warm_render / api_seconds)
+            entry["inside"].append(json.loads(printed.strip().splitlines()[-1]))
+            print(f"round {r} {stem}: cold {cold:.2f} s, warm {warm_render:.2f} s, API "
+                  f"{api_seconds:.2f} s", flush=True)
+    return found
+
+
+def edit_text(source: str, first_line: int, n: int) -> str:
+    lines = source.splitlines(keepends=True)
+    return "".join(lines[:first_line - 1] + [f"edit_marker = {n}.5\n"] + lines[first_line - 1:])
+
+
+def time_next_frame(stem: str, data: Path, size: tuple[int, int], rounds: int) -> list[float]:
+    """A frame after the first, in this process (`rounds` of them, at other yaws)."""
+    import shadie_ti
+    from benchmarks.sample import shipped_datasets
+
+    path = ROOT / "shaders" / f"{stem}.py"
+    shader = shadie_ti.load(path, datasets=shipped_datasets(path, data))
+    shader.render(*size)
+    times = []
+    for r in range(rounds):
+        start = time.perf_counter()
+        shader.render(*size, yaw=10.0 * (r + 1))
+        times.append(time.perf_counter() - start)
+    shader.close()
+    return times
+
+
+def time_edits(stem: str, data: Path, size: tuple[int, int], edits: int,
+               scratch: Path) -> dict[str, object]:
+    """The viewer on a copy of the shader, edited `edits` times, then broken three times."""
+    from benchmarks.sample import shipped_datasets
+    from shadie_ti.pipeline import compile as front_end
+    from shadie_ti.ui.viewer import Input, Viewer
+
+    original = ROOT / "shaders" / f"{stem}.py"
+    source = original.read_text(encoding="utf-8")
+    first = front_end(original).module.body[0].span.line
+    path = Path(tempfile.mkdtemp(dir=scratch)) / original.name
+    path.write_text(edit_text(source, first, 0), encoding="utf-8")
+    viewer = Viewer(path, datasets=shipped_datasets(original, data), size=size,
+                    log=lambda line: None)
+
+    def step() -> tuple[object, float]:
+        began = time.perf_counter()
+        shown = viewer.step(Input(size=size, now=time.monotonic()))
+        return shown, time.perf_counter() - began
+
+    while step()[0].state != "done":
+        pass
+    pictures, refined, longest = [], [], 0.0
+    for n in range(1, edits + 1):
+        old = viewer.shader
+        path.write_text(edit_text(source, first, n), encoding="utf-8")
+        saved = time.perf_counter()
+        picture = None
+        while True:
+            shown, took = step()
+            longest = max(longest, took)
+            if viewer.shader is not old:
+                picture = picture or time.perf_counter() - saved
+                if shown.state == "done":
+                    break
+            time.sleep(0.005)  # a window's frame
+        pictures.append(picture)
+        refined.append(time.perf_counter() - saved)
+    diagnostics = []
+    for n in range(3):
+        path.write_text(edit_text(source, first, 0) + f"undefined_{n} = nowhere{n}\n",
+                        encoding="utf-8")
+        saved = time.perf_counter()
+        while viewer.error is None or f"nowhere{n}" not in viewer.error:
+            step()
+            time.sleep(0.005)
+        diagnostics.append(time.perf_counter() - saved)
+    viewer.shader.close()
+    return {"pictures": pictures, "refined": refined, "longest": longest,
+            "diagnostics": diagnostics}
+
+
+def report(found: dict, edits: dict, size: tuple[int, int], command: str) -> str:
+    def span(values: list[float]) -> str:
+        return f"{min(values):.2f}-{max(values):.2f}"
+
+    w, h = size
+    lines = [
+        SECTION, "",
+        f"`{command}` on this machine ({os.cpu_count()} cores, the CPU); written by "
+        "benchmarks/startup.py, whose docstring says what each figure is. Medians of the "
+        "rounds, seconds; a ratio is taken round by round (min-max).", "",
+        f"| shader | cold render {w}x{h} | warm render | API process | render / API | "
+        "API, inside its process | next frame |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for stem, entry in found.items():
+        inside = entry["inside"]
+        lines.append(
+            f"| `{stem}.py` | {statistics.median(entry['cold']):.2f} | "
+            f"{statistics.median(entry['warm']):.2f} | {statistics.median(entry['api']):.2f} | "
+            f"{span(entry['ratio'])} | "
+            f"{statistics.median(i['load_and_first'] for i in inside):.2f} | "
+            f"{statistics.median(entry['next']):.2f} |")
+    if edits:
+        count = len(next(iter(edits.values()))["pictures"])
+        lines += [
+            "", f"Live edits in the viewer ({count} saves in a row, each a new kernel; "
+            f"{w}x{h} view):", "",
+            "| shader | save to new picture (median, max) | first / last edit | "
+            "save to refined picture | longest step (window not answering) | "
+            "save to error shown |",
+            "| --- | --- | --- | --- | --- | --- |",
+        ]
+        for stem, e in edits.items():
+            p = e["pictures"]
+            lines.append(
+                f"| `{stem}.py` | {statistics.median(p):.2f}, {max(p):.2f} | "
+                f"{p[0]:.2f} / {p[-1]:.2f} | {statistics.median(e['refined']):.2f} | "
+                f"{e['longest']:.2f} | {max(e['diagnostics']):.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def update_docs(page: Path, text: str) -> None:
+    """Replace the page's section (to the next `## `) with `text`, or append it."""
+    old = page.read_text(encoding="utf-8")
+    if SECTION in old:
+        head, rest = old.split(SECTION, 1)
+        tail = rest[rest.find("\n## "):] if "\n## " in rest else ""
+        new = head + text.rstrip("\n") + "\n" + tail
+    else:
+        new = old.rstrip("\n") + "\n\n" + text
+    page.write_text(new, encoding="utf-8")
+
+
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("shader", nargs="?", default=str(ROOT / "shaders" / "mip.py"))
-    parser.add_argument("--repeat", type=int, default=5)
-    parser.add_argument("--size", default="256x256")
-    args = parser.parse_args()
-    shadie = [sys.executable, "-m", "shadie_ti"]
-    if not (ROOT / "data" / "head_ct.npy").exists() and not (ROOT / "data" / "head_ct").exists():
-        subprocess.run(shadie + ["sample-data", str(ROOT / "data")], check=True)
-    out = Path(tempfile.mkdtemp(prefix="shadie-startup-")) / "frame.png"
-    command = shadie + ["render", args.shader, "-o", str(out), "--size", args.size]
+    parser.add_argument("--shaders", nargs="+", default=list(SHADERS))
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--edits", type=int, default=20, help="0: no viewer edits")
+    parser.add_argument("--size", type=int, default=512)
+    parser.add_argument("--data", type=Path, default=ROOT / "data")
+    parser.add_argument("--update-docs", type=Path)
+    args = parser.parse_args(argv)
+    sys.path.insert(0, str(ROOT))
+    from benchmarks.sample import ensure_sample_data
 
-    def fresh_env() -> dict[str, str]:
-        caches = tempfile.mkdtemp(prefix="shadie-caches-")
-        return dict(os.environ, SHADIE_CACHE_DIR=f"{caches}/shadie",
-                    TI_OFFLINE_CACHE_FILE_PATH=f"{caches}/taichi")
+    ensure_sample_data(args.data)
+    size = (args.size, args.size)
+    with tempfile.TemporaryDirectory(prefix="shadie-startup-") as folder:
+        scratch = Path(folder)
+        found = time_commands(args.shaders, args.data, size, args.rounds, scratch)
+        os.environ.update(caches(scratch / "warm"))  # the kernels of the renders above
+        from shadie_ti.runtime import init_taichi
 
-    cold = [run(command, fresh_env()) for _ in range(args.repeat)]
-    warm_env = fresh_env()
-    run(command, warm_env)
-    warm = [run(command, warm_env) for _ in range(args.repeat)]
-    bare = [run([sys.executable, "-c", "import taichi"], dict(os.environ))
-            for _ in range(args.repeat)]
-    print(f"# {Path(args.shader).name} at {args.size}, median of {args.repeat}")
-    print(f"cold (empty caches):   {statistics.median(cold):6.2f} s")
-    print(f"warm (caches filled):  {statistics.median(warm):6.2f} s")
-    print(f"`import taichi` alone: {statistics.median(bare):6.2f} s")
+        init_taichi("cpu")
+        for stem in args.shaders:
+            found[stem]["next"] = time_next_frame(stem, args.data, size, args.rounds)
+        edits = {}
+        for stem in args.shaders if args.edits else ():
+            edits[stem] = time_edits(stem, args.data, size, args.edits, scratch)
+            print(f"edits {stem}: {edits[stem]}", flush=True)
+    command = "python -m benchmarks.startup " + " ".join(
+        a for a in (argv if argv is not None else sys.argv[1:]) if a != "--update-docs"
+        and not a.endswith(".md"))
+    text = report(found, edits, size, command.strip())
+    out = ROOT / "benchmarks" / "results" / "startup.md"
+    out.write_text(text, encoding="utf-8")
+    print(text)
+    if args.update_docs:
+        update_docs(args.update_docs, text)
     return 0
 
 

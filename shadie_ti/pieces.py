@@ -5,11 +5,13 @@ and Ctrl-C, SIGTERM or a viewer's next event wait at most for the piece in fligh
 (`Shader.render_in_pieces`). The pieces are sized by what a pixel costs now:
 
 1. the kernel is compiled (or loaded from the offline cache) and made ready by a launch
-   over no pixels, which is not timed; a second empty launch gives the `overhead` of a
+   over no pixels, which is not timed; a piece of no pixels gives the `overhead` of a
    launch;
-2. the centre pixel's ray, about the longest through the box, is timed alone: its cost
-   spread over the threads that run a piece (`parallel`) is the `floor` of the estimate,
-   the cost per pixel of a piece of pixels as dear as the centre;
+2. the centre of the image, whose rays are about the longest through the box, is timed
+   in blocks of 1, 4x4, 16x16 and 64x64 pixels (`centre_blocks`), until a block takes
+   `PROBE_SECONDS`, well above the timer's noise, or covers the image: its cost per pixel
+   is the `floor` of the estimate. A first pixel of a second stops there: a dear shader
+   costs one pixel to measure, a cheap one a few milliseconds;
 3. each piece is as large as `budget` allows at the estimate, the measured cost per pixel
    of the piece before it (never below the floor), growing at most `GROWTH` times a
    piece: the estimate follows the measured cost down to the floor as well as up;
@@ -28,6 +30,10 @@ from dataclasses import dataclass
 PIECE_SECONDS = 0.25
 #: how many times a piece may be larger than the one before it
 GROWTH = 4
+#: seconds a centre block must take for its cost per pixel to be the floor (step 2)
+PROBE_SECONDS = 0.01
+#: sides of the centre blocks timed, in turn (step 2)
+PROBE_SIDES = (1, 4, 16, 64)
 
 
 @dataclass
@@ -49,7 +55,9 @@ class PieceSizer:
         self.cost = max(self.cost, self.floor)
 
     def size(self) -> int:
-        pixels = max(1, int((self.budget - self.overhead) / self.cost))
+        # at least half the budget for pixels: one slow empty launch must not make every
+        # piece one pixel
+        pixels = max(1, int(max(self.budget - self.overhead, self.budget / 2) / self.cost))
         return min(pixels, GROWTH * self.last) if self.last else pixels
 
     def record(self, seconds: float, pixels: int) -> None:
@@ -58,9 +66,15 @@ class PieceSizer:
         self.last = pixels
 
 
-def centre_floor(seconds: float, overhead: float, parallel: int) -> float:
-    """The floor of `PieceSizer`: the centre ray's cost, shared by `parallel` threads."""
-    return max(seconds - overhead, 0.0) / max(parallel, 1)
+def centre_blocks(width: int, height: int) -> Iterator[tuple[tuple[int, int], tuple[int, int]]]:
+    """((top, bottom), (left, right)) of the centre blocks of step 2, each clipped to the
+    image, the last one the first that covers it."""
+    for side in PROBE_SIDES:
+        top, left = max(height // 2 - side // 2, 0), max(width // 2 - side // 2, 0)
+        rows, cols = (top, min(top + side, height)), (left, min(left + side, width))
+        yield rows, cols
+        if rows == (0, height) and cols == (0, width):
+            return
 
 
 Piece = tuple[tuple[int, int], tuple[int, int]]

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .pieces import PIECE_SECONDS, PieceSizer, centre_floor, pieces
+from .pieces import PIECE_SECONDS, PROBE_SECONDS, PieceSizer, centre_blocks, pieces
 from .pipeline import compile as compile_shader
 from .volumes4d import read_dataset
 from .volumes4d.dataset import Dataset, DataWarning, Options
@@ -52,11 +52,6 @@ def framing_distance(box_lo, box_hi, width: int, height: int, fov: float = DEFAU
     aspect = width / height
     # yaw 0 looks along +y: the near face is at depth d - half_y, spanning x across, z up
     return float(half[1] + max(half[0] / (fill * tan * aspect), half[2] / (fill * tan)))
-
-
-#: pixels a GPU launch computes at once, for sizing pieces (`pieces.centre_floor`): not
-#: measured (no GPU here); pieces then follow their measured cost
-GPU_PARALLEL = 4096
 
 
 class Stopped(Exception):
@@ -127,7 +122,7 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
 
     from .to_taichi.frontend_speedups import install
 
-    install()  # Taichi's front end without two of its costs (to_taichi/frontend_speedups.py)
+    install()  # Taichi's front end without three of its costs (frontend_speedups.py)
     if _taichi_arch is None and ti.lang.impl.get_runtime().prog is not None:
         _taichi_arch = _adopt_callers_runtime(ti, arch)
     if _taichi_arch is not None:
@@ -261,8 +256,10 @@ class Shader:
             raise ShaderRuntimeError(f"{path}: error: {err}") from None
         #: launches of the render kernel so far (tests count them: pieces, warm-ups)
         self.launches = 0
-        #: seconds of an empty launch, once the kernel is ready (`warm_up`)
-        self._overhead: float | None = None
+        #: whether the kernel is compiled and ready (`warm_up`)
+        self._ready = False
+        #: the Taichi kernels made for this shader's kernel so far (`compile_count`)
+        self._built: list = []
         self._float_values = np.zeros(max(floats, 1), np.float32)
         self._int_values = np.zeros(max(ints, 1), np.int32)
         try:
@@ -288,10 +285,17 @@ class Shader:
 
     @property
     def compile_count(self) -> int:
-        """How many times a Taichi kernel was built for this shader (cache loads included)."""
+        """How many times a Taichi kernel was built for this shader (cache loads included):
+        each kernel Taichi made for a launch counts once, so one made again (Taichi drops
+        every compiled kernel of the process when an SNode tree is destroyed) counts."""
+        self._note_built()
+        return self._earlier_compiles + len(self._built)
+
+    def _note_built(self) -> None:
         primal = getattr(self.kernel, "_primal", None)
-        return self._earlier_compiles + (len(primal.compiled_kernels) if primal is not None
-                                         else 0)
+        for made in (primal.compiled_kernels.values() if primal is not None else ()):
+            if not any(made is seen for seen in self._built):
+                self._built.append(made)
 
     def param_values(self, overrides: Mapping[str, object] | None = None
                      ) -> dict[str, ParamValue]:
@@ -386,7 +390,8 @@ class Shader:
             before.release()
             self.context.rebind()
             self._earlier_compiles = self.compile_count
-            self._overhead = None
+            self._built = []
+            self._ready = False
             self.kernel = self.module.build(self.context)
         else:
             before.take(after)
@@ -404,19 +409,25 @@ class Shader:
         that Ctrl-C, SIGTERM or `stop()` (a callable asked between pieces: True raises
         `Stopped`) take effect within about that: a running Taichi kernel cannot be
         interrupted. The kernel is made ready first (compiled or loaded: `warm_up`), then
-        the pieces are sized by what a pixel costs now (`pieces.py`: the centre ray timed
-        alone sets the floor, each piece's measured cost the next one's size). The image
-        equals `render`'s."""
+        the pieces are sized by what a pixel costs now (`pieces.py`: blocks of the image's
+        centre timed in turn set the floor, each piece's measured cost the next one's
+        size). The image equals `render`'s."""
         import time as _time
 
         image = self._begin(width, height, **kwargs)
         out = np.empty((height, width, 4), np.float32)
-        overhead = self.warm_up()
+        self.warm_up()
         began = _time.perf_counter()
-        self._launch_region(image, out, (height // 2, height // 2 + 1),
-                            (width // 2, width // 2 + 1))
-        floor = centre_floor(_time.perf_counter() - began, overhead, self._parallel())
-        self.context.counters.fill(0)  # the centre pixel is counted with its piece
+        self._launch_region(image, out, (0, 0), (0, 0))  # a piece of no pixels
+        overhead = _time.perf_counter() - began
+        for rows, cols in centre_blocks(width, height):
+            began = _time.perf_counter()
+            self._launch_region(image, out, rows, cols)
+            spent = _time.perf_counter() - began
+            floor = max(spent - overhead, 0.0) / ((rows[1] - rows[0]) * (cols[1] - cols[0]))
+            if spent >= PROBE_SECONDS:
+                break
+        self.context.counters.fill(0)  # the centre's pixels are counted with their pieces
         sizer = PieceSizer(budget, overhead, floor)
         done = 0
         for rows, cols in pieces(width, height, sizer):
@@ -444,11 +455,11 @@ class Shader:
         `rows=(top, bottom)` and `cols=(left, right)` render only that part of the
         width x height image (`rgba` of shape (bottom - top, right - left, 4)): the same
         pixels as the full image has there, for rendering a frame in pieces."""
-        top, bottom = rows if rows is not None else (0, max(height, 1))
-        left, right = cols if cols is not None else (0, max(width, 1))
         image = self._begin(width, height, yaw=yaw, pitch=pitch, distance=distance, fov=fov,
                             pan=pan, view=view, time=time, params=params,
                             background=background)
+        top, bottom = rows if rows is not None else (0, height)
+        left, right = cols if cols is not None else (0, width)
         if not 0 <= top < bottom <= height:
             raise ValueError(f"rows must be within 0..{height} and not empty, not {rows!r}")
         if not 0 <= left < right <= width:
@@ -457,27 +468,13 @@ class Shader:
         self._launch_region(image, out, (top, bottom), (left, right), offset=(top, left))
         return self._finish(image, out)
 
-    def warm_up(self) -> float:
+    def warm_up(self) -> None:
         """Compile the kernel (or load it from the offline cache) and make it ready, by a
-        launch over no pixels; the seconds an empty launch takes, measured once."""
-        import time as _time
-
-        if self._overhead is None:
+        launch over no pixels (once)."""
+        if not self._ready:
             self._check_open()
-            empty = np.empty((0, 1, 4), np.float32)
-            self._launch(empty)  # compiles: not timed
-            began = _time.perf_counter()
-            self._launch(empty)
-            self._overhead = _time.perf_counter() - began
-        return self._overhead
-
-    def _parallel(self) -> int:
-        """Pixels a launch computes at once: the CPU's threads, or a GPU's many."""
-        if self.arch != "cpu":
-            return GPU_PARALLEL
-        import taichi as ti
-
-        return max(int(ti.lang.impl.current_cfg().cpu_max_num_threads), 1)
+            self._launch(np.empty((0, 1, 4), np.float32))
+            self._ready = True
 
     def _check_open(self) -> None:
         if self._fields is None:
@@ -512,8 +509,14 @@ class Shader:
         region = CAMERA_SLOTS["region"]
         image.camera[region:region + 4] = (rows[0], cols[0], image.height, image.width)
         self.context.camera.from_numpy(image.camera)
-        self._launch(out[rows[0] - offset[0]:rows[1] - offset[0],
-                         cols[0] - offset[1]:cols[1] - offset[1]])
+        view = out[rows[0] - offset[0]:rows[1] - offset[0],
+                   cols[0] - offset[1]:cols[1] - offset[1]]
+        if view.flags.c_contiguous:  # whole rows, or a run of one row: written in place
+            self._launch(view)
+        else:
+            block = np.empty(view.shape, np.float32)
+            self._launch(block)
+            view[...] = block
 
     def _finish(self, image: _Image, out: np.ndarray) -> Frame:
         from .frames import not_finite
@@ -666,6 +669,7 @@ class Shader:
         except ti.TaichiCompilationError as err:
             raise ShaderRuntimeError(_taichi_error_at_shader_line(err, Path(self.name),
                                                                   self.module)) from err
+        self._note_built()
 
 
 @dataclass

@@ -5,7 +5,6 @@ hypothesis runs derandomized, so a run is reproducible; locally it explores new
 examples each time.
 """
 
-import gc
 import os
 
 import pytest
@@ -36,16 +35,6 @@ SLOWEST_FIRST = ("test_fuzz.py", "test_fuzz_renders.py", "test_skipping.py", "te
 def pytest_collection_modifyitems(session, config, items):
     rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files kept whole
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _collect_earlier_shaders():
-    """Shaders an earlier module left to the garbage collector are freed before this
-    module's own are made: freeing a shader destroys its Taichi SNode trees, and Taichi
-    then drops every kernel compiled in the process (`SNodeTree.destroy`), so a later
-    render would compile again and a test's `compile_count` would move."""
-    gc.collect()
-    yield
 
 
 def pytest_addoption(parser):

@@ -66,6 +66,27 @@ def test_renders_never_recompile(mip, tmp_path):
     assert shader.compile_count == count
 
 
+def test_closing_a_shader_frees_its_arrays_and_no_other_kernel(mip, tmp_path):
+    """A shader's data are Taichi ndarrays that nothing else holds once it is closed, and
+    closing it leaves another shader's compiled kernel alone (an SNode tree freed made
+    Taichi drop every compiled kernel of the process)."""
+    import gc
+    import weakref
+
+    mip.render(8, 8, view="z")
+    kernel = next(iter(mip.kernel._primal.compiled_kernels.values()))
+    rng = np.random.default_rng(2)
+    other = load_shader(tmp_path, MIP, {"vol": rng.random((24, 20, 16), np.float32)})
+    other.render(8, 8)
+    arrays = [weakref.ref(ref.array) for ref in other.context._refs]
+    other.close()
+    del other
+    gc.collect()
+    assert [ref() for ref in arrays] == [None] * len(arrays)
+    mip.render(8, 8, view="z")
+    assert next(iter(mip.kernel._primal.compiled_kernels.values())) is kernel
+
+
 # ---------------------------------------------------------------------- compositing
 
 SHAPE = (32, 28, 30)

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+import shadie_ti
 from shadie_ti import cli
 from shadie_ti.ui.camera import ORBIT_DEGREES, PITCH_LIMIT, ZOOM_RATE
 from shadie_ti.ui.controls import Values
@@ -246,6 +247,34 @@ def test_a_compile_error_keeps_the_last_shader_and_fixing_it_clears(own_viewer, 
     # values that still exist are kept (thr too, though its default changed)
     assert viewer.values.values["gain"] == 4 and viewer.values.values["thr"] == 0.5
     assert viewer.shader.params["thr"].default == 0.7
+
+
+def test_a_reload_compiles_once_and_uploads_nothing(own_viewer, folder):
+    """The edited shader takes the arrays of the one it replaces (same files: the same
+    `Dataset`s), compiles one kernel, and closing the old shader leaves them to it."""
+    viewer = own_viewer
+    old = viewer.shader
+    old_kernel = next(iter(old.kernel._primal.compiled_kernels.values()))
+    (folder / "view.py").write_text(SHADER.replace("linspace(0.0, 1.0, 40)",
+                                                   "linspace(0.0, 1.0, 41)"))
+    assert viewer.reload()
+    new = viewer.shader
+    assert new.compile_count == 1
+    assert new.context.datasets["vol"] is old.context.datasets["vol"]
+    assert new.context.datasets["vol"].users == 1  # the old shader was closed
+    got = run_until_done(viewer, Input(SIZE, now=3.0)).image
+    assert new.compile_count == 1
+    fresh = shadie_ti.load(folder / "view.py")  # its own arrays, from the file
+    assert fresh.context.datasets["vol"] is not new.context.datasets["vol"]
+    np.testing.assert_array_equal(got, fresh.render(*SIZE, **viewer.camera.render_kwargs())
+                                  .rgba)
+    kernel = next(iter(new.kernel._primal.compiled_kernels.values()))
+    assert kernel is not old_kernel
+    fresh.close()
+    # closing a shader left the other's compiled kernel as it was (no SNode tree freed)
+    new.render(4, 4)
+    assert next(iter(new.kernel._primal.compiled_kernels.values())) is kernel
+    assert new.compile_count == 1
 
 
 def test_the_watcher_reloads_on_save(own_viewer, folder):

@@ -275,6 +275,8 @@ class GpuDataset:
         except BaseException:
             self.arrays.destroy()  # what a read that failed midway had made
             raise
+        finally:
+            self.__dict__.pop("_sink", None)  # it holds the array: freed with `arrays` only
         self.outside = float(options.outside if options.outside is not None else low)
         #: bounds on every value a query of this dataset returns (docs: empty-space skipping)
         lo, hi = widen(np.array([min(low, self.outside)]), np.array([max(high, self.outside)]))

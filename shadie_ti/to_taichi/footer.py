@@ -13,6 +13,10 @@ launch, so moving the camera never recompiles. Imports Taichi only.
 
 import taichi as ti
 
+from .frontend_speedups import install
+
+install()  # before the definitions below: `kernel_impl._inside_class` is asked by each
+
 # `x: ti.template()` tells Taichi how to pass an argument; it is no type mypy knows
 # (pyproject.toml turns that check off for the modules of Taichi functions)
 vec3 = ti.math.vec3

@@ -1,4 +1,4 @@
-"""Two costs of Taichi 1.7's Python front end, taken away without changing what it makes.
+"""Three costs of Taichi 1.7's Python front end, taken away without changing what it makes.
 
 Before Taichi compiles a kernel it transforms the Python AST of the kernel and of every
 `@ti.func` call in it (each call is inlined: transformed again). Measured on the shipped
@@ -14,22 +14,29 @@ load from the offline cache, in the Python thread) went to two things:
    tokenizer) and cleans it line by line for every call site: a fifth. Here the source
    of each code object is read once; the tree is still parsed afresh for each call,
    since the transform writes into it.
+3. `kernel_impl._inside_class`, asked by every `@ti.func` and `@ti.kernel` as it is
+   defined (is the decorator's caller a class body?), reads the caller's line with
+   `inspect.getframeinfo`, which looks the module up among all loaded ones: 3 ms a
+   definition, 0.4 s to import the query library. Here the line is read with
+   `linecache` from the frame's own file, the line `getframeinfo` reads.
 
-`install()` applies both (idempotent), only to the Taichi minor version they were read
-from (pyproject.toml pins taichi < 1.8); tests/test_frontend_speedups.py holds the texts
-and the kernels equal to Taichi's own.
+`install()` applies the three (idempotent), only to the Taichi minor version they were
+read from (pyproject.toml pins taichi < 1.8); tests/test_frontend_speedups.py holds the
+texts, the answers and the kernels equal to Taichi's own.
 """
 
 from __future__ import annotations
 
 import ast
 import functools
-import inspect
+import linecache
+import sys
 import textwrap
 
 TAICHI_VERSION = (1, 7)
 _WRAPPER = textwrap.TextWrapper(width=80)
-_installed = False
+#: Taichi's own functions, as they were before `install` (the tests compare with them)
+ORIGINALS: dict[str, object] = {}
 
 
 @functools.lru_cache(maxsize=8192)
@@ -83,11 +90,13 @@ def get_pos_info(self, node) -> str:
 
 
 @functools.lru_cache(maxsize=4096)
-def _source(code) -> tuple[str | None, list[str], int, str]:
-    """A code object's file, source lines (as Taichi cleans them), first line, and the
-    dedented text to parse."""
-    file = inspect.getsourcefile(code)
-    lines, start = inspect.getsourcelines(code)
+def _source(code, func) -> tuple[str | None, list[str], int, str]:
+    """The file, source lines (as Taichi cleans them), first line, and the dedented text to
+    parse of `func`, whose code is `code` (the key), read as Taichi reads them."""
+    from taichi.lang._wrap_inspect import getsourcefile, getsourcelines
+
+    file = getsourcefile(func)
+    lines, start = getsourcelines(func)
     src = [textwrap.fill(line, tabsize=4, width=9999) for line in lines]
     return file, src, start, textwrap.dedent("\n".join(src))
 
@@ -98,7 +107,7 @@ def _get_tree_and_ctx(self, excluded_parameters=(), is_kernel=True, arg_features
     from taichi.lang.ast.ast_transformer_utils import ASTTransformerContext
     from taichi.lang.kernel_impl import _get_global_vars
 
-    file, src, start_lineno, text = _source(self.func.__code__)
+    file, src, start_lineno, text = _source(self.func.__code__, self.func)
     tree = ast.parse(text)
     tree.body[0].decorator_list = []
     global_vars = _get_global_vars(self.func)
@@ -113,18 +122,33 @@ def _get_tree_and_ctx(self, excluded_parameters=(), is_kernel=True, arg_features
         is_real_function=is_real_function)
 
 
+def inside_class(level_of_class_stackframe: int) -> bool:
+    """`kernel_impl._inside_class` of Taichi 1.7.4, the caller's line read by `linecache`."""
+    from taichi.lang.kernel_impl import _KERNEL_CLASS_STACKFRAME_STMT_RES
+
+    try:
+        frame = sys._getframe(level_of_class_stackframe)
+    except ValueError:
+        return False
+    line = linecache.getline(frame.f_code.co_filename, frame.f_lineno).strip()
+    return any(pattern.match(line) for pattern in _KERNEL_CLASS_STACKFRAME_STMT_RES)
+
+
 def install() -> bool:
-    """Put both in place in the Taichi this process imported; whether they are."""
-    global _installed
+    """Put the three in place in the Taichi this process imported; whether they are."""
     import taichi as ti
     from taichi.lang import kernel_impl
     from taichi.lang.ast import ast_transformer_utils
 
-    if _installed:
+    if ORIGINALS:
         return True
     if tuple(ti.__version__[:2]) != TAICHI_VERSION:
         return False
-    ast_transformer_utils.ASTTransformerContext.get_pos_info = get_pos_info
+    context = ast_transformer_utils.ASTTransformerContext
+    ORIGINALS.update(get_pos_info=context.get_pos_info,
+                     get_tree_and_ctx=kernel_impl._get_tree_and_ctx,
+                     inside_class=kernel_impl._inside_class)
+    context.get_pos_info = get_pos_info
     kernel_impl._get_tree_and_ctx = _get_tree_and_ctx
-    _installed = True
+    kernel_impl._inside_class = inside_class
     return True

@@ -46,6 +46,10 @@ This module imports Taichi and nothing of the compiler. It must not use
 
 import taichi as ti
 
+from .frontend_speedups import install
+
+install()  # before the definitions below: `kernel_impl._inside_class` is asked by each
+
 vec2 = ti.math.vec2
 vec3 = ti.math.vec3
 vec4 = ti.math.vec4

@@ -14,7 +14,7 @@ from ..volumes4d.files import signature
 
 
 class Watcher:
-    def __init__(self, paths: list[Path], interval: float = 0.4):
+    def __init__(self, paths: list[Path], interval: float = 0.2):
         self.interval = interval
         self.watch(paths)
 

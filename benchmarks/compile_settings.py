@@ -1,0 +1,144 @@
+"""Taichi's advanced optimisations on and off: compile time and frame time of each shipped
+shader, side by side in one process; and Taichi's front end with its own functions and
+with `to_taichi/frontend_speedups.py`.
+
+    python -m benchmarks.compile_settings [--shaders mip tf ...] [--rounds 5] [--size 512]
+
+The two kernels of a shader are built in this process, one with
+`advanced_optimization` on and one off (Taichi reads the setting when it compiles a
+kernel), with no offline cache, so each compile is a whole one: its time is the first
+launch (`Shader.warm_up`). Then frames of both at `--size` squared (yaw 30, T 0.3), in
+turn, round by round, and the ratio of their times each round. The pictures of the two
+are compared too. Last, the transform of each shader's kernel into Taichi's IR
+(`Kernel.ensure_compiled`), with Taichi's own front-end functions and with ours, in turn,
+3 rounds. Writes benchmarks/results/compile_settings.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--shaders", nargs="+")
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--size", type=int, default=512)
+    parser.add_argument("--data", type=Path, default=ROOT / "data")
+    args = parser.parse_args(argv)
+    sys.path.insert(0, str(ROOT))
+    import taichi as ti
+
+    import shadie_ti
+    from benchmarks.sample import ensure_sample_data, shipped_datasets
+    from shadie_ti.runtime import init_taichi
+
+    ensure_sample_data(args.data)
+    ti.init(arch=ti.cpu, offline_cache=False, fast_math=False, log_level=ti.WARN)
+    init_taichi("cpu")
+    config = ti.lang.impl.current_cfg()
+    stems = args.shaders or sorted(p.stem for p in (ROOT / "shaders").glob("*.py"))
+    view = {"yaw": 30.0, "time": 0.3}
+    rows = []
+    for stem in stems:
+        path = ROOT / "shaders" / f"{stem}.py"
+        shaders, compiles = {}, {}
+        for optimised in (False, True):
+            config.advanced_optimization = optimised
+            shader = shadie_ti.load(path, datasets=shipped_datasets(path, args.data))
+            start = time.perf_counter()
+            shader.warm_up()
+            compiles[optimised] = time.perf_counter() - start
+            shaders[optimised] = shader
+        config.advanced_optimization = False
+        frames: dict[bool, list[float]] = {False: [], True: []}
+        for _ in range(args.rounds):
+            for optimised, shader in shaders.items():
+                start = time.perf_counter()
+                shader.render(args.size, args.size, **view)
+                frames[optimised].append(time.perf_counter() - start)
+        ratios = [a / b for a, b in zip(frames[False], frames[True])]
+        off, on = (shaders[o].render(128, 128, **view).rgba for o in (False, True))
+        same = "identical" if np.array_equal(off, on, equal_nan=True) else \
+            f"within {np.nanmax(np.abs(off - on)):.1g}"
+        rows.append(f"| `{stem}.py` | {compiles[False]:.2f} / {compiles[True]:.2f} | "
+                    f"{statistics.median(frames[False]):.3f} / "
+                    f"{statistics.median(frames[True]):.3f} | "
+                    f"{min(ratios):.2f}-{max(ratios):.2f} | {same} |")
+        print(rows[-1], flush=True)
+        for shader in shaders.values():
+            shader.close()
+    front = front_end_rows(stems, args.data)
+    text = "\n".join([
+        "# Taichi's advanced optimisations: off (the default) / on",
+        "",
+        f"`python -m benchmarks.compile_settings --rounds {args.rounds} --size {args.size}` "
+        "on this machine's CPU; written by benchmarks/compile_settings.py. Seconds; frame "
+        f"times at {args.size}x{args.size} are medians of {args.rounds} rounds, the ratio "
+        "off/on taken round by round.",
+        "",
+        "| shader | compile, off / on | frame, off / on | frame off / on, by round | "
+        "pictures |",
+        "| --- | --- | --- | --- | --- |",
+        *rows, "",
+        "## The front end's transform: Taichi's functions / frontend_speedups.py",
+        "",
+        "| shader | transform, Taichi's / ours (median of 3) | ours / Taichi's, by round |",
+        "| --- | --- | --- |",
+        *front, ""])
+    out = ROOT / "benchmarks" / "results" / "compile_settings.md"
+    out.write_text(text, encoding="utf-8")
+    print(text)
+    return 0
+
+
+def front_end_rows(stems: list[str], data: Path, rounds: int = 3) -> list[str]:
+    """The transform (`ensure_compiled`) of each shader's kernel, Taichi's front-end
+    functions and ours taking turns."""
+    from taichi.lang import kernel_impl
+    from taichi.lang.ast import ast_transformer_utils
+
+    import shadie_ti
+    from benchmarks.sample import shipped_datasets
+    from shadie_ti.to_taichi import frontend_speedups as fs
+
+    def use(ours: bool) -> None:
+        context = ast_transformer_utils.ASTTransformerContext
+        context.get_pos_info = fs.get_pos_info if ours else fs.ORIGINALS["get_pos_info"]
+        kernel_impl._get_tree_and_ctx = (fs._get_tree_and_ctx if ours
+                                         else fs.ORIGINALS["get_tree_and_ctx"])
+
+    rows = []
+    try:
+        for stem in stems:
+            path = ROOT / "shaders" / f"{stem}.py"
+            times: dict[bool, list[float]] = {False: [], True: []}
+            for _ in range(rounds):
+                for ours in (False, True):
+                    use(ours)
+                    shader = shadie_ti.load(path, datasets=shipped_datasets(path, data))
+                    start = time.perf_counter()
+                    shader.kernel._primal.ensure_compiled(
+                        np.zeros((0, 1, 4), np.float32), *shader.context.arrays)
+                    times[ours].append(time.perf_counter() - start)
+                    shader.close()
+            ratios = [a / b for a, b in zip(times[True], times[False])]
+            rows.append(f"| `{stem}.py` | {statistics.median(times[False]):.2f} s / "
+                        f"{statistics.median(times[True]):.2f} s | "
+                        f"{min(ratios):.2f}-{max(ratios):.2f} |")
+            print(rows[-1], flush=True)
+    finally:
+        use(True)
+    return rows
+
+
+if __name__ == "__main__":
+    sys.exit(main())

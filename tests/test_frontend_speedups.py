@@ -1,0 +1,75 @@
+"""The three costs of Taichi's front end taken away (shadie_ti/to_taichi/frontend_speedups.py)
+give what Taichi's own functions give: the same position texts, the same trees and
+source, the same answer to "is this defined in a class body". Every other test compiles
+its kernels with them in place."""
+
+from __future__ import annotations
+
+import ast
+import textwrap
+
+from hypothesis import given
+from hypothesis import strategies as st
+
+import shadie_ti.to_taichi.lib  # noqa: F401 - installs the speedups, as every render does
+from shadie_ti.to_taichi import frontend_speedups as fs
+from shadie_ti.to_taichi import lib
+
+LINE = st.text(alphabet=" \tab^()=,.:#é\x0b", max_size=140)
+
+
+@given(LINE)
+def test_wrapped_is_textwraps_wrap(text):
+    assert list(fs.wrapped(text)) == textwrap.TextWrapper(width=80).wrap(text)
+
+
+def _contexts(function):
+    """Taichi's tree and context of a `@ti.func`, by Taichi's own function and ours."""
+    func = function.func
+    theirs = fs.ORIGINALS["get_tree_and_ctx"](func, is_kernel=False)
+    ours = fs._get_tree_and_ctx(func, is_kernel=False)
+    return theirs, ours
+
+
+def test_the_tree_and_source_are_taichis():
+    assert fs.ORIGINALS, "installed at the import of the query library"
+    for function in (lib.chunk_range, lib._cubic, lib.phong, lib.linspace_count):
+        (tree, ctx), (tree2, ctx2) = _contexts(function)
+        assert ast.dump(tree) == ast.dump(tree2)
+        assert (ctx.src, ctx.file, ctx.lineno_offset) == (ctx2.src, ctx2.file,
+                                                          ctx2.lineno_offset)
+
+
+def test_the_position_of_every_node_is_taichis():
+    original = fs.ORIGINALS["get_pos_info"]
+    checked = 0
+    for function in (lib.chunk_range, lib._cubic_gradient, lib.iv_div, lib.frame_pair):
+        (tree, ctx), _ = _contexts(function)
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.stmt, ast.expr)):
+                assert fs.get_pos_info(ctx, node) == original(ctx, node)
+                checked += 1
+    assert checked > 500
+
+
+def _ask(check):
+    """`check` asked as `func` asks it (three frames up: the caller of the decorator)."""
+    return (lambda: check(3))()
+
+
+def _base(answers: list, *found: bool) -> type:
+    answers.extend(found)
+    return object
+
+
+def test_inside_class_is_taichis():
+    original = fs.ORIGINALS["inside_class"]
+    answers: list[bool] = []
+
+    class Probe(_base(answers, _ask(fs.inside_class), _ask(original))):  # a class line
+        here = (_ask(fs.inside_class), _ask(original))  # a line of a class body
+
+    assert answers == [True, True]
+    assert Probe.here[0] == Probe.here[1]
+    assert _ask(fs.inside_class) is _ask(original) is False
+    assert fs.inside_class(10_000) is False  # no such frame

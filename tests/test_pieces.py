@@ -1,0 +1,65 @@
+"""An image in pieces (shadie_ti/pieces.py, `Shader.render_in_pieces`): sized by what a
+pixel costs now, not by the compile. Launches are counted, never timed: a 512x512 image of
+a cheap shader takes a handful of launches, however long its kernel took to compile."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shadie_ti.pieces import GROWTH, PieceSizer, centre_blocks, pieces
+
+from .render_helpers import load_shader
+
+MIP = """\
+vol = data3d('vol.npy')
+m = 0.0
+for t in linspace(0, 1, 48):
+    m = max(m, linear_query_3d(vol, (1 - t) * S + t * E))
+return m
+"""
+
+
+def test_pieces_cover_the_image_once_in_order():
+    sizer = PieceSizer(budget=1.0, overhead=0.0, floor=1.0 / 7)  # 7 pixels a piece
+    seen = np.zeros((5, 16), int)
+    order = []
+    for (top, bottom), (left, right) in pieces(16, 5, sizer):
+        seen[top:bottom, left:right] += 1
+        order.append((top, left))
+        sizer.record(0.0, (bottom - top) * (right - left))  # cheaper than the floor
+    assert (seen == 1).all()
+    assert order == sorted(order)
+
+
+def test_the_estimate_follows_the_cost_down_and_up():
+    sizer = PieceSizer(budget=0.25, overhead=0.001, floor=1e-6)
+    first = sizer.size()
+    assert first == int(0.249 / 1e-6)
+    sizer.record(10.0, 100)  # a piece 1000 times dearer than expected: a hundredth
+    assert sizer.size() == int(0.249 / (9.999 / 100))
+    sizer.record(0.001 + 2e-4, 2)  # cheap again: grows, at most GROWTH times a piece
+    assert sizer.size() == GROWTH * 2
+    for _ in range(20):
+        sizer.record(0.001 + 1e-7 * sizer.size(), sizer.size())
+    assert sizer.size() == first  # back to the floor's size, not below it
+
+
+def test_centre_blocks_grow_around_the_centre_until_they_cover_the_image():
+    assert list(centre_blocks(512, 512)) == [((256, 257), (256, 257)), ((254, 258), (254, 258)),
+                                             ((248, 264), (248, 264)), ((224, 288), (224, 288))]
+    assert list(centre_blocks(5, 3)) == [((1, 2), (2, 3)), ((0, 3), (0, 4)), ((0, 3), (0, 5))]
+
+
+def test_a_512_image_of_a_cheap_shader_takes_a_handful_of_launches(tmp_path):
+    """The bug this guards: the first piece timed the compile, and every later piece was
+    one pixel (262,144 launches for 512x512)."""
+    rng = np.random.default_rng(3)
+    shader = load_shader(tmp_path, MIP, {"vol": rng.random((32, 32, 32), np.float32)})
+    assert shader.launches == 0
+    frame = shader.render_in_pieces(512, 512, yaw=20)
+    assert shader.launches <= 24, shader.launches
+    # the pieces make the image one launch makes
+    np.testing.assert_array_equal(frame.rgba, shader.render(512, 512, yaw=20).rgba)
+    before = shader.launches
+    shader.render_in_pieces(512, 512, yaw=40)
+    assert shader.launches - before <= 20, shader.launches - before  # compiled: no warm-up
