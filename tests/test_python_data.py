@@ -14,6 +14,8 @@ string.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -408,17 +410,32 @@ def test_set_data_remakes_prefilter_4d_and_table_data():
             array.flat[0], array.flat[-1] = 0.0, 1.0
         return {"vol": vol, "lung": lung, "tf": tf}
 
+    def coefficient_range(volume):
+        """The range of the B-spline coefficients a prefiltered dataset stores (SciPy, as
+        map_coordinates(mode='nearest') extends the grid): what its bounds come from."""
+        from scipy.ndimage import spline_filter
+
+        padded = np.pad(volume.astype(np.float64), 12, mode="edge")
+        inner = spline_filter(padded, order=3, mode="nearest")[12:-12, 12:-12, 12:-12]
+        inner = inner.astype(np.float32)
+        return float(inner.min()), float(inner.max())
+
     first, second = data(1), data(2)
     shader = shadie_ti.compile_source(source, datasets=first)
     shader.render(20, 16, yaw=20)
     count = shader.compile_count
-    for name in ("vol", "lung", "tf"):
+    (old_lo, old_hi), (new_lo, new_hi) = (coefficient_range(d["vol"]) for d in (first, second))
+    reads_range = "dataset_range" in Path(shader.module.__file__).read_text(encoding="utf-8")
+    # the kernel compiles the coefficients' whole range in: a wider one rebuilds it
+    wider = reads_range and not (new_lo >= old_lo and new_hi <= old_hi)
+    assert shader.set_data("vol", second["vol"]) is wider
+    for name in ("lung", "tf"):
         assert shader.set_data(name, second[name]) is False
     fresh = shadie_ti.compile_source(source, datasets=second)
     for f in (0.0, 0.7, 1.5):
         np.testing.assert_array_equal(shader.render(20, 16, yaw=20, params={"f": f}).rgba,
                                       fresh.render(20, 16, yaw=20, params={"f": f}).rgba)
-    assert shader.compile_count == count
+    assert shader.compile_count == count + wider
 
 
 def test_set_data_recompiles_where_a_compiled_value_changes():

@@ -57,11 +57,13 @@ def test_brick_ranges_bound_every_footprint(method):
     volume = rng.normal(0.0, 100.0, (21, 16, 9)).astype(np.float32)
     volume[3, 4, 5] = np.nan
     volume[20, 15, 8] = np.inf
+    volume[10, 2, 2] = 2e38  # beyond lib.BOUND_LIMIT: an interpolation may overflow
     got = brick_ranges(volume, FOOTPRINTS[method])
     lo, hi = oracle_ranges(volume, FOOTPRINTS[method])
-    unknown = np.isnan(lo) | np.isnan(hi)
-    assert unknown.any()
-    np.testing.assert_array_equal(got[unknown], [[-np.inf, np.inf]] * int(unknown.sum()))
+    # NaN, infinity or a magnitude past the limit in the footprint: unknown, (NaN, NaN)
+    unknown = ~(np.maximum(np.abs(lo), np.abs(hi)) < lib.BOUND_LIMIT)
+    assert np.isnan(lo).any() and np.isinf(hi).any() and (np.abs(hi) == np.float32(2e38)).any()
+    assert np.isnan(got[unknown]).all() and not np.isnan(got[~unknown]).any()
     known = ~unknown
     assert (got[..., 0][known] <= lo[known]).all() and (got[..., 1][known] >= hi[known]).all()
     # and tight: widened by the documented slack, no more

@@ -32,6 +32,7 @@ tables by a kernel on the array (NumPy on the host frames with frames on demand)
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence, Set
 
 import numpy as np
@@ -203,11 +204,14 @@ def brick_ranges(volume: np.ndarray, footprint: tuple[int, int],
 
 def finished_ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Per-brick extremes (NaN where the footprint holds NaN) as `brick_ranges` gives
-    them: NaN made the whole line, each range widened (`widen`); (..., 2)."""
-    unknown = np.isnan(lo) | np.isnan(hi)
-    lo = np.where(unknown, -np.inf, lo)
-    hi = np.where(unknown, np.inf, hi)
-    return np.stack(widen(lo, hi), axis=-1)
+    them, each range widened (`widen`); (..., 2). A footprint whose values are not all
+    finite, or reach `lib.BOUND_LIMIT` in magnitude, is unknown: (NaN, NaN), which bounds
+    nothing (an interpolation there may give NaN: inf - inf, an overflowing b - a)."""
+    with np.errstate(invalid="ignore"):
+        unknown = ~(np.maximum(np.abs(lo), np.abs(hi)) < lib.BOUND_LIMIT)  # NaN: unknown
+    out = np.stack(widen(np.where(unknown, 0, lo), np.where(unknown, 0, hi)), axis=-1)
+    out[unknown] = np.nan
+    return out
 
 
 def widen(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -257,8 +261,9 @@ class GpuDataset:
                 streamed = self._store_volume(source)
                 self.warnings = streamed.warnings
                 (low, high), non_finite = streamed.value_range, streamed.non_finite
-                if options.prefilter:
-                    non_finite = self._prefilter(source.dtype)
+                data_low = low
+                if options.prefilter:  # the array holds coefficients: what queries read
+                    low, high, non_finite = self._prefilter(source.dtype)
                 by_footprint: dict[tuple[int, int], BrickTable] = {}
                 for footprint in table_footprints(tables):  # ranges per frame, by a kernel
                     ranges = np.stack([self._sink.brick_ranges(frame, footprint)
@@ -270,19 +275,26 @@ class GpuDataset:
                 if options.prefilter and dataset.dims == 3:
                     values = bspline_coefficients(values, frames=dataset.frames)
                 low, high = dataset.value_range
+                data_low = low
                 non_finite = not np.isfinite(values).all()
+                if not non_finite and values.size:  # the coefficients, where prefiltered
+                    low, high = float(np.min(values)), float(np.max(values))
                 self._store_table(dataset, values)
         except BaseException:
             self.arrays.destroy()  # what a read that failed midway had made
             raise
         finally:
             self.__dict__.pop("_sink", None)  # it holds the array: freed with `arrays` only
-        self.outside = float(options.outside if options.outside is not None else low)
-        #: bounds on every value a query of this dataset returns (docs: empty-space skipping)
-        lo, hi = widen(np.array([min(low, self.outside)]), np.array([max(high, self.outside)]))
-        self.range_all = (float(lo[0]), float(hi[0]))
-        if non_finite:
-            self.range_all = (-np.inf, np.inf)
+        #: the value outside the box: by default the data's minimum (not the coefficients')
+        self.outside = float(options.outside if options.outside is not None else data_low)
+        #: bounds on every value a query of this dataset returns, the outside value
+        #: included (docs/compiled.md, empty-space skipping): unknown, (NaN, NaN), where a
+        #: stored value or the outside value is not finite or reaches `lib.BOUND_LIMIT`
+        lo, hi = finished_ranges(np.array([min(low, self.outside)]),
+                                 np.array([max(high, self.outside)]))[0]
+        if non_finite or math.isnan(self.outside):
+            lo = hi = np.nan
+        self.range_all = (float(lo), float(hi))
         #: scene -> voxel coordinates, 3x4, as Python floats: a compile-time constant
         self.to_voxel = None if to_voxel is None else tuple(
             tuple(float(np.float32(v)) for v in row) for row in np.asarray(to_voxel))
@@ -378,15 +390,19 @@ class GpuDataset:
             self.slot_of.from_numpy(slot_of)
         return uploaded
 
-    def _prefilter(self, dtype: np.dtype) -> bool:
+    def _prefilter(self, dtype: np.dtype) -> tuple[float, float, bool]:
         """`prefilter=True`: each frame's B-spline coefficients in place of its values (read
-        back, filtered, written again); whether any coefficient is not finite."""
-        non_finite = False
+        back, filtered, written again); the coefficients' range (they overshoot the
+        data's: a box of ones in zeros has coefficients from -0.68 to 2.55) and whether
+        any coefficient is not finite."""
+        low, high, non_finite = math.inf, -math.inf, False
         for frame, volume in enumerate(self._sink.frames_back()):
             coefficients = bspline_coefficients(volume, frames=0).astype(dtype)
             non_finite |= not np.isfinite(coefficients).all()
+            low = min(low, float(np.min(coefficients)))
+            high = max(high, float(np.max(coefficients)))
             self._sink.write(frame, 0, 0, coefficients)
-        return non_finite
+        return low, high, non_finite
 
 
 class FieldSink:

@@ -87,7 +87,16 @@ def to_rgba(value, result: ti.template(), background):
         rgba = vec4(value[0] + (1.0 - alpha) * background[0],
                     value[1] + (1.0 - alpha) * background[1],
                     value[2] + (1.0 - alpha) * background[2], alpha)
-    return rgba
+    return positive_zeros(rgba)
+
+
+@ti.func
+def positive_zeros(rgba):
+    """-0.0 as +0.0 (everything else as it is): an image holds no negative zero. A zero's
+    sign shows nowhere, and it depends on the order of operations (max(-0.0, 0.0) keeps
+    its first operand), so two renders that agree on every value agree on every bit
+    (docs/compiled.md, "What exact means"). Written as a select: Taichi folds x + 0.0."""
+    return ti.select(rgba == 0.0, vec4(0.0), rgba)
 
 
 @ti.func

@@ -69,6 +69,9 @@ MACRO_BRICK_BITS = BRICK_BITS + MACRO_BITS
 #: to hold every value an interpolation of its voxels can round to (64 taps of f32 with
 #: weights that sum to 1 within a few ulp, and a blend of two frames)
 RANGE_SLACK = 1e-4
+#: values of this magnitude or more bound nothing (`fields.finished_ranges`): between
+#: +-1e38 an interpolation's b - a stays below float32's largest value, 3.4e38
+BOUND_LIMIT = 1e38
 INF = float("inf")
 NAN = float("nan")
 #: the annotation of a generated kernel's array parameters (any element type and shape:
@@ -561,31 +564,31 @@ def chunk_advance(faces, spacing, end):
 @ti.func
 def _table_range(table: ti.template(), frame, lo, hi):
     """Minimum and maximum of `table` over the bricks lo..hi: one brick, the usual case,
-    or a few (at most 2 per axis; more proves nothing)."""
+    or a few (at most 2 per axis; more proves nothing: unknown). An unknown brick makes
+    the union unknown."""
     nb = ti.static(table.bricks)
     base = frame * ti.static(nb[0] * nb[1] * nb[2])
     r = vec2(0.0)
     if all(lo == hi):
         r = table.values[base + (lo[0] * nb[1] + lo[1]) * nb[2] + lo[2]]
     elif (hi - lo).max() > 1:
-        r = vec2(-INF, INF)
+        r = iv_unknown()
     else:
         r = vec2(INF, -INF)
         for a in range(lo[0], hi[0] + 1):
             for b in range(lo[1], hi[1] + 1):
                 for c in range(lo[2], hi[2] + 1):
-                    entry = table.values[base + (a * nb[1] + b) * nb[2] + c]
-                    r = vec2(ti.min(r[0], entry[0]), ti.max(r[1], entry[1]))
+                    r = iv_hull(r, table.values[base + (a * nb[1] + b) * nb[2] + c])
     return r
 
 
 @ti.func
 def _one_brick_range(table: ti.template(), frame, lo, hi):
-    """`_table_range` of a macro table: one macro brick (the usual case), or the whole
-    line (a chunk that rounding let reach into the next one proves nothing). No loops:
-    cheaper to compile, and a macro chunk almost always lies in one macro brick."""
+    """`_table_range` of a macro table: one macro brick (the usual case), or unknown (a
+    chunk that rounding let reach into the next one proves nothing). No loops: cheaper
+    to compile, and a macro chunk almost always lies in one macro brick."""
     nb = ti.static(table.bricks)
-    r = vec2(-INF, INF)
+    r = iv_unknown()
     if all(lo == hi):
         r = table.values[frame * ti.static(nb[0] * nb[1] * nb[2])
                          + (lo[0] * nb[1] + lo[1]) * nb[2] + lo[2]]
@@ -608,8 +611,8 @@ def chunk_range(vol: ti.template(), table: ti.template(), macro: ti.template(), 
     r = _level_table_range(table, macro, level, ti.cast(pair[0], ti.i32), lo, hi)
     if ti.static(vol.frames > 0):
         if pair[2] != 0.0:
-            r2 = _level_table_range(table, macro, level, ti.cast(pair[1], ti.i32), lo, hi)
-            r = vec2(ti.min(r[0], r2[0]), ti.max(r[1], r2[1]))
+            r = iv_hull(r, _level_table_range(table, macro, level, ti.cast(pair[1], ti.i32),
+                                              lo, hi))
     all_inside = inside
     if not all_inside:
         all_inside = inside_box(vol, first) and inside_box(vol, last)
@@ -630,39 +633,54 @@ def _level_table_range(table: ti.template(), macro: ti.template(), level, frame,
 
 @ti.func
 def with_outside(vol: ti.template(), r):
-    """The interval r joined with the dataset's outside value."""
-    outside = ti.static(vol.outside)
-    return vec2(ti.min(r[0], outside), ti.max(r[1], outside))
+    """The interval r joined with the dataset's outside value (unknown when it is NaN)."""
+    return iv_hull(r, iv_point(ti.static(vol.outside)))
 
 
 @ti.func
 def dataset_range(vol: ti.template()):
-    """Bounds on every value any query of the dataset returns (outside value included)."""
+    """Bounds on every value any query of the dataset returns (outside value included):
+    unknown where a value is not finite or may overflow an interpolation
+    (`fields.GpuDataset.range_all`)."""
     return vec2(ti.static(vol.range_all[0]), ti.static(vol.range_all[1]))
 
 
-# Interval arithmetic on vec2(lo, hi). Each bound is computed by the same f32 operation
-# as the value it bounds (IEEE operations are monotone), so the bounds hold for the f32
-# values the samples compute. A bound that cannot be had (0 * inf, a divisor interval
-# that holds 0) is the whole line, (-inf, inf), which proves nothing.
+# Interval arithmetic on vec2(lo, hi): every value v a sample computes there satisfies
+# lo <= v <= hi, and none is NaN. Each bound is computed by the same f32 operation as the
+# value it bounds (IEEE operations are monotone), so the bounds hold for the f32 values
+# the samples compute. Where a value may be NaN (0 * inf, inf - inf, inf / inf, x / 0,
+# the square root of a negative, a NaN operand, data that are not finite) the interval
+# is unknown: (NaN, NaN), which every operation passes on (`_nan_min`, `_nan_max`: Taichi's
+# min and max return the operand that is not NaN) and every comparison of a skip
+# condition fails on, so a chunk with such a bound is always evaluated.
+
+@ti.func
+def _nan_min(a, b):
+    return ti.select(ti.math.isnan(a) or ti.math.isnan(b), NAN, ti.min(a, b))
+
+
+@ti.func
+def _nan_max(a, b):
+    return ti.select(ti.math.isnan(a) or ti.math.isnan(b), NAN, ti.max(a, b))
+
 
 @ti.func
 def iv_point(x):
     v = ti.cast(x, ti.f32)
-    return vec2(v, v)
+    return iv_checked(vec2(v, v))
 
 
 @ti.func
-def iv_whole():
-    return vec2(-INF, INF)
+def iv_unknown():
+    return vec2(NAN, NAN)
 
 
 @ti.func
 def iv_checked(r):
-    """A NaN bound (inf - inf) becomes the whole line."""
+    """A NaN bound (inf - inf, 0 * inf) makes the interval unknown."""
     out = r
-    if not (r[0] == r[0] and r[1] == r[1]):
-        out = iv_whole()
+    if ti.math.isnan(r[0]) or ti.math.isnan(r[1]):
+        out = iv_unknown()
     return out
 
 
@@ -684,28 +702,28 @@ def iv_neg(a):
 @ti.func
 def iv_mul(a, b):
     p, q, r, s = a[0] * b[0], a[0] * b[1], a[1] * b[0], a[1] * b[1]
-    return iv_checked(vec2(ti.min(ti.min(p, q), ti.min(r, s)),
-                           ti.max(ti.max(p, q), ti.max(r, s))))
+    return iv_checked(vec2(_nan_min(_nan_min(p, q), _nan_min(r, s)),
+                           _nan_max(_nan_max(p, q), _nan_max(r, s))))
 
 
 @ti.func
 def iv_div(a, b):
-    out = iv_whole()
+    out = iv_unknown()
     if b[0] > 0.0 or b[1] < 0.0:
         p, q, r, s = a[0] / b[0], a[0] / b[1], a[1] / b[0], a[1] / b[1]
-        out = iv_checked(vec2(ti.min(ti.min(p, q), ti.min(r, s)),
-                              ti.max(ti.max(p, q), ti.max(r, s))))
+        out = iv_checked(vec2(_nan_min(_nan_min(p, q), _nan_min(r, s)),
+                              _nan_max(_nan_max(p, q), _nan_max(r, s))))
     return out
 
 
 @ti.func
 def iv_min(a, b):
-    return vec2(ti.min(a[0], b[0]), ti.min(a[1], b[1]))
+    return iv_checked(vec2(_nan_min(a[0], b[0]), _nan_min(a[1], b[1])))
 
 
 @ti.func
 def iv_max(a, b):
-    return vec2(ti.max(a[0], b[0]), ti.max(a[1], b[1]))
+    return iv_checked(vec2(_nan_max(a[0], b[0]), _nan_max(a[1], b[1])))
 
 
 @ti.func
@@ -725,7 +743,7 @@ def iv_clamp(x, lo, hi):
 
 @ti.func
 def iv_sqrt(a):
-    out = iv_whole()
+    out = iv_unknown()
     if a[0] >= 0.0:
         out = vec2(ti.sqrt(a[0]), ti.sqrt(a[1]))
     return out
@@ -743,7 +761,7 @@ def iv_ceil(a):
 
 @ti.func
 def iv_hull(a, b):
-    return vec2(ti.min(a[0], b[0]), ti.max(a[1], b[1]))
+    return iv_checked(vec2(_nan_min(a[0], b[0]), _nan_max(a[1], b[1])))
 
 
 @ti.func
@@ -759,24 +777,36 @@ def iv_select(always, never, a, b):
 
 @ti.func
 def iv_at_least(m):
-    """What m can become by `m = max(m, x)` updates: [m, inf]."""
-    return vec2(m, INF)
+    """What m can become by `m = max(m, x)` updates: [m, inf] (unknown for a NaN m, which
+    the first update replaces)."""
+    return iv_checked(vec2(m, INF))
 
 
 @ti.func
 def iv_at_most(m):
-    return vec2(-INF, m)
+    return iv_checked(vec2(-INF, m))
 
 
 @ti.func
 def iv_after_max(m, e):
     """What m can be after `m = max(m, x)` for x in e."""
-    return vec2(m, ti.max(m, e[1]))
+    return iv_checked(vec2(m, _nan_max(m, e[1])))
 
 
 @ti.func
 def iv_after_min(m, e):
-    return vec2(ti.min(m, e[0]), m)
+    return iv_checked(vec2(_nan_min(m, e[0]), m))
+
+
+@ti.func
+def not_negative_zero(x):
+    """x is not -0.0: adding a zero to it gives it back, bit for bit (-0.0 + 0.0 is +0.0)."""
+    return x != 0.0 or ti.bit_cast(x, ti.i32) == 0
+
+
+@ti.func
+def not_positive_zero(x):
+    return x != 0.0 or ti.bit_cast(x, ti.i32) != 0
 
 
 @ti.func

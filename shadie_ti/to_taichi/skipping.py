@@ -372,12 +372,9 @@ class _Analysis:
             return False
         current = self.emitter.expr(stmt.target)
         op = stmt.value.op  # type: ignore[union-attr]
-        if op == "max":
-            unchanged = _compare(_bound(bounds, 1), ast.LtE(), current)
-            after = _lib("iv_after_max", current, bounds)
-        else:
-            unchanged = _compare(_bound(bounds, 0), ast.GtE(), current)
-            after = _lib("iv_after_min", current, bounds)
+        unchanged = _unbeaten(op, _bound(bounds, 1 if op == "max" else 0), current,
+                              _is_name(stmt.value.left, stmt.target.id))  # type: ignore
+        after = _lib("iv_after_max" if op == "max" else "iv_after_min", current, bounds)
         if not saturating:
             return unchanged
         return _or(unchanged, self.unchanged_result(self.temp(after)))
@@ -392,15 +389,19 @@ class _Analysis:
         return _compare(_bound(value, 0), ast.Eq(), _bound(value, 1))
 
     def neutral_update(self, stmt: n.AugAssign, scope: _Scope) -> Cond:
-        """`x += e` changes nothing when e is exactly 0, `x *= e` when e is exactly 1."""
+        """`x += e` changes nothing when e is exactly 0 and x is not -0.0 (-0.0 + 0.0 is
+        +0.0; `x -= e` likewise), `x *= e` when e is exactly 1."""
         if stmt.target.type != FLOAT or not isinstance(stmt.target, n.Name):
             return False
         neutral = {"+": 0.0, "-": 0.0, "*": 1.0, "/": 1.0}.get(stmt.op)
         bounds = self.number(stmt.value, scope) if neutral is not None else None
         if bounds is None:
             return False
-        return _and(_compare(_bound(bounds, 0), ast.Eq(), ast.Constant(neutral)),
-                    _compare(_bound(bounds, 1), ast.Eq(), ast.Constant(neutral)))
+        exact = _and(_compare(_bound(bounds, 0), ast.Eq(), ast.Constant(neutral)),
+                     _compare(_bound(bounds, 1), ast.Eq(), ast.Constant(neutral)))
+        if neutral == 0.0:
+            exact = _and(exact, _lib("not_negative_zero", self.emitter.expr(stmt.target)))
+        return exact
 
     # ------------------------------------------------------------------ values (step 1)
 
@@ -563,6 +564,20 @@ def _comparison(op: str, a: ast.expr, b: ast.expr) -> tuple[Cond, Cond]:
                  _compare(lo_a, ast.Eq(), lo_b))
     apart = _or(_compare(hi_a, ast.Lt(), lo_b), _compare(hi_b, ast.Lt(), lo_a))
     return (equal, apart) if op == "==" else (apart, equal)
+
+
+def _unbeaten(op: str, bound: ast.expr, current: ast.expr, first: bool) -> ast.expr:
+    """`m = max(m, e)` (op 'max', `first`: m is the first operand) leaves m's bits as they
+    are when e's upper `bound` is below m, or equal to it and the tie keeps m: Taichi's
+    max keeps its first operand on a tie (and a NaN e leaves m), so with m first a tie
+    at a non-zero m is m itself, and one at zero too unless m is -0.0 (where CUDA's max
+    orders -0.0 below +0.0); with m second, only a non-zero tie is m. `min` likewise."""
+    strict, loose = (ast.Lt(), ast.LtE()) if op == "max" else (ast.Gt(), ast.GtE())
+    sign_kept = _lib("not_negative_zero" if op == "max" else "not_positive_zero", current)
+    tie_kept = sign_kept if first else _compare(current, ast.NotEq(), ast.Constant(0.0))
+    return ast.BoolOp(ast.And(), [_compare(bound, loose, current),
+                                  ast.BoolOp(ast.Or(), [_compare(bound, strict, current),
+                                                        tie_kept])])
 
 
 def _is_name(e: n.Expr, name: str) -> bool:

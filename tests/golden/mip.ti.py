@@ -59,7 +59,7 @@ def build(_ctx):
             _s_iv19 = _sl.iv_point(0.0)  # shader line 6
             _s_iv20 = _sl.iv_point(1.0)  # shader line 6
             _s_iv21 = _sl.iv_clamp(_s_iv18, _s_iv19, _s_iv20)  # shader line 6
-            if _s_iv13[1] <= u_m or _s_iv21[0] == _s_iv21[1]:  # shader line 6
+            if _s_iv13[1] <= u_m and (_s_iv13[1] < u_m or _sl.not_negative_zero(u_m)) or _s_iv21[0] == _s_iv21[1]:  # shader line 6
                 _s_k10 = _s_end11  # shader line 6
                 continue  # shader line 6
             if _s_level12 != 0:  # shader line 6
