@@ -10,12 +10,10 @@ data of several kinds.
 
 from __future__ import annotations
 
-import os
 import textwrap
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 import shadie_ti
 
