@@ -49,10 +49,13 @@ docs: $(STAMP)
 
 # A long fuzzing run of the compiler (tests/test_fuzz.py): 100,000 cases through the front end
 # and the code generator, 500 of them rendered; FUZZ_CASES, FUZZ_RENDERS, FUZZ_SEED change it.
+# Then the differential search of empty-space skipping (tests/test_skip_exact.py): 400 random
+# shaders on random data rendered with skipping and without, bit for bit (SKIP_FUZZ_EXAMPLES).
 .PHONY: fuzz
 fuzz: $(STAMP)
 	FUZZ_CASES=$${FUZZ_CASES:-100000} FUZZ_RENDERS=$${FUZZ_RENDERS:-500} \
 		$(PY) -m pytest -q -s tests/test_fuzz.py tests/test_fuzz_renders.py
+	SKIP_FUZZ_EXAMPLES=$${SKIP_FUZZ_EXAMPLES:-400} $(PY) -m pytest -q -s tests/test_skip_exact.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

@@ -44,8 +44,10 @@ from ..volumes4d.stream import (
     FrameSource,
     Slices,
     Streamed,
+    overflow_words,
     raw_source,
     stream_into,
+    to_storage,
     turn_into,
 )
 from . import lib
@@ -395,13 +397,18 @@ class GpuDataset:
         back, filtered, written again); the coefficients' range (they overshoot the
         data's: a box of ones in zeros has coefficients from -0.68 to 2.55) and whether
         any coefficient is not finite."""
-        low, high, non_finite = math.inf, -math.inf, False
+        low, high, non_finite, overflowed = math.inf, -math.inf, False, 0
         for frame, volume in enumerate(self._sink.frames_back()):
-            coefficients = bspline_coefficients(volume, frames=0).astype(dtype)
+            coefficients, over = to_storage(bspline_coefficients(volume, frames=0), dtype)
+            overflowed += over + int(np.count_nonzero(np.isinf(coefficients)))  # float32's
             non_finite |= not np.isfinite(coefficients).all()
             low = min(low, float(np.min(coefficients)))
             high = max(high, float(np.max(coefficients)))
             self._sink.write(frame, 0, 0, coefficients)
+        if overflowed:
+            self.warnings.append(overflow_words(
+                f"dataset '{self.name}' (its B-spline coefficients, prefilter=True)",
+                overflowed, math.prod(self.grid_shape) * max(self.frames, 1), dtype))
         return low, high, non_finite
 
 
@@ -528,7 +535,7 @@ def bspline_coefficients(values: np.ndarray, frames: int) -> np.ndarray:
         return filtered[(slice(pad, -pad),) * volume.ndim]
 
     out = np.stack([one(f) for f in values]) if frames else one(values)
-    return out.astype(values.dtype)
+    return to_storage(out, values.dtype)[0]  # beyond the type's range: +-inf, said by callers
 
 
 class Context:

@@ -342,6 +342,7 @@ def stream_into(source: FrameSource, sink) -> Streamed:
     lo, hi = np.inf, -np.inf  # finite values as read (NaN's fill, the warning's figures)
     stored_lo, stored_hi = np.inf, -np.inf  # finite values stored
     counts = [0, 0, 0]  # NaN, +inf, -inf
+    overflowed = 0  # finite values float16 stores as +-inf
     to_mend: list[int] = []
     fill = None if options is None or options.outside is None else np.float32(options.outside)
     bar = progress_bytes(source.nbytes, f"reading {_short(source.where)}")
@@ -392,7 +393,9 @@ def stream_into(source: FrameSource, sink) -> Streamed:
                 if kept.size:
                     stored_lo = min(stored_lo, float(kept.min()))
                     stored_hi = max(stored_hi, float(kept.max()))
-            converted = _converted(values, source.dtype, whole, low, high, source.where)
+            converted, over = _converted(values, source.dtype, whole, low, high,
+                                         source.where)
+            overflowed += over
             sink.write(frame, axis, start, converted)
             bar(block.nbytes * source.itemsize // 4)
     bar(None)
@@ -410,30 +413,62 @@ def stream_into(source: FrameSource, sink) -> Streamed:
             volume[np.isnan(volume)] = lo if fill is None else fill
             volume[np.isposinf(volume)] = hi
             volume[np.isneginf(volume)] = lo
-            sink.write(frame, 0, 0, volume.astype(source.dtype))
+            sink.write(frame, 0, 0, to_storage(volume, source.dtype)[0])
         stored_lo, stored_hi = min(stored_lo, lo), max(stored_hi, hi)
+    if overflowed:
+        warnings.append(overflow_words(source.where, overflowed, total, source.dtype))
     if stored_lo > stored_hi:
         stored_lo = stored_hi = 0.0
     cast = np.dtype(source.dtype).type
     with np.errstate(over="ignore"):
         value_range = (float(cast(stored_lo)), float(cast(stored_hi)))
-    return Streamed(value_range, non_finite=any(counts) and options is None,
-                    warnings=warnings)
+    return Streamed(value_range, warnings=warnings,
+                    non_finite=bool(any(counts) and options is None) or overflowed > 0)
 
 
 def _converted(values: np.ndarray, dtype: np.dtype, whole: bool, low: float, high: float,
-               where: str) -> np.ndarray:
-    """Step 4: the block in the storage dtype. For int16, a block of finite values within
-    range whose cast compares equal to it holds whole numbers only (the cast is needed
-    anyway); any other is judged, and its message worded, by `check_whole_numbers`."""
+               where: str) -> tuple[np.ndarray, int]:
+    """Step 4: the block in the storage dtype, and how many of its finite values it
+    stores as infinity (float16 beyond +-65504). For int16, a block of finite values
+    within range whose cast compares equal to it holds whole numbers only (the cast is
+    needed anyway); any other is judged, and its message worded, by
+    `check_whole_numbers`."""
     if dtype != np.int16:
-        return values.astype(dtype, copy=False)
+        if dtype == np.float16 and max(abs(low), abs(high)) <= FLOAT16_MAX:
+            return values.astype(dtype), 0  # cannot overflow: nothing to count
+        return to_storage(values, dtype)
     if whole and INT16_RANGE[0] <= low and high <= INT16_RANGE[1]:
         converted = values.astype(np.int16)
         if np.array_equal(converted, values):
-            return converted
+            return converted, 0
     check_whole_numbers(values, where)
-    return values.astype(np.int16)
+    return values.astype(np.int16), 0
+
+
+#: float16's largest finite value: beyond it (by more than half an ulp) a value is +-inf
+FLOAT16_MAX = float(np.finfo(np.float16).max)
+
+
+def to_storage(values: np.ndarray, dtype) -> tuple[np.ndarray, int]:
+    """`values` in the storage `dtype`, and how many finite ones became infinite (float16
+    holds +-65504 at most, float32 +-3.4e38): counted, never NumPy's "overflow
+    encountered in cast"."""
+    target = np.dtype(dtype)
+    if target.kind != "f" or values.dtype.kind != "f" or \
+            values.dtype.itemsize <= target.itemsize:
+        return values.astype(target, copy=False), 0
+    with np.errstate(over="ignore"):
+        converted = values.astype(target)
+    return converted, int(np.count_nonzero(np.isinf(converted) & np.isfinite(values)))
+
+
+def overflow_words(where: str, count: int, total: int, dtype=np.float16) -> str:
+    """The warning for finite values stored as +-inf, beyond the storage type's range."""
+    largest = float(np.finfo(dtype).max)
+    hint = "; dtype='float32' keeps them" if np.dtype(dtype) == np.float16 else ""
+    return (f"{where}: warning: {count:,} of {total:,} values lie beyond "
+            f"{np.dtype(dtype).name}'s range (+-{largest:.5g}) and are stored as +-inf "
+            f"(dtype='{np.dtype(dtype).name}'){hint}")
 
 
 def _apply(block: np.ndarray, options: Options, stored: np.dtype) -> np.ndarray:
@@ -445,7 +480,8 @@ def _apply(block: np.ndarray, options: Options, stored: np.dtype) -> np.ndarray:
         if divisor is not None:
             values = values / np.float32(divisor)
     if options.scale != 1.0 or options.offset != 0.0:
-        values = values * np.float32(options.scale) + np.float32(options.offset)
+        with np.errstate(over="ignore"):  # what overflows is infinity, counted and said
+            values = values * np.float32(options.scale) + np.float32(options.offset)
     return values.astype(np.float32, copy=False)
 
 
