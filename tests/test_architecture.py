@@ -21,7 +21,7 @@ RULES = {
                    "shadie_ti.volumes4d.dataset", "shadie_ti.volumes4d.stream"},
                   {"taichi", "numpy", "scipy"}),
     "volumes4d": ({"shadie_ti", "shadie_ti.volumes4d"},
-                  {"numpy", "scipy", "pydicom", "nibabel", "SimpleITK", "tqdm", "PIL"}),
+                  {"numpy", "scipy", "pydicom", "nibabel", "SimpleITK", "tqdm", "PIL", "skimage"}),
 }
 CLIENTS = ("shadie_ti.ui", "shadie_ti.offline", "shadie_ti.notebook", "shadie_ti.cli",
            "shadie_ti.__main__")

@@ -216,13 +216,16 @@ def test_two_series_in_one_folder(tmp_path):
     write_series(folder, pattern((16, 12, 6)), series_uid="1.2.3.4.2", description="Scout",
                  names=[f"other_{k}" for k in range(6)])
     message = one_line_error(read_folder, folder)
-    assert message == (f"{folder}: error: 2 series here: 1.2.3.4.1 (CT 'CT 2.5mm', 10 slices); "
-                       f"1.2.3.4.2 (CT 'Scout', 6 slices); choose one with series='...'")
+    assert message == (f"{folder}: error: 2 series here: CT 'CT 2.5mm', 10 slices (1.2.3.4.1); "
+                       f"CT 'Scout', 6 slices (1.2.3.4.2); choose one with series= (its number, "
+                       f"description or UID)")
     assert read_folder(folder, series="1.2.3.4.1")[0].values.shape == (16, 12, 10)
     assert read_folder(folder, series="1.2.3.4.2")[0].values.shape == (16, 12, 6)
+    assert read_folder(folder, series="scout")[0].values.shape == (16, 12, 6)  # description
     message = one_line_error(read_folder, folder, series="1.2.3.4.9")
-    assert message.startswith(f"{folder}: error: no series '1.2.3.4.9' here; the series are: "
-                              f"1.2.3.4.1 (CT 'CT 2.5mm', 10 slices); 1.2.3.4.2")
+    assert message.startswith(f"{folder}: error: no series '1.2.3.4.9' here (by "
+                              f"SeriesInstanceUID, SeriesNumber or SeriesDescription); what is "
+                              f"here: CT 'CT 2.5mm', 10 slices (1.2.3.4.1); CT 'Scout'")
 
 
 def test_missing_slice(tmp_path):
@@ -443,13 +446,18 @@ def test_ct_with_its_dose_in_one_folder(tmp_path):
     write_series(folder, pattern(), series_uid="1.2.3.4.1", description="Planning CT")
     shutil.copy(get_testdata_file("rtdose.dcm"), folder / "RD.dcm")
     shutil.copy(get_testdata_file("rtplan.dcm"), folder / "RP.dcm")
-    message = one_line_error(read_folder, folder)
-    assert message == (f"{folder}: error: 2 series here: 1.2.3.4.1 (CT 'Planning CT', 10 "
-                       f"slices); 1.2.777.777.77.7.7777.7777 (RTDOSE, 15 slices in one file); "
-                       f"choose one with series='...'")
-    dose, stored = read_folder(folder, series="1.2.777.777.77.7.7777.7777")
-    assert dose.values.shape == (10, 10, 15) and stored == np.uint32
-    assert dose.metadata["modality"] == "RTDOSE"
+    # a planning export: the CT is the folder's one image series, the dose its RT Dose
+    ct, _ = read_folder(folder)
+    assert ct.values.shape == (16, 12, 10) and ct.metadata["modality"] == "CT"
+    for choice in ({"series": "1.2.777.777.77.7.7777.7777"}, {"modality": "RTDOSE"},
+                   {"modality": "rtdose"}, {"series": "RD.dcm"}):
+        dose, stored = read_folder(folder, **choice)
+        assert dose.values.shape == (10, 10, 15) and stored == np.uint32
+        assert dose.metadata["modality"] == "RTDOSE"
+    message = one_line_error(read_folder, folder, modality="MR")
+    assert message == (f"{folder}: error: no MR here; what is here: RTDOSE, series 1, 15 frames "
+                       f"in RD.dcm (1.2.777.777.77.7.7777.7777); CT 'Planning CT', 10 slices "
+                       f"(1.2.3.4.1)")
 
 
 # through the registry ------------------------------------------------------------------
@@ -618,8 +626,9 @@ def test_file_that_holds_no_image():
 def test_series_option_on_a_file():
     path = Path(get_testdata_file("rtdose.dcm"))
     message = one_line_error(DicomFileReader().read, path, Options(series="1.2.3"))
-    assert message.startswith(f"{path}: error: no series '1.2.3' here; the series are: "
-                              f"1.2.777.777.77.7.7777.7777 (RTDOSE, 15 slices in one file)")
+    assert message.startswith(f"{path}: error: no series '1.2.3' here (by SeriesInstanceUID, "
+                              f"SeriesNumber or SeriesDescription); what is here: RTDOSE, "
+                              f"series 1, 15 frames in rtdose.dcm (1.2.777.777.77.7.7777.7777)")
 
 
 # the fast header reader (dicom_header.py) against pydicom -------------------------------

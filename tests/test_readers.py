@@ -20,9 +20,10 @@ import SimpleITK as sitk
 
 from shadie_ti.volumes4d import dataset as dataset_module
 from shadie_ti.volumes4d.dataset import DataError, Options
-from shadie_ti.volumes4d.frame_folders import FrameFolderReader, natural_key
+from shadie_ti.volumes4d.frame_folders import FrameFolderReader
 from shadie_ti.volumes4d.itk import ItkReader
 from shadie_ti.volumes4d.nifti import NiftiReader
+from shadie_ti.volumes4d.phases import natural_key
 from shadie_ti.volumes4d.registry import FRAME_READERS, READERS, read_dataset
 
 LPS_FROM_RAS = np.diag([-1.0, -1.0, 1.0, 1.0])

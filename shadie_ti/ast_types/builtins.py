@@ -217,7 +217,16 @@ DATASET_OPTIONS: dict[str, tuple[type | tuple[type, ...], str]] = {
                    "numbers in -32768..32767 (CT in HU: exact, half the memory)"),
     "prefilter": (bool, "cubic queries interpolate (B-spline prefilter) instead of smoothing"),
     "periodic": (bool, "4D only: frames wrap around (default True) or clamp"),
-    "series": (str, "DICOM: the SeriesInstanceUID to read when a folder holds several"),
+    "series": ((str, int), "DICOM: the series to read where a folder holds several: its "
+                           "SeriesNumber, SeriesDescription or SeriesInstanceUID (an RT "
+                           "Dose: also its file name)"),
+    "modality": (str, "DICOM: the modality to read where a folder holds several ('CT', "
+                      "'MR', 'PT', 'RTDOSE': a planning export's dose)"),
+    "roi": (str, "an RT Structure Set's ROI, by name (data3d): its signed distance in mm, "
+                 "negative inside, on the grid of the image it was drawn on"),
+    "mask": (bool, "with roi=: the ROI as 0 outside and 1 inside, not a distance"),
+    "spacing": ((int, float), "with roi= and no image the contours were drawn on: the "
+                              "in-plane spacing (mm) of a grid made around the ROI"),
 }
 DATASET_OPTION_VALUES = {"units": ("raw", "normalized"), "dtype": ("float32", "float16", "int16")}
 PREDEFINED: dict[str, tuple[Type, str]] = {

@@ -483,7 +483,7 @@ class _Converter:
             bad_bool = isinstance(value, bool) and want is not bool
             if bad_bool or not isinstance(value, want):
                 wanted = "True or False" if want is bool else "a string" if want is str \
-                    else "a number"
+                    else "a string or a number" if want == (str, int) else "a number"
                 self.sink.report(m.DECL_OPTION_TYPE, self.span(kw.value), key=key,
                                  want=wanted, value=value)
                 continue
@@ -497,6 +497,16 @@ class _Converter:
                 continue
             if key == "prefilter" and kind not in ("data3d", "data4d"):
                 self.sink.report(m.DECL_OPTION_PREFILTER, self.span(kw), kind=kind)
+                continue
+            if key == "roi" and kind != "data3d":
+                self.sink.report(m.DECL_OPTION_ROI, self.span(kw), kind=kind)
+                continue
+            if key in ("mask", "spacing") and "roi" not in kwargs:
+                self.sink.report(m.DECL_OPTION_NEEDS_ROI, self.span(kw), key=key)
+                continue
+            if key == "spacing" and not (isinstance(value, (int, float)) and value > 0):
+                self.sink.report(m.DECL_OPTION_TYPE, self.span(kw.value), key=key,
+                                 want="a positive number of mm", value=value)
                 continue
             options.append((key, value))
         chosen = dict(options)

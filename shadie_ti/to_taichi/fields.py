@@ -263,7 +263,7 @@ class GpuDataset:
                 streamed = self._store_volume(source)
                 self.warnings = streamed.warnings
                 (low, high), non_finite = streamed.value_range, streamed.non_finite
-                data_low = low
+                data_low, data_high = low, high
                 if options.prefilter:  # the array holds coefficients: what queries read
                     low, high, non_finite = self._prefilter(source.dtype)
                 by_footprint: dict[tuple[int, int], BrickTable] = {}
@@ -277,7 +277,7 @@ class GpuDataset:
                 if options.prefilter and dataset.dims == 3:
                     values = bspline_coefficients(values, frames=dataset.frames)
                 low, high = dataset.value_range
-                data_low = low
+                data_low, data_high = low, high
                 non_finite = not np.isfinite(values).all()
                 if not non_finite and values.size:  # the coefficients, where prefiltered
                     low, high = float(np.min(values)), float(np.max(values))
@@ -287,8 +287,11 @@ class GpuDataset:
             raise
         finally:
             self.__dict__.pop("_sink", None)  # it holds the array: freed with `arrays` only
-        #: the value outside the box: by default the data's minimum (not the coefficients')
-        self.outside = float(options.outside if options.outside is not None else data_low)
+        #: the value outside the box: by default the data's minimum (not the coefficients'),
+        #: the maximum where the reader says so (an ROI's signed distance: outside the
+        #: grid is outside the ROI)
+        default = data_high if dataset.metadata.get("outside") == "maximum" else data_low
+        self.outside = float(options.outside if options.outside is not None else default)
         #: bounds on every value a query of this dataset returns, the outside value
         #: included (docs/compiled.md, empty-space skipping): unknown, (NaN, NaN), where a
         #: stored value or the outside value is not finite or reaches `lib.BOUND_LIMIT`

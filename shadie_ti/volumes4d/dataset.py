@@ -132,7 +132,18 @@ class Options:
     dtype: str = "float32"
     prefilter: bool = False
     periodic: bool = True
-    series: str | None = None
+    #: DICOM: a series' UID, number or description (a folder that holds several)
+    series: str | int | None = None
+    #: DICOM: the modality to read from a folder that holds several ('CT', 'RTDOSE', ...)
+    modality: str | None = None
+    #: an RT Structure Set's ROI, by name: its signed distance in mm (`mask`: 0/1)
+    roi: str | None = None
+    mask: bool = False
+    #: with `roi` and no image the structures reference: the grid's spacing, mm
+    spacing: float | None = None
+    #: the declared kind (data3d, data4d, ...), set by `read_dataset`: a folder of several
+    #: series is the phases of a data4d
+    kind: str = ""
 
     @classmethod
     def from_declaration(cls, options: dict) -> Options:

@@ -66,6 +66,7 @@ import numpy as np
 
 from .dataset import DataError, Dataset, Options, check_memory
 from .dicom_header import read_header as read_fast_header
+from .phases import PHASE_KEYS, Phase, describe, order
 from .stream import FrameSource, Slices, read_whole, slab_length
 
 POSITION_TOLERANCE_MM = 1e-3
@@ -168,6 +169,9 @@ class _Image:
     units: str
     metadata: dict
     warnings: tuple[str, ...] = ()
+    series_number: int | None = None
+    #: the attributes that order phases (`phases.PHASE_KEYS`) the header has
+    phase: dict = field(default_factory=dict)
 
 
 # 1-2. files and headers ---------------------------------------------------------------
@@ -278,12 +282,16 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
                 "frame_of_reference_uid": str(ds.get("FrameOfReferenceUID", "") or ""),
                 "patient_position": str(ds.get("PatientPosition", "") or ""),
                 "sop_class": sop_class.name}
+    number = _number(ds, "SeriesNumber", path, None)
+    phase = {key: value for key in PHASE_KEYS
+             if (value := _number(ds, key, path, None)) is not None}
     return _Image(path=path, series_uid=str(ds.SeriesInstanceUID),
                   sop_uid=str(ds.get("SOPInstanceUID", "") or ""), modality=modality,
                   description=metadata["series_description"],
                   multi_frame=is_dose or frames > 1 or "PerFrameFunctionalGroupsSequence" in ds,
                   slices=slices, stored=stored, units=units, metadata=metadata,
-                  warnings=tuple(warnings))
+                  warnings=tuple(warnings),
+                  series_number=int(number) if number is not None else None, phase=phase)
 
 
 @functools.lru_cache(maxsize=256)
@@ -554,28 +562,107 @@ def _enhanced_slices(ds, path: Path, frames: int) -> tuple[list[_Slice], str | N
 # 4. series ----------------------------------------------------------------------------
 
 
-def _describe(uid: str, images: list[_Image]) -> str:
-    first = images[0]
-    count = sum(len(image.slices) for image in images)
-    what = f"{count} slices" + (" in one file" if len(images) == 1 and first.multi_frame else "")
-    description = f" '{first.description}'" if first.description else ""
-    return f"{uid} ({first.modality or '?'}{description}, {what})"
-
-
-def _pick_series(images: list[_Image], where: Path, series: str | None) -> list[_Image]:
+def _units(images: list[_Image]) -> list[list[_Image]]:
+    """The volumes a folder's images make, in the order of their SeriesNumber: a series
+    of classic slices is one, a multi-frame file (an RT Dose, an enhanced CT) one each."""
     by_uid: dict[str, list[_Image]] = {}
     for image in images:
         by_uid.setdefault(image.series_uid, []).append(image)
-    listing = "; ".join(_describe(uid, by_uid[uid]) for uid in sorted(by_uid))
-    if series is not None:
-        if series not in by_uid:
-            raise DataError(f"{where}: error: no series '{series}' here; the series are: "
-                            f"{listing}")
-        return by_uid[series]
-    if len(by_uid) > 1:
-        raise DataError(f"{where}: error: {len(by_uid)} series here: {listing}; choose one "
-                        f"with series='...'")
-    return images
+    units: list[list[_Image]] = []
+    for group in by_uid.values():
+        if any(image.multi_frame for image in group):
+            units += [[image] for image in sorted(group, key=lambda i: i.path.name)]
+        else:
+            units.append(group)
+    return sorted(units, key=lambda u: (u[0].series_number is None, u[0].series_number or 0,
+                                        u[0].series_uid, u[0].path.name))
+
+
+def _unit_label(unit: list[_Image]) -> str:
+    """A volume as a DICOM browser lists it: modality, description, series number, its
+    slices or frames, and its phase where its header names one."""
+    head = unit[0]
+    parts = [head.modality or "?"]
+    if head.description:
+        parts.append(f"'{head.description}'")
+    if head.series_number is not None:
+        parts.append(f"series {head.series_number}")
+    count = sum(len(image.slices) for image in unit)
+    parts.append(f"{count} {'frames' if head.multi_frame else 'slices'}"
+                 + (f" in {head.path.name}" if head.multi_frame else ""))
+    for key in PHASE_KEYS:
+        if key in head.phase:
+            parts.append(f"{key} {describe(key, head.phase[key])}")
+            break
+    named = 2 if head.description else 1
+    return ", ".join([" ".join(parts[:named])] + parts[named:])
+
+
+def _listing(units: list[list[_Image]]) -> str:
+    return "; ".join(f"{_unit_label(u)} ({u[0].series_uid})" for u in units)
+
+
+def _matches(unit: list[_Image], series: str | int) -> bool:
+    head = unit[0]
+    text = str(series).strip()
+    return (text == head.series_uid
+            or (head.series_number is not None and text == str(head.series_number))
+            or (bool(head.description) and text.casefold() == head.description.casefold())
+            or (head.multi_frame and text == head.path.name))
+
+
+def _choose(images: list[_Image], where: Path, options: Options) -> list[list[_Image]]:
+    """Step 4: the volume (or, for data4d, the phases) a declaration reads from a folder's
+    images: `modality=` keeps that modality's, `series=` the one its UID, number,
+    description (or an RT Dose's file name) names; else the one image volume (an RT Dose
+    beside a CT is not an image series: `modality='RTDOSE'` reads it); data4d takes
+    every volume as a phase, in the order `phases.order` finds. Anything else is an
+    error listing what is here, as a DICOM browser would."""
+    units = _units(images)
+    everything = _listing(units)
+    if options.modality:
+        wanted = options.modality.strip().upper()
+        units = [u for u in units if (u[0].modality or "").upper() == wanted]
+        if not units:
+            raise DataError(f"{where}: error: no {wanted} here; what is here: {everything}")
+    if options.series is not None:
+        chosen = [u for u in units if _matches(u, options.series)]
+        if not chosen:
+            raise DataError(f"{where}: error: no series {options.series!r} here (by "
+                            f"SeriesInstanceUID, SeriesNumber or SeriesDescription); what "
+                            f"is here: {_listing(units)}")
+        if len(chosen) > 1 and options.kind != "data4d":
+            raise DataError(f"{where}: error: {len(chosen)} series are {options.series!r}: "
+                            f"{_listing(chosen)}; name one by its SeriesInstanceUID")
+        units = chosen
+    if len(units) > 1 and not options.modality:
+        images_only = [u for u in units if (u[0].modality or "").upper() != "RTDOSE"]
+        if images_only:
+            units = images_only
+    if len(units) == 1 or options.kind == "data4d":
+        return units
+    hint = ", or read them as the phases of one data4d" if _phases_alike(units) else ""
+    raise DataError(f"{where}: error: {len(units)} series here: {_listing(units)}; choose one "
+                    f"with series= (its number, description or UID){hint}")
+
+
+def _phases_alike(units: list[list[_Image]]) -> bool:
+    """The volumes share a frame of reference and a slice count: phases of one 4D scan."""
+    heads = [u[0] for u in units]
+    references = {h.metadata.get("frame_of_reference_uid") for h in heads}
+    counts = {sum(len(i.slices) for i in u) for u in units}
+    return len(references) == 1 and "" not in references and len(counts) == 1
+
+
+def _phase_order(units: list[list[_Image]]) -> tuple[list[list[_Image]], list[dict]]:
+    """The phases in order (`phases.order`), and what `shadie info` lists of each."""
+    found = [Phase(name=u[0].path.name if u[0].multi_frame else _unit_label(u),
+                   description=u[0].description, attributes=u[0].phase,
+                   number=u[0].series_number) for u in units]
+    ranked, key, values = order(found)
+    phases = [{"label": _unit_label(units[i]), "key": key, "value": value}
+              for i, value in zip(ranked, values)]
+    return [units[i] for i in ranked], phases
 
 
 # 5-7. geometry -------------------------------------------------------------------------
@@ -745,6 +832,22 @@ def _check_same_grid(frames: list[list[_Slice]], key: str | None, where: Path) -
                             f"({frames[0][k].name})")
 
 
+def _check_phase_grids(frames: list[list[_Slice]], labels: list[str], where: Path) -> None:
+    """Every phase on the grid of the first: as many slices, at the same positions."""
+    reference = np.array([s.position for s in frames[0]])
+    tolerance = LATERAL_FRACTION * min(frames[0][0].pixel_spacing) + UNEVEN_ABSOLUTE_MM
+    for frame, label in zip(frames[1:], labels[1:]):
+        if len(frame) != len(frames[0]):
+            raise DataError(f"{where}: error: phases on different grids: {label} has "
+                            f"{len(frame)} slices, {labels[0]} has {len(frames[0])}")
+        off = np.linalg.norm(np.array([s.position for s in frame]) - reference, axis=1)
+        if off.max() > tolerance:
+            k = int(off.argmax())
+            raise DataError(f"{where}: error: phases on different grids: slice {k} of {label} "
+                            f"({frame[k].name}) is {off[k]:.3g} mm from slice {k} of "
+                            f"{labels[0]} ({frames[0][k].name})")
+
+
 def _affine(ordered: list[_Slice], directions: np.ndarray) -> np.ndarray:
     first = ordered[0]
     affine = np.eye(4)
@@ -912,11 +1015,11 @@ def _block(run: list[_Slice], grid: tuple[int, ...], force: bool, loaded: dict
 def _assemble(images: list[_Image], where: Path, options: Options, kind: str,
               force: bool = False) -> tuple[Dataset, np.dtype]:
     """Steps 4-8: one Dataset from the image headers found at `where`."""
-    images = _pick_series(images, where, options.series)
-    if len(images) > 1 and any(image.multi_frame for image in images):
-        names = ", ".join(image.path.name for image in images if image.multi_frame)
-        raise DataError(f"{where}: error: a series of {len(images)} files with multi-frame "
-                        f"files among them ({names}); read each multi-frame file on its own")
+    units = _choose(images, where, options)
+    phases: list[dict] = []
+    if len(units) > 1:
+        units, phases = _phase_order(units)
+    images = [image for unit in units for image in unit]
     seen: dict[str, Path] = {}
     for image in images:
         if image.sop_uid and image.sop_uid in seen:
@@ -927,9 +1030,15 @@ def _assemble(images: list[_Image], where: Path, options: Options, kind: str,
     slices, warnings = _assume_geometry(slices, where)
     warnings = list(dict.fromkeys([w for image in images for w in image.warnings] + warnings))
     directions = _check_alike(slices, where)
-    frames, key = _split_frames(slices, directions[:, 2], where)
-    frames = [_sort_and_check(frame, directions[:, 2], where) for frame in frames]
-    _check_same_grid(frames, key, where)
+    if phases:  # a volume per phase: each its own frame
+        frames = [_sort_and_check([s for image in unit for s in image.slices],
+                                  directions[:, 2], where) for unit in units]
+        key = phases[0]["key"]
+        _check_phase_grids(frames, [p["label"] for p in phases], where)
+    else:
+        frames, key = _split_frames(slices, directions[:, 2], where)
+        frames = [_sort_and_check(frame, directions[:, 2], where) for frame in frames]
+        _check_same_grid(frames, key, where)
     first = frames[0][0]
     grid = (first.columns, first.rows, len(frames[0]))
     shape = (len(frames), *grid) if len(frames) > 1 else grid
@@ -940,7 +1049,10 @@ def _assemble(images: list[_Image], where: Path, options: Options, kind: str,
     count = f"{len(frames)} frames of {grid[2]} slices" if len(frames) > 1 else \
         f"{grid[2]} slice{'s' if grid[2] != 1 else ''}"
     source = f"DICOM {head.modality or 'image'} {kind} {head.series_uid} ({count}) in {where}"
-    metadata = dict(head.metadata, temporal_key=key, files=len(images))
+    metadata = dict(head.metadata, temporal_key=key, files=len(images), phase=head.phase,
+                    series_number=head.series_number)
+    if phases:
+        metadata["phases"] = phases
     if warnings:
         metadata["warnings"] = warnings
     dataset = Dataset(values=values, dims=3, frames=len(frames) if len(frames) > 1 else 0,
@@ -991,19 +1103,10 @@ class DicomSeriesReader:
     def open(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
         if path.is_file():
             return _read_file(path, options)
-        files = _folder_files(path)
-        if not files:
-            raise DataError(f"{path}: error: the folder is empty")
-        images, others, skipped = [], [], 0
-        for file in files:
-            if not has_preamble(file):
-                skipped += 1
-                continue
-            image = _read_header(file)
-            if image is None:
-                others.append(file)
-            else:
-                images.append(image)
+        images, others, skipped = _folder_images(path)
+        if options.roi is not None:
+            return _read_roi(_structure_set_of(others, path, options.roi), images, path,
+                             options)
         if not images:
             if others:
                 raise DataError(f"{path}: error: no DICOM images here, only {len(others)} other "
@@ -1012,6 +1115,122 @@ class DicomSeriesReader:
             raise DataError(f"{path}: error: no DICOM files here ({skipped} file"
                             f"{'s' if skipped != 1 else ''}, none with the DICM preamble)")
         return _assemble(images, path, options, "series")
+
+
+def _folder_images(folder: Path) -> tuple[list[_Image], list[Path], int]:
+    """Steps 1-2 for a folder: its images' headers, its other DICOM objects (RT Structure
+    Sets, RT Plans, ...), and how many files are not DICOM."""
+    files = _folder_files(folder)
+    if not files:
+        raise DataError(f"{folder}: error: the folder is empty")
+    images, others, skipped = [], [], 0
+    for file in files:
+        if not has_preamble(file):
+            skipped += 1
+            continue
+        image = _read_header(file)
+        if image is None:
+            others.append(file)
+        else:
+            images.append(image)
+    return images, others, skipped
+
+
+def _structure_set_of(others: list[Path], folder: Path, roi: str) -> Path:
+    """The RT Structure Set of a folder that holds `roi` (one of several may)."""
+    from . import rtstruct
+
+    found = [f for f in others if _sop_class(f) == rtstruct.RT_STRUCTURE_SET_STORAGE]
+    if not found:
+        raise DataError(f"{folder}: error: roi={roi!r} needs an RT Structure Set, and this "
+                        f"folder holds none")
+    if len(found) == 1:
+        return found[0]
+    having = []
+    for path in found:
+        try:
+            rtstruct.read(path).find(roi)
+            having.append(path)
+        except rtstruct.StructureError:
+            continue
+    if len(having) != 1:
+        names = ", ".join(p.name for p in (having or found))
+        raise DataError(f"{folder}: error: {len(having) or 'none'} of its {len(found)} RT "
+                        f"Structure Sets hold ROI {roi!r} ({names}); give the file")
+    return having[0]
+
+
+def _sop_class(path: Path) -> str:
+    import pydicom
+
+    try:
+        ds = pydicom.dcmread(path, stop_before_pixels=True, specific_tags=["SOPClassUID"])
+        return str(ds.get("SOPClassUID", ""))
+    except _pydicom_errors():
+        return ""
+
+
+def _read_roi(structure_path: Path, images: list[_Image], folder: Path, options: Options
+              ) -> tuple[Dataset, np.dtype]:
+    """`roi=`: the ROI of the structure set as a signed distance in mm (negative inside)
+    or, with `mask=True`, 0/1, on the grid of the images its contours were drawn on (in
+    `folder`), or on one of its own at `spacing=` mm (rtstruct.py)."""
+    from . import rtstruct
+
+    assert options.roi is not None
+    try:
+        structures = rtstruct.read(structure_path)
+        roi = structures.find(options.roi)
+        affine, shape, on = structure_grid(structures, folder, images)
+        if affine is not None:
+            on = f"on the grid of {on}"
+        elif options.spacing is not None:
+            affine, shape = rtstruct.own_grid([roi], float(options.spacing), structure_path)
+            on = f"on a grid of its own, {options.spacing:g} mm"
+        else:
+            named = (f"series {structures.series_uid}" if structures.series_uid
+                     else "no image series")
+            raise DataError(f"{structure_path}: error: its contours were drawn on {named}, "
+                            f"which is not in {folder}; put the structure set beside its "
+                            f"images, or give spacing= (mm) for a grid of its own")
+        assert affine is not None
+        mask = rtstruct.rasterise(roi, affine, shape, structure_path)
+        spacing = tuple(float(v) for v in np.linalg.norm(affine[:3, :3], axis=0))
+        if options.mask:
+            values, what, units = mask.astype(np.float32), "0/1 mask", ""
+        else:
+            values = rtstruct.signed_distance(mask, spacing, structure_path, roi.name)  # type: ignore[arg-type]
+            what, units = "signed distance, mm, negative inside", "mm"
+    except rtstruct.StructureError as err:
+        raise DataError(str(err)) from None
+    source = (f"RT Structure Set {structure_path.name} ROI {roi.number} '{roi.name}' ({what}) "
+              f"{on}")
+    metadata = {"modality": "RTSTRUCT", "roi": roi.name, "roi_number": roi.number,
+                "roi_type": roi.kind, "volume_cc": rtstruct.volume_cc(mask, affine),
+                "frame_of_reference_uid": structures.frame_of_reference}
+    if not options.mask:  # beyond the grid is outside the ROI: the largest distance
+        metadata["outside"] = "maximum"
+    return Dataset(values=values, dims=3, spacing=spacing, affine=affine,  # type: ignore[arg-type]
+                   units=units, source=source, metadata=metadata), np.dtype(np.float32)
+
+
+def structure_grid(structures, folder: Path, images: list[_Image] | None = None):
+    """The grid of the image series a structure set's contours were drawn on, found among
+    the `images` of `folder` (read when not given): (affine, shape, its description), or
+    (None, None, what it names) when the series is not there."""
+    if images is None:
+        images = _folder_images(folder)[0]
+    referenced = [i for i in images if i.series_uid == structures.series_uid]
+    if not referenced:
+        return None, None, (f"series {structures.series_uid} (not in {folder})"
+                            if structures.series_uid else "no image series it names")
+    grid, _ = _assemble(referenced, folder, Options(series=structures.series_uid,
+                                                    kind="data3d"), "series")
+    if grid.frames:
+        raise DataError(f"{structures.path}: error: the structure set's image series "
+                        f"{structures.series_uid} has {grid.frames} frames; ROIs are 3D")
+    unit = [u for u in _units(referenced) if u[0].series_uid == structures.series_uid][0]
+    return grid.affine, grid.grid_shape, _unit_label(unit)
 
 
 def _sop_name(path: Path, force: bool = False) -> str:
@@ -1027,6 +1246,9 @@ def _sop_name(path: Path, force: bool = False) -> str:
 
 
 def _read_file(path: Path, options: Options) -> tuple[Dataset, np.dtype]:
+    if options.roi is not None:  # an RT Structure Set: its images beside it
+        images, _, _ = _folder_images(path.parent)
+        return _read_roi(path, images, path.parent, options)
     force = not has_preamble(path)
     image = _read_header(path, force=force)
     if image is None:

@@ -38,10 +38,10 @@ PIXEL_DATA = 0x7FE00010
 #: pydicom's `stop_before_pixels` stops at the first of these (float, double, integer)
 PIXEL_TAGS = (0x7FE00008, 0x7FE00009, 0x7FE00010)
 
-# how a kept value is converted: "US" a 16-bit unsigned integer; "DS" a decimal string
-# of `count` numbers (1: a single float); "IS" one integer string; "UI" a UID; "text" one
-# string (CS, LO, SH)
-_US, _DS, _IS, _UI, _TEXT = "US", "DS", "IS", "UI", "text"
+# how a kept value is converted: "US" a 16-bit unsigned integer, "UL" a 32-bit one; "FL"
+# a 32-bit float; "DS" a decimal string of `count` numbers (1: a single float); "IS" one
+# integer string; "UI" a UID; "text" one string (CS, LO, SH)
+_US, _UL, _FL, _DS, _IS, _UI, _TEXT = "US", "UL", "FL", "DS", "IS", "UI", "text"
 #: keyword -> (tag, VR in the file, conversion, multiplicity)
 TAGS: dict[str, tuple[int, str, str, int]] = {
     "SOPClassUID": (0x00080016, "UI", _UI, 1),
@@ -53,12 +53,16 @@ TAGS: dict[str, tuple[int, str, str, int]] = {
     "TriggerTime": (0x00181060, "DS", _DS, 1),
     "PatientPosition": (0x00185100, "CS", _TEXT, 1),
     "SeriesInstanceUID": (0x0020000E, "UI", _UI, 1),
+    "SeriesNumber": (0x00200011, "IS", _IS, 1),
     "AcquisitionNumber": (0x00200012, "IS", _IS, 1),
     "InstanceNumber": (0x00200013, "IS", _IS, 1),
     "ImagePositionPatient": (0x00200032, "DS", _DS, 3),
     "ImageOrientationPatient": (0x00200037, "DS", _DS, 6),
     "FrameOfReferenceUID": (0x00200052, "UI", _UI, 1),
     "TemporalPositionIdentifier": (0x00200100, "IS", _IS, 1),
+    "TemporalPositionIndex": (0x00209128, "UL", _UL, 1),
+    "NominalPercentageOfCardiacPhase": (0x00209241, "FL", _FL, 1),
+    "NominalPercentageOfRespiratoryPhase": (0x00209245, "FL", _FL, 1),
     "SamplesPerPixel": (0x00280002, "US", _US, 1),
     "NumberOfFrames": (0x00280008, "IS", _IS, 1),
     "Rows": (0x00280010, "US", _US, 1),
@@ -102,6 +106,7 @@ _HEADER = struct.Struct("<HH")
 _EXPLICIT_HEAD = struct.Struct("<HH2sH")
 _LENGTH2 = struct.Struct("<H")
 _LENGTH4 = struct.Struct("<I")
+_FLOAT4 = struct.Struct("<f")
 
 
 class _Unusual(Exception):
@@ -317,6 +322,14 @@ def _convert(raw: bytes, kind: str, count: int):
         if len(raw) != 2:
             raise _Unusual
         return _LENGTH2.unpack(raw)[0]
+    if kind == _UL:
+        if len(raw) != 4:
+            raise _Unusual
+        return _LENGTH4.unpack(raw)[0]
+    if kind == _FL:
+        if len(raw) != 4:
+            raise _Unusual
+        return _FLOAT4.unpack(raw)[0]
     text = raw.rstrip(b"\0 ")
     if kind == _UI:
         if not _UID_BYTES.fullmatch(text):

@@ -1,14 +1,17 @@
-"""A folder of 3D frames as one 4D dataset: `thorax_4dct/phase1.nii.gz ... phase10.nii.gz`.
+"""A folder of 3D frames as one 4D dataset: `thorax_4dct/phase1.nii.gz ... phase10.nii.gz`,
+or a folder per phase: `4dct/phase_00/ ... phase_90/`, each a DICOM series.
 
 Steps of `FrameFolderReader.read`:
-1. list the folder: hidden files (`.DS_Store`, `._f1.mha`) and sub-folders are skipped,
-   a file is a frame when one of the frame readers claims it (`.npy`, `.mha`,
-   `.nii.gz`, ...: the registry hands them over, less images, which are not volumes),
-   anything else (README, .txt, .json) is ignored; the `.img` of an Analyze
-   `.hdr`/`.img` pair is part of its `.hdr` frame;
-2. sort the frames naturally by name: `f2` before `f10`;
-3. read the first frame's header, check the memory for all of them, then the others'
-   headers; the voxels are read as they stream (`stream.py`), frame f from file f;
+1. list the folder: hidden entries (`.DS_Store`, `._f1.mha`) are skipped, a file or a
+   subfolder is a frame when one of the frame readers claims it (`.npy`, `.mha`,
+   `.nii.gz`, a DICOM series folder, ...: the registry hands them over, less images,
+   which are not volumes), anything else (README, .txt, .json) is ignored; the `.img`
+   of an Analyze `.hdr`/`.img` pair is part of its `.hdr` frame;
+2. read the first frame's header, check the memory for all of them, then the others'
+   headers; the voxels are read as they stream (`stream.py`), frame f from entry f;
+3. order the frames (`phases.order`): by a standard phase attribute their DICOM headers
+   all have, else by a percentage in their SeriesDescriptions, else naturally by name
+   (`f2` before `f10`, `phase_2` before `phase_10`);
 4. check that every frame lies on the first frame's grid: the same shape, and an
    affine whose grid corners are within GRID_TOLERANCE_VOXELS of the first's.
 
@@ -20,29 +23,21 @@ with its frame readers), and knows nothing of shaders or Taichi.
 from __future__ import annotations
 
 import itertools
-import re
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from .dataset import DataError, Dataset, Options, check_memory, progress, warnings_of
 from .dicom import has_preamble
+from .phases import Phase, natural_key, order
 from .readers import Reader
 from .stream import FrameSource, array_source, read_whole
 
 # frames written by different tools round the geometry differently: a hundredth of a
 # voxel is far below anything a rendering shows, a real misregistration is far above it
 GRID_TOLERANCE_VOXELS = 0.01
-_DIGITS = re.compile(r"(\d+)")
-
-
-def natural_key(name: str) -> tuple:
-    """Sort key putting `f2` before `f10`: digit runs compare as numbers, text without
-    case; ties (`f01` and `f1`, `F3` and `f3`) are broken by the name itself, so the
-    order is total."""
-    parts = _DIGITS.split(name)  # text, digits, text, ...: always text at even indices
-    return tuple(int(part) if i % 2 else part.casefold() for i, part in enumerate(parts)), name
 
 
 class FrameFolderReader:
@@ -66,11 +61,13 @@ class FrameFolderReader:
     def open(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
         frames = self.frame_files(path)
         if not frames:
-            ignored = [f.name for f in _visible_files(path)]
+            ignored = [f.name for f in _visible_entries(path)]
             listed = (f" (ignored: {', '.join(ignored[:5])}{', ...' if len(ignored) > 5 else ''})"
                       if ignored else " (it is empty)")
             raise DataError(f"{path}: error: no volume files in this folder; a 4D folder holds "
-                            f"one 3D file per frame (.npy, .mha, .nii.gz, ...){listed}")
+                            f"one 3D file (.npy, .mha, .nii.gz, ...) or DICOM series folder "
+                            f"per frame{listed}")
+        options = replace(options, kind="data3d")  # each frame is one volume
         (first_file, first_reader), rest = frames[0], frames[1:]
         first, first_dtype = first_reader.open(first_file, options)
         _check_is_volume(first_file, first)
@@ -78,9 +75,11 @@ class FrameFolderReader:
         check_memory(path, (len(frames),) + shape, options.dtype)
         # headers now, voxels as they stream: frame f's blocks are its file's
         sources = [_as_source(first.values, first_file)]
+        read = [first]
         warnings = warnings_of(first)  # each frame's, naming its file
         for file, reader in progress(rest, len(rest), f"reading {path.name}"):
             frame, dtype = reader.open(file, options)
+            read.append(frame)
             _check_is_volume(file, frame)
             if frame.values.shape != shape:
                 raise DataError(f"{file}: error: frame {file.name} is "
@@ -95,20 +94,27 @@ class FrameFolderReader:
             sources.append(_as_source(frame.values, file))
             warnings += warnings_of(frame)
         count = len(frames)
+        ranked, key, keyed = order([_phase(f, d) for (f, _), d in zip(frames, read)])
+        sources = [sources[i] for i in ranked]
         values = FrameSource((count,) + shape, lambda f: sources[f].blocks(0), str(path),
                              stored=np.dtype(first_dtype),
                              order="F" if all(s.order == "F" for s in sources) else "C")
+        names = [frames[i][0].name for i in ranked]
+        metadata = {"frame_files": names,
+                    **({"warnings": _merged(warnings)} if warnings else {})}
+        if any(d.metadata.get("modality") for d in read):  # DICOM phases: what ordered them
+            metadata["phases"] = [{"label": name, "key": key, "value": value}
+                                  for name, value in zip(names, keyed)]
         dataset = Dataset(values=values, dims=3, frames=count, spacing=first.spacing,
                           affine=first.affine, units=first.units,
                           source=f"Frame folder {path} ({_shape_text(shape)}, {count} frames "
-                                 f"of {first_reader.name})",
-                          metadata={"frame_files": [f.name for f, _ in frames],
-                                    **({"warnings": _merged(warnings)} if warnings else {})})
+                                 f"of {first_reader.name})", metadata=metadata)
         return dataset, first_dtype
 
     def frame_files(self, path: Path) -> list[tuple[Path, Reader]]:
-        """The frames of folder `path`, in natural order, each with the reader for it."""
-        files = sorted(_visible_files(path), key=lambda f: natural_key(f.name))
+        """The frames of folder `path` (files or subfolders), in natural order, each with
+        the reader for it."""
+        files = sorted(_visible_entries(path), key=lambda f: natural_key(f.name))
         names = {f.name.lower() for f in files}
         frames: list[tuple[Path, Reader]] = []
         for file in files:
@@ -136,12 +142,22 @@ def _merged(warnings: list[str]) -> list[str]:
                        if len(same) > 1 else "") for same in alike.values()]
 
 
-def _visible_files(folder: Path) -> list[Path]:
+def _visible_entries(folder: Path) -> list[Path]:
     try:
         entries = list(folder.iterdir())
     except OSError as err:
         raise DataError(f"{folder}: error: cannot list this folder ({err.strerror})") from None
-    return [f for f in entries if not f.name.startswith(".") and f.is_file()]
+    return [f for f in entries if not f.name.startswith(".") and (f.is_file() or f.is_dir())]
+
+
+def _visible_files(folder: Path) -> list[Path]:
+    return [f for f in _visible_entries(folder) if f.is_file()]
+
+
+def _phase(entry: Path, frame: Dataset) -> Phase:
+    """What orders a frame among the others (`phases.order`)."""
+    return Phase(name=entry.name, description=frame.metadata.get("series_description", ""),
+                 attributes=frame.metadata.get("phase", {}))
 
 
 def _is_dicom(file: Path) -> bool:

@@ -7,17 +7,62 @@ from pathlib import Path
 import numpy as np
 
 from .dataset import DataError, Dataset, Options, format_bytes, non_finite_text, warnings_of
+from .phases import describe as describe_phase
 from .registry import READERS, resolve_path
 
 
+def _is_structure_set(path: Path) -> bool:
+    from .dicom import has_preamble
+    from .rtstruct import RT_STRUCTURE_SET_STORAGE
+
+    if not (has_preamble(path) or path.suffix.lower() == ".dcm"):
+        return False
+    import pydicom
+
+    try:
+        ds = pydicom.dcmread(path, stop_before_pixels=True, specific_tags=["SOPClassUID"])
+    except Exception:  # noqa: BLE001 - not a structure set: the readers say what it is
+        return False
+    return str(ds.get("SOPClassUID", "")) == RT_STRUCTURE_SET_STORAGE
+
+
 def read_any(path: str | Path) -> tuple[Dataset, str]:
-    """The dataset at `path` as its reader returns it (no declared kind), and the reader."""
+    """The dataset at `path` as its reader returns it, and the reader: a folder of phases
+    (several series of one scan, or a folder per phase) as the data4d it makes."""
     resolved = resolve_path(Path(path))
     for reader in READERS:
         if reader.sniff(resolved):
-            dataset, _ = reader.read(resolved, Options())
+            dataset, _ = reader.read(resolved, Options(kind="data4d"))
             return dataset, reader.name
     raise DataError(f"{resolved}: error: no reader for this file")
+
+
+def describe_structures(path: Path) -> str:
+    """An RT Structure Set: each ROI's number, name, type, colour and volume (cc, filled
+    on the grid of the image it was drawn on when it is beside it, else on 1 mm)."""
+    from . import rtstruct
+    from .dicom import structure_grid
+
+    try:
+        structures = rtstruct.read(path)
+        affine, shape, on = structure_grid(structures, path.parent)
+    except rtstruct.StructureError as err:
+        raise DataError(str(err)) from None
+    lines = [f"{path}", f"  format       DICOM RT Structure Set"
+                        f"{f' {structures.label!r}' if structures.label else ''}, "
+                        f"{len(structures.rois)} ROIs, drawn on {on}",
+             "  ROIs         number  name  type  colour  volume"]
+    for roi in structures.rois:
+        colour = "-" if roi.colour is None else "/".join(map(str, roi.colour))
+        try:
+            grid = (affine, shape) if affine is not None else \
+                rtstruct.own_grid([roi], 1.0, path)
+            volume = f"{rtstruct.volume_cc(rtstruct.rasterise(roi, *grid, path), grid[0]):.2f} cc"
+        except rtstruct.StructureError as err:
+            volume = str(err).split(": error: ", 1)[-1]
+        lines.append(f"  roi          {roi.number}  {roi.name}  {roi.kind or '-'}  {colour}  "
+                     f"{volume}")
+    return "\n".join(lines)
 
 
 def orientation_code(affine: np.ndarray) -> str:
@@ -31,6 +76,9 @@ def orientation_code(affine: np.ndarray) -> str:
 
 
 def describe(path: str | Path) -> str:
+    resolved = resolve_path(Path(path))
+    if resolved.is_file() and _is_structure_set(resolved):
+        return describe_structures(resolved)
     dataset, reader = read_any(path)
     lines = [f"{path}", f"  format       {reader}: {dataset.source}"]
     if reader == "image":
@@ -64,6 +112,12 @@ def describe(path: str | Path) -> str:
         times = dataset.frame_times
         lines.append(f"  frames       {dataset.frames}"
                      + (", times " + ", ".join(f"{t:g}" for t in times) + " s" if times else ""))
+        phases = dataset.metadata.get("phases")
+        if phases:  # a volume per phase: the rule that ordered them, and each
+            lines.append(f"  phases       ordered by {phases[0]['key']}")
+            for n, phase in enumerate(phases):
+                value = describe_phase(phase["key"], phase["value"])
+                lines.append(f"  phase {n:<6} {phase['label']}{f'  ({value})' if value else ''}")
     lo, hi = dataset.value_range
     lines.append(f"  values       {lo:g} to {hi:g}" + (f" {dataset.units}" if dataset.units
                                                        else ""))

@@ -129,6 +129,7 @@ def read_object(value, kind: str, options: dict | Options | None, where: str,
     volume's values are left to stream from `value` where they are kept, as
     `read_dataset(..., stream=True)` leaves a file's."""
     opts = options if isinstance(options, Options) else Options.from_declaration(options or {})
+    opts = replace(opts, kind=kind)
     dataset, stored = _read(value, where, opts)
     if dataset.affine is not None and kind not in ("data3d", "data4d"):
         raise DataError(f"{where}: error: geometry (spacing, origin, affine) applies to data3d "

@@ -241,6 +241,26 @@ def itv_mask(grid: Grid) -> np.ndarray:
     return mask.astype(np.float32)
 
 
+def thorax_structures(grid: Grid) -> list[tuple[str, str, tuple[int, int, int], np.ndarray]]:
+    """What a planner contours on the exhale phase (phase 0): (name, RTROIInterpretedType,
+    display colour, mask) of the body, the lungs, the spinal cord, the GTV (the tumour at
+    exhale) and the ITV (its union over the phases)."""
+    x, y, z = grid.mesh()
+    body = np.broadcast_to(_ellipse(x, y, (0, 0), (165, 115)) < 1, grid.shape)
+    dome = -55.0 + 35.0 * (1.0 - np.minimum((x ** 2 + y ** 2) / 110.0 ** 2, 1.0))
+    lungs = np.zeros(grid.shape, bool)
+    for side in (-1, 1):
+        lungs |= _ellipsoid(x, y, z, (side * 72, 5, 25), (58, 78, 120)) < 1
+    lungs &= z >= dome
+    cord = np.broadcast_to(_ellipse(x, y, (0, 102), (8, 8)) < 1, grid.shape)
+    gtv = _ellipsoid(x, y, z, tumour_centre(0), (TUMOUR_RADIUS,) * 3) < 1
+    return [("BODY", "EXTERNAL", (0, 255, 0), np.array(body)),
+            ("LUNGS", "ORGAN", (0, 128, 255), lungs),
+            ("SPINAL_CORD", "ORGAN", (255, 255, 0), np.array(cord)),
+            ("GTV", "GTV", (255, 0, 0), gtv),
+            ("ITV", "CTV", (255, 128, 0), itv_mask(grid) > 0.5)]
+
+
 # ---------------------------------------------------------------------- dose
 
 GANTRY_ANGLES = (0.0, 72.0, 144.0, 216.0, 288.0)

@@ -15,6 +15,7 @@ reader is handed the readers of its frames when it is made here.
 from __future__ import annotations
 
 import stat
+from dataclasses import replace
 from pathlib import Path
 
 from .dataset import DataError, Dataset, Options
@@ -67,6 +68,7 @@ def read_dataset(path: str | Path, kind: str, options: dict | Options | None = N
     are kept (a `stream.FrameSource`: `runtime.load` streams them into the field);
     otherwise they are read here into one array of the storage dtype."""
     opts = options if isinstance(options, Options) else Options.from_declaration(options or {})
+    opts = replace(opts, kind=kind)  # a folder of several series is a data4d's phases
     resolved = resolve_path(Path(path))
     for reader in READERS:
         if reader.sniff(resolved):

@@ -8,6 +8,12 @@ formats users bring from the clinic.
                         and origin around the tumour
     thorax_dose4d.mha   the dose of each phase on that grid, 4D MHA, Gy
     thorax_itv.nii.gz   ITV mask (1 inside the union of the tumour positions), NIfTI
+    thorax_export/      the thorax as a planning system exports it, one folder: the 4D
+                        CT as a series per phase ('CT 4D 0%' ... 'CT 4D 90%', with
+                        NominalPercentageOfRespiratoryPhase), an RT Structure Set drawn
+                        on the 0% phase (BODY, LUNGS, SPINAL_CORD, GTV, ITV), the planned
+                        RT Dose ('planned dose'), an RT Dose per phase ('4D dose'), an
+                        RT Plan
     tf/bone.png, tf/jet.png, tf/hot.png, tf/gray.png   1x256 RGBA tables
 
 The CTs look like a scanner's images rather than label maps, in three steps:
@@ -54,7 +60,17 @@ from .phantoms import (
     TUMOUR_HU,
     TUMOUR_RADIUS,
 )
-from .writers import atomic, uid, write_dicom_series, write_mha, write_nifti, write_rt_dose
+from .writers import (
+    RoiSpec,
+    atomic,
+    uid,
+    write_dicom_series,
+    write_mha,
+    write_nifti,
+    write_rt_dose,
+    write_rt_plan,
+    write_rt_struct,
+)
 
 
 @dataclass(frozen=True)
@@ -372,6 +388,36 @@ def _save_png(path: Path, rgba: np.ndarray) -> None:
            ".png")
 
 
+def write_export(folder: Path, hu16: np.ndarray, thorax: phantoms.Grid, grid: phantoms.Grid,
+                 dose4d: np.ndarray, study: str, frame_of_reference: str) -> Path:
+    """`thorax_export/` (the module docstring): what a treatment-planning system writes."""
+    percent = [round(100.0 * p / phantoms.PHASES) for p in range(phantoms.PHASES)]
+    for phase, share in enumerate(percent):
+        write_dicom_series(folder, hu16[phase].astype(np.float32), thorax.affine(),
+                           study=study, series=uid(1, 200 + phase),
+                           frame_of_reference=frame_of_reference,
+                           description=f"CT 4D {share}%", series_number=10 + phase,
+                           attributes={"NominalPercentageOfRespiratoryPhase": float(share)},
+                           prefix=f"CT{phase:02d}_")
+    rois = [RoiSpec(name, kind, colour, mask=mask)
+            for name, kind, colour, mask in phantoms.thorax_structures(thorax)]
+    write_rt_struct(folder / "RS.dcm", rois, thorax.affine(), study=study, series=uid(1, 300),
+                    frame_of_reference=frame_of_reference, image_series=uid(1, 200),
+                    slices=thorax.shape[2], label="thorax RS")
+    write_rt_dose(folder / "RD.dcm", phantoms.dose(grid), grid.affine(), study=study,
+                  series=uid(1, 301), frame_of_reference=frame_of_reference,
+                  description="planned dose", series_number=30)
+    for phase, share in enumerate(percent):
+        write_rt_dose(folder / f"RD_phase{phase:02d}.dcm", dose4d[phase], grid.affine(),
+                      study=study, series=uid(1, 302), frame_of_reference=frame_of_reference,
+                      description="4D dose", instance=phase + 1, series_number=31,
+                      attributes={"NominalPercentageOfRespiratoryPhase": float(share)})
+    write_rt_plan(folder / "RP.dcm", study=study, series=uid(1, 303),
+                  frame_of_reference=frame_of_reference, structure_set=uid(4, 300),
+                  isocentre=phantoms.tumour_centre(0))
+    return folder
+
+
 def write_sample_data(folder: str | Path, small: bool = False, progress=print,
                       seed: int = 0) -> list[Path]:
     """Write every demo dataset into `folder`; the paths written. `seed` picks the CTs'
@@ -416,6 +462,9 @@ def write_sample_data(folder: str | Path, small: bool = False, progress=print,
     itv = phantoms.itv_mask(thorax).astype(np.uint8)
     done(write_nifti(folder / "thorax_itv.nii.gz", itv, thorax.affine()),
          f"NIfTI {itv.shape}")
+    done(write_export(folder / "thorax_export", hu16, thorax, grid, dose4d, study,
+                      thorax_uid), "a planning export: 4D CT as 10 series, RT Structure "
+                                   "Set, RT Dose (plan and per phase), RT Plan")
     for name in phantoms.COLORMAPS:
         path = folder / "tf" / f"{name}.png"
         _save_png(path, phantoms.colormap(name))

@@ -1,5 +1,7 @@
 """Writing volumes in the formats users bring from the clinic, for the sample data and
-the tests: a DICOM CT series, a DICOM RT Dose, MHA (3D and 4D) and NIfTI.
+the tests: a DICOM CT series (a phase of a 4D CT as a series of its own, as planning
+systems archive it), a DICOM RT Dose, an RT Structure Set (contours of masks or given
+polygons), an RT Plan, MHA (3D and 4D) and NIfTI.
 
 Geometry comes from a `phantoms.Grid` (axis-aligned, LPS millimetres) or any 4x4
 voxel-to-patient affine. Every file is written to a temporary name and renamed, so
@@ -11,6 +13,7 @@ from __future__ import annotations
 import os
 import tempfile
 from collections.abc import Callable
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
@@ -18,6 +21,8 @@ import numpy as np
 
 CT_IMAGE_STORAGE = "1.2.840.10008.5.1.4.1.1.2"
 RT_DOSE_STORAGE = "1.2.840.10008.5.1.4.1.1.481.2"
+RT_STRUCTURE_SET_STORAGE = "1.2.840.10008.5.1.4.1.1.481.3"
+RT_PLAN_STORAGE = "1.2.840.10008.5.1.4.1.1.481.5"
 # A fixed root under the UUID-derived arc (2.25), so the sample data is byte-stable.
 UID_ROOT = "2.25.1971"
 
@@ -107,16 +112,25 @@ def _image_plane(ds, row_dir, col_dir, spacing, shape: tuple[int, ...], bits: in
     ds.PixelRepresentation = 1 if signed else 0
 
 
+def ct_instance_uid(series: str, number: int) -> str:
+    """The SOPInstanceUID `write_dicom_series` gives slice `number` of `series`."""
+    return uid(2, int(series.rsplit(".", 1)[-1]), number)
+
+
 def write_dicom_series(folder: Path, hu: np.ndarray, affine: np.ndarray, *, study: str,
                        series: str, frame_of_reference: str, description: str,
                        progress=None, phase: int | None = None,
-                       trigger_ms: float | None = None) -> list[Path]:
+                       trigger_ms: float | None = None, series_number: int = 1,
+                       attributes: dict | None = None, prefix: str = "CT") -> list[Path]:
     """A CT series, one file per slice, values stored as int16 with intercept -1024.
 
     `hu` is (X, Y, Z); slice k is the plane at origin + k * affine[:3, 2]; the pixel
     array of a slice is [row j, column i]. `phase` (0-based) writes one temporal position
     of a 4D series (TemporalPositionIdentifier phase + 1, TriggerTime `trigger_ms`) into
     files named P<phase>_CT<k>.dcm; call it once per phase with the same `series`.
+    A phase as a series of its own (a 4D CT as archived) is a call with its own `series`,
+    `series_number`, `description` and `attributes` (NominalPercentageOfRespiratoryPhase,
+    ...: set on every slice), and file names starting with `prefix`.
     """
     row_dir, col_dir, spacing, origin = _axes(affine)
     stored = np.clip(np.round(hu + 1024.0), -32768, 32767).astype(np.int16)
@@ -124,9 +138,12 @@ def write_dicom_series(folder: Path, hu: np.ndarray, affine: np.ndarray, *, stud
     paths = []
     for k in range(hu.shape[2]):
         number = k + 1 if phase is None else phase * 100_000 + k + 1
-        instance = uid(2, int(series.rsplit(".", 1)[-1]), number)
+        instance = ct_instance_uid(series, number)
         ds = _base_dataset(CT_IMAGE_STORAGE, instance, "CT", study, series, frame_of_reference,
                            description)
+        ds.SeriesNumber = series_number
+        for keyword, value in (attributes or {}).items():
+            setattr(ds, keyword, value)
         ds.ImageType = ["ORIGINAL", "PRIMARY", "AXIAL"]
         ds.PatientPosition = "HFS"
         ds.InstanceNumber = number
@@ -143,8 +160,8 @@ def write_dicom_series(folder: Path, hu: np.ndarray, affine: np.ndarray, *, stud
         ds.WindowCenter, ds.WindowWidth = "40", "400"
         ds.KVP = "120"
         ds.PixelData = np.ascontiguousarray(stored[:, :, k].T).tobytes()
-        path = folder / (f"CT{k + 1:04d}.dcm" if phase is None else
-                         f"P{phase:02d}_CT{k + 1:04d}.dcm")
+        path = folder / (f"{prefix}{k + 1:04d}.dcm" if phase is None else
+                         f"P{phase:02d}_{prefix}{k + 1:04d}.dcm")
         atomic(path, partial(_write_dicom, ds), ".dcm")
         paths.append(path)
         if progress is not None:
@@ -153,17 +170,23 @@ def write_dicom_series(folder: Path, hu: np.ndarray, affine: np.ndarray, *, stud
 
 
 def write_rt_dose(path: Path, gy: np.ndarray, affine: np.ndarray, *, study: str, series: str,
-                  frame_of_reference: str, description: str = "planned dose") -> Path:
+                  frame_of_reference: str, description: str = "planned dose",
+                  instance: int = 1, series_number: int = 1,
+                  attributes: dict | None = None) -> Path:
     """An RT Dose: one multi-frame file, frames along k at GridFrameOffsetVector, values
-    stored as uint32 times DoseGridScaling, in Gy."""
+    stored as uint32 times DoseGridScaling, in Gy. A dose per phase is one file each, of
+    one `series`, told apart by `instance` and `attributes`."""
     from pydicom import dcmwrite
 
     row_dir, col_dir, spacing, origin = _axes(affine)
     scaling = float(gy.max()) / 4_000_000_000 if gy.max() > 0 else 1e-9
     stored = np.round(np.clip(gy, 0, None) / scaling).astype(np.uint32)
-    ds = _base_dataset(RT_DOSE_STORAGE, uid(3, int(series.rsplit(".", 1)[-1])), "RTDOSE", study,
-                       series, frame_of_reference, description)
-    ds.InstanceNumber = 1
+    ds = _base_dataset(RT_DOSE_STORAGE, uid(3, int(series.rsplit(".", 1)[-1]), instance),
+                       "RTDOSE", study, series, frame_of_reference, description)
+    ds.InstanceNumber = instance
+    ds.SeriesNumber = series_number
+    for keyword, value in (attributes or {}).items():
+        setattr(ds, keyword, value)
     ds.ImagePositionPatient = [_decimal(v) for v in origin]
     _image_plane(ds, row_dir, col_dir, spacing, gy.shape, bits=32, signed=False)
     ds.GridFrameOffsetVector = [_decimal(k * spacing[2]) for k in range(gy.shape[2])]
@@ -174,6 +197,162 @@ def write_rt_dose(path: Path, gy: np.ndarray, affine: np.ndarray, *, study: str,
     ds.DoseSummationType = "PLAN"
     ds.DoseGridScaling = f"{scaling:.10e}"
     ds.PixelData = np.ascontiguousarray(stored.transpose(2, 1, 0)).tobytes()
+    atomic(path, lambda tmp: dcmwrite(tmp, ds, enforce_file_format=True), ".dcm")
+    return path
+
+
+@dataclass
+class RoiSpec:
+    """An ROI to write: its name, RTROIInterpretedType, display colour, and either a mask
+    on the image grid (contoured slice by slice) or closed planar contours, each (N, 3)
+    points in patient millimetres."""
+
+    name: str
+    kind: str
+    colour: tuple[int, int, int]
+    mask: np.ndarray | None = None
+    contours: list[np.ndarray] | None = None
+
+
+def mask_contours(mask: np.ndarray, affine: np.ndarray) -> list[np.ndarray]:
+    """The closed contours of a mask, slice by slice (scikit-image's marching squares at
+    0.5, between the voxel centres inside and outside), in patient millimetres."""
+    from skimage.measure import find_contours
+
+    contours = []
+    padded = np.pad(mask.astype(np.float32), ((1, 1), (1, 1), (0, 0)))  # every loop closes
+    for k in range(mask.shape[2]):
+        if not mask[:, :, k].any():
+            continue
+        for loop in find_contours(padded[:, :, k], 0.5):
+            ij = loop[:-1] - 1.0  # the last point repeats the first; undo the padding
+            voxels = np.column_stack([ij, np.full(len(ij), float(k)), np.ones(len(ij))])
+            contours.append((affine @ voxels.T)[:3].T)
+    return contours
+
+
+def write_rt_struct(path: Path, rois: list[RoiSpec], affine: np.ndarray, *, study: str,
+                    series: str, frame_of_reference: str, image_series: str,
+                    slices: int, label: str = "RS") -> Path:
+    """An RT Structure Set of `rois`, drawn on the CT series `image_series` (written by
+    `write_dicom_series`: its slices' UIDs are referenced) of the grid `affine`."""
+    from pydicom import dcmwrite
+    from pydicom.dataset import Dataset
+    from pydicom.sequence import Sequence
+
+    ds = _base_dataset(RT_STRUCTURE_SET_STORAGE, uid(4, int(series.rsplit(".", 1)[-1])),
+                       "RTSTRUCT", study, series, frame_of_reference, label)
+    ds.StructureSetLabel = label
+    ds.StructureSetDate, ds.StructureSetTime = "20261214", "120000"
+    images = []
+    for k in range(slices):
+        item = Dataset()
+        item.ReferencedSOPClassUID = CT_IMAGE_STORAGE
+        item.ReferencedSOPInstanceUID = ct_instance_uid(image_series, k + 1)
+        images.append(item)
+    series_item = Dataset()
+    series_item.SeriesInstanceUID = image_series
+    series_item.ContourImageSequence = Sequence(images)
+    study_item = Dataset()
+    study_item.ReferencedSOPClassUID = "1.2.840.10008.3.1.2.3.1"  # Detached Study Mgmt
+    study_item.ReferencedSOPInstanceUID = study
+    study_item.RTReferencedSeriesSequence = Sequence([series_item])
+    reference = Dataset()
+    reference.FrameOfReferenceUID = frame_of_reference
+    reference.RTReferencedStudySequence = Sequence([study_item])
+    ds.ReferencedFrameOfReferenceSequence = Sequence([reference])
+    step = affine[:3, 2] / np.linalg.norm(affine[:3, 2])
+    origin = affine[:3, 3]
+    structures, contours_of, observations = [], [], []
+    for number, roi in enumerate(rois, start=1):
+        item = Dataset()
+        item.ROINumber = number
+        item.ReferencedFrameOfReferenceUID = frame_of_reference
+        item.ROIName = roi.name
+        item.ROIGenerationAlgorithm = "MANUAL"
+        structures.append(item)
+        polygons = roi.contours if roi.contours is not None else \
+            mask_contours(roi.mask, affine)  # type: ignore[arg-type]
+        contour_items = []
+        for points in polygons:
+            contour = Dataset()
+            k = int(round(float((points[0] - origin) @ step / np.linalg.norm(affine[:3, 2]))))
+            image = Dataset()
+            image.ReferencedSOPClassUID = CT_IMAGE_STORAGE
+            image.ReferencedSOPInstanceUID = ct_instance_uid(image_series, k + 1)
+            contour.ContourImageSequence = Sequence([image])
+            contour.ContourGeometricType = "CLOSED_PLANAR"
+            contour.NumberOfContourPoints = len(points)
+            contour.ContourData = [_decimal(v) for v in np.asarray(points).ravel()]
+            contour_items.append(contour)
+        roi_contour = Dataset()
+        roi_contour.ReferencedROINumber = number
+        roi_contour.ROIDisplayColor = list(roi.colour)
+        roi_contour.ContourSequence = Sequence(contour_items)
+        contours_of.append(roi_contour)
+        observation = Dataset()
+        observation.ObservationNumber = number
+        observation.ReferencedROINumber = number
+        observation.RTROIInterpretedType = roi.kind
+        observation.ROIInterpreter = ""
+        observations.append(observation)
+    ds.StructureSetROISequence = Sequence(structures)
+    ds.ROIContourSequence = Sequence(contours_of)
+    ds.RTROIObservationsSequence = Sequence(observations)
+    atomic(path, lambda tmp: dcmwrite(tmp, ds, enforce_file_format=True), ".dcm")
+    return path
+
+
+def write_rt_plan(path: Path, *, study: str, series: str, frame_of_reference: str,
+                  structure_set: str, label: str = "lung SBRT", dose_gy: float = 60.0,
+                  gantry_angles: tuple[float, ...] = (0.0, 72.0, 144.0, 216.0, 288.0),
+                  isocentre: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Path:
+    """An RT Plan: its label, prescription, one fraction group, static photon beams at
+    `gantry_angles` to `isocentre`, referencing the structure set."""
+    from pydicom import dcmwrite
+    from pydicom.dataset import Dataset
+    from pydicom.sequence import Sequence
+
+    ds = _base_dataset(RT_PLAN_STORAGE, uid(5, int(series.rsplit(".", 1)[-1])), "RTPLAN",
+                       study, series, frame_of_reference, label)
+    ds.RTPlanLabel = label
+    ds.RTPlanDate, ds.RTPlanTime = "20261214", "120000"
+    ds.RTPlanGeometry = "PATIENT"
+    reference = Dataset()
+    reference.ReferencedSOPClassUID = RT_STRUCTURE_SET_STORAGE
+    reference.ReferencedSOPInstanceUID = structure_set
+    ds.ReferencedStructureSetSequence = Sequence([reference])
+    prescription = Dataset()
+    prescription.DoseReferenceNumber = 1
+    prescription.DoseReferenceStructureType = "SITE"
+    prescription.DoseReferenceType = "TARGET"
+    prescription.TargetPrescriptionDose = _decimal(dose_gy)
+    ds.DoseReferenceSequence = Sequence([prescription])
+    group = Dataset()
+    group.FractionGroupNumber = 1
+    group.NumberOfFractionsPlanned = 8
+    group.NumberOfBeams = len(gantry_angles)
+    group.NumberOfBrachyApplicationSetups = 0
+    beams = []
+    for number, angle in enumerate(gantry_angles, start=1):
+        beam = Dataset()
+        beam.BeamNumber = number
+        beam.BeamName = f"G{angle:g}"
+        beam.BeamType = "STATIC"
+        beam.RadiationType = "PHOTON"
+        beam.TreatmentDeliveryType = "TREATMENT"
+        beam.NumberOfWedges = beam.NumberOfCompensators = beam.NumberOfBoli = 0
+        beam.NumberOfBlocks = 0
+        beam.NumberOfControlPoints = 1
+        point = Dataset()
+        point.ControlPointIndex = 0
+        point.NominalBeamEnergy = "6"
+        point.GantryAngle = _decimal(angle)
+        point.IsocenterPosition = [_decimal(v) for v in isocentre]
+        beam.ControlPointSequence = Sequence([point])
+        beams.append(beam)
+    ds.BeamSequence = Sequence(beams)
+    ds.FractionGroupSequence = Sequence([group])
     atomic(path, lambda tmp: dcmwrite(tmp, ds, enforce_file_format=True), ".dcm")
     return path
 

@@ -1,9 +1,13 @@
 ct = data3d('ct', smooth=True)  # E:19 decl-option: unknown option 'smooth' for data3d
 dose = data3d('dose', units='gray')  # E:29 decl-option: option 'units' must be one of 'raw', 'normalized', not 'gray'
+gtv = data4d('export', roi='GTV')  # E:24 decl-option: option 'roi' applies to data3d only (an ROI is a 3D structure), not data4d
+cord = data3d('export', mask=True)  # E:25 decl-option: option 'mask' applies with roi= only
+body = data3d('export', roi='BODY', spacing=0)  # E:45 decl-option: option 'spacing' must be a positive number of mm, not 0
+ptv = data3d('export', series=2.5)  # E:31 decl-option: option 'series' must be a string or a number, not 2.5
 thr = float_param(T, 0, 1, 'T')  # E:19 decl-args: arguments of float_param must be literals (numbers, strings, True or False)
 k1 = float_param(1, 0, 2, 'K')
 k2 = float_param(1, 0, 2, 'K')  # E:6 decl-key: key 'K' is already used by parameter 'k1'
-k1 = float_param(1, 0, 2)  # E:1 duplicate: 'k1' is already defined on line 4
+k1 = float_param(1, 0, 2)  # E:1 duplicate: 'k1' is already defined on line 8
 step = float_param(0.002, 0.01, 0.005, 'S')  # W:8 param-range: float_param range widened to [0.002, 0.01]
 n = int_param(2.5, 0, 10)  # E:5 decl-args: default of int_param must be an int, not 2.5
 if T > 1:

@@ -1,0 +1,275 @@
+"""RT Structure Sets (docs/data.md, "Structures"): the ROIs a planning system draws as
+contours (body, lungs, GTV, ITV, PTV, organs at risk), as volumes a shader queries.
+
+`read(path)` reads the structure set: each ROI's number, name, interpreted type, display
+colour and closed planar contours (patient millimetres), and the image series its
+contours were drawn on. `rasterise(roi, affine, shape)` turns an ROI into a mask on an
+image grid, and `signed_distance(mask, spacing)` into the signed distance in mm
+(negative inside), which `data3d('RS.dcm', roi='ITV')` reads:
+
+1. each contour lies on a slice of the grid: its points, in voxel coordinates, have one
+   slice coordinate k, within `SLICE_TOLERANCE` of a whole number (of a slice step);
+   a contour between slices, or on a plane the grid's slices are not parallel to, is an
+   error naming the ROI and the contour's position;
+2. on its slice, a voxel is inside when its centre is inside an odd number of the
+   slice's contours (the even-odd rule DICOM implies: a contour inside another is a
+   hole, one inside a hole an island), by `fill_slice`: a scanline form of the crossing
+   test of W. R. Franklin's pnpoly (scikit-image's `point_in_polygon`), half-open so a
+   centre on a contour's edge counts on one side only (a square drawn through voxel
+   centres fills its area, not its area plus a rim); the voxels equal scikit-image's
+   `draw.polygon` wherever no voxel centre lies on an edge (tests/test_clinical_exports.py;
+   docs/data.md, "Structures", says why we do not call it);
+3. the signed distance is SciPy's exact Euclidean distance transform in millimetres
+   (`distance_transform_edt` with the grid's spacing), from each voxel outside to the
+   nearest voxel inside, and, negated, from each voxel inside to the nearest outside: the
+   0 level lies halfway between, on the boundary the mask draws.
+
+Without the image the contours were drawn on, `own_grid(rois, spacing)` makes an axial
+grid around the ROI: `spacing` mm in plane, the contours' own slice step, and a margin
+of `MARGIN_MM` around the ROI. Imports NumPy, SciPy and pydicom only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+RT_STRUCTURE_SET_STORAGE = "1.2.840.10008.5.1.4.1.1.481.3"
+#: a contour's points may leave their slice by this share of the slice step
+SLICE_TOLERANCE = 0.05
+#: the margin of a grid made around an ROI (`own_grid`), mm
+MARGIN_MM = 10.0
+
+
+class StructureError(ValueError):
+    """A structure set that cannot give the ROI asked for: one line for the user."""
+
+
+@dataclass
+class Roi:
+    number: int
+    name: str
+    kind: str = ""  # RTROIInterpretedType: EXTERNAL, ORGAN, GTV, CTV, PTV, ...
+    colour: tuple[int, int, int] | None = None
+    #: the closed planar contours, each (N, 3) points in patient millimetres
+    contours: list[np.ndarray] = field(default_factory=list)
+    #: contours of other types (POINT, OPEN_PLANAR): they bound no volume
+    others: int = 0
+
+
+@dataclass
+class StructureSet:
+    path: Path
+    rois: list[Roi]
+    frame_of_reference: str
+    #: the SeriesInstanceUID of the images the contours were drawn on ('' if none named)
+    series_uid: str
+    label: str
+
+    def find(self, name: str) -> Roi:
+        """The ROI called `name` (then without case); an error listing the ROIs if none."""
+        exact = [r for r in self.rois if r.name == name]
+        loose = exact or [r for r in self.rois if r.name.casefold() == name.casefold()]
+        if len(loose) == 1:
+            return loose[0]
+        names = ", ".join(f"{r.number} '{r.name}'" for r in self.rois) or "none"
+        if loose:
+            raise StructureError(f"{self.path}: error: {len(loose)} ROIs are called {name!r}: "
+                                 f"{', '.join(str(r.number) for r in loose)}")
+        raise StructureError(f"{self.path}: error: no ROI {name!r} in this structure set (its "
+                             f"ROIs: {names})")
+
+
+def is_structure_set(ds) -> bool:
+    return str(ds.get("SOPClassUID", "")) == RT_STRUCTURE_SET_STORAGE
+
+
+def read(path: Path) -> StructureSet:
+    """The structure set in the file at `path`."""
+    import pydicom
+
+    try:
+        ds = pydicom.dcmread(path)
+    except Exception as err:  # noqa: BLE001 - any reason pydicom gives: one line
+        raise StructureError(f"{path}: error: not a readable DICOM file ({err})") from None
+    if not is_structure_set(ds):
+        raise StructureError(f"{path}: error: not an RT Structure Set "
+                             f"({ds.get('SOPClassUID', 'no SOPClassUID')})")
+    try:
+        return _structures(ds, path)
+    except (AttributeError, TypeError, ValueError, KeyError, IndexError) as err:
+        raise StructureError(f"{path}: error: cannot read the structure set ({err})") from None
+
+
+def _structures(ds, path: Path) -> StructureSet:
+    rois: dict[int, Roi] = {}
+    for item in ds.get("StructureSetROISequence", []):
+        number = int(item.ROINumber)
+        rois[number] = Roi(number, str(item.get("ROIName", "") or f"ROI {number}"))
+    for item in ds.get("RTROIObservationsSequence", []):
+        number = int(item.get("ReferencedROINumber", -1))
+        if number in rois:
+            rois[number].kind = str(item.get("RTROIInterpretedType", "") or "")
+    for item in ds.get("ROIContourSequence", []):
+        number = int(item.ReferencedROINumber)
+        roi = rois.setdefault(number, Roi(number, f"ROI {number}"))
+        colour = item.get("ROIDisplayColor")
+        if colour is not None and len(colour) == 3:
+            roi.colour = tuple(int(c) for c in colour)  # type: ignore[assignment]
+        for contour in item.get("ContourSequence", []):
+            kind = str(contour.get("ContourGeometricType", "CLOSED_PLANAR"))
+            data = _contour_data(contour)
+            if kind != "CLOSED_PLANAR" or data.size < 9 or data.size % 3:
+                roi.others += 1
+                continue
+            roi.contours.append(data.reshape(-1, 3))
+    series_uid = ""
+    frame_of_reference = ""
+    for reference in ds.get("ReferencedFrameOfReferenceSequence", []):
+        frame_of_reference = frame_of_reference or str(
+            reference.get("FrameOfReferenceUID", "") or "")
+        for study in reference.get("RTReferencedStudySequence", []):
+            for series in study.get("RTReferencedSeriesSequence", []):
+                series_uid = series_uid or str(series.get("SeriesInstanceUID", "") or "")
+    label = str(ds.get("StructureSetLabel", "") or ds.get("SeriesDescription", "") or "")
+    return StructureSet(path, sorted(rois.values(), key=lambda r: r.number),
+                        frame_of_reference, series_uid, label)
+
+
+def rasterise(roi: Roi, affine: np.ndarray, shape: tuple[int, int, int],
+              where: Path) -> np.ndarray:
+    """Steps 1-2: the ROI as a boolean mask (X, Y, Z) on the grid of `affine`."""
+    if not roi.contours:
+        what = f" (only {roi.others} point or open contours)" if roi.others else ""
+        raise StructureError(f"{where}: error: ROI '{roi.name}' has no closed contours{what}: "
+                             f"it bounds no volume")
+    to_voxel = np.linalg.inv(affine)
+    mask = np.zeros(shape, bool)
+    on_slice: dict[int, list[np.ndarray]] = {}
+    for points in roi.contours:
+        voxels = (to_voxel @ np.column_stack([points, np.ones(len(points))]).T)[:3].T
+        k = voxels[:, 2]
+        slice_index = int(round(float(np.mean(k))))
+        if np.abs(k - slice_index).max() > SLICE_TOLERANCE:
+            step = float(np.linalg.norm(affine[:3, 2]))
+            at = points[int(np.abs(k - slice_index).argmax())]
+            raise StructureError(
+                f"{where}: error: a contour of ROI '{roi.name}' is not on a slice of the "
+                f"image: its point ({at[0]:.2f}, {at[1]:.2f}, {at[2]:.2f}) mm lies "
+                f"{abs(k - slice_index).max() * step:.3g} mm off slice {slice_index} "
+                f"(slices {step:.4g} mm apart)")
+        if not 0 <= slice_index < shape[2]:
+            continue  # a contour beyond the image's slices: nothing of the grid to fill
+        on_slice.setdefault(slice_index, []).append(voxels[:, :2])
+    for slice_index, polygons in on_slice.items():
+        mask[:, :, slice_index] = fill_slice(polygons, shape[:2])
+    return mask
+
+
+def fill_slice(polygons: list[np.ndarray], shape: tuple[int, int]) -> np.ndarray:
+    """The voxels (i, j) of an `shape` grid whose centres lie inside an odd number of
+    `polygons` (each (N, 2) voxel coordinates i, j; closed, the last point joining the
+    first): a ray from the centre towards +j crosses their edges an odd number of times,
+    an edge crossing row i when min(i0, i1) <= i < max(i0, i1) and the centre's j is
+    below the crossing's. Each row's crossings are found at once, so the cost is the
+    edges times the rows they span, not the voxels times the edges."""
+    rows_n, cols_n = shape
+    toggles = np.zeros((rows_n, cols_n + 1), np.int32)
+    for polygon in polygons:
+        a = np.asarray(polygon, np.float64)
+        b = np.roll(a, -1, axis=0)
+        low, high = np.minimum(a[:, 0], b[:, 0]), np.maximum(a[:, 0], b[:, 0])
+        first = np.maximum(np.ceil(low), 0).astype(np.int64)
+        last = np.minimum(np.ceil(high) - 1, rows_n - 1).astype(np.int64)
+        count = np.maximum(last - first + 1, 0)
+        if not count.any():
+            continue
+        edge = np.repeat(np.arange(len(a)), count)
+        row = first[edge] + np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count,
+                                                                     count)
+        a0, b0 = a[edge], b[edge]
+        crossing = (b0[:, 1] - a0[:, 1]) * (row - a0[:, 0]) / (b0[:, 0] - a0[:, 0]) + a0[:, 1]
+        # the centres j < crossing are toggled: +1 at 0, -1 at ceil(crossing)
+        end = np.clip(np.ceil(crossing), 0, cols_n).astype(np.int64)
+        np.add.at(toggles, (row, np.zeros_like(row)), 1)
+        np.add.at(toggles, (row, end), 1)
+    return (np.cumsum(toggles[:, :cols_n], axis=1) & 1).astype(bool)
+
+
+def _contour_data(contour) -> np.ndarray:
+    """A contour's ContourData as float64, parsed from the file's bytes at once (pydicom's
+    value turns each number into a Python object: 4 s for a thorax's structures)."""
+    element = contour.get_item(0x30060050)
+    if element is None:
+        return np.zeros(0, np.float64)
+    raw = getattr(element, "value", None)
+    if isinstance(raw, (bytes, bytearray)):
+        text = bytes(raw).strip(b" \x00")
+        return np.asarray(text.split(b"\\"), dtype=np.bytes_).astype(np.float64) \
+            if text else np.zeros(0, np.float64)
+    values = contour.ContourData
+    return np.asarray([float(v) for v in values] if values is not None else [], np.float64)
+
+
+def signed_distance(mask: np.ndarray, spacing: tuple[float, float, float],
+                    where: Path, name: str) -> np.ndarray:
+    """Step 3: mm from the boundary, negative inside (float32)."""
+    from scipy.ndimage import distance_transform_edt
+
+    if not mask.any():
+        raise StructureError(f"{where}: error: ROI '{name}' covers no voxel of the grid (its "
+                             f"contours lie outside the image, or between its voxels)")
+    if mask.all():
+        raise StructureError(f"{where}: error: ROI '{name}' covers the whole grid: it has no "
+                             f"boundary to measure a distance from")
+    distance = distance_transform_edt(~mask, sampling=spacing).astype(np.float32)
+    # inside, the nearest voxel outside lies within the ROI's box grown by one voxel:
+    # the transform of that box is the whole grid's there (and the ROI is small)
+    box = tuple(slice(max(int(w.min()) - 1, 0), int(w.max()) + 2) for w in np.nonzero(mask))
+    part = mask[box]
+    inside = distance_transform_edt(part, sampling=spacing).astype(np.float32)
+    distance[box][part] = -inside[part]
+    return distance
+
+
+def own_grid(rois: list[Roi], spacing: float, where: Path
+             ) -> tuple[np.ndarray, tuple[int, int, int]]:
+    """An axial grid around the ROIs' contours (their own slice step, `spacing` mm in
+    plane, `MARGIN_MM` around): its affine and shape."""
+    points = [p for roi in rois for p in roi.contours]
+    if not points:
+        raise StructureError(f"{where}: error: no closed contours to make a grid around")
+    if not spacing > 0:
+        raise StructureError(f"{where}: error: spacing= must be a positive number of mm, not "
+                             f"{spacing!r}")
+    every = np.concatenate(points)
+    planes = np.unique(np.round([float(np.mean(p[:, 2])) for p in points], 4))
+    for p in points:
+        if np.ptp(p[:, 2]) > 1e-3:
+            raise StructureError(f"{where}: error: a contour does not lie in an axial plane; "
+                                 f"without the image it was drawn on, a grid of its own is "
+                                 f"axial (give the folder with the image)")
+    steps = np.diff(planes)
+    step = float(steps.min()) if len(planes) > 1 else spacing
+    if len(planes) > 1 and np.abs(steps / step - np.round(steps / step)).max() > \
+            SLICE_TOLERANCE:
+        raise StructureError(f"{where}: error: the contours' planes are not on one slice "
+                             f"step (steps of {', '.join(f'{d:g}' for d in np.unique(steps))}"
+                             f" mm): give the folder with the image they were drawn on")
+    lo = every[:, :2].min(axis=0) - MARGIN_MM
+    hi = every[:, :2].max(axis=0) + MARGIN_MM
+    extra = int(np.ceil(MARGIN_MM / step))
+    z0 = planes[0] - extra * step
+    count_z = int(round((planes[-1] - planes[0]) / step)) + 1 + 2 * extra
+    count_xy = np.ceil((hi - lo) / spacing).astype(int) + 1
+    affine = np.diag([spacing, spacing, step, 1.0])
+    affine[:3, 3] = (lo[0], lo[1], z0)
+    return affine, (int(count_xy[0]), int(count_xy[1]), count_z)
+
+
+def volume_cc(mask: np.ndarray, affine: np.ndarray) -> float:
+    """The mask's volume in cubic centimetres."""
+    voxel = abs(float(np.linalg.det(affine[:3, :3])))
+    return float(mask.sum()) * voxel / 1000.0

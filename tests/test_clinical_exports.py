@@ -1,0 +1,346 @@
+"""Clinical data as a clinic exports it (docs/data.md): a 4D CT as one series per phase
+in one folder or one folder per phase, an RT Dose per phase, RT Structure Sets as signed
+distances and masks, and whole planning exports (CT, RTSTRUCT, RTDOSE, RTPLAN).
+
+The exports are written here with known values: each phase is filled with its own
+level, so the order a reader finds is read back from the values; the ROIs are polygons
+whose areas are known (the shoelace formula), with a hole and two islands on a slice,
+checked against an independent even-odd rasterisation (matplotlib's `Path`) and SciPy's
+distance transform.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.ndimage import distance_transform_edt
+
+from shadie_ti.cli import main
+from shadie_ti.volumes4d import DataError, read_dataset
+from shadie_ti.volumes4d.writers import (
+    RoiSpec,
+    uid,
+    write_dicom_series,
+    write_rt_dose,
+    write_rt_plan,
+    write_rt_struct,
+)
+
+SHAPE = (40, 36, 8)
+SPACING = (1.5, 1.5, 2.5)
+ORIGIN = (-30.0, -27.0, -10.0)
+PHASES = (0, 30, 60, 90)  # percent of the breathing cycle
+
+
+def affine(spacing=SPACING, origin=ORIGIN) -> np.ndarray:
+    a = np.diag([*spacing, 1.0])
+    a[:3, 3] = origin
+    return a
+
+
+def level(phase: int) -> np.ndarray:
+    """A phase's CT: its own level, plus a ramp so a transposed read would show."""
+    ramp = np.arange(SHAPE[0])[:, None, None] * 2.0 + np.zeros(SHAPE)
+    return (100.0 * (1 + PHASES.index(phase)) + ramp).astype(np.float32)
+
+
+def write_phases(folder: Path, *, attribute: bool, percent: bool, numbers: list[int],
+                 subfolders: list[str] | None = None, shift_phase: int | None = None) -> None:
+    """The CT phases as series of their own: in `folder` (one frame of reference), or one
+    subfolder each; `attribute` NominalPercentageOfRespiratoryPhase, `percent` the
+    percentage in SeriesDescription, SeriesNumbers `numbers`; `shift_phase` on a grid
+    moved half a slice."""
+    for n, phase in enumerate(PHASES):
+        where = folder / subfolders[n] if subfolders else folder
+        a = affine()
+        if phase == shift_phase:
+            a[2, 3] += SPACING[2] / 2
+        write_dicom_series(where, level(phase), a, study=uid(7), series=uid(7, 10 + n),
+                           frame_of_reference=uid(7, 99),
+                           description=f"CT 4D {phase}%" if percent else "CT 4D",
+                           series_number=numbers[n], prefix=f"S{n}_",
+                           attributes={"NominalPercentageOfRespiratoryPhase": float(phase)}
+                           if attribute else None)
+
+
+def frame_levels(dataset) -> list[float]:
+    values = np.asarray(dataset.values)
+    return [float(values[f, 0, 0, 0]) for f in range(dataset.frames)]
+
+
+@pytest.mark.parametrize("attribute, percent, numbers, key", [
+    (True, True, [4, 2, 3, 1], "NominalPercentageOfRespiratoryPhase"),
+    (False, True, [4, 2, 3, 1], "SeriesDescription %"),
+    (False, False, [7, 5, 6, 9], "SeriesNumber"),
+])
+def test_a_4d_ct_as_a_series_per_phase(tmp_path, capsys, attribute, percent, numbers, key):
+    folder = tmp_path / "4dct"
+    write_phases(folder, attribute=attribute, percent=percent, numbers=numbers)
+    dataset = read_dataset(folder, "data4d")
+    assert dataset.frames == 4 and dataset.grid_shape == SHAPE
+    order = list(PHASES) if key != "SeriesNumber" else \
+        [PHASES[i] for i in np.argsort(numbers)]
+    assert frame_levels(dataset) == [100.0 * (1 + PHASES.index(p)) for p in order]
+    assert [p["key"] for p in dataset.metadata["phases"]] == [key] * 4
+    np.testing.assert_array_equal(np.asarray(dataset.values)[0],
+                                  level(order[0]) + 1024 - 1024)  # int16 with intercept
+    # data3d of the same folder: one series, chosen by number or description
+    with pytest.raises(DataError) as err:
+        read_dataset(folder, "data3d")
+    assert "4 series here" in str(err.value) and "phases of one data4d" in str(err.value)
+    chosen = read_dataset(folder, "data3d", {"series": numbers[2]})
+    assert float(np.asarray(chosen.values)[0, 0, 0]) == 300.0
+    if percent:
+        assert float(np.asarray(read_dataset(folder, "data3d", {"series": "CT 4D 90%"})
+                                .values)[0, 0, 0]) == 400.0
+    assert main(["info", str(folder)]) == 0
+    out = capsys.readouterr().out
+    assert f"phases       ordered by {key}" in out
+    assert out.count("phase ") >= 4
+
+
+def test_a_folder_per_phase_in_natural_order(tmp_path, capsys):
+    folder = tmp_path / "phases"
+    names = ["phase_60", "phase_0", "phase_90", "phase_30"]  # listed out of order
+    order_by_name = sorted(names, key=lambda n: int(n.split("_")[1]))
+    write_phases(folder, attribute=False, percent=False, numbers=[1, 1, 1, 1],
+                 subfolders=[f"phase_{p}" for p in PHASES])
+    dataset = read_dataset(folder, "data4d")
+    assert frame_levels(dataset) == [100.0, 200.0, 300.0, 400.0]
+    assert dataset.metadata["frame_files"] == order_by_name
+    assert dataset.metadata["phases"][0]["key"] == "name"
+    # and by the standard attribute where the folders' names say nothing
+    other = tmp_path / "by_attribute"
+    write_phases(other, attribute=True, percent=False, numbers=[1, 1, 1, 1],
+                 subfolders=["d", "c", "b", "a"])
+    dataset = read_dataset(other, "data4d")
+    assert frame_levels(dataset) == [100.0, 200.0, 300.0, 400.0]
+    assert dataset.metadata["phases"][0]["key"] == "NominalPercentageOfRespiratoryPhase"
+    assert main(["info", str(other)]) == 0
+    assert "ordered by NominalPercentageOfRespiratoryPhase" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("subfolders", [None, ["p0", "p1", "p2", "p3"]])
+def test_phases_on_different_grids_are_an_error_naming_both(tmp_path, subfolders):
+    folder = tmp_path / "moved"
+    write_phases(folder, attribute=True, percent=True, numbers=[1, 2, 3, 4],
+                 subfolders=subfolders, shift_phase=60)
+    with pytest.raises(DataError) as err:
+        read_dataset(folder, "data4d")
+    message = str(err.value)
+    assert "different grid" in message or "another grid" in message
+    if subfolders is None:
+        assert "CT 4D 60%" in message and "CT 4D 0%" in message
+    else:
+        assert "p2" in message and "p0" in message
+
+
+def test_a_4d_dose_as_an_rt_dose_per_phase(tmp_path):
+    folder = tmp_path / "doses"
+    grid = affine((4.0, 4.0, 4.0), (-20.0, -20.0, -8.0))
+    for n, phase in enumerate(reversed(PHASES)):  # files written out of order
+        gy = np.full((10, 10, 5), 2.0 + phase / 10.0, np.float32)
+        write_rt_dose(folder / f"RD{n}.dcm", gy, grid, study=uid(8), series=uid(8, 20),
+                      frame_of_reference=uid(7, 99), description="4D dose", instance=n + 1,
+                      attributes={"NominalPercentageOfRespiratoryPhase": float(phase)})
+    dataset = read_dataset(folder, "data4d")
+    assert dataset.frames == 4
+    np.testing.assert_allclose(frame_levels(dataset), [2.0, 5.0, 8.0, 11.0], rtol=1e-6)
+    assert dataset.metadata["phases"][0]["key"] == "NominalPercentageOfRespiratoryPhase"
+
+
+# ---------------------------------------------------------------------- structures
+
+def circle(centre, radius, z, points=72, phase=0.3) -> np.ndarray:
+    angles = phase + np.linspace(0, 2 * np.pi, points, endpoint=False)
+    return np.column_stack([centre[0] + radius * np.cos(angles),
+                            centre[1] + radius * np.sin(angles), np.full(points, z)])
+
+
+def shoelace(points: np.ndarray) -> float:
+    x, y = points[:, 0], points[:, 1]
+    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+def slice_z(k: int) -> float:
+    return ORIGIN[2] + k * SPACING[2]
+
+
+#: an ROI with a hole on its slices (a ring), one with two islands on a slice, a plain one
+RING = [c for k in range(1, 7) for c in (circle((2.0, 1.0), 17.3, slice_z(k)),
+                                         circle((2.0, 1.0), 7.1, slice_z(k), phase=1.1))]
+ISLANDS = [circle((-12.0, 8.0), 5.2, slice_z(3)), circle((13.0, -9.0), 6.4, slice_z(3)),
+           circle((-12.0, 8.0), 5.0, slice_z(4))]
+TUMOUR = [circle((4.0, -3.0), r, slice_z(k)) for k, r in ((2, 6.0), (3, 9.5), (4, 9.9),
+                                                         (5, 7.2))]
+
+
+def expected_cc(contours: list[np.ndarray], hole_pairs: bool = False) -> float:
+    """The independent volume: contour areas times the slice spacing (a ring's inner
+    contour is a hole)."""
+    areas = [shoelace(c) for c in contours]
+    if hole_pairs:
+        areas = [a if i % 2 == 0 else -a for i, a in enumerate(areas)]
+    return sum(areas) * SPACING[2] / 1000.0
+
+
+@pytest.fixture(scope="module")
+def export(tmp_path_factory):
+    """A planning export: the CT (3D), its structure set, a dose and a plan, one folder."""
+    folder = tmp_path_factory.mktemp("export") / "plan"
+    ct_series = uid(9, 1)
+    write_dicom_series(folder, level(0), affine(), study=uid(9), series=ct_series,
+                       frame_of_reference=uid(9, 99), description="Planning CT",
+                       series_number=2)
+    rois = [RoiSpec("Ring", "ORGAN", (255, 0, 0), contours=RING),
+            RoiSpec("islands", "AVOIDANCE", (0, 255, 0), contours=ISLANDS),
+            RoiSpec("ITV", "CTV", (255, 128, 0), contours=TUMOUR)]
+    write_rt_struct(folder / "RS.dcm", rois, affine(), study=uid(9), series=uid(9, 2),
+                    frame_of_reference=uid(9, 99), image_series=ct_series, slices=SHAPE[2])
+    write_rt_dose(folder / "RD.dcm", np.full((8, 8, 4), 1.5, np.float32),
+                  affine((5.0, 5.0, 5.0), (-20.0, -20.0, -10.0)), study=uid(9),
+                  series=uid(9, 3), frame_of_reference=uid(9, 99), description="Plan dose",
+                  series_number=5)
+    write_rt_plan(folder / "RP.dcm", study=uid(9), series=uid(9, 4),
+                  frame_of_reference=uid(9, 99), structure_set=uid(4, 2))
+    return folder
+
+
+def even_odd_mask(contours: list[np.ndarray]) -> np.ndarray:
+    """The oracle: voxel centres inside an odd number of a slice's contours, by
+    matplotlib's point-in-polygon test."""
+    from matplotlib.path import Path as Polygon
+
+    i, j = np.meshgrid(np.arange(SHAPE[0]), np.arange(SHAPE[1]), indexing="ij")
+    centres = np.column_stack([ORIGIN[0] + i.ravel() * SPACING[0],
+                               ORIGIN[1] + j.ravel() * SPACING[1]])
+    mask = np.zeros(SHAPE, bool)
+    for contour in contours:
+        k = int(round((contour[0, 2] - ORIGIN[2]) / SPACING[2]))
+        inside = Polygon(contour[:, :2]).contains_points(centres).reshape(SHAPE[:2])
+        mask[:, :, k] ^= inside
+    return mask
+
+
+@pytest.mark.parametrize("name, contours, holes", [("Ring", RING, True),
+                                                   ("islands", ISLANDS, False),
+                                                   ("ITV", TUMOUR, False)])
+def test_an_roi_as_a_mask_and_a_signed_distance(export, name, contours, holes):
+    mask = read_dataset(export / "RS.dcm", "data3d", {"roi": name, "mask": True})
+    assert mask.grid_shape == SHAPE
+    np.testing.assert_allclose(mask.affine, affine())  # on the CT's grid
+    got = np.asarray(mask.values) > 0.5
+    np.testing.assert_array_equal(got, even_odd_mask(contours))
+    volume = mask.metadata["volume_cc"]
+    assert volume == pytest.approx(expected_cc(contours, holes), rel=0.02)
+    distance = read_dataset(export, "data3d", {"roi": name})  # the folder finds RS.dcm
+    want = distance_transform_edt(~got, sampling=SPACING) - distance_transform_edt(
+        got, sampling=SPACING)
+    np.testing.assert_allclose(np.asarray(distance.values), want, rtol=1e-6, atol=1e-5)
+    assert (np.asarray(distance.values)[got] < 0).all() and distance.units == "mm"
+
+
+def test_an_export_opens_without_uids(export, capsys):
+    ct = read_dataset(export, "data3d")  # the one image series
+    assert ct.metadata["modality"] == "CT" and ct.grid_shape == SHAPE
+    dose = read_dataset(export, "data3d", {"modality": "RTDOSE"})
+    assert dose.metadata["modality"] == "RTDOSE" and dose.grid_shape == (8, 8, 4)
+    assert read_dataset(export, "data3d", {"series": 5}).metadata["modality"] == "RTDOSE"
+    assert read_dataset(export, "data3d", {"series": "planning ct"}).grid_shape == SHAPE
+    with pytest.raises(DataError) as err:
+        read_dataset(export, "data3d", {"modality": "MR"})
+    assert str(err.value) == (f"{export}: error: no MR here; what is here: CT 'Planning CT', "
+                              f"series 2, {SHAPE[2]} slices ({uid(9, 1)}); RTDOSE 'Plan dose', "
+                              f"series 5, 4 frames in RD.dcm ({uid(9, 3)})")
+    with pytest.raises(DataError) as err:
+        read_dataset(export, "data3d", {"roi": "PTV"})
+    assert "no ROI 'PTV'" in str(err.value) and "3 'ITV'" in str(err.value)
+    assert main(["info", str(export / "RS.dcm")]) == 0
+    out = capsys.readouterr().out
+    assert "3 ROIs, drawn on CT 'Planning CT', series 2, 8 slices" in out
+    rows = [line.split()[1:] for line in out.splitlines() if line.strip().startswith("roi ")]
+    assert [r[:4] for r in rows] == [["1", "Ring", "ORGAN", "255/0/0"],
+                                    ["2", "islands", "AVOIDANCE", "0/255/0"],
+                                    ["3", "ITV", "CTV", "255/128/0"]]
+    for row, (contours, holes) in zip(rows, [(RING, True), (ISLANDS, False),
+                                             (TUMOUR, False)]):
+        assert float(row[4]) == pytest.approx(expected_cc(contours, holes), rel=0.02)
+
+
+def test_a_structure_set_without_its_image(export, tmp_path):
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    shutil.copy(export / "RS.dcm", alone / "RS.dcm")
+    with pytest.raises(DataError) as err:
+        read_dataset(alone / "RS.dcm", "data3d", {"roi": "ITV"})
+    assert "not in" in str(err.value) and "spacing=" in str(err.value)
+    own = read_dataset(alone / "RS.dcm", "data3d", {"roi": "ITV", "mask": True,
+                                                    "spacing": 0.5})
+    assert own.spacing[:2] == (0.5, 0.5) and own.spacing[2] == pytest.approx(SPACING[2])
+    assert own.metadata["volume_cc"] == pytest.approx(expected_cc(TUMOUR), rel=0.02)
+    # the grid reaches beyond the ROI: room for a margin
+    values = np.asarray(own.values)
+    assert not values[0].any() and not values[:, :, 0].any()
+
+
+def test_contours_off_the_slices_are_an_error(export, tmp_path):
+    folder = tmp_path / "off"
+    shutil.copytree(export, folder)
+    between = [circle((0.0, 0.0), 8.0, slice_z(3) + 1.0)]
+    write_rt_struct(folder / "RS.dcm", [RoiSpec("GTV", "GTV", (1, 2, 3), contours=between)],
+                    affine(), study=uid(9), series=uid(9, 2), frame_of_reference=uid(9, 99),
+                    image_series=uid(9, 1), slices=SHAPE[2])
+    with pytest.raises(DataError) as err:
+        read_dataset(folder, "data3d", {"roi": "GTV"})
+    assert "is not on a slice of the image" in str(err.value) and "'GTV'" in str(err.value)
+
+
+def test_the_fill_is_scikit_images_polygon_off_the_voxel_centres():
+    """`fill_slice` against scikit-image's `draw.polygon` (one polygon at a time, XOR for
+    the even-odd rule) on random polygons, self-crossing ones and ones reaching past the
+    grid included: no voxel centre lies on an edge, so the two rules agree voxel for
+    voxel."""
+    from skimage.draw import polygon
+
+    from shadie_ti.volumes4d.rtstruct import fill_slice
+
+    rng = np.random.default_rng(20)
+    for _ in range(200):
+        shape = (int(rng.integers(3, 40)), int(rng.integers(3, 40)))
+        polygons = []
+        want = np.zeros(shape, bool)
+        for _ in range(int(rng.integers(1, 4))):
+            n = int(rng.integers(3, 25))
+            points = np.column_stack([rng.uniform(-4, shape[0] + 4, n),
+                                      rng.uniform(-4, shape[1] + 4, n)])
+            polygons.append(points)
+            rows, cols = polygon(points[:, 0], points[:, 1], shape=shape)
+            one = np.zeros(shape, bool)
+            one[rows, cols] = True
+            want ^= one
+        np.testing.assert_array_equal(fill_slice(polygons, shape), want)
+
+
+@pytest.mark.parametrize("corners", [((0, 0), (4, 4)), ((2, 3), (9, 5)), ((-3, 1), (5, 30))])
+def test_a_polygon_through_voxel_centres_fills_its_area(corners):
+    """A rectangle whose edges run through voxel centres (a contour snapped to the image
+    grid): the half-open rule fills its area exactly, and of two rectangles sharing an
+    edge each voxel on it goes to one of them. (scikit-image's polygon counts centres on
+    the edge inside both: a 4x4 square fills 25 voxels.)"""
+    from shadie_ti.volumes4d.rtstruct import fill_slice
+
+    (i0, j0), (i1, j1) = corners
+    shape = (12, 20)
+
+    def box(a0, a1, b0, b1):
+        return np.array([[a0, b0], [a0, b1], [a1, b1], [a1, b0]], float)
+
+    left = fill_slice([box(i0, i1, j0, j1)], shape)
+    inside = np.zeros(shape, bool)
+    inside[max(i0, 0):min(i1, shape[0]), max(j0, 0):min(j1, shape[1])] = True
+    np.testing.assert_array_equal(left, inside)
+    right = fill_slice([box(i0, i1, j1, j1 + 3)], shape)
+    assert not (left & right).any()
