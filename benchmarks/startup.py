@@ -40,7 +40,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SHADERS = ("mip", "position", "implicit_phong", "tf", "tf_phong", "dose4d_cut",
-           "mip_tumour", "lung_phases", "dose_std", "lq_survival")
+           "mip_tumour", "lung_phases", "dose_std", "lq_survival",
+           "dose_margin")
 API = """
 import json, sys, time
 start = time.perf_counter()

@@ -1,7 +1,7 @@
 # Breathing thorax with its 4D dose as a colormap and a cut plane facing the viewer
 # (paper, section 5.1). Press C and the arrow keys to sweep the cut through the lungs.
-ct = data4d('../data/thorax_4dct')
-dose = data4d('../data/thorax_dose4d', outside=0)
+ct = data4d('../data/thorax_export')
+dose = data4d('../data/thorax_export', series='4D dose', outside=0)
 colormap = data1d_rgba('../data/tf/jet.png')
 tf = data1d_rgba('../data/tf/bone.png')
 

@@ -19,9 +19,9 @@ light = float3_param(2, -2, 2, min=-4, max=4)
 steps = length(E - S) / step
 
 
-def crossing(level, before, t):
-    # where the distance falls below `level` between the samples at `before` and t
-    outside_t = before
+def crossing(level, t):
+    # where the distance falls below `level` between the sample before t and t
+    outside_t = max(t - step / length(E - S), 0.0)
     inside_t = t
     for i in range(12):
         mid = (outside_t + inside_t) / 2
@@ -36,14 +36,14 @@ def shade(Q):
     N = normalize(cubic_gradient_3d(itv, Q))  # the distance grows outwards
     gy = linear_query_3d(dose, Q)
     rgb = linear_query_1d_rgba(colormap, (gy - dose_low) / (dose_high - dose_low)).rgb
-    return phong(normalize(light - Q), N, normalize(S - E), rgb, 1, 30, 0.3)
+    lit = phong(normalize(light - Q), N, normalize(S - E), rgb, 0.8, 30, 0.3)
+    return 0.25 * rgb + lit  # an ambient share: the side away from the light is not black
 
 
 m = 0.0
 result = float3(0)
 see_through = 1.0
 in_shell = False
-before = 0.0
 
 for t in linspace(0.0, 1.0, steps):
     P = (1 - t) * S + t * E
@@ -51,12 +51,11 @@ for t in linspace(0.0, 1.0, steps):
     d = cubic_query_3d(itv, P)
     if not in_shell and d < margin:
         in_shell = True
-        result += see_through * shell_opacity * shade(crossing(margin, before, t))
+        result += see_through * shell_opacity * shade(crossing(margin, t))
         see_through *= 1 - shell_opacity
     if d < 0:
-        result += see_through * shade(crossing(0.0, before, t))
+        result += see_through * shade(crossing(0.0, t))
         see_through = 0.0
         break
-    before = t
 
 return result + see_through * 0.3 * float3(m)

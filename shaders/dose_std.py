@@ -1,7 +1,7 @@
 # Standard deviation of the dose over the breathing cycle, computed in the shader
 # (paper, section 5.4): where motion moves the dose, the spread is large.
-ct = data4d('../data/thorax_4dct')
-dose = data4d('../data/thorax_dose4d', outside=0)
+ct = data4d('../data/thorax_export')
+dose = data4d('../data/thorax_export', series='4D dose', outside=0)
 colormap = data1d_rgba('../data/tf/jet.png')
 
 step = float_param(0.005, 0.001, 0.01, 'S')

@@ -2,9 +2,9 @@
 # after n fractions of dose d, the surviving fraction is exp(-n (alpha d + beta d^2)).
 # The planned dose is split evenly over the fractions; survival is shown as a colormap
 # inside the ITV, over a faint MIP of the CT for orientation.
-ct = data3d('../data/thorax_ct')
-dose = data3d('../data/thorax_dose', outside=0)
-itv = data3d('../data/thorax_itv', outside=0)
+ct = data3d('../data/thorax_export', series='CT 4D 0%')
+dose = data3d('../data/thorax_export', series='planned dose', outside=0)
+itv = data3d('../data/thorax_export', roi='ITV')   # mm from the ITV's surface, < 0 inside
 colormap = data1d_rgba('../data/tf/jet.png')
 
 fractions = int_param(30, 1, 40, 'N')    # the planned dose in 30 fractions (2 Gy each at 60 Gy)
@@ -27,7 +27,7 @@ m = 0.0
 for t in linspace(jitter / steps, 1.0, steps):  # jitter: no fixed-step rings
     P = (1 - t) * S + t * E
     m = max(m, (linear_query_3d(ct, P) + 1000) / 2500)
-    if linear_query_3d(itv, P) < 0.5:
+    if linear_query_3d(itv, P) > 0:
         continue
     # map log10 survival from 0 (all survive) to -12 (none) across the colormap
     s = log10_survival(linear_query_3d(dose, P), fractions)

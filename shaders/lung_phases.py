@@ -1,7 +1,7 @@
 # An unobstructed view into the lungs: skip the chest wall by rendering only after
 # the ray has crossed above tau1 (soft tissue) and then below tau2 (lung)
 # (paper, section 5.3). Shown at one breathing phase, lit so vessels stand out.
-ct = data4d('../data/thorax_4dct')
+ct = data4d('../data/thorax_export')
 tf = data1d_rgba('../data/tf/bone.png')
 
 phase_index = float_param(0, 0, 9, 'F')

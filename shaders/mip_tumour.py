@@ -1,7 +1,7 @@
 # The tumour volume (ITV) volume-rendered, with a MIP of the CT around it, so the
 # tumour can be found at a glance (paper, section 5.2).
-ct = data3d('../data/thorax_ct')
-itv = data3d('../data/thorax_itv', outside=0)
+ct = data3d('../data/thorax_export', series='CT 4D 0%')
+itv = data3d('../data/thorax_export', roi='ITV')   # mm from the ITV's surface, < 0 inside
 tf = data1d_rgba('../data/tf/hot.png')
 
 step = float_param(0.004, 0.001, 0.01, 'S')
@@ -16,7 +16,7 @@ see_through = 1.0
 for t in linspace(jitter / steps, 1.0, steps):  # jitter: no fixed-step rings
     P = (1 - t) * S + t * E
     density = cubic_query_3d(ct, P)
-    if linear_query_3d(itv, P) < 0.5:
+    if linear_query_3d(itv, P) > 0:
         m = max(m, (density + 1000) / 3000)
         continue
     rgba = linear_query_1d_rgba(tf, (density + 200) / 400)

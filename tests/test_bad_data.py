@@ -239,13 +239,13 @@ BAD = {
         "data3d", "error: not a readable NIfTI file ("),
     "folder-without-images": Bad(
         lambda t: (t / "nothing").mkdir() or t / "nothing", "data3d",
-        "error: no volume files in this folder; a 4D folder holds one 3D file per frame "
-        "(.npy, .mha, .nii.gz, ...) (it is empty)"),
+        "error: no volume files in this folder; a 4D folder holds one 3D file "
+        "(.npy, .mha, .nii.gz, ...) or DICOM series folder per frame (it is empty)"),
     "folder-with-a-readme": Bad(
         lambda t: (t / "notes").mkdir() or (t / "notes" / "README.txt").write_text("hi")
         and t / "notes", "data3d",
-        "error: no volume files in this folder; a 4D folder holds one 3D file per frame "
-        "(.npy, .mha, .nii.gz, ...) (ignored: README.txt)"),
+        "error: no volume files in this folder; a 4D folder holds one 3D file "
+        "(.npy, .mha, .nii.gz, ...) or DICOM series folder per frame (ignored: README.txt)"),
     "parent-is-a-file": Bad(
         lambda t: (t / "plain.npy").write_bytes(b"x") and t / "plain.npy" / "ct.npy", "data3d",
         "error: no such file or folder"),

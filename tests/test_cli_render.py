@@ -79,4 +79,4 @@ def test_sample_data_small(tmp_path):
     assert result.returncode == 0, result.stderr
     names = sorted(p.name for p in (tmp_path / "d").iterdir())
     assert names == ["head_ct", "tf", "thorax_4dct.mha", "thorax_ct", "thorax_dose.dcm",
-                     "thorax_dose4d.mha", "thorax_itv.nii.gz"]
+                     "thorax_dose4d.mha", "thorax_export", "thorax_itv.nii.gz"]

@@ -152,6 +152,43 @@ def test_a_4d_dose_as_an_rt_dose_per_phase(tmp_path):
     assert dataset.metadata["phases"][0]["key"] == "NominalPercentageOfRespiratoryPhase"
 
 
+
+def test_volumes_that_are_not_phases_are_left_out_with_a_warning(tmp_path):
+    """An average CT beside the phases of a 4D CT, a planned dose beside the dose per
+    phase: neither names a phase, so data4d reads the phases and says what it left out;
+    the per-phase doses, one series of several files, are listed as one series."""
+    folder = tmp_path / "export"
+    write_phases(folder, attribute=True, percent=True, numbers=[1, 2, 3, 4])
+    write_dicom_series(folder, np.full(SHAPE, -5.0, np.float32), affine(), study=uid(7),
+                       series=uid(7, 50), frame_of_reference=uid(7, 99),
+                       description="Average CT", series_number=20, prefix="AVG_")
+    grid = affine((4.0, 4.0, 4.0), (-20.0, -20.0, -8.0))
+    write_rt_dose(folder / "RD.dcm", np.full((10, 10, 5), 60.0, np.float32), grid,
+                  study=uid(7), series=uid(7, 60), frame_of_reference=uid(7, 99),
+                  description="planned dose", series_number=30)
+    for n, phase in enumerate(PHASES):
+        write_rt_dose(folder / f"RD_{n}.dcm", np.full((10, 10, 5), 1.0 + n, np.float32),
+                      grid, study=uid(7), series=uid(7, 61), frame_of_reference=uid(7, 99),
+                      description="4D dose", instance=n + 1, series_number=31,
+                      attributes={"NominalPercentageOfRespiratoryPhase": float(phase)})
+    ct = read_dataset(folder, "data4d")
+    assert frame_levels(ct) == [100.0, 200.0, 300.0, 400.0]
+    assert "left out of the 4D: CT 'Average CT', series 20" in ct.metadata["warnings"][0]
+    dose = read_dataset(folder, "data4d", {"modality": "RTDOSE"})
+    np.testing.assert_allclose(frame_levels(dose), [1.0, 2.0, 3.0, 4.0], rtol=1e-6)
+    assert "RTDOSE 'planned dose', series 30" in dose.metadata["warnings"][0]
+    with pytest.raises(DataError) as err:
+        read_dataset(folder, "data3d", {"modality": "RTDOSE"})
+    assert "2 series here" in str(err.value)
+    assert (f"RTDOSE '4D dose', series 31, 4 files of 5 frames, "
+            f"NominalPercentageOfRespiratoryPhase 0 % to 90 % ({uid(7, 61)})") in str(err.value)
+    with pytest.raises(DataError) as err:
+        read_dataset(folder, "data3d", {"series": "4D dose"})
+    assert "is 4 volumes" in str(err.value) and "name one file" in str(err.value)
+    assert float(np.asarray(read_dataset(folder / "RD_2.dcm", "data3d").values)[0, 0, 0]) == \
+        pytest.approx(3.0)
+
+
 # ---------------------------------------------------------------------- structures
 
 def circle(centre, radius, z, points=72, phase=0.3) -> np.ndarray:
@@ -297,6 +334,23 @@ def test_contours_off_the_slices_are_an_error(export, tmp_path):
         read_dataset(folder, "data3d", {"roi": "GTV"})
     assert "is not on a slice of the image" in str(err.value) and "'GTV'" in str(err.value)
 
+
+
+def test_rois_of_one_name_are_told_apart_by_number(export, tmp_path):
+    folder = tmp_path / "twins"
+    shutil.copytree(export, folder)
+    write_rt_struct(folder / "RS.dcm", [RoiSpec("GTV", "GTV", (1, 2, 3), contours=TUMOUR),
+                                        RoiSpec("gtv", "GTV", (4, 5, 6), contours=ISLANDS)],
+                    affine(), study=uid(9), series=uid(9, 2), frame_of_reference=uid(9, 99),
+                    image_series=uid(9, 1), slices=SHAPE[2])
+    exact = read_dataset(folder, "data3d", {"roi": "GTV", "mask": True})
+    assert exact.metadata["roi_number"] == 1  # the exact name before the case-blind one
+    with pytest.raises(DataError) as err:
+        read_dataset(folder, "data3d", {"roi": "Gtv"})
+    assert "2 ROIs are called 'Gtv': numbers 1, 2" in str(err.value)
+    second = read_dataset(folder, "data3d", {"roi": "2", "mask": True})
+    assert second.metadata["roi_number"] == 2
+    assert second.metadata["volume_cc"] == pytest.approx(expected_cc(ISLANDS), rel=0.02)
 
 def test_the_fill_is_scikit_images_polygon_off_the_voxel_centres():
     """`fill_slice` against scikit-image's `draw.polygon` (one polygon at a time, XOR for

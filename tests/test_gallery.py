@@ -71,7 +71,7 @@ def test_table1_comes_first_in_the_papers_order(gallery):
     table1 = [label for _, label in TABLE1]
     # the movie's card first, then Table 1 in order, then the radiation oncology ones
     assert labels[1:1 + len(table1)] == table1
-    assert set(labels[1 + len(table1):]) == {"dose_std", "lq_survival"}
+    assert set(labels[1 + len(table1):]) == {"dose_std", "lq_survival", "dose_margin"}
     assert [p.name for p, _, t in shaders_in_order(SHADERS) if t] == [n for n, _ in TABLE1]
 
 

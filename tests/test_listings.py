@@ -21,7 +21,7 @@ SHIPPED = {
     "mip.py": "float", "position.py": "float3", "implicit_phong.py": "float3",
     "tf.py": "float3", "tf_phong.py": "float3", "dose4d_cut.py": "float3",
     "mip_tumour.py": "float3", "lung_phases.py": "float3", "dose_std.py": "float3",
-    "lq_survival.py": "float3",
+    "lq_survival.py": "float3", "dose_margin.py": "float3",
 }
 
 

@@ -97,8 +97,9 @@ def test_sample_data_is_deterministic_and_the_seed_picks_the_noise(tmp_path):
     assert digests[0] == digests[1]
     assert digests[0].keys() == digests[2].keys()
     changed = {p for p in digests[0] if digests[0][p] != digests[2][p]}
-    noisy = {p for p in digests[0] if p.parts[0] in ("head_ct", "thorax_ct")}
-    assert changed == noisy | {Path("thorax_4dct.mha")}  # dose, ITV and tables stay
+    noisy = {p for p in digests[0] if p.parts[0] in ("head_ct", "thorax_ct")
+             or p.parts[0] == "thorax_export" and p.name.startswith("CT")}
+    assert changed == noisy | {Path("thorax_4dct.mha")}  # dose, structures, tables stay
 
 
 def test_phantoms_have_realistic_hounsfield_units():

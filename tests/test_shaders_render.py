@@ -106,13 +106,13 @@ def test_mip_and_tumour_equals_the_mip_outside_the_tumour(sample_data, tmp_path)
     """mip_tumour is the plain MIP wherever no sample of the ray is in the ITV."""
     size = dict(width=40, height=32, yaw=20, pitch=10)
     both = shipped("mip_tumour.py", sample_data).render(**size).rgba[..., :3]
-    mip = variant("mip_tumour.py", sample_data, tmp_path, "if linear_query_3d(itv, P) < 0.5:",
+    mip = variant("mip_tumour.py", sample_data, tmp_path, "if linear_query_3d(itv, P) > 0:",
                   "if True:").render(**size).rgba[..., :3]
     # where the tumour projects: the rays with a sample in the ITV (the same samples)
     tumour = variant("mip_tumour.py", sample_data, tmp_path,
                      "    density = cubic_query_3d(ct, P)",
                      "    density = cubic_query_3d(ct, P)\n"
-                     "    if linear_query_3d(itv, P) >= 0.5:\n        return float3(1)"
+                     "    if linear_query_3d(itv, P) <= 0:\n        return float3(1)"
                      ).render(**size).rgba[..., 0] == 1
     assert 0 < tumour.sum() < tumour.size / 2
     np.testing.assert_allclose(both[~tumour], mip[~tumour], atol=1e-6)
@@ -149,7 +149,7 @@ def test_dose_std_is_zero_where_the_dose_does_not_move(sample_data, tmp_path):
 
     path = SHADER_DIR / "dose_std.py"
     dose = read_dataset(shipped_datasets(path, sample_data)["dose"], "data4d",
-                        {"outside": 0})
+                        {"outside": 0, "series": "4D dose"})
     still = replace(dose, values=np.repeat(dose.values[:1], dose.frames, axis=0))
     size = dict(width=24, height=20, yaw=30, pitch=15)
     zero = "    std = 0.0"
@@ -164,16 +164,16 @@ def test_dose_std_is_zero_where_the_dose_does_not_move(sample_data, tmp_path):
 
 
 def test_lq_survival_matches_the_linear_quadratic_model(sample_data, tmp_path):
-    """A dose ramp across the box (20 to 70 Gy along x), the ITV everywhere and full
-    opacity: pixel column c shows the colormap at -log10(S) / 12 for the dose of voxel
-    column c, with S = exp(-n (alpha d + beta d^2)) and d = D / n."""
+    """A dose ramp across the box (20 to 70 Gy along x), the ITV everywhere (a distance
+    of -1 mm) and full opacity: pixel column c shows the colormap at -log10(S) / 12 for
+    the dose of voxel column c, with S = exp(-n (alpha d + beta d^2)) and d = D / n."""
     from PIL import Image
 
     nx = 16
     ramp = np.linspace(20, 70, nx)
     np.save(tmp_path / "dose.npy", np.broadcast_to(ramp[:, None, None], (nx, 8, 8))
             .astype(np.float32))
-    np.save(tmp_path / "itv.npy", np.ones((4, 4, 4), np.float32))
+    np.save(tmp_path / "itv.npy", np.full((4, 4, 4), -1.0, np.float32))  # inside everywhere
     shader = shipped("lq_survival.py", sample_data, dose=tmp_path / "dose.npy",
                      itv=tmp_path / "itv.npy")
     jet = np.asarray(Image.open(sample_data / "tf" / "jet.png").convert("RGBA"),
@@ -191,3 +191,29 @@ def test_lq_survival_matches_the_linear_quadratic_model(sample_data, tmp_path):
         for row in got[..., :3]:
             np.testing.assert_allclose(row, want, atol=2e-3)
         assert np.ptp(x) > 0.1  # the ramp spans the colormap, not one end of it
+
+
+def test_dose_margin_draws_the_itv_and_the_margin_where_the_distance_says(sample_data,
+                                                                         tmp_path):
+    """dose_margin on a sphere's signed distance (radius 6 voxels), an empty CT and a
+    uniform dose, seen along z: with an invisible shell only the ITV shows, a disc of
+    radius 6; with an opaque shell only the shell shows, a disc of radius 6 + margin.
+    The discs are computed from the distance's definition, not from the shader."""
+    n = 32
+    ijk = np.indices((n, n, n), dtype=np.float64)
+    centre = (n - 1) / 2
+    rho = np.hypot(ijk[0] - centre, ijk[1] - centre)
+    distance = np.sqrt(rho ** 2 + (ijk[2] - centre) ** 2) - 6.0
+    np.save(tmp_path / "itv.npy", distance.astype(np.float32))
+    np.save(tmp_path / "ct.npy", np.full((n, n, n), -1000.0, np.float32))
+    np.save(tmp_path / "dose.npy", np.full((n, n, n), 60.0, np.float32))
+    shader = shipped("dose_margin.py", sample_data, itv=tmp_path / "itv.npy",
+                     ct=tmp_path / "ct.npy", dose=tmp_path / "dose.npy")
+    disc = rho[..., 0].T  # pixel (r, c) of the z view: voxel i = c, j = r
+    for opacity, margin, radius in [(0.0, 5.0, 6.0), (1.0, 3.0, 9.0), (1.0, 7.5, 13.5)]:
+        got = shader.render(n, n, view="z", params={"shell_opacity": opacity,
+                                                   "margin": margin}).rgba[..., :3]
+        lit = got.max(axis=-1) > 1e-3
+        sure = np.abs(disc - radius) > 0.75  # pixels not on the disc's rim
+        np.testing.assert_array_equal(lit[sure], (disc < radius)[sure])
+        assert lit.sum() > 0.5 * np.pi * radius ** 2

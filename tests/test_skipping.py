@@ -34,7 +34,7 @@ from .test_shaders_render import SHADERS
 #: the shipped shaders whose march loops skip empty space (dose4d_cut accumulates a
 #: colour on every sample: nothing there is provably unchanged)
 SKIPPING = {"mip", "position", "implicit_phong", "tf", "tf_phong", "mip_tumour", "lung_phases",
-            "dose_std", "lq_survival"}
+            "dose_std", "lq_survival", "dose_margin"}
 
 
 def oracle_ranges(volume: np.ndarray, footprint: tuple[int, int], brick: int = lib.BRICK):

@@ -222,8 +222,8 @@ DATASET_OPTIONS: dict[str, tuple[type | tuple[type, ...], str]] = {
                            "Dose: also its file name)"),
     "modality": (str, "DICOM: the modality to read where a folder holds several ('CT', "
                       "'MR', 'PT', 'RTDOSE': a planning export's dose)"),
-    "roi": (str, "an RT Structure Set's ROI, by name (data3d): its signed distance in mm, "
-                 "negative inside, on the grid of the image it was drawn on"),
+    "roi": (str, "an RT Structure Set's ROI, by name or number (data3d): its signed "
+                 "distance in mm, negative inside, on the grid of the image it was drawn on"),
     "mask": (bool, "with roi=: the ROI as 0 outside and 1 inside, not a distance"),
     "spacing": ((int, float), "with roi= and no image the contours were drawn on: the "
                               "in-plane spacing (mm) of a grid made around the ROI"),

@@ -66,7 +66,7 @@ import numpy as np
 
 from .dataset import DataError, Dataset, Options, check_memory
 from .dicom_header import read_header as read_fast_header
-from .phases import PHASE_KEYS, Phase, describe, order
+from .phases import PHASE_KEYS, Phase, describe, description_percent, order
 from .stream import FrameSource, Slices, read_whole, slab_length
 
 POSITION_TOLERANCE_MM = 1e-3
@@ -598,8 +598,38 @@ def _unit_label(unit: list[_Image]) -> str:
     return ", ".join([" ".join(parts[:named])] + parts[named:])
 
 
+def _by_series(units: list[list[_Image]]) -> list[list[list[_Image]]]:
+    """The volumes grouped by SeriesInstanceUID, in order of first appearance (an RT Dose
+    per phase is one file each, all of one series)."""
+    groups: dict[str, list[list[_Image]]] = {}
+    for unit in units:
+        groups.setdefault(unit[0].series_uid, []).append(unit)
+    return list(groups.values())
+
+
+def _series_label(group: list[list[_Image]]) -> str:
+    """One series as a DICOM browser lists it: `_unit_label` for one volume; for several
+    (one file per phase) how many, of what, over which phases."""
+    if len(group) == 1:
+        return f"{_unit_label(group[0])} ({group[0][0].series_uid})"
+    head = group[0][0]
+    parts = [f"{head.modality or '?'}" + (f" '{head.description}'" if head.description
+                                           else "")]
+    if head.series_number is not None:
+        parts.append(f"series {head.series_number}")
+    each = {sum(len(image.slices) for image in unit) for unit in group}
+    what = "frames" if head.multi_frame else "slices"
+    parts.append(f"{len(group)} files of {'/'.join(str(n) for n in sorted(each))} {what}")
+    for key in PHASE_KEYS:
+        values = [u[0].phase[key] for u in group if key in u[0].phase]
+        if len(values) == len(group):
+            parts.append(f"{key} {describe(key, min(values))} to {describe(key, max(values))}")
+            break
+    return ", ".join(parts) + f" ({head.series_uid})"
+
+
 def _listing(units: list[list[_Image]]) -> str:
-    return "; ".join(f"{_unit_label(u)} ({u[0].series_uid})" for u in units)
+    return "; ".join(_series_label(group) for group in _by_series(units))
 
 
 def _matches(unit: list[_Image], series: str | int) -> bool:
@@ -632,8 +662,13 @@ def _choose(images: list[_Image], where: Path, options: Options) -> list[list[_I
                             f"SeriesInstanceUID, SeriesNumber or SeriesDescription); what "
                             f"is here: {_listing(units)}")
         if len(chosen) > 1 and options.kind != "data4d":
-            raise DataError(f"{where}: error: {len(chosen)} series are {options.series!r}: "
-                            f"{_listing(chosen)}; name one by its SeriesInstanceUID")
+            if len(_by_series(chosen)) == 1:  # one file per phase: name the file
+                raise DataError(f"{where}: error: series {options.series!r} is "
+                                f"{len(chosen)} volumes: {_listing(chosen)}; read them as "
+                                f"the phases of one data4d, or name one file (its path)")
+            raise DataError(f"{where}: error: {len(_by_series(chosen))} series are "
+                            f"{options.series!r}: {_listing(chosen)}; name one by its "
+                            f"SeriesInstanceUID")
         units = chosen
     if len(units) > 1 and not options.modality:
         images_only = [u for u in units if (u[0].modality or "").upper() != "RTDOSE"]
@@ -642,7 +677,8 @@ def _choose(images: list[_Image], where: Path, options: Options) -> list[list[_I
     if len(units) == 1 or options.kind == "data4d":
         return units
     hint = ", or read them as the phases of one data4d" if _phases_alike(units) else ""
-    raise DataError(f"{where}: error: {len(units)} series here: {_listing(units)}; choose one "
+    raise DataError(f"{where}: error: {len(_by_series(units))} series here: {_listing(units)}; "
+                    f"choose one "
                     f"with series= (its number, description or UID){hint}")
 
 
@@ -652,6 +688,23 @@ def _phases_alike(units: list[list[_Image]]) -> bool:
     references = {h.metadata.get("frame_of_reference_uid") for h in heads}
     counts = {sum(len(i.slices) for i in u) for u in units}
     return len(references) == 1 and "" not in references and len(counts) == 1
+
+
+def _has_phase(unit: list[_Image]) -> bool:
+    head = unit[0]
+    return any(key in head.phase for key in PHASE_KEYS) or \
+        description_percent(head.description) is not None
+
+
+def _only_phases(units: list[list[_Image]]) -> tuple[list[list[_Image]], list[list[_Image]]]:
+    """Where some volumes name their phase (an attribute, a percentage in the description)
+    and others do not, the phases are the former: an average or MIP CT beside the phases
+    of a 4D CT, a planned dose beside the dose per phase. The volumes kept and those left
+    out (a warning names them)."""
+    phased = [u for u in units if _has_phase(u)]
+    if len(phased) < 2 or len(phased) == len(units):
+        return units, []
+    return phased, [u for u in units if not _has_phase(u)]
 
 
 def _phase_order(units: list[list[_Image]]) -> tuple[list[list[_Image]], list[dict]]:
@@ -1017,7 +1070,9 @@ def _assemble(images: list[_Image], where: Path, options: Options, kind: str,
     """Steps 4-8: one Dataset from the image headers found at `where`."""
     units = _choose(images, where, options)
     phases: list[dict] = []
+    left_out: list[list[_Image]] = []
     if len(units) > 1:
+        units, left_out = _only_phases(units)
         units, phases = _phase_order(units)
     images = [image for unit in units for image in unit]
     seen: dict[str, Path] = {}
@@ -1029,6 +1084,9 @@ def _assemble(images: list[_Image], where: Path, options: Options, kind: str,
     slices = [s for image in images for s in image.slices]
     slices, warnings = _assume_geometry(slices, where)
     warnings = list(dict.fromkeys([w for image in images for w in image.warnings] + warnings))
+    if left_out:
+        warnings.append(f"{where}: warning: not a phase (no phase attribute, no percentage "
+                        f"in its description), left out of the 4D: {_listing(left_out)}")
     directions = _check_alike(slices, where)
     if phases:  # a volume per phase: each its own frame
         frames = [_sort_and_check([s for image in unit for s in image.slices],

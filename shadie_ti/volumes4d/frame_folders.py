@@ -100,7 +100,7 @@ class FrameFolderReader:
                              stored=np.dtype(first_dtype),
                              order="F" if all(s.order == "F" for s in sources) else "C")
         names = [frames[i][0].name for i in ranked]
-        metadata = {"frame_files": names,
+        metadata: dict[str, object] = {"frame_files": names,
                     **({"warnings": _merged(warnings)} if warnings else {})}
         if any(d.metadata.get("modality") for d in read):  # DICOM phases: what ordered them
             metadata["phases"] = [{"label": name, "key": key, "value": value}

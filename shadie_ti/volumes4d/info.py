@@ -55,9 +55,10 @@ def describe_structures(path: Path) -> str:
     for roi in structures.rois:
         colour = "-" if roi.colour is None else "/".join(map(str, roi.colour))
         try:
-            grid = (affine, shape) if affine is not None else \
+            on_affine, on_shape = (affine, shape) if affine is not None else \
                 rtstruct.own_grid([roi], 1.0, path)
-            volume = f"{rtstruct.volume_cc(rtstruct.rasterise(roi, *grid, path), grid[0]):.2f} cc"
+            mask = rtstruct.rasterise(roi, on_affine, on_shape, path)
+            volume = f"{rtstruct.volume_cc(mask, on_affine):.2f} cc"
         except rtstruct.StructureError as err:
             volume = str(err).split(": error: ", 1)[-1]
         lines.append(f"  roi          {roi.number}  {roi.name}  {roi.kind or '-'}  {colour}  "

@@ -58,19 +58,20 @@ def order(phases: Sequence[Phase]) -> tuple[list[int], str, list[float | None]]:
     'SeriesDescription %', 'SeriesNumber' or 'name'), and each phase's value under it (in
     the new order; None for names)."""
     count = len(phases)
-    for key in PHASE_KEYS:
-        values = [p.attributes.get(key) for p in phases]
-        if all(v is not None for v in values) and len(set(values)) == count:
-            ranked = sorted(range(count), key=lambda i: values[i])  # type: ignore[arg-type]
-            return ranked, key, [values[i] for i in ranked]
-    percents = [description_percent(p.description) for p in phases]
-    if all(v is not None for v in percents) and len(set(percents)) == count:
-        ranked = sorted(range(count), key=lambda i: percents[i])  # type: ignore[arg-type]
-        return ranked, "SeriesDescription %", [percents[i] for i in ranked]
-    numbers = [p.number for p in phases]
-    if all(n is not None for n in numbers) and len(set(numbers)) == count:
-        ranked = sorted(range(count), key=lambda i: numbers[i])  # type: ignore[arg-type]
-        return ranked, "SeriesNumber", [float(numbers[i]) for i in ranked]  # type: ignore
+
+    def told_apart(values: Sequence[float | None]) -> list[float] | None:
+        known = [float(v) for v in values if v is not None]
+        return known if len(known) == count and len(set(known)) == count else None
+
+    rules: list[tuple[str, list[float | None]]] = [
+        *((k, [p.attributes.get(k) for p in phases]) for k in PHASE_KEYS),
+        ("SeriesDescription %", [description_percent(p.description) for p in phases]),
+        ("SeriesNumber", [None if p.number is None else float(p.number) for p in phases])]
+    for key, values in rules:
+        known = told_apart(values)
+        if known is not None:
+            ranked = sorted(range(count), key=known.__getitem__)
+            return ranked, key, [known[i] for i in ranked]
     ranked = sorted(range(count), key=lambda i: natural_key(phases[i].name))
     return ranked, "name", [None] * count
 

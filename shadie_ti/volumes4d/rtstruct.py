@@ -69,15 +69,18 @@ class StructureSet:
     label: str
 
     def find(self, name: str) -> Roi:
-        """The ROI called `name` (then without case); an error listing the ROIs if none."""
+        """The ROI called `name` (then without case, then the ROI numbered `name`); an
+        error listing the ROIs if none."""
         exact = [r for r in self.rois if r.name == name]
-        loose = exact or [r for r in self.rois if r.name.casefold() == name.casefold()]
+        loose = exact or [r for r in self.rois if r.name.casefold() == name.casefold()] or \
+            [r for r in self.rois if name.strip().isdigit() and r.number == int(name)]
         if len(loose) == 1:
             return loose[0]
         names = ", ".join(f"{r.number} '{r.name}'" for r in self.rois) or "none"
         if loose:
             raise StructureError(f"{self.path}: error: {len(loose)} ROIs are called {name!r}: "
-                                 f"{', '.join(str(r.number) for r in loose)}")
+                                 f"numbers {', '.join(str(r.number) for r in loose)}; name "
+                                 f"one by its number (roi='{loose[0].number}')")
         raise StructureError(f"{self.path}: error: no ROI {name!r} in this structure set (its "
                              f"ROIs: {names})")
 
