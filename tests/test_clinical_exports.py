@@ -323,6 +323,27 @@ def test_a_structure_set_without_its_image(export, tmp_path):
     assert not values[0].any() and not values[:, :, 0].any()
 
 
+
+@pytest.mark.parametrize("keep_images", [True, False])
+def test_the_image_series_found_without_its_reference(export, tmp_path, keep_images):
+    """A structure set that does not name its series (no RTReferencedSeriesSequence, as
+    some systems write it): the series is the one its contours' images belong to, else
+    the one CT of its frame of reference in the folder."""
+    import pydicom
+
+    folder = tmp_path / "unnamed"
+    shutil.copytree(export, folder)
+    ds = pydicom.dcmread(folder / "RS.dcm")
+    del ds.ReferencedFrameOfReferenceSequence[0].RTReferencedStudySequence
+    if not keep_images:
+        for item in ds.ROIContourSequence:
+            for contour in item.ContourSequence:
+                del contour.ContourImageSequence
+    ds.save_as(folder / "RS.dcm")
+    itv = read_dataset(folder, "data3d", {"roi": "ITV", "mask": True})
+    assert itv.grid_shape == SHAPE
+    assert itv.metadata["volume_cc"] == pytest.approx(expected_cc(TUMOUR), rel=0.02)
+
 def test_contours_off_the_slices_are_an_error(export, tmp_path):
     folder = tmp_path / "off"
     shutil.copytree(export, folder)

@@ -1278,17 +1278,35 @@ def structure_grid(structures, folder: Path, images: list[_Image] | None = None)
     (None, None, what it names) when the series is not there."""
     if images is None:
         images = _folder_images(folder)[0]
-    referenced = [i for i in images if i.series_uid == structures.series_uid]
+    series_uid = _drawn_on(structures, images)
+    referenced = [i for i in images if i.series_uid == series_uid]
     if not referenced:
         return None, None, (f"series {structures.series_uid} (not in {folder})"
                             if structures.series_uid else "no image series it names")
-    grid, _ = _assemble(referenced, folder, Options(series=structures.series_uid,
-                                                    kind="data3d"), "series")
+    grid, _ = _assemble(referenced, folder, Options(series=series_uid, kind="data3d"),
+                        "series")
     if grid.frames:
         raise DataError(f"{structures.path}: error: the structure set's image series "
-                        f"{structures.series_uid} has {grid.frames} frames; ROIs are 3D")
-    unit = [u for u in _units(referenced) if u[0].series_uid == structures.series_uid][0]
+                        f"{series_uid} has {grid.frames} frames; ROIs are 3D")
+    unit = [u for u in _units(referenced) if u[0].series_uid == series_uid][0]
     return grid.affine, grid.grid_shape, _unit_label(unit)
+
+
+def _drawn_on(structures, images: list[_Image]) -> str:
+    """The SeriesInstanceUID of the images a structure set was drawn on: the series it
+    names (RTReferencedSeriesSequence); else the series holding the images its contours
+    name (ContourImageSequence); else the one CT, MR or PT series of its frame of
+    reference in the folder. '' when none of these finds one."""
+    present = {i.series_uid for i in images}
+    if structures.series_uid in present:
+        return structures.series_uid
+    named = {i.series_uid for i in images if i.sop_uid in structures.image_sops}
+    if len(named) == 1:
+        return named.pop()
+    alike = {i.series_uid for i in images if structures.frame_of_reference
+             and i.metadata.get("frame_of_reference_uid") == structures.frame_of_reference
+             and (i.modality or "").upper() in ("CT", "MR", "PT")}
+    return alike.pop() if len(alike) == 1 else ""
 
 
 def _sop_name(path: Path, force: bool = False) -> str:

@@ -67,6 +67,8 @@ class StructureSet:
     #: the SeriesInstanceUID of the images the contours were drawn on ('' if none named)
     series_uid: str
     label: str
+    #: the SOPInstanceUIDs of the images the contours name (ContourImageSequence)
+    image_sops: frozenset[str] = frozenset()
 
     def find(self, name: str) -> Roi:
         """The ROI called `name` (then without case, then the ROI numbered `name`); an
@@ -108,6 +110,7 @@ def read(path: Path) -> StructureSet:
 
 def _structures(ds, path: Path) -> StructureSet:
     rois: dict[int, Roi] = {}
+    sops: set[str] = set()
     for item in ds.get("StructureSetROISequence", []):
         number = int(item.ROINumber)
         rois[number] = Roi(number, str(item.get("ROIName", "") or f"ROI {number}"))
@@ -122,8 +125,13 @@ def _structures(ds, path: Path) -> StructureSet:
         if colour is not None and len(colour) == 3:
             roi.colour = tuple(int(c) for c in colour)  # type: ignore[assignment]
         for contour in item.get("ContourSequence", []):
+            for image in contour.get("ContourImageSequence", []):
+                sops.add(str(image.get("ReferencedSOPInstanceUID", "") or ""))
             kind = str(contour.get("ContourGeometricType", "CLOSED_PLANAR"))
             data = _contour_data(contour)
+            if not np.isfinite(data).all():
+                raise ValueError(f"a contour of ROI {roi.name!r} has a point that is not a "
+                                 f"finite number")
             if kind != "CLOSED_PLANAR" or data.size < 9 or data.size % 3:
                 roi.others += 1
                 continue
@@ -138,7 +146,7 @@ def _structures(ds, path: Path) -> StructureSet:
                 series_uid = series_uid or str(series.get("SeriesInstanceUID", "") or "")
     label = str(ds.get("StructureSetLabel", "") or ds.get("SeriesDescription", "") or "")
     return StructureSet(path, sorted(rois.values(), key=lambda r: r.number),
-                        frame_of_reference, series_uid, label)
+                        frame_of_reference, series_uid, label, frozenset(sops - {""}))
 
 
 def rasterise(roi: Roi, affine: np.ndarray, shape: tuple[int, int, int],
