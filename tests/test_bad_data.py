@@ -180,7 +180,7 @@ BAD = {
         "error: truncated DICOM file: ", lambda t: t / "ct" / "slice_001.dcm"),
     "dicom-cut-in-header": Bad(
         lambda t: cut(write_one_slice(t / "one.dcm"), 300), "data3d",
-        "error: not a readable DICOM file, perhaps truncated (its header has no SOPClassUID)"),
+        "error: not a readable DICOM file, perhaps truncated (element (0002,"),
     "dicom-made-up-transfer-syntax": Bad(
         lambda t: with_syntax(write_one_slice(t / "one.dcm"), "1.2.3.4.5.6.7.8.9.10"),
         "data3d", "error: unknown transfer syntax 1.2.3.4.5.6.7.8.9.10: pydicom cannot decode "

@@ -274,11 +274,14 @@ def test_truncated_file(tmp_path):
     assert message.startswith(f"{paths[6]}: error: truncated DICOM file: ")
     paths[6].write_bytes(data[:300])  # cut in the file meta header
     message = one_line_error(read_folder, tmp_path / "ct")
-    assert message == (f"{paths[6]}: error: not a readable DICOM file, perhaps truncated (its "
-                       f"header has no SOPClassUID)")
-    paths[6].write_bytes(data[:600])  # cut after the SOP class, before Rows
+    assert message.startswith(f"{paths[6]}: error: not a readable DICOM file, perhaps "
+                              f"truncated (element (0002,")
+    assert message.endswith("past the end of the file, 300 bytes)")
+    paths[6].write_bytes(data[:600])  # cut after the SOP class, inside SeriesInstanceUID
     message = one_line_error(read_folder, tmp_path / "ct")
-    assert message == f"{paths[6]}: error: truncated or incomplete DICOM image: no Rows"
+    assert message == (f"{paths[6]}: error: not a readable DICOM file, perhaps truncated "
+                       f"(element (0020,000E) at byte 574 says 28 bytes, past the end of the "
+                       f"file, 600 bytes)")
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")  # pydicom warns of values cut short
@@ -793,7 +796,10 @@ def test_fast_header_of_a_truncated_file_is_none(tmp_path):
     offset = dicom_header.read_header(path).pixel_offset
     for end in (100, 140, 300, offset - 3, offset + 4):
         path.write_bytes(data[:end])
-        assert dicom_header.read_header(path) is None, end
+        try:  # None (pydicom then says why), or an element that runs past the end
+            assert dicom_header.read_header(path) is None, end
+        except dicom_header.PastTheEnd as err:
+            assert f"past the end of the file, {end} bytes" in str(err)
 
 
 @pytest.mark.parametrize("dtype", ["float32", "float16", "int16"])

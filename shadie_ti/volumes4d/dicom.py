@@ -54,6 +54,8 @@ from __future__ import annotations
 import functools
 import os
 import struct
+import warnings as _warnings
+import zlib
 from collections import deque
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -65,6 +67,7 @@ from typing import overload
 import numpy as np
 
 from .dataset import DataError, Dataset, Options, check_memory
+from .dicom_header import PastTheEnd
 from .dicom_header import read_header as read_fast_header
 from .phases import PHASE_KEYS, Phase, describe, description_percent, order
 from .stream import FrameSource, Slices, read_whole, slab_length
@@ -102,13 +105,50 @@ ASSUMED = {"PixelSpacing": ((1.0, 1.0), "1 x 1 mm pixels"),
 def _pydicom_errors() -> tuple[type[BaseException], ...]:
     from pydicom.errors import BytesLengthException, InvalidDicomError
 
+    # RecursionError (sequences nested thousands deep) is a RuntimeError; MemoryError an
+    # element length pydicom tries to allocate; zlib.error a deflated stream that is not
     return (InvalidDicomError, BytesLengthException, OSError, EOFError, ValueError, TypeError,
-            KeyError, AttributeError, IndexError, RuntimeError, NotImplementedError, struct.error)
+            KeyError, AttributeError, IndexError, RuntimeError, NotImplementedError, struct.error,
+            MemoryError, OverflowError, zlib.error)
+
+
+class _Caught:
+    """pydicom's and NumPy's warnings while a file is read, kept (their first lines) to be
+    reported as ours (`PATH: warning: pydicom: ...`, counted over a series) instead of
+    reaching stderr. Used in the thread that reads headers; pixel reads in worker
+    threads are guarded by the checks made before them (rescale range, lengths)."""
+
+    def __init__(self):
+        self.messages: list[str] = []
+
+    def __enter__(self):
+        self._context = _warnings.catch_warnings(record=True)
+        self._caught = self._context.__enter__()
+        _warnings.simplefilter("always")
+        return self
+
+    def __exit__(self, *exc):
+        self._context.__exit__(*exc)
+        for w in self._caught:
+            text = (str(w.message).strip().splitlines() or [w.category.__name__])[0]
+            self.messages.append(text[:200])
+        return False
 
 
 def _reason(err: BaseException) -> str:
     text = str(err).strip().splitlines()
     return text[0][:200] if text else type(err).__name__
+
+
+def _why(err: BaseException) -> str:
+    """`_reason`, said plainly for the errors that are not pydicom's own words."""
+    if isinstance(err, RecursionError):
+        return "sequences nested too deep to read"
+    if isinstance(err, MemoryError):
+        return "an element too large to read into memory"
+    if isinstance(err, zlib.error):
+        return f"its deflated data set does not inflate: {_reason(err)}"
+    return _reason(err)
 
 
 def has_preamble(path: Path) -> bool:
@@ -192,19 +232,29 @@ def _read_header(path: Path, force: bool = False) -> _Image | None:
     from pydicom.errors import BytesLengthException
 
     if not force:
-        header = read_fast_header(path)  # None: pydicom reads the file, and judges it
+        try:
+            header = read_fast_header(path)  # None: pydicom reads the file, and judges it
+        except PastTheEnd as err:
+            raise DataError(f"{path}: error: not a readable DICOM file, perhaps truncated "
+                            f"({err})") from None
         if header is not None:
             return _interpret_header(header, path, force, header.size, header.pixel_offset)
+    caught = _Caught()
     try:
         size = path.stat().st_size
-        with open(path, "rb") as f:
+        with caught, open(path, "rb") as f:
             ds = pydicom.dcmread(f, stop_before_pixels=True, force=force)
             pixel_offset = f.tell()  # pydicom stops in front of the Pixel Data tag
     except _pydicom_errors() as err:
         raise DataError(f"{path}: error: not a readable DICOM file, perhaps truncated "
-                        f"({_reason(err)})") from None
+                        f"({_why(err)})") from None
     try:
-        return _interpret_header(ds, path, force, size, pixel_offset)
+        with caught:
+            image = _interpret_header(ds, path, force, size, pixel_offset)
+        if image is not None and caught.messages:
+            image = replace(image, warnings=image.warnings + tuple(
+                f"{path}: warning: pydicom: {m}" for m in dict.fromkeys(caught.messages)))
+        return image
     except (BytesLengthException, struct.error, UnicodeDecodeError) as err:
         # pydicom converts values when they are first used: a value cut short fails here
         raise DataError(f"{path}: error: not a readable DICOM file, perhaps truncated "
@@ -219,6 +269,8 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
     meta = getattr(ds, "file_meta", None)
     syntax = meta.get("TransferSyntaxUID") if meta is not None else None
     sop_class = ds.get("SOPClassUID")
+    if sop_class is None and meta is not None:  # a DICOMDIR names its class in the meta only
+        sop_class = meta.get("MediaStorageSOPClassUID")
     if sop_class is None or (syntax is None and not force):
         missing = "SOPClassUID" if sop_class is None else "TransferSyntaxUID"
         raise DataError(f"{path}: error: not a readable DICOM file, perhaps truncated (its "
@@ -247,14 +299,23 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
                         f"a volume")
     if syntax is not None:
         _check_transfer_syntax(_uid(str(syntax)), path)
-    if size is not None and syntax is not None and not _uid(str(syntax)).is_compressed:
+    implicit = _implicit(ds, syntax)
+    if size is not None and syntax is not None and not _uid(str(syntax)).is_compressed \
+            and not _uid(str(syntax)).is_deflated:  # a deflated file's offsets are not its own
         needed = (rows * columns * frames * bits + 7) // 8
-        tag_bytes = 8 if _uid(str(syntax)).is_implicit_VR else 12
+        tag_bytes = 8 if implicit else 12
         if pixel_offset + tag_bytes + needed > size:
             raise DataError(f"{path}: error: truncated DICOM file: {size} bytes, but its "
                             f"{columns}x{rows}x{frames} pixels need "
                             f"{needed} after a {pixel_offset}-byte header")
-    signed = _integer(ds, "PixelRepresentation", path, default=0) == 1
+    representation = _integer(ds, "PixelRepresentation", path, default=0)
+    if representation not in (0, 1):
+        raise DataError(f"{path}: error: PixelRepresentation {representation}: DICOM allows 0 "
+                        f"(unsigned) or 1 (signed)")
+    signed = representation == 1
+    bits_stored = _integer(ds, "BitsStored", path, default=bits)
+    if not 1 <= bits_stored <= bits:
+        raise DataError(f"{path}: error: BitsStored {bits_stored} with {bits} bits allocated")
     stored = np.dtype(f"{'i' if signed else 'u'}{max(bits // 8, 1)}")
     modality = str(ds.get("Modality", "") or "")
     warnings: list[str] = []
@@ -266,17 +327,18 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
         warnings += [warning] if warning else []
         units = "HU" if modality == "CT" else ""
     elif frames > 1:
-        slices, warning = _stacked_frames(ds, path, frames)
+        slices, warning = _stacked_frames(ds, path, frames, "Enhanced" in sop_class.name)
         warnings.append(warning)
         units = "HU" if modality == "CT" else ""
     else:
         slices = [_classic_slice(ds, path)]
         units = "HU" if modality == "CT" else ""
         if size is not None and str(syntax) in NATIVE_LITTLE_ENDIAN and not force and \
-                _integer(ds, "BitsStored", path, default=bits) == bits and bits in (8, 16, 32):
-            kind = f"<{'i' if _integer(ds, 'PixelRepresentation', path, 0) == 1 else 'u'}"
-            slices = [replace(slices[0], raw=(pixel_offset, str(syntax) != IMPLICIT_VR_LE,
-                                              f"{kind}{bits // 8}"))]
+                bits_stored == bits and bits in (8, 16, 32):
+            kind = f"<{'i' if signed else 'u'}"
+            slices = [replace(slices[0], raw=(pixel_offset, not implicit, f"{kind}{bits // 8}"))]
+    slices = _checked_rescale(slices, path, bits_stored, signed,
+                              str(ds.get("PhotometricInterpretation", "") or "").strip().upper())
     metadata = {"modality": modality, "series_uid": str(ds.SeriesInstanceUID),
                 "series_description": str(ds.get("SeriesDescription", "") or ""),
                 "frame_of_reference_uid": str(ds.get("FrameOfReferenceUID", "") or ""),
@@ -292,6 +354,40 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
                   slices=slices, stored=stored, units=units, metadata=metadata,
                   warnings=tuple(warnings),
                   series_number=int(number) if number is not None else None, phase=phase)
+
+
+def _implicit(ds, syntax) -> bool:
+    """Whether the data set is in implicit VR: as pydicom found it (a file whose meta says
+    explicit may be implicit, and pydicom reads it so), else as its transfer syntax says."""
+    found = getattr(ds, "original_encoding", None)
+    if found is not None and found[0] is not None:
+        return bool(found[0])
+    return syntax is not None and _uid(str(syntax)).is_implicit_VR
+
+
+#: the largest float32
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def _checked_rescale(slices: list[_Slice], path: Path, bits_stored: int, signed: bool,
+                     photometric: str) -> list[_Slice]:
+    """The slices' rescale, refused where a stored value would leave float32 (a slope of
+    1e39 is finite, and inf once in float32); MONOCHROME1 (the lowest value white) is
+    inverted as SimpleITK and viewers invert it, stored value v read as lo + hi - v over
+    the stored range [lo, hi], folded into the rescale: slope' = -slope, intercept' =
+    slope (lo + hi) + intercept."""
+    lo, hi = (-(2 ** (bits_stored - 1)), 2 ** (bits_stored - 1) - 1) if signed else \
+        (0, 2 ** bits_stored - 1)
+    for s in slices:
+        reach = abs(s.slope) * max(abs(lo), abs(hi)) + abs(s.intercept)
+        if not reach < FLOAT32_MAX:
+            raise DataError(f"{path}: error: RescaleSlope {s.slope:g} and RescaleIntercept "
+                            f"{s.intercept:g} take its {bits_stored}-bit values beyond float32 "
+                            f"(about 3.4e38)")
+    if photometric != "MONOCHROME1":
+        return slices
+    return [replace(s, slope=-s.slope, intercept=s.slope * (lo + hi) + s.intercept)
+            for s in slices]
 
 
 @functools.lru_cache(maxsize=256)
@@ -339,10 +435,13 @@ def _integer(ds, keyword: str, path: Path, default: int) -> int:
     value = ds.get(keyword)
     if value is None or value == "":
         return default
-    try:
-        return int(value)
+    try:  # the text as written: pydicom's IS makes 1 of "1.5"
+        number = float(str(getattr(value, "original_string", None) or value).strip())
     except (TypeError, ValueError):
-        raise DataError(f"{path}: error: {keyword} {value!r} is not a whole number") from None
+        number = float("nan")
+    if not number.is_integer():
+        raise DataError(f"{path}: error: {keyword} {str(value)!r} is not a whole number")
+    return int(number)
 
 
 def _numbers(ds, keyword: str, count: int, path: Path, where: str = "") -> np.ndarray:
@@ -392,7 +491,7 @@ def _classic_slice(ds, path: Path) -> _Slice:
     """One classic image; PixelSpacing, ImageOrientationPatient and ImagePositionPatient
     it lacks take SimpleITK's defaults (`ASSUMED`), recorded in `assumed`."""
     assumed: set[str] = set()
-    spacing = _numbers_or_assumed(ds, "PixelSpacing", 2, path, assumed)
+    spacing = _pixel_spacing(ds, path, assumed)
     between = _number(ds, "SpacingBetweenSlices", path, None)
     return _Slice(path=path, frame=None, rows=int(ds.Rows), columns=int(ds.Columns),
                   orientation=_numbers_or_assumed(ds, "ImageOrientationPatient", 6, path,
@@ -404,6 +503,24 @@ def _classic_slice(ds, path: Path) -> _Slice:
                   intercept=_number(ds, "RescaleIntercept", path, 0.0),
                   temporal=_temporal(ds, path), assumed=frozenset(assumed),
                   instance=_lenient_number(ds.get("InstanceNumber")), between=between)
+
+
+def _pixel_spacing(ds, path: Path, assumed: set[str]) -> np.ndarray:
+    """PixelSpacing; without it (or where it is 0, as some CR files write it), as
+    SimpleITK (GDCM) takes it: ImagerPixelSpacing (the spacing at the detector, CR/DX)
+    where the file has it, else 1 x 1 mm; `assumed` records which, for the warning."""
+    if ds.get("PixelSpacing") not in (None, ""):
+        spacing = _numbers(ds, "PixelSpacing", 2, path)
+        if (spacing > 0).all():
+            return spacing
+        assumed.add("zero PixelSpacing")
+    assumed.add("PixelSpacing")
+    if ds.get("ImagerPixelSpacing") not in (None, ""):
+        imager = _numbers(ds, "ImagerPixelSpacing", 2, path)
+        if (imager > 0).all():
+            assumed.add("ImagerPixelSpacing")
+            return imager
+    return np.array(ASSUMED["PixelSpacing"][0], dtype=np.float64)
 
 
 def _numbers_or_assumed(ds, keyword: str, count: int, path: Path, assumed: set[str],
@@ -445,7 +562,8 @@ def _stacked(slices: list[_Slice], step: float) -> list[_Slice]:
             for k, s in enumerate(slices)]
 
 
-def _stacked_frames(ds, path: Path, frames: int) -> tuple[list[_Slice], str]:
+def _stacked_frames(ds, path: Path, frames: int, enhanced: bool = False
+                    ) -> tuple[list[_Slice], str]:
     """A classic multi-frame image (MR Image Storage of 10 frames, no functional groups):
     the frames stacked from the file's ImagePositionPatient along the slice normal, as
     SimpleITK reads it, and the warning that says so."""
@@ -455,9 +573,13 @@ def _stacked_frames(ds, path: Path, frames: int) -> tuple[list[_Slice], str]:
                                assumed=first.assumed | {"per-frame positions"})
                        for n in range(frames)], step)
     start = "(0, 0, 0)" if "ImagePositionPatient" in first.assumed else "ImagePositionPatient"
-    return slices, (f"{path}: warning: no per-frame positions: {frames} frames stacked "
-                    f"{step:g} mm apart ({why}) along the slice normal from {start}, as "
-                    f"SimpleITK does")
+    if enhanced and why == "SpacingBetweenSlices":  # tests/dicom_corpus.py: emri_small
+        said = (f"({why}) along the slice normal from {start}; SimpleITK stacks the frames "
+                f"of an enhanced image without functional groups 1 mm apart from (0, 0, 0)")
+    else:
+        said = f"({why}) along the slice normal from {start}, as SimpleITK does"
+    return slices, f"{path}: warning: no per-frame positions: {frames} frames stacked " \
+                   f"{step:g} mm apart {said}"
 
 
 def _dose_slices(ds, path: Path, frames: int) -> list[_Slice]:
@@ -690,6 +812,23 @@ def _phases_alike(units: list[list[_Image]]) -> bool:
     return len(references) == 1 and "" not in references and len(counts) == 1
 
 
+def _counted(warnings: list[str], where: Path) -> list[str]:
+    """The warnings once each; pydicom's, said of several files, once with the count."""
+    kept: dict[str, None] = {}
+    by_pydicom: dict[str, list[str]] = {}
+    for warning in warnings:
+        path, said, message = warning.partition(": warning: pydicom: ")
+        if said:
+            by_pydicom.setdefault(message, []).append(path)
+        else:
+            kept[warning] = None
+    for message, paths in by_pydicom.items():
+        files = list(dict.fromkeys(paths))
+        kept[f"{files[0]}: warning: pydicom: {message}" if len(files) == 1 else
+             f"{where}: warning: pydicom: {message} ({len(files)} files)"] = None
+    return list(kept)
+
+
 def _has_phase(unit: list[_Image]) -> bool:
     head = unit[0]
     return any(key in head.phase for key in PHASE_KEYS) or \
@@ -751,8 +890,15 @@ def _assume_geometry(slices: list[_Slice], where: Path) -> tuple[list[_Slice], l
                 continue
         files = f" in {len(lacking)} files" if len(lacking) > 1 and \
             lacking[0].frame is None else ""
-        warnings.append(f"{where}: warning: no {keyword}{files}: {ASSUMED[keyword][1]} "
-                        f"assumed, as SimpleITK does")
+        what = f"no {keyword}"
+        taken = f"{ASSUMED[keyword][1]} assumed"
+        if keyword == "PixelSpacing":
+            if "zero PixelSpacing" in lacking[0].assumed:
+                what = "PixelSpacing 0"
+            if "ImagerPixelSpacing" in lacking[0].assumed:
+                imager = " x ".join(f"{v:g}" for v in lacking[0].pixel_spacing)
+                taken = f"ImagerPixelSpacing {imager} mm used (the spacing at the detector)"
+        warnings.append(f"{where}: warning: {what}{files}: {taken}, as SimpleITK does")
     return slices, warnings
 
 
@@ -1083,7 +1229,7 @@ def _assemble(images: list[_Image], where: Path, options: Options, kind: str,
         seen[image.sop_uid] = image.path
     slices = [s for image in images for s in image.slices]
     slices, warnings = _assume_geometry(slices, where)
-    warnings = list(dict.fromkeys([w for image in images for w in image.warnings] + warnings))
+    warnings = _counted([w for image in images for w in image.warnings] + warnings, where)
     if left_out:
         warnings.append(f"{where}: warning: not a phase (no phase attribute, no percentage "
                         f"in its description), left out of the 4D: {_listing(left_out)}")
@@ -1143,17 +1289,15 @@ class DicomSeriesReader:
             return False
         import pydicom
 
-        try:
-            ds = pydicom.dcmread(path, stop_before_pixels=True, specific_tags=[
-                "SOPClassUID", "Modality", "NumberOfFrames", "Rows"])
-        except _pydicom_errors():
-            return False  # the file reader will say what is wrong with it
-        try:
-            frames = int(ds.get("NumberOfFrames") or 1)
-        except (TypeError, ValueError):
+        try:  # whatever pydicom raises or warns: the file reader will say what is wrong
+            with _Caught():
+                ds = pydicom.dcmread(path, stop_before_pixels=True, specific_tags=[
+                    "SOPClassUID", "Modality", "NumberOfFrames", "Rows"])
+                frames = int(ds.get("NumberOfFrames") or 1)
+                return ("Rows" in ds and frames == 1 and ds.get("Modality") != "RTDOSE"
+                        and str(ds.get("SOPClassUID", "")) != RT_DOSE_STORAGE)
+        except Exception:  # noqa: BLE001 - a sniff answers yes or no, never raises
             return False
-        return ("Rows" in ds and frames == 1 and ds.get("Modality") != "RTDOSE"
-                and str(ds.get("SOPClassUID", "")) != RT_DOSE_STORAGE)
 
     def read(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
         return read_whole(self.open(path, options))

@@ -51,6 +51,7 @@ TAGS: dict[str, tuple[int, str, str, int]] = {
     "SliceThickness": (0x00180050, "DS", _DS, 1),
     "SpacingBetweenSlices": (0x00180088, "DS", _DS, 1),
     "TriggerTime": (0x00181060, "DS", _DS, 1),
+    "ImagerPixelSpacing": (0x00181164, "DS", _DS, 2),
     "PatientPosition": (0x00185100, "CS", _TEXT, 1),
     "SeriesInstanceUID": (0x0020000E, "UI", _UI, 1),
     "SeriesNumber": (0x00200011, "IS", _IS, 1),
@@ -64,6 +65,7 @@ TAGS: dict[str, tuple[int, str, str, int]] = {
     "NominalPercentageOfCardiacPhase": (0x00209241, "FL", _FL, 1),
     "NominalPercentageOfRespiratoryPhase": (0x00209245, "FL", _FL, 1),
     "SamplesPerPixel": (0x00280002, "US", _US, 1),
+    "PhotometricInterpretation": (0x00280004, "CS", _TEXT, 1),
     "NumberOfFrames": (0x00280008, "IS", _IS, 1),
     "Rows": (0x00280010, "US", _US, 1),
     "Columns": (0x00280011, "US", _US, 1),
@@ -117,6 +119,19 @@ class _Short(Exception):
     """The elements run past the bytes read: read more of the file."""
 
 
+#: sequences nested deeper than this are left to pydicom (a scanner's nest 3 or 4 deep)
+MAX_DEPTH = 32
+
+
+class PastTheEnd(ValueError):
+    """An element's length runs past the end of the file: refused before anything that
+    size is allocated (pydicom would try to read, and allocate, the whole length)."""
+
+    def __init__(self, tag: int, length: int, offset: int, size: int):
+        super().__init__(f"element ({tag >> 16:04X},{tag & 0xFFFF:04X}) at byte {offset} "
+                         f"says {length} bytes, past the end of the file, {size} bytes")
+
+
 @dataclass(frozen=True)
 class FileMeta:
     values: dict
@@ -165,11 +180,13 @@ def read_header(path) -> Header | None:
             data = os.pread(fd, min(want, size), 0)
             try:
                 return _parse(data, size)
+            except PastTheEnd:
+                raise
             except _Short:
                 if len(data) >= size:
                     return None  # cut short: pydicom says where
                 want *= 4
-            except (_Unusual, struct.error, UnicodeDecodeError, ValueError):
+            except (_Unusual, struct.error, UnicodeDecodeError, ValueError, RecursionError):
                 return None
     except OSError:
         return None
@@ -180,7 +197,7 @@ def read_header(path) -> Header | None:
 def _parse(data: bytes, size: int) -> Header:
     if len(data) < 132 or data[128:132] != b"DICM":
         raise _Unusual
-    meta, offset = _meta_group(data)
+    meta, offset = _meta_group(data, size)
     syntax = meta.get("TransferSyntaxUID")
     if syntax not in (EXPLICIT_VR_LE, IMPLICIT_VR_LE):
         raise _Unusual  # big endian, deflated, compressed: pydicom
@@ -211,6 +228,8 @@ def _parse(data: bytes, size: int) -> Header:
             length, start = _LENGTH4.unpack_from(data, offset + 8)[0], offset + 12
         else:
             raise _Unusual
+        if length != _UNDEFINED and start + length > size:
+            raise PastTheEnd(tag, length, offset, size)
         if tag in _WATCHED:
             if tag in OTHER_KINDS or length == _UNDEFINED:
                 raise _Unusual
@@ -225,7 +244,7 @@ def _parse(data: bytes, size: int) -> Header:
         elif length == _UNDEFINED:
             if vr not in (b"SQ", None):
                 raise _Unusual  # UN of undefined length holds implicit VR: pydicom
-            offset = _skip_sequence(data, start, explicit)
+            offset = _skip_sequence(data, start, explicit, size)
         else:
             offset = start + length
     if any(keyword not in values for keyword in REQUIRED):
@@ -237,7 +256,7 @@ def _parse(data: bytes, size: int) -> Header:
     return Header(values, FileMeta(meta), offset, size)
 
 
-def _meta_group(data: bytes) -> tuple[dict, int]:
+def _meta_group(data: bytes, size: int) -> tuple[dict, int]:
     """The file meta group (always explicit VR little endian): its kept values, and
     where the data set starts."""
     meta: dict = {}
@@ -253,6 +272,8 @@ def _meta_group(data: bytes) -> tuple[dict, int]:
             raise _Unusual
         end = start + length
         tag = group << 16 | element
+        if end > size:
+            raise PastTheEnd(tag, length, offset, size)
         if tag in _META_BY_TAG:
             if end > len(data):
                 raise _Short
@@ -283,9 +304,13 @@ def _element_head(data: bytes, offset: int, explicit: bool
     return vr, _LENGTH4.unpack_from(data, offset + 8)[0], offset + 12
 
 
-def _skip_sequence(data: bytes, offset: int, explicit: bool) -> int:
+def _skip_sequence(data: bytes, offset: int, explicit: bool, size: int,
+                   depth: int = 1) -> int:
     """Past a sequence of undefined length whose items start at `offset`: where the
-    element after its Sequence Delimitation Item starts."""
+    element after its Sequence Delimitation Item starts. Deeper than `MAX_DEPTH`:
+    `_Unusual` (pydicom reads it, or says why not)."""
+    if depth > MAX_DEPTH:
+        raise _Unusual
     while True:
         if offset + 8 > len(data):
             raise _Short
@@ -298,6 +323,8 @@ def _skip_sequence(data: bytes, offset: int, explicit: bool) -> int:
         if tag != _ITEM:
             raise _Unusual
         if length != _UNDEFINED:
+            if offset + length > size:
+                raise PastTheEnd(tag, length, offset - 8, size)
             offset += length
             continue
         while True:  # the item's elements, up to its Item Delimitation Item
@@ -311,8 +338,10 @@ def _skip_sequence(data: bytes, offset: int, explicit: bool) -> int:
             if length == _UNDEFINED:
                 if vr not in (b"SQ", None):
                     raise _Unusual
-                offset = _skip_sequence(data, start, explicit)
+                offset = _skip_sequence(data, start, explicit, size, depth + 1)
             else:
+                if start + length > size:
+                    raise PastTheEnd(group << 16 | element, length, offset, size)
                 offset = start + length
 
 
