@@ -419,3 +419,95 @@ def test_a_polygon_through_voxel_centres_fills_its_area(corners):
     np.testing.assert_array_equal(left, inside)
     right = fill_slice([box(i0, i1, j1, j1 + 3)], shape)
     assert not (left & right).any()
+
+
+# ---------------------------------------------------------------------- DICOM SEG
+
+def write_seg(path: Path, masks: dict[str, np.ndarray], a: np.ndarray,
+              skip_empty: bool = False) -> None:
+    """A DICOM SEG (BINARY) of `masks` (label -> (X, Y, Z) bool) on the grid of `a`, as a
+    segmentation tool writes it: one frame per segment and slice, bits packed across
+    frames, positions per frame, the frames of the segments interleaved."""
+    from pydicom.dataset import Dataset, FileDataset, FileMetaDataset
+    from pydicom.sequence import Sequence
+    from pydicom.uid import ExplicitVRLittleEndian
+
+    meta = FileMetaDataset()
+    meta.MediaStorageSOPClassUID = "1.2.840.10008.5.1.4.1.1.66.4"
+    meta.MediaStorageSOPInstanceUID = uid(11, 1)
+    meta.TransferSyntaxUID = ExplicitVRLittleEndian
+    ds = FileDataset(str(path), {}, file_meta=meta, preamble=b"\0" * 128)
+    ds.SOPClassUID, ds.SOPInstanceUID = meta.MediaStorageSOPClassUID, uid(11, 1)
+    ds.Modality, ds.SeriesInstanceUID, ds.StudyInstanceUID = "SEG", uid(11, 2), uid(11)
+    ds.FrameOfReferenceUID = uid(7, 99)
+    ds.SegmentationType = "BINARY"
+    ds.SamplesPerPixel, ds.PhotometricInterpretation = 1, "MONOCHROME2"
+    shape = next(iter(masks.values())).shape
+    ds.Rows, ds.Columns = shape[1], shape[0]
+    ds.BitsAllocated = ds.BitsStored = 1
+    ds.HighBit, ds.PixelRepresentation = 0, 0
+    ds.SegmentSequence = Sequence()
+    for n, label in enumerate(masks, 1):
+        item = Dataset()
+        item.SegmentNumber, item.SegmentLabel = n, label
+        item.SegmentAlgorithmType = "MANUAL"
+        ds.SegmentSequence.append(item)
+    shared = Dataset()
+    measures, plane = Dataset(), Dataset()
+    spacing = np.linalg.norm(a[:3, :3], axis=0)
+    measures.PixelSpacing = [float(spacing[1]), float(spacing[0])]
+    measures.SliceThickness = float(spacing[2])
+    plane.ImageOrientationPatient = [*(a[:3, 0] / spacing[0]), *(a[:3, 1] / spacing[1])]
+    shared.PixelMeasuresSequence, shared.PlaneOrientationSequence = [measures], [plane]
+    ds.SharedFunctionalGroupsSequence = Sequence([shared])
+    frames, per_frame = [], Sequence()
+    for k in range(shape[2]):
+        for n, mask in enumerate(masks.values(), 1):
+            if skip_empty and not mask[:, :, k].any():
+                continue
+            groups, position, segment = Dataset(), Dataset(), Dataset()
+            position.ImagePositionPatient = [float(v) for v in a[:3, :3] @ [0, 0, k] + a[:3, 3]]
+            segment.ReferencedSegmentNumber = n
+            groups.PlanePositionSequence = [position]
+            groups.SegmentIdentificationSequence = [segment]
+            per_frame.append(groups)
+            frames.append(mask[:, :, k].T)  # rows x columns
+    ds.PerFrameFunctionalGroupsSequence = per_frame
+    ds.NumberOfFrames = len(frames)
+    ds.PixelData = np.packbits(np.stack(frames).astype(np.uint8).ravel(),
+                               bitorder="little").tobytes()
+    ds.save_as(path, enforce_file_format=True)
+
+
+def test_a_dicom_seg_as_one_volume_per_segment(tmp_path, capsys):
+    ijk = np.indices(SHAPE)
+    ball = (ijk[0] - 20) ** 2 + (ijk[1] - 18) ** 2 + ((ijk[2] - 4) * 1.6) ** 2 < 60
+    box = (ijk[0] > 4) & (ijk[0] < 12) & (ijk[1] > 20) & (ijk[2] >= 1) & (ijk[2] <= 6)
+    path = tmp_path / "seg.dcm"
+    write_seg(path, {"Liver": ball, "Tumour": box}, affine())
+    for chosen, mask in (("Liver", ball), ("tumour", box), (2, box), ("1", ball)):
+        seg = read_dataset(path, "data3d", {"segment": chosen})
+        assert seg.grid_shape == SHAPE
+        np.testing.assert_allclose(seg.affine, affine(), atol=1e-6)
+        np.testing.assert_array_equal(np.asarray(seg.values), mask.astype(np.float32))
+    with pytest.raises(DataError) as err:
+        read_dataset(path, "data3d")
+    assert "2 segments here: 1 'Liver', 2 'Tumour'; choose one with segment=" in str(err.value)
+    with pytest.raises(DataError) as err:
+        read_dataset(path, "data3d", {"segment": "Lung"})
+    assert "no segment 'Lung' here" in str(err.value)
+    assert main(["info", str(path)]) == 0
+    assert "segments     1 'Liver' (below), 2 'Tumour'" in capsys.readouterr().out
+
+
+def test_a_seg_that_leaves_out_empty_slices(tmp_path):
+    """A segmentation writes no frame where a segment has no voxel: the slices between
+    its frames come back empty, on the same grid."""
+    mask = np.zeros(SHAPE, bool)
+    mask[10:20, 5:15, [1, 2, 5, 6]] = True  # empty at k = 0, 3, 4, 7
+    path = tmp_path / "seg.dcm"
+    write_seg(path, {"GTV": mask}, affine(), skip_empty=True)
+    seg = read_dataset(path, "data3d")
+    assert seg.grid_shape == (SHAPE[0], SHAPE[1], 6)  # k = 1 ... 6
+    np.testing.assert_allclose(seg.affine[:3, 3], affine()[:3, :3] @ [0, 0, 1] + ORIGIN)
+    np.testing.assert_array_equal(np.asarray(seg.values), mask[:, :, 1:7].astype(np.float32))

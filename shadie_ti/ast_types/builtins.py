@@ -225,6 +225,8 @@ DATASET_OPTIONS: dict[str, tuple[type | tuple[type, ...], str]] = {
     "roi": (str, "an RT Structure Set's ROI, by name or number (data3d): its signed "
                  "distance in mm, negative inside, on the grid of the image it was drawn on"),
     "mask": (bool, "with roi=: the ROI as 0 outside and 1 inside, not a distance"),
+    "segment": ((str, int), "a DICOM SEG's segment, by number or label (data3d): 1 inside "
+                            "and 0 outside, or the fraction of a FRACTIONAL segmentation"),
     "spacing": ((int, float), "with roi= and no image the contours were drawn on: the "
                               "in-plane spacing (mm) of a grid made around the ROI"),
 }

@@ -228,8 +228,8 @@ DECL_OPTION_PERIODIC = _message(DECL_OPTION, "option 'periodic' applies to data4
                                              "not {kind}")
 DECL_OPTION_PREFILTER = _message(DECL_OPTION, "option 'prefilter' applies to data3d and data4d "
                                               "only, not {kind}")
-DECL_OPTION_ROI = _message(DECL_OPTION, "option 'roi' applies to data3d only (an ROI is a "
-                                        "3D structure), not {kind}")
+DECL_OPTION_ROI = _message(DECL_OPTION, "option '{key}' applies to data3d only (an ROI or a "
+                                        "segment is a 3D structure), not {kind}")
 DECL_OPTION_NEEDS_ROI = _message(DECL_OPTION, "option '{key}' applies with roi= only")
 DECL_OPTION_INT16_PREFILTER = _message(
     DECL_OPTION, "dtype='int16' holds whole numbers, and prefilter=True stores B-spline "

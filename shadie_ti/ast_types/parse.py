@@ -498,8 +498,8 @@ class _Converter:
             if key == "prefilter" and kind not in ("data3d", "data4d"):
                 self.sink.report(m.DECL_OPTION_PREFILTER, self.span(kw), kind=kind)
                 continue
-            if key == "roi" and kind != "data3d":
-                self.sink.report(m.DECL_OPTION_ROI, self.span(kw), kind=kind)
+            if key in ("roi", "segment") and kind != "data3d":
+                self.sink.report(m.DECL_OPTION_ROI, self.span(kw), key=key, kind=kind)
                 continue
             if key in ("mask", "spacing") and "roi" not in kwargs:
                 self.sink.report(m.DECL_OPTION_NEEDS_ROI, self.span(kw), key=key)

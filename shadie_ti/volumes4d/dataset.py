@@ -141,6 +141,8 @@ class Options:
     mask: bool = False
     #: with `roi` and no image the structures reference: the grid's spacing, mm
     spacing: float | None = None
+    #: DICOM SEG: the segment to read, by number or label (0/1, or the fraction, inside)
+    segment: str | int | None = None
     #: the declared kind (data3d, data4d, ...), set by `read_dataset`: a folder of several
     #: series is the phases of a data4d
     kind: str = ""

@@ -85,6 +85,7 @@ SNIFF_FILES = 16  # a folder is DICOM when one of its first files is
 TEMPORAL_KEYS = ("TemporalPositionIdentifier", "TemporalPositionIndex", "TriggerTime",
                  "AcquisitionNumber")
 RT_DOSE_STORAGE = "1.2.840.10008.5.1.4.1.1.481.2"
+SEGMENTATION_STORAGE = "1.2.840.10008.5.1.4.1.1.66.4"
 IMPLICIT_VR_LE = "1.2.840.10008.1.2"
 #: uncompressed little-endian transfer syntaxes, whose pixels are read straight
 NATIVE_LITTLE_ENDIAN = (IMPLICIT_VR_LE, "1.2.840.10008.1.2.1")
@@ -136,8 +137,10 @@ class _Caught:
 
 
 def _reason(err: BaseException) -> str:
-    text = str(err).strip().splitlines()
-    return text[0][:200] if text else type(err).__name__
+    """An exception's message on one line (a decoder's several reasons joined by '; ')."""
+    lines = [line.strip() for line in str(err).strip().splitlines() if line.strip()]
+    text = "; ".join(lines)
+    return (text[:297] + "...") if len(text) > 300 else text or type(err).__name__
 
 
 def _why(err: BaseException) -> str:
@@ -188,6 +191,10 @@ class _Slice:
     #: explicit VR, dtype), so they are read without parsing the header again; None
     #: for anything else (compressed, big endian, multi-frame), which pydicom decodes
     raw: tuple[int, bool, str] | None = None
+    #: a DICOM SEG frame's ReferencedSegmentNumber (None for any other image)
+    segment: int | None = None
+    #: a slice a segmentation leaves out (no voxel of the segment there): zeros
+    empty: bool = False
 
     @property
     def name(self) -> str:
@@ -281,10 +288,11 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
         raise DataError(f"{path}: error: not a readable DICOM file, perhaps truncated (its "
                         f"SOPClassUID stops at {sop_class!r})")
     is_dose = sop_class == RT_DOSE_STORAGE or ds.get("Modality") == "RTDOSE"
-    if not (is_dose or "Image Storage" in sop_class.name
+    is_seg = sop_class == SEGMENTATION_STORAGE
+    if not (is_dose or is_seg or "Image Storage" in sop_class.name
             or ("Rows" in ds and "ImagePositionPatient" in ds)):
         return None
-    for keyword in ("Rows", "Columns", "BitsAllocated", "SeriesInstanceUID"):
+    for keyword in ("Rows", "Columns", "BitsAllocated"):
         if ds.get(keyword) in (None, ""):
             raise DataError(f"{path}: error: truncated or incomplete DICOM image: no {keyword}")
     rows, columns = _integer(ds, "Rows", path, 0), _integer(ds, "Columns", path, 0)
@@ -294,9 +302,10 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
     if min(rows, columns, frames) < 1 or bits not in (1, 8, 16, 32):
         raise DataError(f"{path}: error: an image of {columns}x{rows} pixels, {frames} frames, "
                         f"{bits} bits allocated")
-    if samples != 1:
-        raise DataError(f"{path}: error: colour images ({samples} samples per pixel) cannot be "
-                        f"a volume")
+    photometric = str(ds.get("PhotometricInterpretation", "") or "").strip().upper()
+    if samples != 1 or photometric in ("PALETTE COLOR", "RGB") or photometric.startswith("YBR"):
+        what = f"{samples} samples per pixel" if samples != 1 else photometric
+        raise DataError(f"{path}: error: colour images ({what}) cannot be a volume")
     if syntax is not None:
         _check_transfer_syntax(_uid(str(syntax)), path)
     implicit = _implicit(ds, syntax)
@@ -326,6 +335,8 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
         slices, warning = _enhanced_slices(ds, path, frames)
         warnings += [warning] if warning else []
         units = "HU" if modality == "CT" else ""
+        if is_seg:
+            slices, units = _segment_frames(ds, path, slices), ""
     elif frames > 1:
         slices, warning = _stacked_frames(ds, path, frames, "Enhanced" in sop_class.name)
         warnings.append(warning)
@@ -337,17 +348,21 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
                 bits_stored == bits and bits in (8, 16, 32):
             kind = f"<{'i' if signed else 'u'}"
             slices = [replace(slices[0], raw=(pixel_offset, not implicit, f"{kind}{bits // 8}"))]
-    slices = _checked_rescale(slices, path, bits_stored, signed,
-                              str(ds.get("PhotometricInterpretation", "") or "").strip().upper())
-    metadata = {"modality": modality, "series_uid": str(ds.SeriesInstanceUID),
+    slices = _checked_rescale(slices, path, bits_stored, signed, photometric)
+    series_uid = str(ds.get("SeriesInstanceUID", "") or "")  # none: a series of its own
+    if is_seg:
+        segments = {int(item.SegmentNumber): str(item.get("SegmentLabel", "") or "")
+                    for item in ds.get("SegmentSequence", []) if "SegmentNumber" in item}
+    metadata = {"modality": modality, "series_uid": series_uid,
                 "series_description": str(ds.get("SeriesDescription", "") or ""),
                 "frame_of_reference_uid": str(ds.get("FrameOfReferenceUID", "") or ""),
                 "patient_position": str(ds.get("PatientPosition", "") or ""),
-                "sop_class": sop_class.name}
+                "sop_class": sop_class.name,
+                **({"segments": segments} if is_seg else {})}
     number = _number(ds, "SeriesNumber", path, None)
     phase = {key: value for key in PHASE_KEYS
              if (value := _number(ds, key, path, None)) is not None}
-    return _Image(path=path, series_uid=str(ds.SeriesInstanceUID),
+    return _Image(path=path, series_uid=series_uid,
                   sop_uid=str(ds.get("SOPInstanceUID", "") or ""), modality=modality,
                   description=metadata["series_description"],
                   multi_frame=is_dose or frames > 1 or "PerFrameFunctionalGroupsSequence" in ds,
@@ -580,6 +595,83 @@ def _stacked_frames(ds, path: Path, frames: int, enhanced: bool = False
         said = f"({why}) along the slice normal from {start}, as SimpleITK does"
     return slices, f"{path}: warning: no per-frame positions: {frames} frames stacked " \
                    f"{step:g} mm apart {said}"
+
+
+def _segment_frames(ds, path: Path, slices: list[_Slice]) -> list[_Slice]:
+    """A DICOM SEG's frames, each with the segment it belongs to (its
+    SegmentIdentificationSequence) and the value it holds: 0/1 for a BINARY
+    segmentation, the fraction (stored / MaximumFractionalValue) for a FRACTIONAL one."""
+    shared_seq = ds.get("SharedFunctionalGroupsSequence")
+    shared = shared_seq[0] if shared_seq is not None and len(shared_seq) > 0 else None
+    fractional = str(ds.get("SegmentationType", "BINARY")).upper() == "FRACTIONAL"
+    scale = 1.0
+    if fractional:
+        scale = 1.0 / _integer(ds, "MaximumFractionalValue", path, default=255)
+    found = []
+    for s, groups in zip(slices, ds.PerFrameFunctionalGroupsSequence):
+        item = _functional_group(groups, shared, "SegmentIdentificationSequence")
+        number = _integer(item, "ReferencedSegmentNumber", path, default=-1) \
+            if item is not None else -1
+        if number < 0:
+            raise DataError(f"{path}: error: frame {s.frame + 1} of the segmentation names no "
+                            f"segment (no SegmentIdentificationSequence)")
+        found.append(replace(s, segment=number, slope=scale, intercept=0.0))
+    return found
+
+
+def _one_segment(slices: list[_Slice], images: list[_Image], where: Path,
+                 options: Options) -> list[_Slice]:
+    """The frames of the segment `segment=` names (its number or label, any case), or of
+    the only one; an error listing the segments otherwise."""
+    segments: dict[int, str] = {}
+    for image in images:
+        segments.update(image.metadata.get("segments", {}))
+    present = sorted({s.segment for s in slices if s.segment is not None})
+    listed = ", ".join(f"{n} {segments.get(n, '')!r}" for n in present)
+    wanted = options.segment
+    if wanted is None:
+        if len(present) != 1:
+            raise DataError(f"{where}: error: {len(present)} segments here: {listed}; choose "
+                            f"one with segment= (its number or label)")
+        chosen = present[0]
+    else:
+        text = str(wanted).strip()
+        by_label = [n for n in present if segments.get(n, "").casefold() == text.casefold()]
+        by_number = [n for n in present if text.isdigit() and n == int(text)]
+        matches = by_label or by_number
+        if len(matches) != 1:
+            why = "no segment" if not matches else f"{len(matches)} segments are"
+            raise DataError(f"{where}: error: {why} {wanted!r} here (segments: {listed})")
+        chosen = matches[0]
+    return _fill_gaps([s for s in slices if s.segment == chosen])
+
+
+def _fill_gaps(slices: list[_Slice]) -> list[_Slice]:
+    """A segment's frames with the slices a segmentation leaves out (it writes no frame
+    where the segment has no voxel) put back as empty ones, a slice step apart: the step
+    its PixelMeasuresSequence states (SpacingBetweenSlices, else SliceThickness), else
+    the smallest between its frames."""
+    if len(slices) < 2:
+        return slices
+    first = slices[0]
+    normal = np.cross(first.orientation[:3], first.orientation[3:])
+    along = np.array([float(np.dot(s.position, normal)) for s in slices])
+    ordered = [slices[i] for i in np.argsort(along)]
+    along = np.sort(along)
+    gaps = np.diff(along)
+    step = first.between or first.thickness or float(gaps[gaps > 1e-3].min(initial=0.0))
+    if not step > 0:
+        return slices
+    filled = [ordered[0]]
+    for s, gap in zip(ordered[1:], gaps):
+        missing = int(round(gap / step)) - 1
+        if missing > 0 and abs(gap / step - round(gap / step)) < 0.02:
+            previous = filled[-1]
+            filled += [replace(previous, frame=None, empty=True, raw=None,
+                               position=previous.position + normal * step * (m + 1))
+                       for m in range(missing)]
+        filled.append(s)
+    return filled
 
 
 def _dose_slices(ds, path: Path, frames: int) -> list[_Slice]:
@@ -1125,6 +1217,8 @@ def _raw_pixels(s: _Slice, out: np.ndarray | None = None) -> np.ndarray | None:
 def _slice_values(s: _Slice, force: bool, loaded: dict) -> np.ndarray:
     """One slice as float32 (columns, rows) with its own rescale: pixel_array[row, col]
     lands at [col, row]. A multi-frame file is decoded once (`loaded`) for its frames."""
+    if s.empty:
+        return np.zeros((s.columns, s.rows), np.float32)
     if s.frame is not None:
         if s.path not in loaded:
             loaded.clear()
@@ -1228,6 +1322,11 @@ def _assemble(images: list[_Image], where: Path, options: Options, kind: str,
                             f"and {image.path.name} (SOPInstanceUID {image.sop_uid})")
         seen[image.sop_uid] = image.path
     slices = [s for image in images for s in image.slices]
+    if any(s.segment is not None for s in slices):
+        slices = _one_segment(slices, images, where, options)
+    elif options.segment is not None:
+        raise DataError(f"{where}: error: segment={options.segment!r} applies to a DICOM SEG, "
+                        f"and this is {images[0].modality or 'an image'}")
     slices, warnings = _assume_geometry(slices, where)
     warnings = _counted([w for image in images for w in image.warnings] + warnings, where)
     if left_out:

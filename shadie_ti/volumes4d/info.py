@@ -26,13 +26,35 @@ def _is_structure_set(path: Path) -> bool:
     return str(ds.get("SOPClassUID", "")) == RT_STRUCTURE_SET_STORAGE
 
 
+def _segments(path: Path) -> dict[int, str]:
+    """A DICOM SEG file's segments (number -> label); {} for any other file."""
+    from .dicom import SEGMENTATION_STORAGE, has_preamble
+
+    if not (has_preamble(path) or path.suffix.lower() == ".dcm"):
+        return {}
+    import pydicom
+
+    try:
+        ds = pydicom.dcmread(path, stop_before_pixels=True,
+                             specific_tags=["SOPClassUID", "SegmentSequence"])
+        if str(ds.get("SOPClassUID", "")) != SEGMENTATION_STORAGE:
+            return {}
+        return {int(item.SegmentNumber): str(item.get("SegmentLabel", "") or "")
+                for item in ds.get("SegmentSequence", []) if "SegmentNumber" in item}
+    except Exception:  # noqa: BLE001 - the reader says what is wrong with the file
+        return {}
+
+
 def read_any(path: str | Path) -> tuple[Dataset, str]:
     """The dataset at `path` as its reader returns it, and the reader: a folder of phases
-    (several series of one scan, or a folder per phase) as the data4d it makes."""
+    (several series of one scan, or a folder per phase) as the data4d it makes; a DICOM
+    SEG as its first segment."""
     resolved = resolve_path(Path(path))
+    segments = _segments(resolved) if resolved.is_file() else {}
+    options = Options(kind="data4d", segment=min(segments) if len(segments) > 1 else None)
     for reader in READERS:
         if reader.sniff(resolved):
-            dataset, _ = reader.read(resolved, Options(kind="data4d"))
+            dataset, _ = reader.read(resolved, options)
             return dataset, reader.name
     raise DataError(f"{resolved}: error: no reader for this file")
 
@@ -82,6 +104,11 @@ def describe(path: str | Path) -> str:
         return describe_structures(resolved)
     dataset, reader = read_any(path)
     lines = [f"{path}", f"  format       {reader}: {dataset.source}"]
+    segments = dataset.metadata.get("segments") or {}
+    if segments:  # a DICOM SEG: what segment= takes; the lines below describe the first
+        lines.append("  segments     " + ", ".join(
+            f"{n} {label!r}" + (" (below)" if n == min(segments) and len(segments) > 1
+                                else "") for n, label in sorted(segments.items())))
     if reader == "image":
         rows, cols = dataset.values.shape[:2]
         table = "a 1D table (data1d, data1d_rgba)" if 1 in (rows, cols) else \

@@ -1,6 +1,6 @@
 ct = data3d('ct', smooth=True)  # E:19 decl-option: unknown option 'smooth' for data3d
 dose = data3d('dose', units='gray')  # E:29 decl-option: option 'units' must be one of 'raw', 'normalized', not 'gray'
-gtv = data4d('export', roi='GTV')  # E:24 decl-option: option 'roi' applies to data3d only (an ROI is a 3D structure), not data4d
+gtv = data4d('export', roi='GTV')  # E:24 decl-option: option 'roi' applies to data3d only (an ROI or a segment is a 3D structure), not data4d
 cord = data3d('export', mask=True)  # E:25 decl-option: option 'mask' applies with roi= only
 body = data3d('export', roi='BODY', spacing=0)  # E:45 decl-option: option 'spacing' must be a positive number of mm, not 0
 ptv = data3d('export', series=2.5)  # E:31 decl-option: option 'series' must be a string or a number, not 2.5
@@ -16,4 +16,5 @@ k1 = 2  # E:1 read-only: cannot assign to 'k1': a parameter (it changes from the
 S = float_param(1, 0, 2)  # E:1 builtin-name: 'S' is the predefined name S (where the ray enters the scene box (scene units)); give the parameter another name
 bad = float_param(1, 0, 2, 'KK')  # E:7 decl-key: the key of 'bad' must be one character, as in 'T', not 'KK'
 x = clamp(T, lo=0, hi=1)  # E:14 keyword-arg: 'clamp' takes no keyword arguments
+liver = data4d('seg.dcm', segment='Liver')  # E:27 decl-option: option 'segment' applies to data3d only (an ROI or a segment is a 3D structure), not data4d
 return k1 + step + bad + x
