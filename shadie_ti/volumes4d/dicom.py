@@ -613,8 +613,8 @@ def _segment_frames(ds, path: Path, slices: list[_Slice]) -> list[_Slice]:
         number = _integer(item, "ReferencedSegmentNumber", path, default=-1) \
             if item is not None else -1
         if number < 0:
-            raise DataError(f"{path}: error: frame {s.frame + 1} of the segmentation names no "
-                            f"segment (no SegmentIdentificationSequence)")
+            raise DataError(f"{path}: error: frame {(s.frame or 0) + 1} of the segmentation "
+                            f"names no segment (no SegmentIdentificationSequence)")
         found.append(replace(s, segment=number, slope=scale, intercept=0.0))
     return found
 
