@@ -54,6 +54,7 @@ from __future__ import annotations
 import functools
 import os
 import struct
+import threading
 import warnings as _warnings
 import zlib
 from collections import deque
@@ -110,7 +111,7 @@ def _pydicom_errors() -> tuple[type[BaseException], ...]:
     # element length pydicom tries to allocate; zlib.error a deflated stream that is not
     return (InvalidDicomError, BytesLengthException, OSError, EOFError, ValueError, TypeError,
             KeyError, AttributeError, IndexError, RuntimeError, NotImplementedError, struct.error,
-            MemoryError, OverflowError, zlib.error)
+            MemoryError, OverflowError, zlib.error, StopIteration)
 
 
 class _Caught:
@@ -133,6 +134,55 @@ class _Caught:
         for w in self._caught:
             text = (str(w.message).strip().splitlines() or [w.category.__name__])[0]
             self.messages.append(text[:200])
+        return False
+
+
+#: the list a thread's pixel reads put warnings in (`_pixel_warnings`)
+_SINK = threading.local()
+_HOOK = threading.Lock()
+_hooked: list[bool] = []
+
+
+def _hook_warnings() -> None:
+    """Once per process: warnings raised in a thread that reads pixels for us go to that
+    read's list, not to stderr (`warnings.catch_warnings` is not thread-safe; this is);
+    every pydicom warning reaches the hook, not only the first from each line."""
+    with _HOOK:
+        if _hooked:
+            return
+        shown = _warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            sink = getattr(_SINK, "sink", None)
+            if sink is None:
+                return shown(message, category, filename, lineno, file, line)
+            sink.append((str(message).strip().splitlines() or [category.__name__])[0][:200])
+            return None
+
+        _warnings.showwarning = show
+        _warnings.filterwarnings("always", module="pydicom")
+        _hooked.append(True)
+
+
+class _PixelWarnings:
+    """While a thread reads a block of pixels, the warnings pydicom (or NumPy) gives go,
+    once each, into `said` (the dataset's warnings, which `shadie info` and
+    `Shader.warnings` report after the read) as `PATH: warning: pydicom: ...`."""
+
+    def __init__(self, said: list[str], where: Path):
+        self.said, self.where = said, where
+        _hook_warnings()
+
+    def __enter__(self):
+        _SINK.sink = []
+        return self
+
+    def __exit__(self, *exc):
+        for message in _SINK.sink:
+            text = f"{self.where}: warning: pydicom: {message}"
+            if text not in self.said:
+                self.said.append(text)
+        _SINK.sink = None
         return False
 
 
@@ -317,6 +367,14 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
             raise DataError(f"{path}: error: truncated DICOM file: {size} bytes, but its "
                             f"{columns}x{rows}x{frames} pixels need "
                             f"{needed} after a {pixel_offset}-byte header")
+    longer = None
+    if size is not None and syntax is not None and not _uid(str(syntax)).is_deflated:
+        longer = _check_pixel_length(path, pixel_offset, size, implicit,
+                                     _uid(str(syntax)).is_little_endian,
+                                     None if _uid(str(syntax)).is_compressed else
+                                     (rows * columns * frames * bits + 7) // 8)
+    if frames > 1:  # before a slice is made per frame (NumberOfFrames 99999999)
+        check_memory(path, (columns, rows, frames), "float32")
     representation = _integer(ds, "PixelRepresentation", path, default=0)
     if representation not in (0, 1):
         raise DataError(f"{path}: error: PixelRepresentation {representation}: DICOM allows 0 "
@@ -327,7 +385,7 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
         raise DataError(f"{path}: error: BitsStored {bits_stored} with {bits} bits allocated")
     stored = np.dtype(f"{'i' if signed else 'u'}{max(bits // 8, 1)}")
     modality = str(ds.get("Modality", "") or "")
-    warnings: list[str] = []
+    warnings: list[str] = [longer] if longer else []
     if is_dose:
         slices = _dose_slices(ds, path, frames)
         units = {"GY": "Gy", "RELATIVE": "relative"}.get(str(ds.get("DoseUnits", "")).upper(), "")
@@ -369,6 +427,44 @@ def _interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offse
                   slices=slices, stored=stored, units=units, metadata=metadata,
                   warnings=tuple(warnings),
                   series_number=int(number) if number is not None else None, phase=phase)
+
+
+def _check_pixel_length(path: Path, offset: int, size: int, implicit: bool, little: bool,
+                        needed: int | None) -> str | None:
+    """The Pixel Data element's own length, read before pydicom reads (and allocates) it:
+    past the end of the file, or (native pixels, `needed` bytes) too short for the
+    pixels, is an error; longer than its pixels and a pad byte, a warning (returned)."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(offset)
+            head = f.read(12)
+    except OSError:
+        return None
+    if len(head) < 8:
+        return None
+    order = "<" if little else ">"
+    if struct.unpack(order + "HH", head[:4]) != (0x7FE0, 0x0010):
+        return None  # no Pixel Data element here (float pixel data, or none): pydicom says
+    if implicit:
+        length, start = struct.unpack(order + "I", head[4:8])[0], offset + 8
+    elif head[4:6] in (b"OB", b"OW", b"OD", b"OF", b"OL", b"OV", b"UN") and len(head) == 12:
+        length, start = struct.unpack(order + "I", head[8:12])[0], offset + 12
+    else:
+        return None
+    if length == 0xFFFFFFFF:
+        return None  # encapsulated: its fragments are pydicom's to read
+    if start + length > size:
+        raise DataError(f"{path}: error: not a readable DICOM file, perhaps truncated (its "
+                        f"Pixel Data says {length} bytes, past the end of the file, {size} "
+                        f"bytes)")
+    if needed is not None and length < needed:
+        raise DataError(f"{path}: error: its Pixel Data holds {length} bytes, and its pixels "
+                        f"(Rows x Columns x NumberOfFrames x BitsAllocated) need {needed}")
+    if needed is not None and length > needed + 1:  # a padded file, or a header that lies
+        return (f"{path}: warning: its Pixel Data holds {length} bytes, more than its pixels "
+                f"(Rows x Columns x NumberOfFrames x BitsAllocated) need, {needed}: the first "
+                f"{needed} read")
+    return None
 
 
 def _implicit(ds, syntax) -> bool:
@@ -1172,9 +1268,48 @@ def _pixel_array(path: Path, force: bool) -> np.ndarray:
             ds.file_meta.TransferSyntaxUID = (
                 uid.ImplicitVRLittleEndian if implicit else
                 uid.ExplicitVRLittleEndian if little else uid.ExplicitVRBigEndian)
+        syntax = ds.file_meta.get("TransferSyntaxUID")
+        if syntax is not None and syntax.is_compressed:
+            _check_codestream(ds, syntax, path)
+        if syntax == uid.RLELossless and hasattr(ds, "pixel_array_options"):
+            # pydicom's own RLE decoder: pylibjpeg-rle's panics on corrupt segments, and
+            # a panic prints to stderr before it can be caught
+            ds.pixel_array_options(decoding_plugin="pydicom")
         return ds.pixel_array
     except _pydicom_errors() as err:
-        raise DataError(f"{path}: error: cannot read the pixel data ({_reason(err)})") from None
+        raise DataError(f"{path}: error: cannot read the pixel data ({_why(err)})") from None
+    except BaseException as err:  # a Rust decoder's panic (pyo3) is no Exception
+        if type(err).__name__ != "PanicException":
+            raise
+        raise DataError(f"{path}: error: cannot read the pixel data (the decoder failed: "
+                        f"{_reason(err)})") from None
+
+
+#: how the first fragment of each compressed syntax starts: JPEG (and JPEG-LS) with
+#: start-of-image, JPEG 2000 with a codestream's SOC and SIZ markers or a JP2 signature box
+_CODESTREAM_STARTS = {"JPEG": (b"\xff\xd8",),
+                      "JPEG 2000": (b"\xff\x4f\xff\x51", b"\x00\x00\x00\x0cjP  ")}
+
+
+def _check_codestream(ds, syntax, path: Path) -> None:
+    """The first fragment starts as its transfer syntax's codestream does, checked before
+    a C decoder is given it (which would print to stderr of data it cannot read)."""
+    from pydicom.encaps import generate_fragments
+
+    family = "JPEG 2000" if "2000" in syntax.name else "JPEG" if "JPEG" in syntax.name \
+        else None
+    if family is None or "PixelData" not in ds:
+        return
+    try:  # the first item is the Basic Offset Table (often empty), then the fragments
+        items = generate_fragments(ds.PixelData)
+        next(items, b"")
+        first = next(items, b"")
+    except (ValueError, TypeError, StopIteration):
+        first = b""
+    if not first.startswith(_CODESTREAM_STARTS[family]):
+        raise DataError(f"{path}: error: cannot read the pixel data (its transfer syntax is "
+                        f"{syntax.name}, and its first fragment does not start as a "
+                        f"{family} codestream)")
 
 
 def _memory_pixels(ds, label: Path) -> np.ndarray:
@@ -1201,8 +1336,11 @@ def _raw_pixels(s: _Slice, out: np.ndarray | None = None) -> np.ndarray | None:
         if len(head) < head_bytes or struct.unpack("<HH", head[:4]) != (0x7FE0, 0x0010):
             return None
         length = struct.unpack("<I", head[8:12] if explicit else head[4:8])[0]
-        if length == 0xFFFFFFFF or length < nbytes:
+        if length == 0xFFFFFFFF:
             return None
+        if length < nbytes:  # (longer: the header's warning says so)
+            raise DataError(f"{s.path}: error: its Pixel Data holds {length} bytes, and its "
+                            f"{s.columns}x{s.rows} pixels need {nbytes}")
         # a plain read into the array: no copy, and the GIL is released while it runs
         buffer = memoryview(pixels).cast("B")  # type: ignore[arg-type]
         if os.preadv(fd, [buffer], offset + head_bytes) != nbytes:
@@ -1238,22 +1376,27 @@ def _slice_values(s: _Slice, force: bool, loaded: dict) -> np.ndarray:
 
 
 def _pixel_source(frames: list[list[_Slice]], shape: tuple[int, ...], where: Path,
-                  force: bool) -> FrameSource:
+                  force: bool, said: list[str] | None = None) -> FrameSource:
     """Step 8: the pixels as a source, a block of consecutive slices at a time. The
-    blocks of a series are made by `READ_THREADS` threads, in order, a few ahead."""
+    blocks of a series are made by `READ_THREADS` threads, in order, a few ahead; the
+    warnings a decoder gives go into `said` (`_PixelWarnings`)."""
     grid = shape[-3:]
     step = _block_slices(grid, max(len(frames), 1))
     loaded: dict = {}
     single_file = len({s.path for frame in frames for s in frame}) == 1
+    told = said if said is not None else []
+
+    def read(run: list[_Slice]):
+        with _PixelWarnings(told, where):
+            return _block(run, grid, force, loaded)
 
     def blocks(frame: int):
         runs = [frames[frame][k:k + step] for k in range(0, grid[2], step)]
         if single_file or READ_THREADS == 1:
-            made = (_block(run, grid, force, loaded) for run in runs)
+            made = (read(run) for run in runs)
         else:
             pool = ThreadPoolExecutor(READ_THREADS)
-            made = _ordered(pool, lambda run: _block(run, grid, force, loaded), runs,
-                            READ_THREADS + 1)
+            made = _ordered(pool, read, runs, READ_THREADS + 1)
         try:
             for k, block in zip(range(0, grid[2], step), made):
                 yield 2, k, block
@@ -1346,7 +1489,7 @@ def _assemble(images: list[_Image], where: Path, options: Options, kind: str,
     grid = (first.columns, first.rows, len(frames[0]))
     shape = (len(frames), *grid) if len(frames) > 1 else grid
     check_memory(where, shape, options.dtype)
-    values = _pixel_source(frames, shape, where, force)
+    values = _pixel_source(frames, shape, where, force, warnings)
     affine = _affine(frames[0], directions)
     head = images[0]
     count = f"{len(frames)} frames of {grid[2]} slices" if len(frames) > 1 else \
@@ -1356,8 +1499,7 @@ def _assemble(images: list[_Image], where: Path, options: Options, kind: str,
                     series_number=head.series_number)
     if phases:
         metadata["phases"] = phases
-    if warnings:
-        metadata["warnings"] = warnings
+    metadata["warnings"] = warnings  # the same list: a decoder's warnings join it later
     dataset = Dataset(values=values, dims=3, frames=len(frames) if len(frames) > 1 else 0,
                       spacing=tuple(float(v) for v in np.linalg.norm(affine[:3, :3], axis=0)),
                       affine=affine, frame_times=_frame_times(frames), units=head.units,
@@ -1557,11 +1699,14 @@ def _sop_name(path: Path, force: bool = False) -> str:
     from pydicom.uid import UID
 
     try:
-        ds = pydicom.dcmread(path, stop_before_pixels=True, specific_tags=["SOPClassUID"],
-                             force=force)
-        return f"{path.name}: {UID(str(ds.SOPClassUID)).name}"
+        with _Caught():
+            ds = pydicom.dcmread(path, stop_before_pixels=True, specific_tags=["SOPClassUID"],
+                                 force=force)
+            name = UID(str(ds.SOPClassUID)).name
     except _pydicom_errors():
         return path.name
+    printable = "".join(c if c.isprintable() else "?" for c in name)
+    return f"{path.name}: {printable[:64]}{'...' if len(printable) > 64 else ''}"
 
 
 def _read_file(path: Path, options: Options) -> tuple[Dataset, np.dtype]:

@@ -17,13 +17,17 @@ def _is_structure_set(path: Path) -> bool:
 
     if not (has_preamble(path) or path.suffix.lower() == ".dcm"):
         return False
+    import warnings
+
     import pydicom
 
-    try:
-        ds = pydicom.dcmread(path, stop_before_pixels=True, specific_tags=["SOPClassUID"])
+    try:  # a probe: pydicom's errors and warnings are the readers' to report
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ds = pydicom.dcmread(path, stop_before_pixels=True, specific_tags=["SOPClassUID"])
+            return str(ds.get("SOPClassUID", "")) == RT_STRUCTURE_SET_STORAGE
     except Exception:  # noqa: BLE001 - not a structure set: the readers say what it is
         return False
-    return str(ds.get("SOPClassUID", "")) == RT_STRUCTURE_SET_STORAGE
 
 
 def _segments(path: Path) -> dict[int, str]:
@@ -32,15 +36,19 @@ def _segments(path: Path) -> dict[int, str]:
 
     if not (has_preamble(path) or path.suffix.lower() == ".dcm"):
         return {}
+    import warnings
+
     import pydicom
 
     try:
-        ds = pydicom.dcmread(path, stop_before_pixels=True,
-                             specific_tags=["SOPClassUID", "SegmentSequence"])
-        if str(ds.get("SOPClassUID", "")) != SEGMENTATION_STORAGE:
-            return {}
-        return {int(item.SegmentNumber): str(item.get("SegmentLabel", "") or "")
-                for item in ds.get("SegmentSequence", []) if "SegmentNumber" in item}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ds = pydicom.dcmread(path, stop_before_pixels=True,
+                                 specific_tags=["SOPClassUID", "SegmentSequence"])
+            if str(ds.get("SOPClassUID", "")) != SEGMENTATION_STORAGE:
+                return {}
+            return {int(item.SegmentNumber): str(item.get("SegmentLabel", "") or "")
+                    for item in ds.get("SegmentSequence", []) if "SegmentNumber" in item}
     except Exception:  # noqa: BLE001 - the reader says what is wrong with the file
         return {}
 
