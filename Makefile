@@ -51,11 +51,15 @@ docs: $(STAMP)
 # and the code generator, 500 of them rendered; FUZZ_CASES, FUZZ_RENDERS, FUZZ_SEED change it.
 # Then the differential search of empty-space skipping (tests/test_skip_exact.py): 400 random
 # shaders on random data rendered with skipping and without, bit for bit (SKIP_FUZZ_EXAMPLES).
+# Then DICOM: every image of pydicom's test corpus against SimpleITK (tests/dicom_corpus.py),
+# and 600 mutants of its files through `shadie info` (tests/dicom_mutants.py; DICOM_FUZZ_COUNT).
 .PHONY: fuzz
 fuzz: $(STAMP)
 	FUZZ_CASES=$${FUZZ_CASES:-100000} FUZZ_RENDERS=$${FUZZ_RENDERS:-500} \
 		$(PY) -m pytest -q -s tests/test_fuzz.py tests/test_fuzz_renders.py
 	SKIP_FUZZ_EXAMPLES=$${SKIP_FUZZ_EXAMPLES:-400} $(PY) -m pytest -q -s tests/test_skip_exact.py
+	DICOM_CORPUS_ALL=1 DICOM_FUZZ_ALL=1 DICOM_FUZZ_COUNT=$${DICOM_FUZZ_COUNT:-600} \
+		$(PY) -m pytest -q -n $(TEST_WORKERS) tests/test_dicom_corpus.py tests/test_dicom_mutants.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

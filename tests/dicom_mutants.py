@@ -618,6 +618,10 @@ def classify(m: Mutant, path: str) -> Result:
         declared = int(float(report["frames"] or 1))
         extra = len(shape) == 3 and declared == 1 and shape[0] > 1 or \
             len(shape) == 3 and shape[0] > declared > 1
+        if extra and "more than its pixels" in done.stdout:
+            # the header disagrees with the pixel data's length, and `shadie info` says so
+            # (pydicom guesses extra frames): a warned read, not a silent one
+            return Result(m, "read", detail=f"{lo:g} to {hi:g}, the excess pixel data warned of")
         cause = "misread: pixel data longer than Rows*Columns*Frames, the excess ignored " \
             "silently (pydicom returns extra frames)" if extra else "misread: value range"
         return Result(m, "finding", cause,
