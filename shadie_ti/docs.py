@@ -87,6 +87,8 @@ def dataset_options_section() -> str:
             value = "`True` or `False`"
         elif python_type is str:
             value = "a string"
+        elif isinstance(python_type, tuple) and str in python_type:
+            value = "a string or a number"
         else:
             value = "a number"
         lines.append(f"| `{option}=` | {value} | {_cell(meaning)} |")
