@@ -12,6 +12,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("data_store", reason="the pydicom-data package (data_store) is not installed")
@@ -116,3 +117,37 @@ def test_shadie_info():
     if not ALL:
         assert described == [paths[0], paths[2]]
         assert "colour images" in errors[0] and "DICOMDIR" in errors[1]
+
+
+#: (compressed, its uncompressed twin, the largest difference a decoder may make as a share
+#: of the value range): 0 throughout, the lossy JPEG 2000 files' twins (`_UNCI`) included,
+#: since those hold the lossy file's decoded pixels
+TWINS = [
+    ("MR_small_RLE.dcm", "MR_small.dcm", 0.0),
+    ("MR_small_jp2klossless.dcm", "MR_small.dcm", 0.0),
+    ("MR_small_jpeg_ls_lossless.dcm", "MR_small.dcm", 0.0),
+    ("MR_small_bigendian.dcm", "MR_small.dcm", 0.0),
+    ("emri_small_RLE.dcm", "emri_small.dcm", 0.0),
+    ("emri_small_jpeg_2k_lossless.dcm", "emri_small.dcm", 0.0),
+    ("emri_small_jpeg_ls_lossless.dcm", "emri_small.dcm", 0.0),
+    ("693_J2KR.dcm", "693_UNCR.dcm", 0.0),
+    ("MR2_J2KR.dcm", "MR2_UNCR.dcm", 0.0),
+    ("RG3_J2KR.dcm", "RG3_UNCR.dcm", 0.0),
+    ("MR2_J2KI.dcm", "MR2_UNCI.dcm", 0.0),
+    ("RG3_J2KI.dcm", "RG3_UNCI.dcm", 0.0),
+]
+
+
+@pytest.mark.parametrize("compressed, plain, share", TWINS, ids=[t[0] for t in TWINS])
+def test_a_compressed_file_reads_as_its_uncompressed_twin(compressed, plain, share):
+    """Each decoder against the corpus's uncompressed twin of its file, voxel for voxel,
+    geometry equal."""
+    from shadie_ti.volumes4d import read_dataset
+
+    ours = read_dataset(corpus.path_of(compressed), "data3d", {})
+    twin = read_dataset(corpus.path_of(plain), "data3d", {})
+    a, b = np.asarray(ours.values, np.float64), np.asarray(twin.values, np.float64)
+    assert a.shape == b.shape
+    np.testing.assert_allclose(ours.affine, twin.affine, atol=1e-6)
+    tolerance = share * float(np.ptp(b))
+    assert np.abs(a - b).max() <= tolerance, (np.abs(a - b).max(), tolerance)
