@@ -10,11 +10,12 @@ an interrupted render never leaves a truncated image under the final name.
 
 from __future__ import annotations
 
-import os
 import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from . import atomic
 
 SUFFIXES = (".png", ".exr")
 
@@ -24,19 +25,8 @@ def save_image(rgba: np.ndarray, path: Path) -> Path:
     if suffix not in SUFFIXES:
         raise ValueError(f"{path}: cannot write {suffix or 'files without a suffix'}; "
                          "use .png or .exr")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
-    os.close(handle)
-    try:
-        if suffix == ".png":
-            _write_png(rgba, tmp)
-        else:
-            _write_exr(rgba, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic.write_with(path, lambda tmp: (_write_png if suffix == ".png"
+                                                else _write_exr)(rgba, tmp), suffix)
 
 
 def encode_image(rgba: np.ndarray, suffix: str) -> bytes:
@@ -47,17 +37,8 @@ def encode_image(rgba: np.ndarray, suffix: str) -> bytes:
 
 
 def write_bytes(path: Path, data: bytes) -> Path:
-    """Write `data` to `path` atomically: a temporary file beside it, then a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    """Write `data` to `path` atomically (`atomic.py`)."""
+    return atomic.write_bytes(path, data)
 
 
 #: how a pixel whose colour is NaN or infinite shows in PNG, GIF, MP4 and on screen

@@ -18,9 +18,10 @@ RULES = {
     # room: (our modules it may import, third-party top-level packages it may import)
     "ast_types": ({"shadie_ti", "shadie_ti.ast_types"}, set()),
     "to_taichi": ({"shadie_ti", "shadie_ti.ast_types", "shadie_ti.to_taichi",
-                   "shadie_ti.volumes4d.dataset", "shadie_ti.volumes4d.stream"},
+                   "shadie_ti.volumes4d.dataset", "shadie_ti.volumes4d.stream",
+                   "shadie_ti.atomic"},
                   {"taichi", "numpy", "scipy"}),
-    "volumes4d": ({"shadie_ti", "shadie_ti.volumes4d"},
+    "volumes4d": ({"shadie_ti", "shadie_ti.volumes4d", "shadie_ti.atomic"},
                   {"numpy", "scipy", "pydicom", "nibabel", "SimpleITK", "tqdm", "PIL", "skimage"}),
 }
 CLIENTS = ("shadie_ti.ui", "shadie_ti.offline", "shadie_ti.notebook", "shadie_ti.cli",

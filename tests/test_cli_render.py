@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -38,6 +39,10 @@ def test_render_writes_exr_and_png(shader, tmp_path):
                  "--yaw", "30", "--pitch", "10", "--background", "0,0,1"]) == 0
     png = np.asarray(Image.open(tmp_path / "a.png"))
     assert png.shape == (6, 12, 3) and tuple(png[0, 0]) == (0, 0, 255)
+    umask = os.umask(0)
+    os.umask(umask)  # what open() would give: 0644 by default (atomic.py), not 0600
+    assert {(tmp_path / n).stat().st_mode & 0o777 for n in ("a.png", "a.exr")} == \
+        {0o666 & ~umask}
 
 
 def test_render_data_override(shader, tmp_path):

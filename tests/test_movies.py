@@ -43,6 +43,13 @@ CAMERA = CameraPath(yaw=-20, pitch=10, orbit=60)
 REPORT = re.compile(r"rendered (\d+) frames \((\d+) were there already\)")
 
 
+def plain_mode() -> int:
+    """The mode `open(path, "w")` gives a new file under this process's umask."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
 @pytest.fixture(scope="module")
 def movie_shader(sample_data, tmp_path_factory):
     folder = tmp_path_factory.mktemp("movie")
@@ -104,6 +111,8 @@ def test_png_folder_equals_render_exactly(movie_shader, expected, tmp_path, caps
     names = sorted(p.name for p in out.iterdir())
     assert names == [f"frame_{i:06d}.png" for i in range(COUNT)] + ["settings.json"]
     np.testing.assert_array_equal(read_folder(out), rgb8(expected))
+    # the mode a plain open() gives (0644 by default), not mkstemp's 0600 (atomic.py)
+    assert {(p.stat().st_mode & 0o777) for p in out.iterdir()} == {plain_mode()}
 
 
 @pytest.mark.parametrize("suffix", [".mp4", ".gif"])
@@ -112,6 +121,7 @@ def test_videos_read_back(movie_shader, expected, tmp_path, suffix, capsys):
     assert main(movie_args(movie_shader, out)) == 0
     assert capsys.readouterr().out.strip() == str(out)
     assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]  # work folder removed
+    assert out.stat().st_mode & 0o777 == plain_mode()
     video = iio.imread(out, index=None)[..., :3].astype(float)
     assert video.shape == (COUNT, SIZE[1], SIZE[0], 3)
     want = rgb8(expected).astype(float)

@@ -489,6 +489,9 @@ def test_compiled_module_renders_like_the_shader(tmp_path):
     np.save(tmp_path / "vol.npy", CUBE)
     (tmp_path / "mip.py").write_text(MIP)
     assert main(["compile", str(tmp_path / "mip.py"), "-o", str(tmp_path / "mip.ti.py")]) == 0
+    from shadie_ti import atomic  # the mode of open(), 0644 by default, not mkstemp's 0600
+
+    assert (tmp_path / "mip.ti.py").stat().st_mode & 0o777 == atomic.MODE
     module = shadie_ti.load(tmp_path / "mip.ti.py")
     np.testing.assert_array_equal(module.render(48, 48, view="y").rgba[..., 0], CUBE.max(axis=1))
 

@@ -232,6 +232,8 @@ def test_the_window_answers_drags_keys_and_edits_and_quits_cleanly(screen, folde
     screen.xdotool("mousemove", "--window", screen.window, str(left + 200), "150")
     screen.xdotool("key", "--window", screen.window, "Escape")
     assert screen.viewer.wait(timeout=30) == 0, screen.output()
+    # the panel's layout (Dear ImGui's imgui.ini) went to the cache, not the user's folder
+    assert not (folder / "imgui.ini").exists()
 
 
 def test_without_vulkan_the_viewer_falls_back_to_ti_gui(screen, folder):

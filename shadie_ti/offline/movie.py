@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 import signal
 import sys
@@ -319,9 +318,9 @@ def assemble(spec: MovieSpec) -> list[Path]:
         return frames
     import imageio.v2 as imageio
 
-    tmp = spec.output.with_name(f".{spec.output.stem}.partial{spec.output.suffix}")
-    spec.output.parent.mkdir(parents=True, exist_ok=True)
-    try:
+    from ..atomic import write_with
+
+    def encode(tmp: str) -> None:
         if spec.kind == "mp4":
             writer = imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=spec.fps,
                                         codec="libx264", macro_block_size=1, quality=None,
@@ -335,9 +334,7 @@ def assemble(spec: MovieSpec) -> list[Path]:
 
             iio.imwrite(tmp, np.stack([imageio.imread(p)[..., :3] for p in frames]),
                         extension=".gif", duration=1000.0 / spec.fps, loop=0)
-        os.replace(tmp, spec.output)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+
+    write_with(spec.output, encode, spec.output.suffix)
     shutil.rmtree(spec.work)
     return [spec.output]

@@ -10,7 +10,9 @@ persist and is fastest from a `ti.Vector.field`; headless windows
 
 from __future__ import annotations
 
+import shutil
 import textwrap
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -37,6 +39,7 @@ class Window:
 
         self.ti = ti
         self.headless = headless
+        self._layout = _ImguiLayout()
         self.window = ti.ui.Window(title, (size[0] + PANEL_PIXELS, size[1]), vsync=False,
                                    show_window=not headless, fps_limit=60)
         self.canvas = self.window.get_canvas()
@@ -166,3 +169,34 @@ class Window:
     def close(self) -> None:
         self._display = {}  # freed with the process: destroying them would recompile
         self.window.destroy()
+        self._layout.put_away()
+
+
+class _ImguiLayout:
+    """Dear ImGui (GGUI's panel) keeps its layout in `imgui.ini` in the working folder,
+    and Taichi does not let us name another file. So the layout lives in the cache folder
+    (`loader.cache_dir()`): copied into the working folder while a window is open, moved
+    back when it closes; a user's own `imgui.ini` there is left alone."""
+
+    NAME = "imgui.ini"
+
+    def __init__(self):
+        from ..to_taichi.loader import cache_dir
+
+        self.here = Path.cwd() / self.NAME
+        self.kept = cache_dir() / self.NAME
+        self.ours = not self.here.exists()
+        if self.ours and self.kept.is_file():
+            try:
+                shutil.copyfile(self.kept, self.here)
+            except OSError:
+                pass  # the panel starts from its default layout
+
+    def put_away(self) -> None:
+        if not (self.ours and self.here.exists()):
+            return
+        try:
+            self.kept.parent.mkdir(parents=True, exist_ok=True)
+            shutil.move(str(self.here), str(self.kept))
+        except OSError:
+            pass  # a read-only cache: the layout stays where ImGui wrote it

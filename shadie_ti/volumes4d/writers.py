@@ -10,8 +10,6 @@ an interrupted run never leaves a half-written file under its final name.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
@@ -19,16 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import write_with
+
 CT_IMAGE_STORAGE = "1.2.840.10008.5.1.4.1.1.2"
 RT_DOSE_STORAGE = "1.2.840.10008.5.1.4.1.1.481.2"
 RT_STRUCTURE_SET_STORAGE = "1.2.840.10008.5.1.4.1.1.481.3"
 RT_PLAN_STORAGE = "1.2.840.10008.5.1.4.1.1.481.5"
 # A fixed root under the UUID-derived arc (2.25), so the sample data is byte-stable.
 UID_ROOT = "2.25.1971"
-
-
-_UMASK = os.umask(0)
-os.umask(_UMASK)
 
 
 def uid(*parts: int) -> str:
@@ -42,16 +38,7 @@ def _write_dicom(ds, path: str) -> None:
 
 
 def atomic(path: Path, write: Callable[[str], None], suffix: str = "") -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
-    os.close(handle)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; data files are for sharing
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_with(path, write, suffix)
 
 
 def _axes(affine: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
