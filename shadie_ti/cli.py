@@ -393,9 +393,9 @@ def movie_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
     params = _params(args, parser)
 
     def run() -> int:
+        from .camera import DEFAULT_DISTANCE, DEFAULT_FOV
         from .offline.camera_path import CameraPath, read_path
         from .offline.movie import MovieSpec, make_movie
-        from .runtime import DEFAULT_DISTANCE, DEFAULT_FOV
 
         camera = CameraPath(args.yaw, args.pitch,
                             args.distance if args.distance is not None else DEFAULT_DISTANCE,

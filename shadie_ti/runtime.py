@@ -19,12 +19,19 @@ import math
 import os
 import re
 import weakref
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .camera import (
+    DEFAULT_DISTANCE,
+    DEFAULT_FOV,
+    camera_values,
+    framing_distance,
+)
+from .params import Param, ParamValue, checked_value
 from .pieces import PIECE_SECONDS, PROBE_SECONDS, PieceSizer, centre_blocks, pieces
 from .pipeline import compile as compile_shader
 from .volumes4d import read_dataset
@@ -32,28 +39,6 @@ from .volumes4d.dataset import Dataset, DataWarning, Options
 from .volumes4d.placement import Scene, place
 
 ARCHS = ("cpu", "cuda", "vulkan", "auto")
-VIEWS = ("x", "y", "z", "-x", "-y", "-z")
-#: the camera distance of a render that gives none: the box framed (`framing_distance`)
-DEFAULT_DISTANCE = None
-DEFAULT_FOV = 40.0
-#: the share of the image's width or height (whichever binds) the box fills when framed
-FRAME_FILL = 0.9
-
-
-def framing_distance(box_lo, box_hi, width: int, height: int, fov: float = DEFAULT_FOV,
-                     fill: float = FRAME_FILL) -> float:
-    """The distance from the box centre at which the camera at yaw 0, pitch 0 sees the
-    box fill `fill` of the image: its near face spans that share of the width or of the
-    height, whichever is reached first (docs/rendering.md)."""
-    if not (0 < fov < 180):
-        raise ValueError(f"the camera needs 0 < fov < 180, not fov={fov}")
-    half = (np.asarray(box_hi, np.float64) - np.asarray(box_lo, np.float64)) / 2
-    tan = math.tan(math.radians(fov) / 2)
-    aspect = width / height
-    # yaw 0 looks along +y: the near face is at depth d - half_y, spanning x across, z up
-    return float(half[1] + max(half[0] / (fill * tan * aspect), half[2] / (fill * tan)))
-
-
 class Stopped(Exception):
     """`Shader.render_in_pieces` was asked to stop between two bands."""
 
@@ -63,28 +48,6 @@ class ShaderRuntimeError(Exception):
 
 
 #: a parameter's value: a number, a boolean, or a vector's components
-ParamValue = float | int | bool | tuple[float, ...]
-
-
-@dataclass
-class Param:
-    """A declared parameter: its range and key, and the value renders use by default."""
-
-    name: str
-    kind: str
-    type: str
-    default: ParamValue
-    min: float | None
-    max: float | None
-    key: str | None
-    field: str
-    slot: int
-
-    @property
-    def size(self) -> int:
-        return len(self.default) if isinstance(self.default, (tuple, list)) else 1
-
-
 @dataclass
 class Frame:
     """One rendered image: `rgba` is float32 (H, W, 4), row 0 at the top, unclamped."""
@@ -305,7 +268,7 @@ class Shader:
                 known = ", ".join(self.params) or "none"
                 raise ValueError(f"{self.path.name} has no parameter '{name}' "
                                  f"(its parameters: {known})")
-            values[name] = _checked_value(self.params[name], value)
+            values[name] = checked_value(self.params[name], value)
         return values
 
     def set_data(self, name: str, value: object) -> bool:
@@ -705,99 +668,6 @@ def _extent_text(data: Dataset) -> str:
     extent = " x ".join(f"{n * s:g}" for n, s in zip(data.grid_shape, data.spacing[:3]))
     where = "" if data.affine is not None else " (no geometry)"
     return f"{spacing} / {extent}{where}"
-
-
-def _checked_value(param: Param, value: object) -> ParamValue:
-    if param.size > 1:
-        wrong = f"parameter '{param.name}' takes {param.size} numbers, not {value!r}"
-        if not isinstance(value, Iterable):
-            raise ValueError(wrong)
-        try:
-            items = tuple(float(v) for v in value)
-        except TypeError:
-            raise ValueError(wrong) from None
-        if len(items) != param.size:
-            raise ValueError(f"parameter '{param.name}' takes {param.size} numbers, "
-                             f"not {len(items)}")
-        return items
-    if param.kind == "bool_param":
-        if isinstance(value, str):
-            lowered = value.strip().lower()
-            if lowered not in ("true", "false", "1", "0", "yes", "no", "on", "off"):
-                raise ValueError(f"parameter '{param.name}' is a boolean, not {value!r}")
-            return lowered in ("true", "1", "yes", "on")
-        return bool(value)
-    try:
-        number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ValueError(f"parameter '{param.name}' takes a number, not {value!r}") from None
-    if param.kind == "int_param":
-        if not math.isfinite(number) or abs(number) >= 2**31:
-            raise ValueError(f"parameter '{param.name}' is a 32-bit int, not {value!r}")
-        if number != int(number):
-            raise ValueError(f"parameter '{param.name}' is an int, not {value!r}")
-        return int(number)
-    return number
-
-
-def camera_values(width: int, height: int, *, yaw: float, pitch: float, distance: float | None,
-                  fov: float, pan: Sequence[float], view: str | None, scene: Scene,
-                  background: Sequence[float]) -> np.ndarray:
-    """The camera field (see `to_taichi.footer.CAMERA_SLOTS`) for one frame.
-
-    Orbit: around the box centre; yaw 0, pitch 0 looks along +y with +z up (a CT
-    seen from the front); yaw turns about +z (90 looks along +x), pitch raises
-    the camera (positive looks down). Axis views: rays along the axis, the image
-    mapped exactly onto the box face, pixel (r, c) at face point
-    ((c + 0.5) / W, (r + 0.5) / H) of the other two axes in cyclic order.
-    """
-    from .to_taichi.footer import CAMERA_SIZE, CAMERA_SLOTS
-
-    values = np.zeros(CAMERA_SIZE, np.float64)
-    lo, hi = scene.box_lo, scene.box_hi
-
-    def put(name: str, vector) -> None:
-        start = CAMERA_SLOTS[name]
-        values[start:start + len(vector)] = vector
-
-    put("box_lo", lo)
-    put("box_hi", hi)
-    if len(background) != 3:
-        raise ValueError(f"background is an RGB triple, not {background!r}")
-    put("background", background)
-    if view is not None:
-        if view not in VIEWS:
-            raise ValueError(f"view must be one of {', '.join(VIEWS)}, not {view!r}")
-        axis = "xyz".index(view[-1])
-        sign = -1.0 if view.startswith("-") else 1.0
-        u_axis, v_axis = (axis + 1) % 3, (axis + 2) % 3
-        origin = lo.copy()
-        origin[axis] = lo[axis] - 1.0 if sign > 0 else hi[axis] + 1.0
-        direction = np.zeros(3)
-        direction[axis] = sign
-        du, dv = np.zeros(3), np.zeros(3)
-        du[u_axis] = hi[u_axis] - lo[u_axis]
-        dv[v_axis] = hi[v_axis] - lo[v_axis]
-        values[CAMERA_SLOTS["mode"]] = 1.0
-        put("origin", origin)
-        put("direction", direction)
-        put("right", du)
-        put("up", dv)
-        return values.astype(np.float32)
-    if distance is None or not (distance > 0 and 0 < fov < 180):  # an axis view needs none
-        raise ValueError(f"the camera needs distance > 0 and 0 < fov < 180, "
-                         f"not distance={distance}, fov={fov}")
-    y, p = math.radians(yaw), math.radians(pitch)
-    forward = np.array([math.sin(y) * math.cos(p), math.cos(y) * math.cos(p), -math.sin(p)])
-    right = np.array([math.cos(y), -math.sin(y), 0.0])
-    up = np.cross(right, forward)
-    centre = (lo + hi) / 2 + pan[0] * right + pan[1] * up
-    tan = math.tan(math.radians(fov) / 2)
-    put("origin", centre - distance * forward)
-    put("direction", forward)
-    put("right", right * tan * width / height)
-    put("up", up * tan)
-    return values.astype(np.float32)
 
 
 def load(path: str | Path, arch: str = "cpu",

@@ -186,3 +186,18 @@ def test_no_volumes4d_import_inside_a_function_dodges_a_cycle():
     assert [r for r in readers if reaches(r, registry)] == []
     assert not any(registry in _split_imports(names[r])[1] for r in readers)
     assert "shadie_ti.volumes4d.frame_folders" in readers
+
+
+def test_the_camera_models_import_without_the_renderer():
+    """`ui.camera` (documented as "no Taichi, no window") and `offline.camera_path` share
+    the camera's defaults through `shadie_ti.camera`, not through the runtime (which once
+    loaded 24 of our modules, every reader included, for two constants)."""
+    code = ("import sys, shadie_ti.ui.camera, shadie_ti.offline.camera_path; "
+            "ours = sorted(m for m in sys.modules if m.startswith('shadie_ti')); "
+            "print(ours); assert 'taichi' not in sys.modules; "
+            "assert 'shadie_ti.runtime' not in ours and len(ours) <= 6, ours")
+    import subprocess
+
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=PACKAGE.parent, timeout=60)
+    assert run.returncode == 0, run.stderr

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..runtime import DEFAULT_DISTANCE, DEFAULT_FOV
+from ..camera import DEFAULT_DISTANCE, DEFAULT_FOV
 
 KEYS = ("yaw", "pitch", "distance", "fov", "pan_x", "pan_y")
 #: (T, the camera's values in KEYS order); the distance is None in every keyframe or in none

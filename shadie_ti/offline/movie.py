@@ -231,8 +231,8 @@ def render_frame(shader, spec: MovieSpec, i: int, stop=None) -> np.ndarray:
 def check_params(path: Path, params: dict) -> None:
     """The parameter values against the shader's declarations, without loading any data
     (a cluster run loads the data on the workers only); ValueError as `Shader.render`."""
+    from ..params import Param, checked_value
     from ..pipeline import compile
-    from ..runtime import Param, _checked_value
 
     if path.name.endswith(".ti.py") or not params:
         return  # a compiled module's values are checked by the workers that load it
@@ -242,7 +242,7 @@ def check_params(path: Path, params: dict) -> None:
             raise ValueError(f"{path.name} has no parameter '{name}' (its parameters: "
                              f"{', '.join(declared) or 'none'})")
         d = declared[name]
-        _checked_value(Param(name, d.kind, str(d.type), d.default, d.min, d.max, d.key, "", 0),
+        checked_value(Param(name, d.kind, str(d.type), d.default, d.min, d.max, d.key, "", 0),
                        value)
 
 

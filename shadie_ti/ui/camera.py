@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from ..runtime import DEFAULT_FOV
+from ..camera import DEFAULT_FOV
 
 ORBIT_DEGREES = 180.0
 PITCH_LIMIT = 89.0

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from ..runtime import ParamValue
+    from ..params import ParamValue
 
 COARSE, FINE = 100.0, 1000.0
 
