@@ -334,7 +334,9 @@ class Shader:
                            tuple(decl.get("tables", ())))
         after.users = 1
         rebuild = not _same_number(after.outside, before.outside)
-        if "dataset_range" in Path(self.module.__file__).read_text(encoding="utf-8"):
+        # the kernel bounds chunks by the whole dataset's range (the module table says
+        # which; a hand-written module without the entry: any)
+        if name in self.module.SHADIE.get("whole_ranges", [name]):
             rebuild |= not (after.range_all[0] >= before.range_all[0]
                             and after.range_all[1] <= before.range_all[1])
         # another shader alive renders with `before` (it took it from this one): a kernel

@@ -425,7 +425,8 @@ def test_set_data_remakes_prefilter_4d_and_table_data():
     shader.render(20, 16, yaw=20)
     count = shader.compile_count
     (old_lo, old_hi), (new_lo, new_hi) = (coefficient_range(d["vol"]) for d in (first, second))
-    reads_range = "dataset_range" in Path(shader.module.__file__).read_text(encoding="utf-8")
+    reads_range = "vol" in shader.module.SHADIE["whole_ranges"]  # the module table says
+    assert reads_range == ("dataset_range" in Path(shader.module.__file__).read_text())
     # the kernel compiles the coefficients' whole range in: a wider one rebuilds it
     wider = reads_range and not (new_lo >= old_lo and new_hi <= old_hi)
     assert shader.set_data("vol", second["vol"]) is wider
@@ -456,7 +457,8 @@ def test_set_data_recompiles_where_a_compiled_value_changes():
     ranged = MIP.replace("m = max(m, nearest_query_3d(vol, P))",
                          "m = max(m, nearest_query_3d(vol, P) + linear_query_3d(vol, float3(t)))")
     shader = shadie_ti.compile_source(ranged, datasets={"vol": array})
-    assert "dataset_range" in open(shader.module.__file__).read()
+    assert shader.module.SHADIE["whole_ranges"] == ["vol"]
+    assert "dataset_range" in Path(shader.module.__file__).read_text()
     shader.render(16, 16, view="z")
     count = shader.compile_count
     narrower = np.clip(array, 1.2, 1.8)

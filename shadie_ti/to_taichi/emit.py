@@ -173,6 +173,8 @@ class _Emitter:
         self.tables: set[tuple[str, str]] = set()
         #: lines of the loops that skip empty space
         self.skipping: list[int] = []
+        #: the datasets whose whole-range bound (`lib.dataset_range`) a skip test reads
+        self.whole_ranges: set[str] = set()
         #: parameters read by the function being emitted (its prologue loads them)
         self.params_read: set[str] = set()
         #: the shader reads T somewhere
@@ -227,6 +229,7 @@ class _Emitter:
                         "field": self.slots[p.name].field, "slot": self.slots[p.name].slot}
                        for p in m.params],
             "skipping": sorted(self.skipping),
+            "whole_ranges": sorted(self.whole_ranges),
             "time": self.reads_time,
         }
         if sites:  # the 4D frames `_s_probe` computes, per dataset: slots of ctx.wanted

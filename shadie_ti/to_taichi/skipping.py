@@ -498,7 +498,8 @@ class _Analysis:
             macro = ast.Name(f"_m_{data.id}_{method}", ast.Load())
             bounds = self.temp(_lib("chunk_range", dataset, table, macro,
                                     ast.Name(self.level, ast.Load()), *ends, pair))
-        else:
+        else:  # the module table says so: `set_data` then rebuilds for a wider range
+            self.emitter.whole_ranges.add(data.id)
             bounds = self.temp(_lib("dataset_range", dataset))
         if what == "cut":
             bounds = self.temp(_lib("with_outside", dataset, bounds))
