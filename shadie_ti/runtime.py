@@ -870,6 +870,11 @@ def _bind(path: Path, module_file: Path, warnings: list, arch: str,
             f"{path}: error: a module of format {module.SHADIE.get('format')!r}; this "
             f"shadie-ti runs format {FORMAT_VERSION} (its kernels take the shader's arrays as "
             f"arguments, docs/compiled.md): write it again from `shadie compile`")
+    from .to_taichi.module_table import problem
+
+    wrong = problem(module.SHADIE)
+    if wrong:
+        raise ShaderRuntimeError(f"{path}: error: {wrong}")
     overrides = dict(datasets or {})
     declared = {d["name"] for d in module.SHADIE["datasets"]}
     unknown = sorted(set(overrides) - declared)

@@ -553,3 +553,37 @@ def test_integer_power_with_a_negative_exponent_truncates(tmp_path):
         exact = float(b) ** n if b or n >= 0 else 0.0
         want = [math.trunc(exact), math.trunc((-1.0) ** n)]
         assert list(got) == want, (b, n)
+
+
+HAND_PARAM = {"name": "g", "kind": "float_param", "type": "float", "default": 1.0, "min": 0,
+              "max": 2, "key": None, "field": "_u", "slot": 1}
+
+
+@pytest.mark.parametrize("change, says", [
+    (lambda t: t.pop("params"), "SHADIE has no 'params' (docs/compiled.md lists the keys)"),
+    (lambda t: t.update(result=3), "SHADIE['result'] is int, not str"),
+    (lambda t: t["datasets"][0].pop("kind"), "SHADIE['datasets'][0] has no 'kind'"),
+    (lambda t: t["params"].append({**HAND_PARAM, "slot": "1"}),
+     "SHADIE['params'][0]['slot'] is str, not int"),
+])
+def test_a_hand_written_module_with_a_wrong_table_is_one_line(tmp_path, change, says):
+    """A `.ti.py` module edited by hand (docs/compiled.md) whose table lacks a key or holds
+    one of another type: one line naming the key, not a KeyError inside Shader."""
+    import ast
+
+    import shadie_ti
+    from shadie_ti.cli import main
+    from shadie_ti.runtime import ShaderRuntimeError
+
+    np.save(tmp_path / "vol.npy", CUBE)
+    (tmp_path / "mip.py").write_text(MIP)
+    module = tmp_path / "mip.ti.py"
+    assert main(["compile", str(tmp_path / "mip.py"), "-o", str(module)]) == 0
+    text = module.read_text()
+    [line] = [line for line in text.splitlines() if line.startswith("SHADIE = ")]
+    table = ast.literal_eval(line.removeprefix("SHADIE = "))
+    change(table)
+    module.write_text(text.replace(line, f"SHADIE = {table!r}"))
+    with pytest.raises(ShaderRuntimeError) as err:
+        shadie_ti.load(module)
+    assert str(err.value) == f"{module}: error: {says}"
