@@ -261,17 +261,20 @@ def _params(args: argparse.Namespace, parser: argparse.ArgumentParser) -> dict[s
         parser.error(f"--set: {err}")
 
 
+def _located(command: str, err: BaseException) -> str:
+    """An error's line: as it is where it names its file (`PATH: error: ...`), else with
+    `shadie COMMAND: error:` before it (only the CLI adds that)."""
+    text = str(err)
+    return text if ": error: " in text.split("\n", 1)[0] else f"shadie {command}: error: {text}"
+
+
 def _reporting_errors(command: str, run) -> int:
     """Run `run()`, turning the user's mistakes into messages and exit codes: 1 for a
     shader, file or data that cannot be used, 2 for a value the shader cannot take."""
     import signal
 
-    from .offline.camera_path import PathError
-    from .offline.cluster import ClusterError
-    from .offline.movie import Interrupted, MovieError
-    from .runtime import ShaderRuntimeError
-    from .ui import NoWindow
-    from .volumes4d import DataError
+    from .errors import ShadieError
+    from .offline.movie import Interrupted
 
     def terminate(signum, frame):
         raise _Terminated()
@@ -288,16 +291,12 @@ def _reporting_errors(command: str, run) -> int:
     except CompileError as err:
         print(render_all(err.diagnostics, err.source), file=sys.stderr)
         return 1
-    except (ShaderFileError, DataError, ShaderRuntimeError, NoWindow, ClusterError,
-            PathError) as err:
-        print(err, file=sys.stderr)
-        return 1
-    except MovieError as err:
-        print(err, file=sys.stderr)
-        return err.status
     except Interrupted as err:
         print(f"shadie {command}: {err}", file=sys.stderr)
         return 128 + err.signum
+    except ShadieError as err:  # errors.py: the message, and the status it carries
+        print(_located(command, err), file=sys.stderr)
+        return err.exit_status
     except ValueError as err:  # a parameter or camera value the shader cannot take
         print(f"shadie {command}: error: {err}", file=sys.stderr)
         return 2

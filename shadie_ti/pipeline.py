@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .ast_types import CompileError, Diagnostic, Module, Sink, TypedModule, infer, parse
+from .errors import ShaderError
 
 STAGES = ("parse", "infer", "emit")
 #: a shader is a short text file; reading stops here, so `/dev/zero` or a huge file given as
@@ -21,7 +22,7 @@ STAGES = ("parse", "infer", "emit")
 MAX_SOURCE_BYTES = 4 * 2**20
 
 
-class ShaderFileError(OSError):
+class ShaderFileError(OSError, ShaderError):
     """The shader file itself cannot be read (missing, a folder, not UTF-8, too large)."""
 
 

@@ -31,6 +31,7 @@ from .camera import (
     camera_values,
     framing_distance,
 )
+from .errors import RunError
 from .params import Param, ParamValue, checked_value
 from .pieces import PIECE_SECONDS, PROBE_SECONDS, PieceSizer, centre_blocks, pieces
 from .pipeline import compile as compile_shader
@@ -43,7 +44,7 @@ class Stopped(Exception):
     """`Shader.render_in_pieces` was asked to stop between two bands."""
 
 
-class ShaderRuntimeError(Exception):
+class ShaderRuntimeError(RunError):
     """A shader that checked but could not be built or run: one line for the user."""
 
 

@@ -16,12 +16,12 @@ STDLIB = set(sys.stdlib_module_names) | {"__future__"}
 
 RULES = {
     # room: (our modules it may import, third-party top-level packages it may import)
-    "ast_types": ({"shadie_ti", "shadie_ti.ast_types"}, set()),
+    "ast_types": ({"shadie_ti", "shadie_ti.ast_types", "shadie_ti.errors"}, set()),
     "to_taichi": ({"shadie_ti", "shadie_ti.ast_types", "shadie_ti.to_taichi",
                    "shadie_ti.volumes4d.dataset", "shadie_ti.volumes4d.stream",
-                   "shadie_ti.atomic"},
+                   "shadie_ti.atomic", "shadie_ti.errors"},
                   {"taichi", "numpy", "scipy"}),
-    "volumes4d": ({"shadie_ti", "shadie_ti.volumes4d", "shadie_ti.atomic"},
+    "volumes4d": ({"shadie_ti", "shadie_ti.volumes4d", "shadie_ti.atomic", "shadie_ti.errors"},
                   {"numpy", "scipy", "pydicom", "nibabel", "SimpleITK", "tqdm", "PIL", "skimage"}),
 }
 CLIENTS = ("shadie_ti.ui", "shadie_ti.offline", "shadie_ti.notebook", "shadie_ti.cli",
@@ -195,7 +195,7 @@ def test_the_camera_models_import_without_the_renderer():
     code = ("import sys, shadie_ti.ui.camera, shadie_ti.offline.camera_path; "
             "ours = sorted(m for m in sys.modules if m.startswith('shadie_ti')); "
             "print(ours); assert 'taichi' not in sys.modules; "
-            "assert 'shadie_ti.runtime' not in ours and len(ours) <= 6, ours")
+            "assert 'shadie_ti.runtime' not in ours and len(ours) <= 7, ours")
     import subprocess
 
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -17,6 +17,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
+from ..errors import ShaderError
 from .messages import CODES, Code, Message
 from .nodes import Span
 
@@ -83,7 +84,7 @@ class Sink:
         return sorted(self.diagnostics, key=lambda d: (d.span.file, d.span.line, d.span.col))
 
 
-class CompileError(Exception):
+class CompileError(ShaderError):
     """A shader with errors. `diagnostics` holds all of them (and the warnings)."""
 
     def __init__(self, diagnostics: list[Diagnostic], source: str | None = None):

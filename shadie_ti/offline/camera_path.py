@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..camera import DEFAULT_DISTANCE, DEFAULT_FOV
+from ..errors import DataError
 
 KEYS = ("yaw", "pitch", "distance", "fov", "pan_x", "pan_y")
 #: (T, the camera's values in KEYS order); the distance is None in every keyframe or in none
@@ -26,7 +27,7 @@ KEYS = ("yaw", "pitch", "distance", "fov", "pan_x", "pan_y")
 Keyframe = tuple[float, tuple[float | None, ...]]
 
 
-class PathError(ValueError):
+class PathError(DataError, ValueError):
     """A camera path file that cannot be used: one line naming the file and the problem."""
 
 

@@ -27,6 +27,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..errors import RunError
+
 if TYPE_CHECKING:
     from ..runtime import Shader
 
@@ -34,7 +36,7 @@ RETRIES = 2
 _JOBS: dict[str, Shader] = {}  # in each worker process: job key -> loaded Shader
 
 
-class ClusterError(Exception):
+class ClusterError(RunError):
     """A cluster that cannot render the job: one line naming the worker and the problem."""
 
 
@@ -121,7 +123,7 @@ class Cluster:
             try:
                 self.client = Client(scheduler, timeout=timeout)
             except (OSError, TimeoutError) as err:
-                raise ClusterError(f"shadie: error: no Dask scheduler answers at {scheduler} "
+                raise ClusterError(f"no Dask scheduler answers at {scheduler} "
                                    f"({err})") from None
         else:
             count = int(workers or 1)
@@ -152,13 +154,13 @@ class Cluster:
         wanted = [str(Path(p).resolve()) for p in [Path(job.shader), *paths]]
         for worker, missing in sorted(self.client.run(_missing_paths, wanted).items()):
             if missing:
-                raise ClusterError(f"shadie: error: Dask worker {worker} cannot read "
+                raise ClusterError(f"Dask worker {worker} cannot read "
                                    f"{missing[0]} (workers must see the shader and the data "
                                    "at the same paths)")
         results = self.client.run(_setup, job, params, on_error="return")
         for worker, outcome in sorted(results.items()):
             if isinstance(outcome, BaseException):
-                raise ClusterError(f"shadie: error: Dask worker {worker} cannot load the "
+                raise ClusterError(f"Dask worker {worker} cannot load the "
                                    f"shader: {str(outcome).strip()}")
 
     def start(self, spec) -> Job:

@@ -37,18 +37,19 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
+from ..errors import OutputError
 from .camera_path import CameraPath
 
 VIDEOS = (".mp4", ".gif")
 SETTINGS = "settings.json"
 
 
-class MovieError(Exception):
+class MovieError(OutputError):
     """A movie that cannot be made as asked: one line saying why (exit status 1 or 2)."""
 
-    def __init__(self, message: str, status: int = 1):
-        super().__init__(message)
-        self.status = status
+    @property
+    def status(self) -> int:
+        return self.exit_status
 
 
 class Interrupted(Exception):
@@ -120,18 +121,18 @@ class Result:
 def check(spec: MovieSpec) -> None:
     """The options, before anything is read or rendered."""
     if not spec.fps > 0 or not np.isfinite(spec.fps):
-        raise MovieError(f"shadie movie: error: --fps must be positive, not {spec.fps}", 2)
+        raise MovieError(f"--fps must be positive, not {spec.fps}", 2)
     if not spec.duration > 0 or not np.isfinite(spec.duration):
-        raise MovieError(f"shadie movie: error: --duration must be positive, not "
+        raise MovieError(f"--duration must be positive, not "
                          f"{spec.duration}", 2)
     if spec.output.suffix and spec.output.suffix.lower() not in VIDEOS:
-        raise MovieError(f"shadie movie: error: {spec.output}: write .mp4, .gif, or a folder "
+        raise MovieError(f"{spec.output}: write .mp4, .gif, or a folder "
                          "of frames (a name without a suffix)", 2)
     if spec.exr and spec.kind != "folder":
-        raise MovieError("shadie movie: error: --exr writes a folder of EXR frames; a video "
+        raise MovieError("--exr writes a folder of EXR frames; a video "
                          "is made from 8-bit frames (give a folder name instead)", 2)
     if spec.kind == "mp4" and (spec.width % 2 or spec.height % 2):
-        raise MovieError(f"shadie movie: error: an MP4 (H.264) needs an even width and height, "
+        raise MovieError(f"an MP4 (H.264) needs an even width and height, "
                          f"not {spec.width}x{spec.height}", 2)
 
 
@@ -175,7 +176,7 @@ def prepare(spec: MovieSpec, resume: bool) -> list[int]:
     if recorded.exists():
         if not resume:
             done = len(list(work.glob(f"frame_*{spec.frame_suffix}")))
-            raise MovieError(f"shadie movie: error: {work} holds {done} frames of an earlier "
+            raise MovieError(f"{work} holds {done} frames of an earlier "
                              "run; --resume to finish it, or remove the folder")
         try:
             before = json.loads(recorded.read_text())
@@ -183,11 +184,11 @@ def prepare(spec: MovieSpec, resume: bool) -> list[int]:
             before = None
         if before != wanted:
             changed = sorted(k for k in wanted if before is None or before.get(k) != wanted[k])
-            raise MovieError(f"shadie movie: error: {work} holds frames made with other settings "
+            raise MovieError(f"{work} holds frames made with other settings "
                              f"({', '.join(changed) or 'unreadable settings'}): resuming would "
                              "mix them; remove the folder, or resume with the same settings")
     elif work.exists() and any(work.iterdir()):
-        raise MovieError(f"shadie movie: error: {work} exists and is not a movie's work folder; "
+        raise MovieError(f"{work} exists and is not a movie's work folder; "
                          "choose another output")
     else:
         from ..frames import write_bytes

@@ -39,6 +39,7 @@ import numpy as np
 import taichi as ti
 from taichi.lang import impl
 
+from ..errors import DataError
 from ..volumes4d.dataset import Dataset, Options, is_source
 from ..volumes4d.stream import (
     FrameSource,
@@ -343,8 +344,8 @@ class GpuDataset:
         self.frame_stride = int(np.prod(padded_shape))
         total = self.frame_stride * max(self.frames, 1)
         if total > MAX_ELEMENTS:
-            raise ValueError(f"{self.name}: {total} voxels with padding, more than Taichi's "
-                             f"32-bit array index reaches ({MAX_ELEMENTS})")
+            raise DataError(f"dataset '{self.name}': error: {total} voxels with padding, more "
+                            f"than Taichi's 32-bit array index reaches ({MAX_ELEMENTS})")
         self._sink: FieldSink
         if self.slots:
             # frames on demand: all frames in host memory, `slots` of them in the array

@@ -17,17 +17,19 @@ import os
 import sys
 import time
 
+from ..errors import RunError
+
 IDLE_SLEEP = 1 / 20  # an idle window redraws about 15-20 times a second, not 60
 
 
-class NoWindow(Exception):
+class NoWindow(RunError):
     """No window can open here: one line saying why, and what to do instead."""
 
 
 def check_display(path="FILE") -> None:
     """GLFW calls exit(1), which cannot be caught, when it finds no display: look first."""
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise NoWindow("shadie view: no display to open a window on (DISPLAY is not set); "
+        raise NoWindow("no display to open a window on (DISPLAY is not set); "
                        f"render to a file instead: shadie render {path} -o out.png")
 
 

@@ -10,11 +10,11 @@ from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 
+from ..errors import DataError as DataError  # errors.py: one line, the file and the problem
+
 T = TypeVar("T")
 
 
-class DataError(Exception):
-    """A dataset that cannot be used: one line naming the file and the problem."""
 
 
 class _Nowhere(NamedTuple):
