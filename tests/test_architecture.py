@@ -6,6 +6,7 @@ ones resolved, and checked against the rules of the page's table."""
 from __future__ import annotations
 
 import ast
+import re
 import sys
 from pathlib import Path
 
@@ -201,3 +202,13 @@ def test_the_camera_models_import_without_the_renderer():
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=PACKAGE.parent, timeout=60)
     assert run.returncode == 0, run.stderr
+
+
+def test_docs_architecture_names_every_module():
+    """docs/architecture.md's "Every module" table lists exactly the package's files."""
+    text = (PACKAGE.parent / "docs" / "architecture.md").read_text(encoding="utf-8")
+    table = text.split("## Every module", 1)[1]
+    listed = set(re.findall(r"^\| `([\w/]+\.py)` \|", table, re.M))
+    files = {p.relative_to(PACKAGE).as_posix() for p in PACKAGE.rglob("*.py")
+             if "__pycache__" not in p.parts}
+    assert listed == files, (sorted(files - listed), sorted(listed - files))

@@ -310,8 +310,8 @@ def test_no_display_is_one_line_and_exit_1(folder):
                             capture_output=True, text=True, env=env, timeout=60)
     assert result.returncode == 1
     assert result.stderr.strip().splitlines() == [
-        f"shadie view: error: no display to open a window on (DISPLAY is not set); render to a file "
-        f"instead: shadie render {folder / 'view.py'} -o out.png"]
+        f"shadie view: error: no display to open a window on (DISPLAY is not set); render to "
+        f"a file instead: shadie render {folder / 'view.py'} -o out.png"]
 
 
 def test_view_arguments_are_checked(folder, capsys):
