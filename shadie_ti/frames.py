@@ -1,4 +1,5 @@
-"""Writing frames: PNG (8-bit, clamped to [0, 1]) or EXR (float32 RGBA), by suffix.
+"""Frames: `Frame` (one rendered image) and writing it, PNG (8-bit, clamped to [0, 1]) or
+EXR (float32 RGBA), by suffix.
 
 A PNG is what the screen shows: the colour over the background, opaque (RGB). An
 EXR keeps everything: unclamped colour and the alpha channel (0 where rays missed
@@ -11,6 +12,7 @@ an interrupted render never leaves a truncated image under the final name.
 from __future__ import annotations
 
 import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -94,3 +96,19 @@ def read_exr(path: str | Path) -> np.ndarray:
 
     with OpenEXR.File(str(path)) as f:
         return np.array(f.channels()["RGBA"].pixels, dtype=np.float32)
+
+
+@dataclass
+class Frame:
+    """One rendered image: `rgba` is float32 (H, W, 4), row 0 at the top, unclamped."""
+
+    rgba: np.ndarray
+    metadata: dict = field(default_factory=dict)
+
+    def save(self, path: str | Path) -> Path:
+        """PNG (8-bit, clamped) or EXR (float32 RGBA), by suffix; written atomically."""
+        return save_image(self.rgba, Path(path))
+
+    def _repr_png_(self) -> bytes:
+        """The frame as Jupyter shows it: the bytes of `save` to a `.png` (8-bit RGB)."""
+        return encode_image(self.rgba, ".png")

@@ -121,3 +121,39 @@ def _control_value(control, param):
 
 def _hex(rgb) -> str:
     return "#" + "".join(f"{int(round(min(max(float(c), 0.0), 1.0) * 255)):02x}" for c in rgb)
+
+
+def shader_html(shader) -> str:
+    """A shader as Jupyter shows it: its name, result, arch, datasets (shape, spacing and
+    extent, the value range found when they were uploaded) and parameters."""
+    from pathlib import Path
+
+    from .volumes4d.dataset import extent_text, grid_text
+
+    def row(cells, tag="td") -> str:
+        return "<tr>" + "".join(f"<{tag}>{escape(str(c))}</{tag}>" for c in cells) + "</tr>"
+
+    def table(head, rows) -> str:
+        return "<table>" + row(head, "th") + "".join(row(r) for r in rows) + "</table>"
+
+    kinds = {d["name"]: d["kind"] for d in shader.module.SHADIE["datasets"]}
+    uploaded = shader.context.datasets if getattr(shader, "context", None) else {}
+    data_rows = []
+    for name, data in shader.datasets.items():
+        low, high = uploaded[name].data_range if name in uploaded else data.value_range
+        data_rows.append((name, kinds.get(name, ""), grid_text(data), extent_text(data),
+                          f"{low:.6g} .. {high:.6g}"))
+    param_rows = []
+    for p in shader.params.values():
+        default = ", ".join(f"{v:g}" for v in p.default) if isinstance(p.default, tuple) \
+            else p.default
+        span = "" if p.min is None else f"{p.min:g} .. {p.max:g}"
+        param_rows.append((p.name, p.type, default, span, p.key or ""))
+    parts = [f"<b>{escape(Path(shader.name).name)}</b>: result {escape(shader.result_type)}, "
+             f"arch {escape(shader.arch)}",
+             table(("dataset", "kind", "shape", "spacing / extent (mm)", "values"),
+                   data_rows) if data_rows else "<p>no datasets</p>",
+             table(("parameter", "type", "default", "range", "key"), param_rows)
+             if param_rows else "<p>no parameters</p>"]
+    return "<div>" + "".join(parts) + "</div>"
+

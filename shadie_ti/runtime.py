@@ -20,7 +20,7 @@ import os
 import re
 import weakref
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -32,11 +32,12 @@ from .camera import (
     framing_distance,
 )
 from .errors import RunError
+from .frames import Frame
 from .params import Param, ParamValue, checked_value
 from .pieces import PIECE_SECONDS, PROBE_SECONDS, PieceSizer, centre_blocks, pieces
 from .pipeline import compile as compile_shader
 from .volumes4d import read_dataset
-from .volumes4d.dataset import Dataset, DataWarning, Options
+from .volumes4d.dataset import Dataset, DataWarning, Options, grid_text
 from .volumes4d.placement import Scene, place
 
 ARCHS = ("cpu", "cuda", "vulkan", "auto")
@@ -49,26 +50,6 @@ class ShaderRuntimeError(RunError):
 
 
 #: a parameter's value: a number, a boolean, or a vector's components
-@dataclass
-class Frame:
-    """One rendered image: `rgba` is float32 (H, W, 4), row 0 at the top, unclamped."""
-
-    rgba: np.ndarray
-    metadata: dict = field(default_factory=dict)
-
-    def save(self, path: str | Path) -> Path:
-        """PNG (8-bit, clamped) or EXR (float32 RGBA), by suffix; written atomically."""
-        from .frames import save_image
-
-        return save_image(self.rgba, Path(path))
-
-    def _repr_png_(self) -> bytes:
-        """The frame as Jupyter shows it: the bytes of `save` to a `.png` (8-bit RGB)."""
-        from .frames import encode_image
-
-        return encode_image(self.rgba, ".png")
-
-
 _taichi_arch: str | None = None
 
 
@@ -307,8 +288,8 @@ class Shader:
         old = self.datasets[name]
         if (new.values.shape, new.frames, new.rgba) != (old.values.shape, old.frames,
                                                           old.rgba):
-            raise ValueError(f"set_data: dataset '{name}' is {_grid_text(old)}, the new data "
-                             f"{_grid_text(new)}; a new shape needs a new shader: "
+            raise ValueError(f"set_data: dataset '{name}' is {grid_text(old)}, the new data "
+                             f"{grid_text(new)}; a new shape needs a new shader: "
                              f"shadie_ti.load(..., datasets={{'{name}': ...}})")
         if new.values.dtype != old.values.dtype:
             raise ValueError(f"set_data: dataset '{name}' holds {old.values.dtype}, the new "
@@ -567,34 +548,10 @@ class Shader:
         return interact(self, width, height, **render_kwargs)
 
     def _repr_html_(self) -> str:
-        """The shader as Jupyter shows it: its name, result, arch, datasets and parameters."""
-        from html import escape
+        """The shader as Jupyter shows it (`notebook.shader_html`)."""
+        from .notebook import shader_html
 
-        def row(cells, tag="td") -> str:
-            return "<tr>" + "".join(f"<{tag}>{escape(str(c))}</{tag}>" for c in cells) + "</tr>"
-
-        def table(head, rows) -> str:
-            return ("<table>" + row(head, "th") + "".join(row(r) for r in rows) + "</table>")
-
-        kinds = {d["name"]: d["kind"] for d in self.module.SHADIE["datasets"]}
-        data_rows = []
-        for name, data in self.datasets.items():
-            low, high = data.value_range
-            data_rows.append((name, kinds.get(name, ""), _grid_text(data), _extent_text(data),
-                              f"{low:.6g} .. {high:.6g}"))
-        param_rows = []
-        for p in self.params.values():
-            default = ", ".join(f"{v:g}" for v in p.default) if isinstance(p.default, tuple) \
-                else p.default
-            span = "" if p.min is None else f"{p.min:g} .. {p.max:g}"
-            param_rows.append((p.name, p.type, default, span, p.key or ""))
-        parts = [f"<b>{escape(Path(self.name).name)}</b>: result {escape(self.result_type)}, "
-                 f"arch {escape(self.arch)}",
-                 table(("dataset", "kind", "shape", "spacing / extent (mm)", "values"),
-                       data_rows) if data_rows else "<p>no datasets</p>",
-                 table(("parameter", "type", "default", "range", "key"), param_rows)
-                 if param_rows else "<p>no parameters</p>"]
-        return "<div>" + "".join(parts) + "</div>"
+        return shader_html(self)
 
     def _frames_shown(self) -> dict[str, float]:
         """For each 4D dataset whose frame was the same for every sample of the render
@@ -655,22 +612,6 @@ def _float32_matrix(matrix: np.ndarray) -> tuple:
 
 def _same_number(a: float, b: float) -> bool:
     return a == b or (math.isnan(a) and math.isnan(b))
-
-
-def _grid_text(data: Dataset) -> str:
-    text = "x".join(map(str, data.grid_shape))
-    if data.frames:
-        text += f", {data.frames} frames"
-    return text + (" RGBA" if data.rgba else "")
-
-
-def _extent_text(data: Dataset) -> str:
-    if data.dims != 3:
-        return ""
-    spacing = " x ".join(f"{s:g}" for s in data.spacing[:3])
-    extent = " x ".join(f"{n * s:g}" for n, s in zip(data.grid_shape, data.spacing[:3]))
-    where = "" if data.affine is not None else " (no geometry)"
-    return f"{spacing} / {extent}{where}"
 
 
 def load(path: str | Path, arch: str = "cpu",

@@ -291,6 +291,9 @@ class GpuDataset:
         #: the value outside the box: by default the data's minimum (not the coefficients'),
         #: the maximum where the reader says so (an ROI's signed distance: outside the
         #: grid is outside the ROI)
+        #: the data's own range, found while streaming them in (kept: nothing reads the
+        #: values again to show it)
+        self.data_range = (float(data_low), float(data_high))
         default = data_high if dataset.metadata.get("outside") == "maximum" else data_low
         self.outside = float(options.outside if options.outside is not None else default)
         #: bounds on every value a query of this dataset returns, the outside value

@@ -389,3 +389,21 @@ def check_device_memory(name: str, source: str, total_bytes: int, arch: str,
         raise DataError(f"{source}: error: the datasets need about {format_bytes(total_bytes)} "
                         f"on the GPU, but only {format_bytes(free)} is free "
                         f"(dtype='float16' on '{name}' keeps it in half the memory)")
+
+
+def grid_text(data: Dataset) -> str:
+    """A dataset's grid in messages and summaries: '32x24x16', frames, RGBA."""
+    text = "x".join(map(str, data.grid_shape))
+    if data.frames:
+        text += f", {data.frames} frames"
+    return text + (" RGBA" if data.rgba else "")
+
+
+def extent_text(data: Dataset) -> str:
+    """A 3D dataset's spacing and extent in mm ('' for tables and images)."""
+    if data.dims != 3:
+        return ""
+    spacing = " x ".join(f"{s:g}" for s in data.spacing[:3])
+    extent = " x ".join(f"{n * s:g}" for n, s in zip(data.grid_shape, data.spacing[:3]))
+    where = "" if data.affine is not None else " (no geometry)"
+    return f"{spacing} / {extent}{where}"
