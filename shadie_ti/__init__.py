@@ -8,7 +8,7 @@ Importing the package is cheap: it does not import Taichi (or NumPy), so
 `shadie check` starts fast. The renderer is imported on first use of `load`.
 """
 
-__version__ = "0.1.0"
+from .version import __version__
 
 __all__ = ["__version__", "compile_source", "load", "volume"]
 

@@ -10,10 +10,10 @@ import json
 import sys
 from pathlib import Path
 
-from . import __version__
 from .ast_types import CompileError, render_all
 from .ast_types.nodes import Module
 from .pipeline import ShaderFileError, compile
+from .version import __version__
 
 COMMANDS = ("check", "render", "view", "movie", "gallery", "compile", "sample-data", "info")
 

@@ -20,9 +20,10 @@ RULES = {
     "ast_types": ({"shadie_ti", "shadie_ti.ast_types", "shadie_ti.errors"}, set()),
     "to_taichi": ({"shadie_ti", "shadie_ti.ast_types", "shadie_ti.to_taichi",
                    "shadie_ti.volumes4d.dataset", "shadie_ti.volumes4d.stream",
-                   "shadie_ti.atomic", "shadie_ti.errors"},
+                   "shadie_ti.atomic", "shadie_ti.errors", "shadie_ti.version"},
                   {"taichi", "numpy", "scipy"}),
-    "volumes4d": ({"shadie_ti", "shadie_ti.volumes4d", "shadie_ti.atomic", "shadie_ti.errors"},
+    "volumes4d": ({"shadie_ti", "shadie_ti.volumes4d", "shadie_ti.atomic", "shadie_ti.errors",
+                   "shadie_ti.version"},
                   {"numpy", "scipy", "pydicom", "nibabel", "SimpleITK", "tqdm", "PIL", "skimage"}),
 }
 CLIENTS = ("shadie_ti.ui", "shadie_ti.offline", "shadie_ti.notebook", "shadie_ti.cli",
@@ -196,7 +197,7 @@ def test_the_camera_models_import_without_the_renderer():
     code = ("import sys, shadie_ti.ui.camera, shadie_ti.offline.camera_path; "
             "ours = sorted(m for m in sys.modules if m.startswith('shadie_ti')); "
             "print(ours); assert 'taichi' not in sys.modules; "
-            "assert 'shadie_ti.runtime' not in ours and len(ours) <= 7, ours")
+            "assert 'shadie_ti.runtime' not in ours and len(ours) <= 8, ours")
     import subprocess
 
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -212,3 +213,86 @@ def test_docs_architecture_names_every_module():
     files = {p.relative_to(PACKAGE).as_posix() for p in PACKAGE.rglob("*.py")
              if "__pycache__" not in p.parts}
     assert listed == files, (sorted(files - listed), sorted(listed - files))
+
+
+def _module_name(path: Path) -> str:
+    return ("shadie_ti." + ".".join(path.relative_to(PACKAGE).with_suffix("").parts)
+            ).removesuffix(".__init__")
+
+
+def _edges(path: Path, modules: set[str]) -> set[str]:
+    """The modules of ours that importing `path` imports, top level or inside functions:
+    `from . import x` imports the module x (its package is being imported already), `from
+    .. import name` the package itself."""
+    module = _module_name(path)
+    package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            if not node.level:
+                base = node.module or ""
+            else:
+                parts = package.split(".")
+                base = ".".join(parts[:len(parts) - node.level + 1]
+                                + ([node.module] if node.module else []))
+            names = {f"{base}.{alias.name}" for alias in node.names}
+            found |= (names & modules) or {base}
+            found |= {base} if names - modules else set()
+    return {name for name in found if name in modules and name != module}
+
+
+def test_no_import_cycle_anywhere():
+    """No module of the package imports, at its top or inside a function, a module that
+    imports it back (through any chain): each room can be read, tested and changed from
+    the bottom up."""
+    paths = {_module_name(p): p for p in PACKAGE.rglob("*.py") if "__pycache__" not in p.parts}
+    graph = {name: _edges(path, set(paths)) for name, path in paths.items()}
+    # the two documented conveniences of the API (`Shader.movie`, `Shader.interact`) that
+    # reach their client inside the method: not yet moved out (issue 22's note)
+    for module, client in API_CONVENIENCES:
+        graph[f"shadie_ti.{module.removesuffix('.py')}"] = {
+            name for name in graph[f"shadie_ti.{module.removesuffix('.py')}"]
+            if not (name == client or name.startswith(client + "."))}
+    cycles, index, low, stack, on = [], {}, {}, [], set()
+
+    def visit(v: str) -> None:  # Tarjan's strongly connected components
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    assert not cycles, cycles
+
+
+def test_no_private_name_crosses_a_module():
+    """`from x import _name` names another module's private helper: a room's inside."""
+    crossing = []
+    for path in PACKAGE.rglob("*.py"):
+        if "__pycache__" in path.parts:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "")
+                                                     .startswith("shadie_ti")):
+                crossing += [f"{path.relative_to(PACKAGE)}: {alias.name}" for alias in node.names
+                             if alias.name.startswith("_") and not alias.name.startswith("__")]
+    assert not crossing, crossing

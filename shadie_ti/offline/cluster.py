@@ -84,7 +84,7 @@ def _setup(job: Job, params: dict) -> str:
 
 def _frame(job: Job, spec_fields: dict, i: int) -> tuple[int, bytes]:
     from ..frames import encode_image
-    from .movie import render_frame
+    from .spec import render_frame
 
     spec = _spec(spec_fields)
     return i, encode_image(render_frame(_loaded(job), spec, i), spec.frame_suffix)
@@ -99,7 +99,7 @@ def _tile(job: Job, render: dict, top: int, bottom: int) -> tuple[int, bytes]:
 
 def _spec(fields: dict):
     from .camera_path import CameraPath
-    from .movie import MovieSpec
+    from .spec import MovieSpec
 
     camera = fields["camera"]
     return MovieSpec(**{**fields, "shader": Path(fields["shader"]),
@@ -165,7 +165,7 @@ class Cluster:
 
     def start(self, spec) -> Job:
         """The movie's job, loaded on every worker (steps 1 and 2)."""
-        from .movie import data_paths
+        from .spec import data_paths
 
         job = self.job(spec.shader, spec.datasets, spec.arch, spec.skip, spec.max_memory)
         self.prepare(job, list(data_paths(spec).values()), spec.params)

@@ -17,7 +17,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from .. import __version__
+from ..version import __version__
 
 #: the paper's Table 1, in its order: (shader file, the name the paper gives it)
 TABLE1 = (("mip.py", "MIP"), ("position.py", "Position"), ("implicit_phong.py", "Implicit"),

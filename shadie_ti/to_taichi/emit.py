@@ -33,10 +33,10 @@ import re
 from dataclasses import dataclass
 from typing import TypeVar
 
-from .. import __version__
 from ..ast_types import nodes as n
 from ..ast_types.builtins import BUILTINS
 from ..ast_types.types import FLOAT, INT, DataType, Scalar, Type, Vec
+from ..version import __version__
 from . import resident, skipping
 from .arguments import kernel_arrays
 from .rays import LoopFacts, RayFinder, RaySite, parse_query

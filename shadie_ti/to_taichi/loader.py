@@ -13,7 +13,8 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
-from .. import __version__, atomic
+from .. import atomic
+from ..version import __version__
 
 
 def cache_dir() -> Path:
