@@ -140,24 +140,8 @@ def _ceil(x: float) -> float:
 def _names(e: n.Expr):
     if isinstance(e, n.Name):
         yield e
-    for child in _children(e):
+    for child in n.children(e):
         yield from _names(child)
-
-
-def _children(e: n.Expr) -> list[n.Expr]:
-    if isinstance(e, n.BinOp | n.Compare):
-        return [e.left, e.right]
-    if isinstance(e, n.UnaryOp):
-        return [e.operand]
-    if isinstance(e, n.BoolOp):
-        return list(e.values)
-    if isinstance(e, n.IfExp):
-        return [e.test, e.body, e.orelse]
-    if isinstance(e, n.Call):
-        return list(e.args)
-    if isinstance(e, n.Swizzle | n.Index | n.Cast):
-        return [e.value]
-    return []
 
 
 def _points(e: n.Call) -> list[n.Expr]:
@@ -200,7 +184,7 @@ def long_loops(typed: n.TypedModule) -> list[tuple[n.Stmt, float, str]]:
     it) for every loop whose count can exceed `LOOP_LIMIT`."""
     bounds = Bounds(typed.module)
     assigned: dict[str, int] = {}
-    for stmt in _walk(typed.body):
+    for stmt in n.walk_statements(typed.body):
         if isinstance(stmt, n.Assign | n.AugAssign) and isinstance(stmt.target, n.Name):
             assigned[stmt.target.id] = assigned.get(stmt.target.id, 0) + 1
     found: list[tuple[n.Stmt, float, str]] = []
@@ -226,12 +210,3 @@ def long_loops(typed: n.TypedModule) -> list[tuple[n.Stmt, float, str]]:
     for instance in typed.instances.values():
         visit(instance.body, 1.0, False)
     return found
-
-
-def _walk(body: tuple[n.Stmt, ...]):
-    for stmt in body:
-        yield stmt
-        for attr in ("body", "orelse"):
-            inner = getattr(stmt, attr, None)
-            if isinstance(inner, tuple):
-                yield from _walk(inner)

@@ -311,3 +311,41 @@ class TypedModule:
     instances: dict[str, FunctionInstance] = field(default_factory=dict)
     #: names of body variables and the type each was given by its first assignment
     variables: tuple[tuple[str, Type], ...] = ()
+
+
+# walking the tree: the one place that knows which fields hold children ----------------
+
+
+def children(e: Expr) -> list[Expr]:
+    """The expressions directly inside `e`, in source order."""
+    if isinstance(e, BinOp | Compare):
+        return [e.left, e.right]
+    if isinstance(e, UnaryOp):
+        return [e.operand]
+    if isinstance(e, BoolOp):
+        return list(e.values)
+    if isinstance(e, IfExp):
+        return [e.test, e.body, e.orelse]
+    if isinstance(e, Call):
+        return list(e.args)
+    if isinstance(e, Swizzle | Index | Cast):
+        return [e.value]
+    return []
+
+
+def walk_expr(e: Expr):
+    """`e` and every expression inside it, parents before children, in source order."""
+    yield e
+    for child in children(e):
+        yield from walk_expr(child)
+
+
+def walk_statements(body: tuple[Stmt, ...]):
+    """Every statement of `body`, nested blocks included, in order."""
+    for stmt in body:
+        yield stmt
+        if isinstance(stmt, If):
+            yield from walk_statements(stmt.body)
+            yield from walk_statements(stmt.orelse)
+        elif isinstance(stmt, ForLinspace | ForRange | While):
+            yield from walk_statements(stmt.body)

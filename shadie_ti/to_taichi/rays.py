@@ -32,6 +32,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 from ..ast_types import nodes as n
+from ..ast_types.nodes import walk_expr, walk_statements
 from ..ast_types.types import Scalar, Vec
 
 
@@ -271,17 +272,6 @@ def target_name(target: n.Expr) -> str:
     return target.id
 
 
-def walk_statements(body: tuple[n.Stmt, ...]):
-    """Every statement of `body`, nested blocks included, in order."""
-    for stmt in body:
-        yield stmt
-        if isinstance(stmt, n.If):
-            yield from walk_statements(stmt.body)
-            yield from walk_statements(stmt.orelse)
-        elif isinstance(stmt, (n.ForLinspace, n.ForRange, n.While)):
-            yield from walk_statements(stmt.body)
-
-
 def statement_exprs(stmt: n.Stmt) -> list[n.Expr]:
     """The expressions of `stmt` and of the statements nested in it."""
     out: list[n.Expr] = []
@@ -297,27 +287,6 @@ def statement_exprs(stmt: n.Stmt) -> list[n.Expr]:
         elif isinstance(s, (n.Return, n.ExprStmt)):
             out.append(s.value)
     return out
-
-
-def walk_expr(e: n.Expr):
-    yield e
-    if isinstance(e, (n.BinOp, n.Compare)):
-        yield from walk_expr(e.left)
-        yield from walk_expr(e.right)
-    elif isinstance(e, n.UnaryOp):
-        yield from walk_expr(e.operand)
-    elif isinstance(e, n.BoolOp):
-        for v in e.values:
-            yield from walk_expr(v)
-    elif isinstance(e, n.IfExp):
-        yield from walk_expr(e.test)
-        yield from walk_expr(e.body)
-        yield from walk_expr(e.orelse)
-    elif isinstance(e, n.Call):
-        for a in e.args:
-            yield from walk_expr(a)
-    elif isinstance(e, (n.Swizzle, n.Index, n.Cast)):
-        yield from walk_expr(e.value)
 
 
 def _dotted(name: str) -> ast.expr:

@@ -55,6 +55,7 @@ import ast
 from dataclasses import dataclass, field
 
 from ..ast_types import nodes as n
+from ..ast_types.nodes import walk_expr, walk_statements
 from ..ast_types.types import BOOLEAN, FLOAT, INT
 from .rays import (
     LoopFacts,
@@ -62,8 +63,6 @@ from .rays import (
     VoxelRay,
     parse_query,
     target_name,
-    walk_expr,
-    walk_statements,
 )
 
 #: interval statements one loop's condition may compute at the start of each chunk
