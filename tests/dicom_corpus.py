@@ -10,8 +10,8 @@ without pixel data are left out, with the reason (`skipped`). Each entry is read
 - "differ": both read it, and what differs is said;
 - "we refuse" / "sitk refuses" / "both refuse": with the messages.
 
-`DELIBERATE` names the entries that do not agree on purpose, `KNOWN` the differences
-someone is to fix (tests/test_dicom_corpus.py xfails those). The files are found by
+`DELIBERATE` names the entries that do not agree on purpose, each with its reason; any
+other difference fails tests/test_dicom_corpus.py. The files are found by
 globbing the installed packages: `pydicom.data.get_testdata_files` would try to download.
 
     python -m tests.dicom_corpus [NAME ...]   # one line per entry, and the counts
@@ -147,9 +147,6 @@ DELIBERATE.update({
     "JPGExtended.dcm": JPEG12_REASON + " (which reads it within 1 grey level of GDCM at 1.4 % "
                                        "of the voxels, a lossy decoder's rounding)",
 })
-
-#: entry name -> a difference found and not yet fixed (xfailed with it)
-KNOWN: dict[str, str] = {}
 
 
 def deliberate_class(name: str) -> str:
@@ -574,16 +571,14 @@ def main(argv: list[str]) -> int:
     results = [compare(path) for path in corpus_files()
                if not wanted or name_of(path) in wanted]
     for result in results:
-        mark = " (deliberate)" if result.name in DELIBERATE else \
-            " (known)" if result.name in KNOWN else ""
+        mark = " (deliberate)" if result.name in DELIBERATE else ""
         print(result.line() + mark)
     if not wanted:
         for path, reason in skipped():
             print(f"{'skipped':<12} {name_of(path)}: {reason}")
     counts = Counter(r.cls for r in results)
     print("summary: " + ", ".join(f"{counts[c]} {c}" for c in CLASSES)
-          + f"; {sum(r.name in DELIBERATE for r in results)} deliberate, "
-            f"{sum(r.name in KNOWN for r in results)} known"
+          + f"; {sum(r.name in DELIBERATE for r in results)} deliberate"
           + ("" if wanted else f"; {len(skipped())} files skipped"))
     return 0
 

@@ -2,7 +2,7 @@
 
 A fixed sample of the corpus, covering its transfer syntaxes and modalities, runs always;
 `DICOM_CORPUS_ALL=1` runs every entry. Each entry must agree with SimpleITK, or be in
-`DELIBERATE` (fine as it is), or in `KNOWN` (xfailed with the difference, to be fixed).
+`DELIBERATE` (a deliberate difference, with its reason and the class it must keep).
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 
 pytest.importorskip("data_store", reason="the pydicom-data package (data_store) is not installed")
-pytest.importorskip("SimpleITK")
 
 from tests import dicom_corpus as corpus  # noqa: E402 - after the skips
 
@@ -72,15 +71,12 @@ def test_agrees_with_simpleitk(name):
         if corpus.DELIBERATE[name] in (corpus.COLOUR_REASON, corpus.PALETTE_REASON):
             assert result.ours.error and "colour images" in result.ours.error, result.line()
         return
-    if name in corpus.KNOWN:
-        pytest.xfail(f"{corpus.KNOWN[name]} -- {result.line()}")
     pytest.fail(result.line())
 
 
 def test_the_tables_name_corpus_entries():
     names = {corpus.name_of(p) for p in corpus.corpus_files()}
-    assert not (set(corpus.DELIBERATE) | set(corpus.KNOWN)) - names
-    assert not set(corpus.DELIBERATE) & set(corpus.KNOWN)
+    assert not set(corpus.DELIBERATE) - names
     assert set(SAMPLE) <= names
 
 

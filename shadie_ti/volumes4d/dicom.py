@@ -1203,34 +1203,20 @@ def _frame_label(key: str | None, frame: list[_Slice], number: int) -> str:
     return f"frame {number + 1} ({key} {value:g}{' ms' if key == 'TriggerTime' else ''})"
 
 
-def _check_same_grid(frames: list[list[_Slice]], key: str | None, where: Path) -> None:
-    reference = np.array([s.position for s in frames[0]])
-    tolerance = LATERAL_FRACTION * min(frames[0][0].pixel_spacing) + UNEVEN_ABSOLUTE_MM
-    for number, frame in enumerate(frames[1:], start=1):
-        label, first = _frame_label(key, frame, number), _frame_label(key, frames[0], 0)
-        if len(frame) != len(frames[0]):
-            raise DataError(f"{where}: error: frames on different grids: {label} has "
-                            f"{len(frame)} slices, {first} has {len(frames[0])}")
-        off = np.linalg.norm(np.array([s.position for s in frame]) - reference, axis=1)
-        if off.max() > tolerance:
-            k = int(off.argmax())
-            raise DataError(f"{where}: error: frames on different grids: slice {k} of {label} "
-                            f"({frame[k].name}) is {off[k]:.3g} mm from slice {k} of {first} "
-                            f"({frames[0][k].name})")
-
-
-def _check_phase_grids(frames: list[list[_Slice]], labels: list[str], where: Path) -> None:
-    """Every phase on the grid of the first: as many slices, at the same positions."""
+def _check_same_grid(frames: list[list[_Slice]], labels: list[str], where: Path,
+                     what: str = "frames") -> None:
+    """Every frame (or phase: `what`) on the grid of the first, as many slices at the same
+    positions; else an error naming both by their `labels`."""
     reference = np.array([s.position for s in frames[0]])
     tolerance = LATERAL_FRACTION * min(frames[0][0].pixel_spacing) + UNEVEN_ABSOLUTE_MM
     for frame, label in zip(frames[1:], labels[1:]):
         if len(frame) != len(frames[0]):
-            raise DataError(f"{where}: error: phases on different grids: {label} has "
+            raise DataError(f"{where}: error: {what} on different grids: {label} has "
                             f"{len(frame)} slices, {labels[0]} has {len(frames[0])}")
         off = np.linalg.norm(np.array([s.position for s in frame]) - reference, axis=1)
         if off.max() > tolerance:
             k = int(off.argmax())
-            raise DataError(f"{where}: error: phases on different grids: slice {k} of {label} "
+            raise DataError(f"{where}: error: {what} on different grids: slice {k} of {label} "
                             f"({frame[k].name}) is {off[k]:.3g} mm from slice {k} of "
                             f"{labels[0]} ({frames[0][k].name})")
 
@@ -1338,9 +1324,8 @@ def _raw_pixels(s: _Slice, out: np.ndarray | None = None) -> np.ndarray | None:
         length = struct.unpack("<I", head[8:12] if explicit else head[4:8])[0]
         if length == 0xFFFFFFFF:
             return None
-        if length < nbytes:  # (longer: the header's warning says so)
-            raise DataError(f"{s.path}: error: its Pixel Data holds {length} bytes, and its "
-                            f"{s.columns}x{s.rows} pixels need {nbytes}")
+        if length < nbytes:  # the header's check said so already, unless the file changed
+            return None
         # a plain read into the array: no copy, and the GIL is released while it runs
         buffer = memoryview(pixels).cast("B")  # type: ignore[arg-type]
         if os.preadv(fd, [buffer], offset + head_bytes) != nbytes:
@@ -1480,11 +1465,12 @@ def _assemble(images: list[_Image], where: Path, options: Options, kind: str,
         frames = [_sort_and_check([s for image in unit for s in image.slices],
                                   directions[:, 2], where) for unit in units]
         key = phases[0]["key"]
-        _check_phase_grids(frames, [p["label"] for p in phases], where)
+        _check_same_grid(frames, [p["label"] for p in phases], where, "phases")
     else:
         frames, key = _split_frames(slices, directions[:, 2], where)
         frames = [_sort_and_check(frame, directions[:, 2], where) for frame in frames]
-        _check_same_grid(frames, key, where)
+        _check_same_grid(frames, [_frame_label(key, f, n) for n, f in enumerate(frames)],
+                         where)
     first = frames[0][0]
     grid = (first.columns, first.rows, len(frames[0]))
     shape = (len(frames), *grid) if len(frames) > 1 else grid
@@ -1583,7 +1569,7 @@ def _structure_set_of(others: list[Path], folder: Path, roi: str) -> Path:
     """The RT Structure Set of a folder that holds `roi` (one of several may)."""
     from . import rtstruct
 
-    found = [f for f in others if _sop_class(f) == rtstruct.RT_STRUCTURE_SET_STORAGE]
+    found = [f for f in others if sop_class(f) == rtstruct.RT_STRUCTURE_SET_STORAGE]
     if not found:
         raise DataError(f"{folder}: error: roi={roi!r} needs an RT Structure Set, and this "
                         f"folder holds none")
@@ -1603,12 +1589,16 @@ def _structure_set_of(others: list[Path], folder: Path, roi: str) -> Path:
     return having[0]
 
 
-def _sop_class(path: Path) -> str:
+def sop_class(path: Path, force: bool = False) -> str:
+    """A DICOM file's SOPClassUID, '' where it has none or cannot be read: a probe, which
+    raises nothing and lets no pydicom warning through (the reader says what is wrong)."""
     import pydicom
 
     try:
-        ds = pydicom.dcmread(path, stop_before_pixels=True, specific_tags=["SOPClassUID"])
-        return str(ds.get("SOPClassUID", ""))
+        with _Caught():
+            ds = pydicom.dcmread(path, stop_before_pixels=True, specific_tags=["SOPClassUID"],
+                                 force=force)
+            return str(ds.get("SOPClassUID", "") or "")
     except _pydicom_errors():
         return ""
 
@@ -1695,17 +1685,12 @@ def _drawn_on(structures, images: list[_Image]) -> str:
 
 
 def _sop_name(path: Path, force: bool = False) -> str:
-    import pydicom
     from pydicom.uid import UID
 
-    try:
-        with _Caught():
-            ds = pydicom.dcmread(path, stop_before_pixels=True, specific_tags=["SOPClassUID"],
-                                 force=force)
-            name = UID(str(ds.SOPClassUID)).name
-    except _pydicom_errors():
+    found = sop_class(path, force)
+    if not found:
         return path.name
-    printable = "".join(c if c.isprintable() else "?" for c in name)
+    printable = "".join(c if c.isprintable() else "?" for c in UID(found).name)
     return f"{path.name}: {printable[:64]}{'...' if len(printable) > 64 else ''}"
 
 

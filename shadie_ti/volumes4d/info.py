@@ -12,22 +12,12 @@ from .registry import READERS, resolve_path
 
 
 def _is_structure_set(path: Path) -> bool:
-    from .dicom import has_preamble
+    from .dicom import has_preamble, sop_class
     from .rtstruct import RT_STRUCTURE_SET_STORAGE
 
     if not (has_preamble(path) or path.suffix.lower() == ".dcm"):
         return False
-    import warnings
-
-    import pydicom
-
-    try:  # a probe: pydicom's errors and warnings are the readers' to report
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            ds = pydicom.dcmread(path, stop_before_pixels=True, specific_tags=["SOPClassUID"])
-            return str(ds.get("SOPClassUID", "")) == RT_STRUCTURE_SET_STORAGE
-    except Exception:  # noqa: BLE001 - not a structure set: the readers say what it is
-        return False
+    return sop_class(path) == RT_STRUCTURE_SET_STORAGE
 
 
 def _segments(path: Path) -> dict[int, str]:
