@@ -277,11 +277,15 @@ def test_truncated_file(tmp_path):
     assert message.startswith(f"{paths[6]}: error: not a readable DICOM file, perhaps "
                               f"truncated (element (0002,")
     assert message.endswith("past the end of the file, 300 bytes)")
-    paths[6].write_bytes(data[:600])  # cut after the SOP class, inside SeriesInstanceUID
+    # cut inside SeriesInstanceUID; where it lies depends on the length of the UIDs before it
+    at = data.index(b"\x20\x00\x0e\x00UI")
+    length = int.from_bytes(data[at + 6:at + 8], "little")
+    cut = at + 8 + length - 2
+    paths[6].write_bytes(data[:cut])
     message = one_line_error(read_folder, tmp_path / "ct")
     assert message == (f"{paths[6]}: error: not a readable DICOM file, perhaps truncated "
-                       f"(element (0020,000E) at byte 574 says 28 bytes, past the end of the "
-                       f"file, 600 bytes)")
+                       f"(element (0020,000E) at byte {at} says {length} bytes, past the end "
+                       f"of the file, {cut} bytes)")
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")  # pydicom warns of values cut short
