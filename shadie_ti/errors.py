@@ -35,6 +35,10 @@ class RunError(ShadieError):
     """Running: a Taichi error at a shader line, no window, a failed cluster."""
 
 
+class ShaderRuntimeError(RunError):
+    """A shader that checked but could not be built or run: one line for the user."""
+
+
 class OutputError(ShadieError):
     """An output that cannot be made as asked."""
 

@@ -136,7 +136,7 @@ def shader_html(shader) -> str:
     def table(head, rows) -> str:
         return "<table>" + row(head, "th") + "".join(row(r) for r in rows) + "</table>"
 
-    kinds = {d["name"]: d["kind"] for d in shader.module.SHADIE["datasets"]}
+    kinds = {d.name: d.kind for d in shader.table.datasets}
     uploaded = shader.context.datasets if getattr(shader, "context", None) else {}
     data_rows = []
     for name, data in shader.datasets.items():

@@ -18,12 +18,13 @@ and Ctrl-C, SIGTERM or a viewer's next event wait at most for the piece in fligh
 4. pieces are runs of one row while a row costs more than the budget, and bands of whole
    rows after that, in row order.
 
-No Taichi here: `Shader.render_in_pieces` does the launching.
+No Taichi here: `launch_in_pieces` calls the launch it is given (`Shader.render_in_pieces`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 #: seconds of work in one launch of `Shader.render_in_pieces` (about what Ctrl-C waits)
@@ -95,3 +96,43 @@ def pieces(width: int, height: int, sizer: PieceSizer) -> Iterator[Piece]:
             row, col = rows[1], 0
         else:
             col = cols[1]
+
+
+class Stopped(Exception):
+    """`launch_in_pieces` (`Shader.render_in_pieces`) was asked to stop between two
+    pieces."""
+
+
+def launch_in_pieces(width: int, height: int, launch: Callable[[Piece], None],
+                     budget: float = PIECE_SECONDS,
+                     stop: Callable[[], bool] | None = None,
+                     restart: Callable[[], None] | None = None) -> None:
+    """Every pixel of a width x height image, by `launch((rows, cols))` over pieces
+    sized as the module says (the kernel already made ready): a piece of no pixels
+    gives the overhead, the centre blocks the floor (`restart()` is then called: the
+    centre's pixels count again with their pieces), then the pieces in row order.
+    `stop()` is asked between pieces; True raises `Stopped`."""
+    began = time.perf_counter()
+    launch(((0, 0), (0, 0)))  # a piece of no pixels
+    overhead = time.perf_counter() - began
+    floor = 0.0
+    for rows, cols in centre_blocks(width, height):
+        began = time.perf_counter()
+        launch((rows, cols))
+        spent = time.perf_counter() - began
+        floor = max(spent - overhead, 0.0) / ((rows[1] - rows[0]) * (cols[1] - cols[0]))
+        if spent >= PROBE_SECONDS:
+            break
+    if restart is not None:
+        restart()
+    sizer = PieceSizer(budget, overhead, floor)
+    done = 0
+    for piece in pieces(width, height, sizer):
+        if stop is not None and stop():
+            raise Stopped(f"stopped after {done} of {width * height} pixels")
+        began = time.perf_counter()
+        launch(piece)
+        (top, bottom), (left, right) = piece
+        count = (bottom - top) * (right - left)
+        sizer.record(time.perf_counter() - began, count)
+        done += count

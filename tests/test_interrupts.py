@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from shadie_ti.runtime import Stopped
+from shadie_ti.pieces import Stopped
 
 from .render_helpers import load_shader
 

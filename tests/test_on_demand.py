@@ -135,7 +135,7 @@ def test_prefetched_frames_make_the_next_render_upload_none(frames):
     for now, ahead in ((0.1, 0.6), (0.6, 1.1), (1.1, 2.9), (2.9, 0.2)):
         np.testing.assert_array_equal(roomy.render(16, 12, time=now).rgba,
                                       resident.render(16, 12, time=now).rgba)
-        shown = roomy._shown["ct"]  # the frames the render read
+        shown = roomy.binding.shown["ct"]  # the frames the render read
         assert len(shown) == 2 and shown <= set(data.in_slot)
         before = data.uploads
         assert roomy.prefetch(ahead) == data.uploads - before > 0

@@ -425,52 +425,52 @@ def test_set_data_remakes_prefilter_4d_and_table_data():
     shader.render(20, 16, yaw=20)
     count = shader.compile_count
     (old_lo, old_hi), (new_lo, new_hi) = (coefficient_range(d["vol"]) for d in (first, second))
-    reads_range = "vol" in shader.module.SHADIE["whole_ranges"]  # the module table says
-    assert reads_range == ("dataset_range" in Path(shader.module.__file__).read_text())
-    # the kernel compiles the coefficients' whole range in: a wider one rebuilds it
-    wider = reads_range and not (new_lo >= old_lo and new_hi <= old_hi)
-    assert shader.set_data("vol", second["vol"]) is wider
-    for name in ("lung", "tf"):
+    # the whole range of the coefficients is a uniform now: a wider one keeps the kernel
+    assert (new_lo, new_hi) != (old_lo, old_hi)
+    for name in ("vol", "lung", "tf"):
         assert shader.set_data(name, second[name]) is False
     fresh = shadie_ti.compile_source(source, datasets=second)
     for f in (0.0, 0.7, 1.5):
         np.testing.assert_array_equal(shader.render(20, 16, yaw=20, params={"f": f}).rgba,
                                       fresh.render(20, 16, yaw=20, params={"f": f}).rgba)
-    assert shader.compile_count == count + wider
+    assert shader.compile_count == count
 
 
-def test_set_data_recompiles_where_a_compiled_value_changes():
+def test_set_data_never_recompiles_for_another_outside_value_or_range():
+    """The outside value (the data's minimum) and the whole range a skip bound reads are
+    uniforms (`GpuDataset.constants`): new data with another minimum, a narrower or a
+    wider range keep the kernel, and render what a fresh load and NumPy give."""
     array = RNG.random((16, 16, 16)).astype(np.float32) + 1.0
     shader = shadie_ti.compile_source(MIP, datasets={"vol": array})
     shader.render(16, 16, view="z")
     count = shader.compile_count
-    # `outside` defaults to the data's minimum, and the kernel holds it as a constant
-    lower = array - 0.5
-    assert shader.set_data("vol", lower) is True
+    lower = array - 0.5  # another minimum: another outside value
+    assert shader.set_data("vol", lower) is False
     image = shader.render(16, 16, yaw=10, pitch=5).rgba
-    assert shader.compile_count == count + 1
     fresh = shadie_ti.compile_source(MIP, datasets={"vol": lower})
     np.testing.assert_array_equal(image, fresh.render(16, 16, yaw=10, pitch=5).rgba)
     np.testing.assert_array_equal(shader.render(16, 16, view="z").rgba[..., 0],
                                   lower.max(axis=2).T)
-    # a shader whose skipping reads the whole range: a wider range recompiles, a narrower not
+    assert shader.compile_count == count
+    # a shader whose skipping reads the whole range
     ranged = MIP.replace("m = max(m, nearest_query_3d(vol, P))",
                          "m = max(m, nearest_query_3d(vol, P) + linear_query_3d(vol, float3(t)))")
     shader = shadie_ti.compile_source(ranged, datasets={"vol": array})
-    assert shader.module.SHADIE["whole_ranges"] == ["vol"]
+    assert shader.table.whole_ranges == ("vol",)
     assert "dataset_range" in Path(shader.module.__file__).read_text()
     shader.render(16, 16, view="z")
     count = shader.compile_count
     narrower = np.clip(array, 1.2, 1.8)
     narrower[0, 0, 0] = array.min()
-    assert shader.set_data("vol", narrower) is False
     wider = array.copy()
     wider[3, 3, 3] = 5.0
-    assert shader.set_data("vol", wider) is True
-    image = shader.render(16, 16, view="z").rgba
-    assert shader.compile_count == count + 1
-    fresh = shadie_ti.compile_source(ranged, datasets={"vol": wider})
-    np.testing.assert_array_equal(image, fresh.render(16, 16, view="z").rgba)
+    for new in (narrower, wider):
+        assert shader.set_data("vol", new) is False
+        fresh = shadie_ti.compile_source(ranged, datasets={"vol": new})
+        for kwargs in ({"view": "z"}, {"yaw": 25, "pitch": -10}):
+            np.testing.assert_array_equal(shader.render(16, 16, **kwargs).rgba,
+                                          fresh.render(16, 16, **kwargs).rgba)
+    assert shader.compile_count == count
 
 
 def test_set_data_refuses_what_needs_a_new_shader(mip):
@@ -550,7 +550,7 @@ def test_compile_source_renders_as_the_same_file(tmp_path, monkeypatch):
                                           from_file.render(20, 16, **kwargs).rgba)
     assert from_folder.name == "mip.py" and from_folder.path.name == "mip.py"
     assert from_folder.path.read_text() == text  # a real file, for movies
-    assert from_cwd.dataset_overrides == {"vol": tmp_path / "vol.npy"}
+    assert from_cwd.data_paths == {"vol": tmp_path / "vol.npy"}
     with pytest.raises(ValueError, match="^mip.py has no parameter 'x'"):
         from_folder.render(4, 4, params={"x": 1})
 

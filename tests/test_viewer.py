@@ -260,12 +260,12 @@ def test_a_reload_compiles_once_and_uploads_nothing(own_viewer, folder):
     assert viewer.reload()
     new = viewer.shader
     assert new.compile_count == 1
-    assert new.context.datasets["vol"] is old.context.datasets["vol"]
+    assert new.context.datasets["vol"].target is old.context.datasets["vol"].target
     assert new.context.datasets["vol"].users == 1  # the old shader was closed
     got = run_until_done(viewer, Input(SIZE, now=3.0)).image
     assert new.compile_count == 1
     fresh = shadie_ti.load(folder / "view.py")  # its own arrays, from the file
-    assert fresh.context.datasets["vol"] is not new.context.datasets["vol"]
+    assert fresh.context.datasets["vol"].target is not new.context.datasets["vol"].target
     np.testing.assert_array_equal(got, fresh.render(*SIZE, **viewer.camera.render_kwargs())
                                   .rgba)
     kernel = next(iter(new.kernel._primal.compiled_kernels.values()))

@@ -89,12 +89,14 @@ def check(spec: MovieSpec) -> None:
                          f"not {spec.width}x{spec.height}", 2)
 
 
-def settings(spec: MovieSpec) -> dict:
-    """What makes the frames what they are (the work folder's settings.json)."""
+def settings(spec: MovieSpec, paths: dict[str, Path] | None = None) -> dict:
+    """What makes the frames what they are (the work folder's settings.json). `paths`:
+    the data files the shader read (`Shader.data_paths`), else found from `spec`."""
     from ..volumes4d.files import signature
 
     text = spec.shader.read_bytes()
-    data = {name: [str(path), repr(signature(path))] for name, path in data_paths(spec).items()}
+    paths = data_paths(spec) if paths is None else paths
+    data = {name: [str(path), repr(signature(path))] for name, path in paths.items()}
     fields = asdict(spec)
     fields.update(shader=str(spec.shader.resolve()), output=None, camera=spec.camera.describe(),
                   params={k: list(v) if isinstance(v, (tuple, list)) else v
@@ -104,9 +106,9 @@ def settings(spec: MovieSpec) -> dict:
             "data": data, "movie": fields}
 
 
-def prepare(spec: MovieSpec, resume: bool) -> list[int]:
+def prepare(spec: MovieSpec, resume: bool, paths: dict[str, Path] | None = None) -> list[int]:
     """Make or check the work folder; the frames still to render."""
-    work, wanted = spec.work, settings(spec)
+    work, wanted = spec.work, settings(spec, paths)
     recorded = work / SETTINGS
     if recorded.exists():
         if not resume:
@@ -198,13 +200,13 @@ def make_movie(spec: MovieSpec, *, resume: bool = False, shader=None, workers: i
                 shader = load(spec.shader, arch=spec.arch, datasets=spec.datasets,
                               skip=spec.skip, max_memory=spec.max_memory)
             shader.param_values(spec.params)  # a value the shader cannot take: now
-        missing = prepare(spec, resume)
+        missing = prepare(spec, resume, shader.data_paths if shader is not None else None)
         total, reused = spec.count, spec.count - len(missing)
         bar = _progress(total, reused, progress)
         rendered, failed = 0, {}
         with _Stop() as stop:
             if cluster is None:
-                from ..runtime import Stopped
+                from ..pieces import Stopped
 
                 for i in missing:
                     if stop.signum:
@@ -267,3 +269,37 @@ def assemble(spec: MovieSpec) -> list[Path]:
     write_with(spec.output, encode, spec.output.suffix)
     shutil.rmtree(spec.work)
     return [spec.output]
+
+
+def shader_movie(shader, output: str | Path | None = None, *, start: float = 0.0,
+                 duration: float = 4.0, fps: float = 10.0, width: int = 512,
+                 height: int = 512, yaw: float = 0.0, pitch: float = 0.0,
+                 distance: float | None = None, fov: float = 40.0, orbit: float = 0.0,
+                 path: str | Path | None = None, params: dict | None = None,
+                 exr: bool = False, resume: bool = False, progress: bool = False):
+    """`Shader.movie`: frame i at T = start + i / fps for round(duration * fps) frames,
+    the camera turning `orbit` degrees about the vertical over the movie (or following
+    the keyframes of the JSON file `path`, docs/movies.md).
+
+    With `output` (`.mp4`, `.gif`, or a folder for numbered PNG frames, EXR with
+    `exr=True`), the frames are written atomically into a work folder, the video
+    assembled last, and the files written are returned; `resume=True` finishes an
+    interrupted run. Without `output`, the frames are returned as float32 RGBA arrays.
+    """
+    from .camera_path import CameraPath, read_path
+
+    camera = CameraPath(yaw, pitch, distance, fov, orbit)
+    if path is not None:
+        camera = read_path(path, camera)
+    spec = MovieSpec(shader.path, Path(output) if output is not None else Path("frames"),
+                     start, duration, fps, width, height, camera, dict(params or {}),
+                     {k: str(v) for k, v in shader.binding.overrides.items()}, shader.arch,
+                     exr)
+    if output is None:
+        check(spec)
+        shader.param_values(spec.params)
+        return [render_frame(shader, spec, i) for i in range(spec.count)]
+    result = make_movie(spec, resume=resume, shader=shader, progress=progress)
+    if result.failed:
+        raise MovieError(f"frames {sorted(result.failed)} failed")
+    return result.outputs

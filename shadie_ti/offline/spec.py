@@ -80,6 +80,6 @@ def data_paths(spec: MovieSpec) -> dict[str, Path]:
 
 def render_frame(shader, spec: MovieSpec, i: int, stop=None) -> np.ndarray:
     """Frame i, in bounded pieces (`Shader.render_in_pieces`): `stop()` true between two
-    of them raises `runtime.Stopped`."""
+    of them raises `pieces.Stopped`."""
     return shader.render_in_pieces(spec.width, spec.height, **spec.camera_at(i),
                                    time=spec.time(i), params=spec.params, stop=stop).rgba

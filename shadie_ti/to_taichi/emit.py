@@ -39,14 +39,13 @@ from ..ast_types.types import FLOAT, INT, DataType, Scalar, Type, Vec
 from ..version import __version__
 from . import resident, skipping
 from .arguments import kernel_arrays
+from .module_table import FORMAT_VERSION, DatasetEntry, ModuleTable, ParamEntry
 from .rays import LoopFacts, RayFinder, RaySite, parse_query
 
 WHILE_CAP = 2**20
 #: `if _s_done == 0:` guards nested in a function before its body runs in a loop instead
 MAX_GUARDS = 16
 LINE_TAG = "shadie_line"
-#: 2: the kernels take the shader's arrays as arguments (arguments.py); 1 read fields
-FORMAT_VERSION = 2
 
 _ELEMENTWISE = {
     "abs": "ti.abs", "floor": "ti.floor", "ceil": "ti.ceil", "sqrt": "ti.sqrt", "exp": "ti.exp",
@@ -206,9 +205,8 @@ class _Emitter:
         functions.append(self.function("_s_shader", (), (), self.typed.body, self.typed.result))
         tables = {d.name: sorted(method for name, method in self.tables if name == d.name)
                   for d in m.datasets}
-        declarations = [{"name": d.name, "kind": d.kind, "path": d.path,
-                         "options": d.option_dict, "tables": tables[d.name]}
-                        for d in m.datasets]
+        declarations = tuple(DatasetEntry(d.name, d.kind, d.path, d.option_dict,
+                                          tuple(tables[d.name])) for d in m.datasets)
         #: the kernels' array parameters (arguments.py)
         self.arrays = [parameter for parameter, *_ in kernel_arrays(declarations)]
         known = resident.known_frames(self.typed)
@@ -218,22 +216,16 @@ class _Emitter:
                 function.args.args.insert(2, ast.arg("u_jitter"))
             for call in self.instance_calls:
                 call.args.insert(2, _name("u_jitter"))
-        table = {
-            "format": FORMAT_VERSION,
-            "compiler": f"shadie-ti {__version__}",
-            "result": str(self.typed.result),
-            "datasets": declarations,
-            "params": [{"name": p.name, "kind": p.kind, "type": str(p.type),
-                        "default": list(p.default) if isinstance(p.default, tuple) else p.default,
-                        "min": p.min, "max": p.max, "key": p.key,
-                        "field": self.slots[p.name].field, "slot": self.slots[p.name].slot}
-                       for p in m.params],
-            "skipping": sorted(self.skipping),
-            "whole_ranges": sorted(self.whole_ranges),
-            "time": self.reads_time,
-        }
-        if sites:  # the 4D frames `_s_probe` computes, per dataset: slots of ctx.wanted
-            table["frames_known"] = sites
+        table = ModuleTable(
+            format=FORMAT_VERSION, compiler=f"shadie-ti {__version__}",
+            result=str(self.typed.result), datasets=declarations,
+            params=tuple(ParamEntry(p.name, p.kind, str(p.type), p.default, p.min, p.max,
+                                    p.key, self.slots[p.name].field, self.slots[p.name].slot)
+                         for p in m.params),
+            skipping=tuple(sorted(self.skipping)),
+            whole_ranges=tuple(sorted(self.whole_ranges)), time=self.reads_time,
+            # the 4D frames `_s_probe` computes, per dataset: slots of ctx.wanted
+            frames_known=sites)
         build_body: list[ast.stmt] = [
             _assign("_u", _attr("_ctx.uniforms")),
             _assign("_i", _attr("_ctx.int_uniforms")),
@@ -241,11 +233,6 @@ class _Emitter:
         for d in m.datasets:
             build_body.append(_assign(f"_d_{d.name}", ast.Subscript(
                 _attr("_ctx.datasets"), _const(d.name), ast.Load())))
-            for method in tables[d.name]:
-                build_body.append(_assign(f"_t_{d.name}_{method}", ast.Subscript(
-                    _attr(f"_d_{d.name}.tables"), _const(method), ast.Load())))
-                build_body.append(_assign(f"_m_{d.name}_{method}",
-                                          _attr(f"_t_{d.name}_{method}.macro")))
         if self.count_samples:
             build_body.append(_assign("_s_counts", _attr("_ctx.counters")))
         build_body.append(_assign("_s_frames", _attr("_ctx.frames")))
@@ -266,7 +253,7 @@ class _Emitter:
             ast.Import([ast.alias("taichi", "ti")]),
             ast.ImportFrom("shadie_ti.to_taichi", [ast.alias("footer", "_sf"),
                                                    ast.alias("lib", "_sl")], 0),
-            _assign("SHADIE", _literal(table)),
+            _assign("SHADIE", _literal(table.to_dict())),
             build,
         ], [])
         ast.fix_missing_locations(tree)

@@ -1,9 +1,10 @@
 """The Taichi side of a shader's inputs: datasets as device arrays, and the uniforms.
 
 A `GpuDataset` holds a dataset's values as a device array, and the facts the query
-library reads at compile time (`grid_shape`, `frames`, `periodic`, `outside`,
-the scene-to-voxel matrix, the layout of the stored values): a kernel is built
-for its data, and new data means new arrays, which means a new kernel anyway.
+library reads at compile time (`grid_shape`, `frames`, `periodic`, the
+scene-to-voxel matrix, the layout of the stored values), and the ones it reads at run
+time (`constants`: the outside value, the whole range): new values of the same shape
+and placement are new arrays for the same kernel.
 `Context` is what a generated module's `build(ctx)` receives: datasets by name,
 the f32 and i32 uniforms (time and parameters) and the camera.
 Changing a parameter, the camera or the time writes these arrays; it never
@@ -54,6 +55,7 @@ from ..volumes4d.stream import (
 from . import lib
 from .arguments import FOOTPRINTS, MAX_KERNEL_ARRAYS, kernel_arrays, table_footprints
 from .footer import CAMERA_SIZE
+from .module_table import DatasetEntry
 
 #: Taichi indexes arrays with 32-bit integers
 MAX_ELEMENTS = 2**31 - 1
@@ -304,6 +306,11 @@ class GpuDataset:
         if non_finite or math.isnan(self.outside):
             lo = hi = np.nan
         self.range_all = (float(lo), float(hi))
+        #: the outside value and the whole range as the kernels read them (`lib.OUTSIDE`,
+        #: ...): an array, not constants compiled in, so new data keep the kernel
+        self.constants = self.arrays.filled(
+            self.arrays.scalar(ti.f32, 3),
+            np.array([self.outside, *self.range_all], np.float32))
         #: scene -> voxel coordinates, 3x4, as Python floats: a compile-time constant
         self.to_voxel = None if to_voxel is None else tuple(
             tuple(float(np.float32(v)) for v in row) for row in np.asarray(to_voxel))
@@ -311,14 +318,13 @@ class GpuDataset:
         self.to_padded = None if self.to_voxel is None else tuple(
             row[:3] + (float(np.float32(row[3] + lib.PAD)),) for row in self.to_voxel)
 
-    def take(self, other: GpuDataset) -> None:
-        """`other`'s arrays and facts in place of this one's own, which are freed
-        (`Shader.set_data`): the kernels built for this object read them from their next
-        launch."""
-        users, arrays = self.users, self.arrays
-        self.__dict__.update(other.__dict__)
-        self.users = users
-        arrays.destroy()
+    def compiled_facts(self) -> tuple:
+        """What a kernel compiles in of this dataset (its layout): another `GpuDataset`
+        with the same facts can stand in for it under the same kernel (`DatasetView`)."""
+        tables = tuple((t.bricks, t.macro.bricks) for t in self.tables_by_footprint)
+        return (self.grid_shape, self.frames, self.slots, self.periodic, self.to_padded,
+                getattr(self, "strides", None), getattr(self, "frame_stride", None),
+                self.values.dtype, self.values.n, tuple(self.tables), tables)
 
     def release(self) -> None:
         """A shader that used it is closed: the last one frees the arrays."""
@@ -545,14 +551,34 @@ def bspline_coefficients(values: np.ndarray, frames: int) -> np.ndarray:
     return to_storage(out, values.dtype)[0]  # beyond the type's range: +-inf, said by callers
 
 
+class DatasetView:
+    """A shader's handle on one dataset on the device: what its kernels compile against
+    (`_d_NAME` in a module's `build`), reading every attribute from the `GpuDataset` it
+    stands for now (`target`). Shaders alive share a `GpuDataset` (the viewer's reload)
+    through views of their own, and `Shader.set_data` points its view at new arrays
+    without touching another shader's or rebuilding a kernel: compiled kernels take the
+    arrays by position (`Context.arrays`), and the facts they compiled in are the same
+    (`GpuDataset.compiled_facts`)."""
+
+    __slots__ = ("target",)
+
+    def __init__(self, target: GpuDataset):
+        self.target = target
+
+    def __getattr__(self, name: str):
+        return getattr(self.target, name)
+
+
 class Context:
     """What a generated module's `build(ctx)` receives: the datasets by name, the uniforms,
     the camera and what a render reports back, each a `DeviceArray` (`arrays`)."""
 
     def __init__(self, datasets: dict[str, GpuDataset], float_slots: int, int_slots: int,
-                 fields: DeviceArrays, declarations: Sequence[dict] = (),
+                 fields: DeviceArrays, declarations: Sequence[DatasetEntry] = (),
                  wanted_count: int = 0):
-        self.datasets = datasets
+        #: the datasets by name, each through this shader's `DatasetView`
+        self.datasets: dict[str, DatasetView] = {name: DatasetView(data)
+                                                 for name, data in datasets.items()}
         self.uniforms = fields.scalar(ti.f32, max(float_slots, 1))
         self.int_uniforms = fields.scalar(ti.i32, max(int_slots, 1))
         self.camera = fields.scalar(ti.f32, CAMERA_SIZE)
@@ -581,6 +607,8 @@ class Context:
         data = self.datasets[name]
         if what == "values":
             return data.values
+        if what == "constants":
+            return data.constants
         if what == "slots":
             return data.slot_of
         table = data.tables_by_footprint[footprint]

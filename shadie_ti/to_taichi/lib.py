@@ -1,9 +1,10 @@
 """The query library: the Taichi functions generated shaders call (docs/rendering.md).
 
 Every query takes its dataset as a `ti.template()`: a `GpuDataset` (see
-`fields.py`) whose arrays and static facts (shape, padding, strides, frame
-count, outside value, periodicity, the scene-to-voxel matrix) are read at
-compile time, so the generated module stays the same for any data.
+`fields.py`) whose static facts (shape, padding, strides, frame count,
+periodicity, the scene-to-voxel matrix) are read at compile time, so the
+generated module stays the same for any data; its arrays (values, brick tables,
+and `constants`: the outside value and the whole range) are kernel arguments.
 Conventions, shared with the NumPy oracles of the tests:
 
 - Voxel coordinates have the voxel centres at the integers (cell-centred, as GPU
@@ -59,6 +60,9 @@ EDGE_TOLERANCE = 1e-3
 #: edge copies stored on every side of a volume (the cubic's and the central difference's
 #: taps reach 1.5 voxels beyond the box)
 PAD = 2
+#: the slots of a dataset's `constants` array (`fields.GpuDataset.constants`): uniforms, so
+#: new data (`Shader.set_data`) with another minimum or range keeps the kernel
+OUTSIDE, RANGE_LO, RANGE_HI = 0, 1, 2
 #: voxels along each side of a brick of the min/max tables (a power of two)
 BRICK_BITS = 3
 BRICK = 1 << BRICK_BITS
@@ -383,7 +387,7 @@ def _blend(vol: ti.template(), up, pair, method: ti.template(), gradient: ti.tem
 def ray_query(vol: ti.template(), up, inside, pair, method: ti.template()):
     """A query at padded voxel point `up` of a voxel ray; `inside` says the whole ray is
     in the box, so only other rays test the point."""
-    value = ti.cast(ti.static(vol.outside), ti.f32)
+    value = vol.constants[OUTSIDE]
     ok = inside
     if not ok:
         ok = inside_box(vol, up)
@@ -405,7 +409,7 @@ def ray_gradient(vol: ti.template(), up, inside, pair, method: ti.template()):
 
 @ti.func
 def ray_query_cut(vol: ti.template(), P, N, d, up, inside, pair, method: ti.template()):
-    value = ti.cast(ti.static(vol.outside), ti.f32)
+    value = vol.constants[OUTSIDE]
     if not cut_away(P, N, d):
         value = ray_query(vol, up, inside, pair, method)
     return value
@@ -596,12 +600,21 @@ def _one_brick_range(table: ti.template(), frame, lo, hi):
 
 
 @ti.func
-def chunk_range(vol: ti.template(), table: ti.template(), macro: ti.template(), level, u0, du,
-                inside, k0, k1, pair):
-    """Bounds on every value the query of the tables' footprint returns at samples
-    k0..k1-1 of a voxel ray: the range of `macro` (level 1) or `table` (level 0) over the
-    (macro) bricks between the chunk's two ends (each coordinate is monotone in k),
-    joined with the outside value unless both ends lie in the box."""
+def chunk_range(vol: ti.template(), method: ti.template(), level, u0, du, inside, k0, k1,
+                pair):
+    """Bounds on every value the query by `method` returns at samples k0..k1-1 of a voxel
+    ray (`_chunk_range`). Its brick table is found when the kernel compiles
+    (`vol.tables`), so new data of the same shape (`Shader.set_data`) keep the kernel."""
+    return _chunk_range(vol, vol.tables[method], vol.tables[method].macro, level, u0, du,
+                        inside, k0, k1, pair)
+
+
+@ti.func
+def _chunk_range(vol: ti.template(), table: ti.template(), macro: ti.template(), level, u0,
+                 du, inside, k0, k1, pair):
+    """The range of `macro` (level 1) or `table` (level 0) over the (macro) bricks
+    between the chunk's two ends (each coordinate is monotone in k), joined with the
+    outside value unless both ends lie in the box."""
     first = ray_point(u0, du, k0)
     last = ray_point(u0, du, k1 - 1)
     shift = BRICK_BITS + level * MACRO_BITS
@@ -634,7 +647,7 @@ def _level_table_range(table: ti.template(), macro: ti.template(), level, frame,
 @ti.func
 def with_outside(vol: ti.template(), r):
     """The interval r joined with the dataset's outside value (unknown when it is NaN)."""
-    return iv_hull(r, iv_point(ti.static(vol.outside)))
+    return iv_hull(r, iv_point(vol.constants[OUTSIDE]))
 
 
 @ti.func
@@ -642,7 +655,7 @@ def dataset_range(vol: ti.template()):
     """Bounds on every value any query of the dataset returns (outside value included):
     unknown where a value is not finite or may overflow an interpolation
     (`fields.GpuDataset.range_all`)."""
-    return vec2(ti.static(vol.range_all[0]), ti.static(vol.range_all[1]))
+    return vec2(vol.constants[RANGE_LO], vol.constants[RANGE_HI])
 
 
 # Interval arithmetic on vec2(lo, hi): every value v a sample computes there satisfies

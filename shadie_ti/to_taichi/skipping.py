@@ -117,7 +117,7 @@ def plan(emitter, loop: n.ForLinspace, facts: LoopFacts, rays: LoopRays,
     """The skip plan of `loop` (its chunk is samples `first`..`end`-1), or None.
     `result` is the expression returned right after the loop, if that is all that
     follows it. `level` names the loop's level variable: chunk bounds read the macro
-    tables (`_m_...`) where it is not 0 and the brick tables where it is, so the same
+    tables where it is not 0 and the brick tables where it is, so the same
     condition tests a macro brick first, then its bricks."""
     analysis = _Analysis(emitter, facts, rays, linspace, first, end, instances)
     analysis.level = level
@@ -491,13 +491,11 @@ class _Analysis:
                 ast.Call(ast.Attribute(ast.Attribute(ast.Name("ti", ast.Load()), "math",
                                                      ast.Load()), "vec3", ast.Load()),
                          [ast.Constant(0.0)], [])
-            table = ast.Name(f"_t_{data.id}_{method}", ast.Load())
             ends = [ast.Name(x, ast.Load()) for x in (ray.start, ray.step, ray.inside,
                                                      self.first, self.end)]
-            macro = ast.Name(f"_m_{data.id}_{method}", ast.Load())
-            bounds = self.temp(_lib("chunk_range", dataset, table, macro,
+            bounds = self.temp(_lib("chunk_range", dataset, ast.Constant(method),
                                     ast.Name(self.level, ast.Load()), *ends, pair))
-        else:  # the module table says so: `set_data` then rebuilds for a wider range
+        else:  # the module table lists the dataset ('whole_ranges'): a uniform of its own
             self.emitter.whole_ranges.add(data.id)
             bounds = self.temp(_lib("dataset_range", dataset))
         if what == "cut":
