@@ -13,12 +13,13 @@ from .version import __version__
 __all__ = ["__version__", "compile_source", "load", "volume"]
 
 
-def load(path, arch="cpu", datasets=None, skip=True, count_samples=False, max_memory=None):
+def load(path, arch="cpu", datasets=None, skip=True, count_samples=False, max_memory=None,
+         reuse=None):
     """Compile the shader at `path` and bind its datasets; see `shadie_ti.runtime.load`."""
     from .runtime import load as _load
 
     return _load(path, arch=arch, datasets=datasets, skip=skip, count_samples=count_samples,
-                 max_memory=max_memory)
+                 max_memory=max_memory, reuse=reuse)
 
 
 def compile_source(text, name="shader.py", arch="cpu", datasets=None, skip=True,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import re
 import weakref
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +22,9 @@ from .to_taichi.module_table import DatasetEntry, ModuleTable
 from .volumes4d import read_dataset
 from .volumes4d.dataset import Dataset, DataWarning, Options, grid_text
 from .volumes4d.placement import Scene, place
+
+#: `load(reuse=...)`: a dataset read before from this file with this declaration, or None
+Reuse = Callable[[Path, DatasetEntry], "Dataset | None"]
 
 
 class Binding:
@@ -200,13 +203,14 @@ class Binding:
 
 
 def read_declared(path: Path, table: ModuleTable, given: Mapping[str, object] | None,
-                  folder: Path, record_paths: bool = False
+                  folder: Path, record_paths: bool = False, reuse: Reuse | None = None
                   ) -> tuple[dict[str, Dataset], dict[str, Path], dict[str, Path]]:
     """Each declared dataset's header (the values stream in when a `Binding` is made):
     from `given[name]` where it names one (a path, relative to the caller's folder, or an
     object), else from the declared path relative to `folder`. With the paths read in
     place of the declared ones (all of them with `record_paths`), and every file read
-    (resolved: `Shader.data_paths`)."""
+    (resolved: `Shader.data_paths`). `reuse(file, entry)` may return a `Dataset` read
+    before from that file (resolved) in place of reading it again (the viewer's reload)."""
     from .volumes4d.registry import resolve_path
 
     given = dict(given or {})
@@ -227,8 +231,10 @@ def read_declared(path: Path, table: ModuleTable, given: Mapping[str, object] | 
             where = Path(value)
         else:
             where = folder / decl.path
-        loaded[decl.name] = read_dataset(where, decl.kind, decl.options, stream=True)
-        files[decl.name] = resolve_path(where)  # it was read: it resolves
+        files[decl.name] = resolve_path(where)
+        found = reuse(files[decl.name], decl) if reuse is not None else None
+        loaded[decl.name] = found if found is not None else read_dataset(
+            where, decl.kind, decl.options, stream=True)
         if decl.name in given or record_paths:
             paths[decl.name] = where
     return loaded, paths, files

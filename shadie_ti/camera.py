@@ -1,6 +1,8 @@
-"""The camera of every render (`Shader.render`'s keywords, the viewer's `ui.camera.Camera`,
-a movie's `offline.camera_path.CameraPath`): the orbit model and its defaults, the
-framing distance, and the camera values a kernel reads (docs/rendering.md).
+"""The camera of every render: one model, `Camera` (an orbit about the box centre, or an
+axis view), used by `Shader.render(camera=...)` (or its keywords, the same fields), the
+viewer (whose mouse drags are `Camera.orbit`, `zoom` and `panned`) and a movie's
+`offline.camera_path.CameraPath` (a `Camera` per frame); its defaults, the framing
+distance, and the camera values a kernel reads (docs/rendering.md).
 
 Imports NumPy only (the kernel's slot table, `to_taichi.footer`, when the values are
 made): the viewer's camera and camera paths import this without Taichi.
@@ -10,6 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -23,6 +26,54 @@ DEFAULT_DISTANCE = None
 DEFAULT_FOV = 40.0
 #: the share of the image's width or height (whichever binds) the box fills when framed
 FRAME_FILL = 0.9
+#: a drag across the whole window turns the orbit this many degrees (`Camera.orbit`)
+ORBIT_DEGREES = 180.0
+#: the pitch stays within +- this
+PITCH_LIMIT = 89.0
+#: a zoom by the whole window height brings the camera e^ZOOM_RATE times closer
+ZOOM_RATE = 2.0
+MIN_DISTANCE = 0.05
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Where a render looks from: yaw and pitch in degrees about the box centre (yaw 0,
+    pitch 0 looks along +y with +z up), `distance` from the centre (None: the box framed,
+    `framing_distance`), the vertical field of view, a `pan` of the centre across the
+    view (scene units, right and up), or an axis `view` ('x', '-z', ...) in place of
+    the orbit. `render_kwargs()` are `Shader.render`'s keywords of the same names."""
+
+    yaw: float = 0.0
+    pitch: float = 0.0
+    distance: float | None = DEFAULT_DISTANCE
+    fov: float = DEFAULT_FOV
+    pan: tuple[float, float] = (0.0, 0.0)
+    view: str | None = None
+
+    def render_kwargs(self) -> dict:
+        return {"yaw": self.yaw, "pitch": self.pitch, "distance": self.distance,
+                "fov": self.fov, "pan": self.pan, "view": self.view}
+
+    def orbit(self, dx: float, dy: float) -> Camera:
+        """Turned by a drag of (dx, dy) window fractions: right turns the volume right
+        (the camera goes left), up shows its underside; the pitch within the limit."""
+        pitch = self.pitch - dy * ORBIT_DEGREES
+        return replace(self, yaw=(self.yaw - dx * ORBIT_DEGREES) % 360.0,
+                       pitch=max(-PITCH_LIMIT, min(PITCH_LIMIT, pitch)))
+
+    def zoom(self, dy: float) -> Camera:
+        """Closer by e^(ZOOM_RATE * dy) (a framed camera needs its distance first)."""
+        assert self.distance is not None, "zoom a camera with a distance"
+        return replace(self, distance=max(MIN_DISTANCE,
+                                          self.distance * math.exp(-ZOOM_RATE * dy)))
+
+    def panned(self, dx: float, dy: float, aspect: float) -> Camera:
+        """Panned by a drag of (dx, dy) window fractions in a window of width/height
+        `aspect`: the point under the cursor stays under it."""
+        assert self.distance is not None, "pan a camera with a distance"
+        height = 2.0 * self.distance * math.tan(math.radians(self.fov) / 2.0)
+        return replace(self, pan=(self.pan[0] - dx * height * aspect,
+                                  self.pan[1] - dy * height))
 
 
 def framing_distance(box_lo, box_hi, width: int, height: int, fov: float = DEFAULT_FOV,

@@ -491,7 +491,9 @@ def check_command(files: list[str], *, as_json: bool = False, summary: bool = Fa
                         "diagnostics": []}
         reports.append(report)
         try:
-            compiled = compile(path, stop_after="infer")
+            # --json reports the module table too (what the kernels will take): the code
+            # generator runs, still without Taichi
+            compiled = compile(path, stop_after="emit" if as_json else "infer")
         except ShaderFileError as err:
             print(err, file=sys.stderr)
             report["diagnostics"].append({"code": "file", "severity": "error",
@@ -509,6 +511,8 @@ def check_command(files: list[str], *, as_json: bool = False, summary: bool = Fa
         report.update(ok=True, result=str(compiled.typed.result),
                       diagnostics=[d.to_json() for d in compiled.diagnostics],
                       **declarations_json(compiled.module))
+        if compiled.table is not None:
+            report["module"] = compiled.table.to_dict()
         if summary:
             print(summary_text(path, compiled.module, str(compiled.typed.result)))
     if as_json:

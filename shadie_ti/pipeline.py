@@ -12,9 +12,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .ast_types import CompileError, Diagnostic, Module, Sink, TypedModule, infer, parse
 from .errors import ShaderError
+
+if TYPE_CHECKING:
+    from .to_taichi.module_table import ModuleTable
 
 STAGES = ("parse", "infer", "emit")
 #: a shader is a short text file; reading stops here, so `/dev/zero` or a huge file given as
@@ -36,6 +40,8 @@ class Compiled:
     diagnostics: list[Diagnostic] = field(default_factory=list)
     #: the generated Taichi module's source, after `stop_after="emit"`
     generated: str | None = None
+    #: the module table it holds (`to_taichi.module_table.ModuleTable`), after "emit"
+    table: ModuleTable | None = None
 
     @property
     def warnings(self) -> list[Diagnostic]:
@@ -96,14 +102,14 @@ def compile(path: str | Path, *, source: str | None = None, stop_after: str = "i
     if sink.has_errors:
         raise CompileError(diagnostics, source)
     assert module is not None  # parse makes no module only for a file with errors
-    generated = None
+    generated = table = None
     if stop_after == "emit":
-        # imported here so that `check` loads no code generator
-        from .to_taichi import emit
+        # imported here so that a plain `check` loads no code generator
+        from .to_taichi.emit import emit_with_table
 
         assert typed is not None  # no error, so inference made the typed module
-        generated = emit(typed, skip=skip, count_samples=count_samples)
-    return Compiled(name, source, module, typed, diagnostics, generated)
+        generated, table = emit_with_table(typed, skip=skip, count_samples=count_samples)
+    return Compiled(name, source, module, typed, diagnostics, generated, table)
 
 
 def _warn_long_loops(typed, sink: Sink) -> None:

@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .binding import Binding, parse_size, read_declared
-from .camera import DEFAULT_DISTANCE, DEFAULT_FOV, camera_values, framing_distance
+from .binding import Binding, Reuse, parse_size, read_declared
+from .camera import DEFAULT_DISTANCE, DEFAULT_FOV, Camera, camera_values, framing_distance
 from .errors import ShaderRuntimeError
 from .frames import Frame
 from .params import Param, ParamValue, checked_value
@@ -170,7 +170,9 @@ class Shader:
         interrupted. The kernel is made ready first (compiled or loaded: `warm_up`), then
         the pieces are sized by what a pixel costs now (`pieces.launch_in_pieces`). The
         image equals `render`'s."""
-        image = self._begin(width, height, **kwargs)
+        camera = kwargs.pop("camera", None)
+        image = self._begin(width, height, **(camera.render_kwargs() if camera else {}),
+                            **kwargs)
         out = np.empty((height, width, 4), np.float32)
         self.warm_up()
         launch_in_pieces(width, height, lambda piece: self._launch_region(image, out, *piece),
@@ -184,16 +186,19 @@ class Shader:
                params: Mapping[str, object] | None = None,
                background: Sequence[float] = (0.0, 0.0, 0.0),
                rows: tuple[int, int] | None = None,
-               cols: tuple[int, int] | None = None) -> Frame:
+               cols: tuple[int, int] | None = None, camera: Camera | None = None) -> Frame:
         """Render one frame. Nothing here recompiles: it writes uniforms and launches.
 
-        Without a `distance`, the camera frames the box (`framing_distance`: 90 % of the
-        image at yaw 0, pitch 0, the same distance at every yaw and pitch).
+        The camera is the keywords yaw ... view, or a `camera.Camera` of the same fields
+        in their place (the viewer's, a movie path's frame). Without a `distance`, the
+        camera frames the box (`framing_distance`: 90 % of the image at yaw 0, pitch 0,
+        the same distance at every yaw and pitch).
         `rows=(top, bottom)` and `cols=(left, right)` render only that part of the
         width x height image (`rgba` of shape (bottom - top, right - left, 4)): the same
         pixels as the full image has there, for rendering a frame in pieces."""
-        image = self._begin(width, height, yaw=yaw, pitch=pitch, distance=distance, fov=fov,
-                            pan=pan, view=view, time=time, params=params,
+        if camera is None:
+            camera = Camera(yaw, pitch, distance, fov, (pan[0], pan[1]), view)
+        image = self._begin(width, height, **camera.render_kwargs(), time=time, params=params,
                             background=background)
         top, bottom = rows if rows is not None else (0, height)
         left, right = cols if cols is not None else (0, width)
@@ -339,7 +344,8 @@ class _Image:
 
 def load(path: str | Path, arch: str = "cpu",
          datasets: Mapping[str, object] | None = None, skip: bool = True,
-         count_samples: bool = False, max_memory: int | str | None = None) -> Shader:
+         count_samples: bool = False, max_memory: int | str | None = None,
+         reuse: Reuse | None = None) -> Shader:
     """Compile the shader at `path` (or import a `*.ti.py` module) and bind its data.
 
     `datasets` maps declared dataset names to what replaces the declared path: a path
@@ -353,7 +359,9 @@ def load(path: str | Path, arch: str = "cpu",
     `max_memory` (bytes, or '512M', '2G'; on CUDA the GPU's free memory by default) bounds
     the device memory of the datasets: 4D ones whose frames depend only on T and
     parameters then keep only the frames a render reads there (frames on demand,
-    docs/data.md). Raises
+    docs/data.md). `reuse(file, entry)` may give a `Dataset` read before from that file
+    (resolved) with that declaration (`module_table.DatasetEntry`), in place of reading
+    it again: the viewer's reload passes the datasets whose files have not changed. Raises
     `CompileError` (diagnostics), `DataError` or `ShaderRuntimeError`; a dataset value of
     no accepted type is a `ValueError`.
     """
@@ -374,7 +382,7 @@ def load(path: str | Path, arch: str = "cpu",
         assert compiled.generated is not None
         module_file = cached_module(compiled.generated, path.stem)
     return _bind(path, module_file, warnings, arch, datasets, path.parent, count_samples,
-                 max_memory=max_memory)
+                 max_memory=max_memory, reuse=reuse)
 
 
 def compile_source(text: str, name: str = "shader.py", arch: str = "cpu",
@@ -421,7 +429,8 @@ def _source_file(text: str, name: str) -> Path:
 
 def _bind(path: Path, module_file: Path, warnings: list, arch: str,
           datasets: Mapping[str, object] | None, folder: Path, count_samples: bool,
-          record_paths: bool = False, max_memory: int | str | None = None) -> Shader:
+          record_paths: bool = False, max_memory: int | str | None = None,
+          reuse: Reuse | None = None) -> Shader:
     """Import the generated module, check its table, read and place its datasets
     (declared paths relative to `folder`), build the Shader. `record_paths`: list every
     dataset file read in `data_paths`, not only the overridden ones (a shader without a
@@ -437,7 +446,7 @@ def _bind(path: Path, module_file: Path, warnings: list, arch: str,
         table = ModuleTable.read(module.SHADIE)
     except ModuleTableError as err:
         raise ShaderRuntimeError(f"{path}: error: {err}") from None
-    loaded, paths, files = read_declared(path, table, datasets, folder, record_paths)
+    loaded, paths, files = read_declared(path, table, datasets, folder, record_paths, reuse)
     scene = place(loaded)
     # the readers' warnings (what a file lacked and what was assumed), after the compiler's
     warnings = [*warnings, *(DataWarning(text) for data in loaded.values()

@@ -94,6 +94,16 @@ def test_json_lists_declarations_result_and_diagnostics(tmp_path):
     assert params["on"]["default"] is True
     [warning] = report["diagnostics"]
     assert warning["code"] == "param-range" and warning["line"] == 3 and warning["col"] == 7
+    # the module table the kernels will take: the one `load` checks (ModuleTable.read)
+    from shadie_ti.to_taichi.module_table import FORMAT_VERSION, ModuleTable
+
+    table = ModuleTable.read(report["module"])
+    assert table.format == FORMAT_VERSION and table.result == "float3" and table.time
+    assert [(d.name, d.kind, d.options) for d in table.datasets] == [
+        ("ct", "data4d", {"periodic": False, "outside": -1000}), ("tf", "data1d_rgba", {})]
+    assert [p.name for p in table.params] == ["thr", "n", "light", "on"]
+    assert {p.name: p.field for p in table.params} == {"thr": "_u", "n": "_i", "light": "_u",
+                                                        "on": "_i"}
 
 
 def test_json_of_a_failing_shader(shader_dir):

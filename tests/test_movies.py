@@ -62,7 +62,7 @@ def movie_shader(sample_data, tmp_path_factory):
 def expected(movie_shader):
     """Frame i as `Shader.render` makes it in this process: T = i / FPS, the orbit."""
     shader = shadie_ti.load(movie_shader)
-    frames = [shader.render(*SIZE, **CAMERA.at(i, COUNT, i / FPS), time=i / FPS).rgba
+    frames = [shader.render(*SIZE, camera=CAMERA.at(i, COUNT, i / FPS), time=i / FPS).rgba
               for i in range(COUNT)]
     shader.close()
     return np.stack(frames)
@@ -253,7 +253,7 @@ def test_killed_run_resumes_with_only_the_missing_frames(movie_shader, tmp_path,
     shader = shadie_ti.load(movie_shader)
     camera = CameraPath(yaw=-20, pitch=10, orbit=60)
     for i in (0, len(kept), 23):
-        want = rgb8(shader.render(48, 48, **camera.at(i, 24, i / FPS), time=i / FPS,
+        want = rgb8(shader.render(48, 48, camera=camera.at(i, 24, i / FPS), time=i / FPS,
                                   params={"step": 0.0004}).rgba)
         assert np.abs(video[i].astype(float) - want).mean() < 3.0, i
     shader.close()
@@ -313,7 +313,7 @@ def test_scheduler_cluster_survives_a_killed_worker(movie_shader, expected, tmp_
         assert process.returncode == 0, err
         assert REPORT.search(err).groups() == (str(count), "0")
         shader = shadie_ti.load(movie_shader)
-        want = [rgb8(shader.render(*SIZE, **CAMERA.at(i, count, i / FPS), time=i / FPS,
+        want = [rgb8(shader.render(*SIZE, camera=CAMERA.at(i, count, i / FPS), time=i / FPS,
                                       params={"step": 0.001}).rgba) for i in range(count)]
         shader.close()
         np.testing.assert_array_equal(read_folder(out), np.stack(want))
@@ -361,10 +361,10 @@ def test_camera_keyframes(tmp_path):
                                 {"time": 3, "yaw": 90, "distance": 4, "pan": [0.1, 0]}]))
     camera = read_path(path, CameraPath(pitch=5, distance=2.5))
     at = [camera.at(0, 1, t) for t in np.linspace(-1, 4, 501)]
-    yaw = np.array([c["yaw"] for c in at])
-    assert camera.at(0, 1, 0)["pitch"] == 5 and camera.at(0, 1, 1)["yaw"] == 90
-    assert camera.at(0, 1, 3)["distance"] == 4 and camera.at(0, 1, 3)["pan"] == (0.1, 0.0)
-    assert camera.at(0, 1, 9)["yaw"] == 90 and camera.at(0, 1, -5)["yaw"] == 0
+    yaw = np.array([c.yaw for c in at])
+    assert camera.at(0, 1, 0).pitch == 5 and camera.at(0, 1, 1).yaw == 90
+    assert camera.at(0, 1, 3).distance == 4 and camera.at(0, 1, 3).pan == (0.1, 0.0)
+    assert camera.at(0, 1, 9).yaw == 90 and camera.at(0, 1, -5).yaw == 0
     step = np.diff(yaw)
     assert np.abs(np.diff(step)).max() < 0.05  # smooth: no kink at the keyframes
     for bad, words in [("[]", "non-empty JSON list"), ('[{"yaw": 1}]', "\"time\""),
@@ -379,5 +379,5 @@ def test_camera_keyframes(tmp_path):
 
 def test_orbit_loops_without_a_repeated_frame():
     camera = CameraPath(yaw=10, orbit=360)
-    yaws = [camera.at(i, 12, 0.0)["yaw"] for i in range(12)]
+    yaws = [camera.at(i, 12, 0.0).yaw for i in range(12)]
     assert yaws[0] == 10 and yaws[-1] == pytest.approx(10 + 330)

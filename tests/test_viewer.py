@@ -249,6 +249,33 @@ def test_a_compile_error_keeps_the_last_shader_and_fixing_it_clears(own_viewer, 
     assert viewer.shader.params["thr"].default == 0.7
 
 
+def test_a_reload_runs_the_front_end_once_and_watches_the_files_read(own_viewer, folder,
+                                                                      monkeypatch):
+    """The reload finds the dataset files as the loader reads the declarations
+    (`load(reuse=...)`, `Shader.data_paths`): the front end runs once per reload, not a
+    second time to find the paths, and the watch list is the shader and its data."""
+    import shadie_ti.pipeline as pipeline
+    import shadie_ti.runtime as runtime
+
+    calls = []
+
+    def counted(real):
+        def compile(*args, **kwargs):
+            calls.append(args[0])
+            return real(*args, **kwargs)
+        return compile
+
+    monkeypatch.setattr(runtime, "compile_shader", counted(runtime.compile_shader))
+    monkeypatch.setattr(pipeline, "compile", counted(pipeline.compile))
+    viewer = own_viewer
+    (folder / "view.py").write_text(SHADER.replace("linspace(0.0, 1.0, 40)",
+                                                   "linspace(0.0, 1.0, 42)"))
+    assert viewer.reload()
+    assert len(calls) == 1
+    assert viewer._watched() == [viewer.path, *viewer.shader.data_paths.values()]
+    assert [p.name for p in viewer.shader.data_paths.values()] == ["vol.npy"]
+
+
 def test_a_reload_compiles_once_and_uploads_nothing(own_viewer, folder):
     """The edited shader takes the arrays of the one it replaces (same files: the same
     `Dataset`s), compiles one kernel, and closing the old shader leaves them to it."""

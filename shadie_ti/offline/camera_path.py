@@ -1,4 +1,4 @@
-"""Where the camera is at each moment of a movie (no Taichi).
+"""Where the camera is at each moment of a movie (no Taichi): a `camera.Camera` per frame.
 
 - An orbit: yaw goes from `yaw` through `orbit` degrees over the movie (frame i of n at
   yaw + orbit * i / n, so a 360-degree orbit loops without a repeated frame), at a
@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..camera import DEFAULT_DISTANCE, DEFAULT_FOV
+from ..camera import DEFAULT_DISTANCE, DEFAULT_FOV, Camera
 from ..errors import DataError
 
 KEYS = ("yaw", "pitch", "distance", "fov", "pan_x", "pan_y")
@@ -40,8 +40,8 @@ class CameraPath:
     orbit: float = 0.0
     keyframes: tuple[Keyframe, ...] = ()
 
-    def at(self, i: int, count: int, time: float) -> dict:
-        """The camera of frame i of `count`, shown at shader time `time` (render kwargs)."""
+    def at(self, i: int, count: int, time: float) -> Camera:
+        """The camera of frame i of `count`, shown at shader time `time`."""
         values: tuple[float | None, ...]
         if self.keyframes:
             values = _interpolate(self.keyframes, time)
@@ -49,8 +49,9 @@ class CameraPath:
             values = (self.yaw + self.orbit * i / max(count, 1), self.pitch, self.distance,
                       self.fov, 0.0, 0.0)
         yaw, pitch, distance, fov, pan_x, pan_y = values
-        return {"yaw": yaw, "pitch": pitch, "distance": distance, "fov": fov,
-                "pan": (pan_x, pan_y)}
+        assert yaw is not None and pitch is not None and fov is not None
+        assert pan_x is not None and pan_y is not None
+        return Camera(yaw, pitch, distance, fov, (pan_x, pan_y))
 
     def describe(self) -> dict:
         """What identifies the path, for a movie's settings."""

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..camera import Camera
 from .camera_path import CameraPath
 
 VIDEOS = (".mp4", ".gif")
@@ -39,7 +40,7 @@ class MovieSpec:
     def time(self, i: int) -> float:
         return self.start + i / self.fps
 
-    def camera_at(self, i: int) -> dict:
+    def camera_at(self, i: int) -> Camera:
         return self.camera.at(i, self.count, self.time(i))
 
     @property
@@ -81,5 +82,5 @@ def data_paths(spec: MovieSpec) -> dict[str, Path]:
 def render_frame(shader, spec: MovieSpec, i: int, stop=None) -> np.ndarray:
     """Frame i, in bounded pieces (`Shader.render_in_pieces`): `stop()` true between two
     of them raises `pieces.Stopped`."""
-    return shader.render_in_pieces(spec.width, spec.height, **spec.camera_at(i),
+    return shader.render_in_pieces(spec.width, spec.height, camera=spec.camera_at(i),
                                    time=spec.time(i), params=spec.params, stop=stop).rgba

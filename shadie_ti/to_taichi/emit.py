@@ -87,7 +87,16 @@ def emit(typed: n.TypedModule, skip: bool = True, count_samples: bool = False) -
     empty-space skipping (every sample is evaluated), for comparison; `count_samples`
     makes every linspace loop count the samples it evaluates and skips (into
     `ctx.counters`: slower, for tests and benchmarks)."""
-    return _Emitter(typed, skip, count_samples).module()
+    return emit_with_table(typed, skip, count_samples)[0]
+
+
+def emit_with_table(typed: n.TypedModule, skip: bool = True, count_samples: bool = False
+                    ) -> tuple[str, ModuleTable]:
+    """`emit`'s source and the module table it writes into it as `SHADIE`."""
+    emitter = _Emitter(typed, skip, count_samples)
+    text = emitter.module()
+    assert emitter.table is not None
+    return text, emitter.table
 
 
 # ---------------------------------------------------------------------- ast helpers
@@ -189,6 +198,8 @@ class _Emitter:
         self.instance_names = {key: f"_f{i}_{inst.name}"
                                for i, (key, inst) in enumerate(sorted(typed.instances.items()))}
         self.counter = 0
+        #: the module table, once `module()` made it
+        self.table: ModuleTable | None = None
 
     def fresh(self, stem: str) -> str:
         self.counter += 1
@@ -216,7 +227,7 @@ class _Emitter:
                 function.args.args.insert(2, ast.arg("u_jitter"))
             for call in self.instance_calls:
                 call.args.insert(2, _name("u_jitter"))
-        table = ModuleTable(
+        self.table = table = ModuleTable(
             format=FORMAT_VERSION, compiler=f"shadie-ti {__version__}",
             result=str(self.typed.result), datasets=declarations,
             params=tuple(ParamEntry(p.name, p.kind, str(p.type), p.default, p.min, p.max,

@@ -1,4 +1,5 @@
-"""The viewer's orbit camera and what mouse drags do to it (no Taichi, no window).
+"""What mouse drags do to the viewer's camera (no Taichi, no window); the camera itself is
+the one model of every render, `shadie_ti.camera.Camera`.
 
 Positions are window fractions in [0, 1] with y up, as GGUI reports the cursor.
 - Left-drag orbits about the box centre: across the whole window width turns the
@@ -14,41 +15,9 @@ Positions are window fractions in [0, 1] with y up, as GGUI reports the cursor.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, replace
+from ..camera import MIN_DISTANCE, ORBIT_DEGREES, PITCH_LIMIT, ZOOM_RATE, Camera
 
-from ..camera import DEFAULT_FOV
-
-ORBIT_DEGREES = 180.0
-PITCH_LIMIT = 89.0
-ZOOM_RATE = 2.0
-MIN_DISTANCE = 0.05
-
-
-@dataclass(frozen=True)
-class Camera:
-    yaw: float = 0.0
-    pitch: float = 0.0
-    distance: float = 2.0  # the viewer starts at the shader's framing distance
-    fov: float = DEFAULT_FOV
-    pan: tuple[float, float] = (0.0, 0.0)
-
-    def orbit(self, dx: float, dy: float) -> Camera:
-        pitch = self.pitch - dy * ORBIT_DEGREES
-        return replace(self, yaw=(self.yaw - dx * ORBIT_DEGREES) % 360.0,
-                       pitch=max(-PITCH_LIMIT, min(PITCH_LIMIT, pitch)))
-
-    def zoom(self, dy: float) -> Camera:
-        return replace(self, distance=max(MIN_DISTANCE, self.distance * math.exp(-ZOOM_RATE * dy)))
-
-    def panned(self, dx: float, dy: float, aspect: float) -> Camera:
-        """Pan by a drag of (dx, dy) window fractions in a window of width/height `aspect`."""
-        height = 2.0 * self.distance * math.tan(math.radians(self.fov) / 2.0)
-        return replace(self, pan=(self.pan[0] - dx * height * aspect, self.pan[1] - dy * height))
-
-    def render_kwargs(self) -> dict:
-        return {"yaw": self.yaw, "pitch": self.pitch, "distance": self.distance, "fov": self.fov,
-                "pan": self.pan}
+__all__ = ["MIN_DISTANCE", "ORBIT_DEGREES", "PITCH_LIMIT", "ZOOM_RATE", "Camera", "Drag"]
 
 
 class Drag:

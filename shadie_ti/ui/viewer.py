@@ -94,58 +94,33 @@ class Viewer:
 
     # ------------------------------------------------------------------ loading
 
-    def _declared(self):
-        """(name, kind, path, options) of each dataset, from the front end (cheap)."""
-        if self.path.name.endswith(".ti.py"):
-            return None
-        from ..pipeline import compile
-
-        return [(d.name, d.kind, d.path, d.option_dict) for d in compile(self.path).module.datasets]
-
-    def _data_path(self, name: str, path: str) -> Path:
-        from ..volumes4d.registry import resolve_path
-
-        where = Path(self.overrides[name]) if name in self.overrides else self.path.parent / path
-        try:
-            return resolve_path(where)
-        except Exception:  # noqa: BLE001 - the loader reports a missing file properly
-            return where
-
     def _load(self):
         """Compile and load the shader, reusing datasets whose files have not changed (and,
         while the shader they came from is alive, their arrays on the device: nothing is
         uploaded again), and make its kernel ready (`Shader.warm_up`: a Taichi error shows
-        here, not later)."""
+        here, not later). The loader names each file as it reads the declarations
+        (`load(reuse=...)`): the front end runs once."""
         import shadie_ti
 
-        datasets: dict[str, object] = dict(self.overrides)
-        declared = self._declared() or []
-        keys = {}
-        for name, kind, path, options in declared:
-            where = self._data_path(name, path)
-            key = (str(where), kind, repr(sorted(options.items())))
-            keys[name] = (key, signature(where))
+        seen: dict[str, tuple[tuple, tuple]] = {}
+
+        def reuse(where: Path, decl) -> object | None:
+            key = (str(where), decl.kind, repr(sorted(decl.options.items())))
+            seen[decl.name] = (key, signature(where))
             cached = self.cache.get(key)
-            if cached is not None and cached[0] == keys[name][1]:
-                datasets[name] = cached[1]
-        shader = shadie_ti.load(self.path, arch=self.arch, datasets=datasets,
-                                max_memory=self.max_memory)
-        for name, (key, sig) in keys.items():
+            return cached[1] if cached is not None and cached[0] == seen[decl.name][1] \
+                else None
+
+        shader = shadie_ti.load(self.path, arch=self.arch, datasets=dict(self.overrides),
+                                max_memory=self.max_memory, reuse=reuse)
+        for name, (key, sig) in seen.items():
             self.cache[key] = (sig, shader.datasets[name])
         shader.warm_up()
         return shader
 
     def _watched(self) -> list[Path]:
-        paths = [self.path]
-        for name, _, path, _ in self._declared_or_empty():
-            paths.append(self._data_path(name, path))
-        return paths
-
-    def _declared_or_empty(self):
-        try:
-            return self._declared() or []
-        except Exception:  # noqa: BLE001 - a broken file: watch it alone until it is fixed
-            return []
+        """The shader and the files its data came from (`Shader.data_paths`)."""
+        return [self.path, *self.shader.data_paths.values()]
 
     def reload(self) -> bool:
         """Load the shader again; on an error keep the last good one and show why."""
