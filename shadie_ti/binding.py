@@ -12,12 +12,13 @@ from __future__ import annotations
 import os
 import re
 import weakref
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from .errors import ShaderRuntimeError
+from .params import Param, ParamValue
 from .to_taichi.module_table import DatasetEntry, ModuleTable
 from .volumes4d import read_dataset
 from .volumes4d.dataset import Dataset, DataWarning, Options, grid_text
@@ -58,6 +59,8 @@ class Binding:
             largest = max(datasets, key=lambda name: datasets[name].values.nbytes)
             check_device_memory(largest, str(path), device_bytes(datasets, self.on_demand),
                                 arch)
+        self._float_values = np.zeros(max(float_slots, 1), np.float32)
+        self._int_values = np.zeros(max(int_slots, 1), np.int32)
         self._arrays: DeviceArrays | None = DeviceArrays()
         gpu = {}
         try:
@@ -156,6 +159,19 @@ class Binding:
 
             self.overrides[name] = Path(value)
             self.files[name] = resolve_path(Path(value))
+
+    def write_uniforms(self, time: float, values: Sequence[tuple[Param, ParamValue]]) -> None:
+        """T and each parameter's value (checked) into the uniform arrays, at the slots
+        the module table gives."""
+        self._float_values[0] = time
+        for p, value in values:
+            if p.field == "_u":
+                self._float_values[p.slot:p.slot + p.size] = value
+            else:  # the int uniforms hold int and bool parameters, never a vector
+                assert not isinstance(value, tuple)
+                self._int_values[p.slot] = int(value)
+        self.context.uniforms.from_numpy(self._float_values)
+        self.context.int_uniforms.from_numpy(self._int_values)
 
     # ------------------------------------------------------------ frames on demand
 

@@ -68,9 +68,7 @@ class Shader:
                           p.slot) for p in table.params}
         floats = 1 + sum(p.size for p in self.params.values() if p.field == "_u")
         ints = sum(1 for p in self.params.values() if p.field == "_i")
-        self._float_values = np.zeros(max(floats, 1), np.float32)
-        self._int_values = np.zeros(max(ints, 1), np.int32)
-        #: the data on the device (binding.py): datasets, scene, frames on demand
+        #: the data on the device (binding.py): datasets, scene, uniforms, frames on demand
         self.binding = Binding(path, table, datasets, scene, arch, max_memory, floats, ints)
         self.warnings = [*(warnings or []), *self.binding.warnings]
         self.context = self.binding.context
@@ -285,16 +283,7 @@ class Shader:
     def _write_uniforms(self, time: float, params: Mapping[str, object] | None) -> dict:
         """T and the parameters (checked, defaults filled in) into the uniform arrays."""
         values = self.param_values(params)
-        self._float_values[0] = time
-        for name, value in values.items():
-            p = self.params[name]
-            if p.field == "_u":
-                self._float_values[p.slot:p.slot + p.size] = value
-            else:  # the int uniforms hold int and bool parameters, never a vector
-                assert not isinstance(value, tuple)
-                self._int_values[p.slot] = int(value)
-        self.context.uniforms.from_numpy(self._float_values)
-        self.context.int_uniforms.from_numpy(self._int_values)
+        self.binding.write_uniforms(time, [(self.params[k], v) for k, v in values.items()])
         return values
 
     def _launch(self, out: np.ndarray) -> None:

@@ -64,6 +64,7 @@ from .types import (
     FLOAT3,
     FLOAT4,
     INT,
+    UNTYPED,
     DataType,
     Scalar,
     Type,
@@ -93,7 +94,7 @@ def infer(module: Module, sink: Sink) -> TypedModule:
 
 @dataclass
 class _Var:
-    type: Type | None  # None: its first assignment had an error
+    type: Type  # UNTYPED: its first assignment had an error
     line: int
     ref: str = "var"
 
@@ -173,7 +174,7 @@ class _Inferrer:
         self.check_uncalled_functions()
         typed_body = tuple(_cast_returns(body, result)) if result is not None else tuple(body)
         variables = tuple((n, v.type) for n, v in self.body.scope.vars.items()
-                          if v.type is not None)
+                          if v.type is not UNTYPED)
         return TypedModule(self.module, typed_body, result or FLOAT, dict(self.instances),
                            variables)
 
@@ -191,7 +192,7 @@ class _Inferrer:
             outer = self.body
             scope = _Scope(f"function '{fdef.name}'", fdef.span.line, None)
             for pname in fdef.params:
-                scope.vars[pname] = _Var(None, fdef.span.line, ref="arg")
+                scope.vars[pname] = _Var(UNTYPED, fdef.span.line, ref="arg")
             self.body = _Body(scope, function=fdef.name)
             self.stack.append(fdef.name)
             self.block(list(fdef.body))
@@ -303,7 +304,7 @@ class _Inferrer:
         if isinstance(stmt, Return):
             self.body.saw_return = True
             value = self.expr(stmt.value)
-            if value is None or value.type is None:
+            if value is None or value.type is UNTYPED:
                 return None
             self.body.returns.append((value.type, stmt.span))
             return Return(value, stmt.span)
@@ -357,15 +358,15 @@ class _Inferrer:
             value = self.expr(stmt.value)
             var = self.body.scope.lookup(target.id)
             if var is None:
-                vtype = value.type if value is not None else None
+                vtype = value.type if value is not None else UNTYPED
                 self.body.scope.vars[target.id] = _Var(vtype, stmt.span.line)
                 if value is None:
                     return None
                 return Assign(replace(target, type=vtype, ref="var"), value, stmt.span,
                               declares=True)
-            if value is None or var.type is None:
+            if value is None or var.type is UNTYPED:
                 return None
-            if not coerces(value.type, var.type):  # type: ignore[arg-type]
+            if not coerces(value.type, var.type):
                 self.report(m.ASSIGN_TYPE, stmt.span, name=target.id, got=value.type,
                                  want=_article(var.type), line=var.line,
                                  notes=_assign_hint(value.type, var.type))
@@ -374,9 +375,9 @@ class _Inferrer:
                           _cast(value, var.type), stmt.span)
         typed_target = self.component_target(target)
         value = self.expr(stmt.value)
-        if typed_target is None or value is None or typed_target.type is None:
+        if typed_target is None or value is None or typed_target.type is UNTYPED:
             return None
-        if not coerces(value.type, typed_target.type):  # type: ignore[arg-type]
+        if not coerces(value.type, typed_target.type):
             base = _target_name(target)
             var = self.body.scope.lookup(base.id)
             self.report(m.ASSIGN_TYPE, stmt.span, name=_target_text(target),
@@ -417,7 +418,7 @@ class _Inferrer:
             self.report(m.ASSIGN_TYPE, stmt.span, name=_target_text(target),
                              got=combined.type, want=_article(ttype),
                              line=var.line if var else stmt.span.line,
-                             notes=_assign_hint(combined.type, ttype))  # type: ignore[arg-type]
+                             notes=_assign_hint(combined.type, ttype))
             return None
         return AugAssign(typed_target, stmt.op, _cast(value, ttype), stmt.span)  # type: ignore[arg-type]
 
@@ -425,7 +426,7 @@ class _Inferrer:
 
     def condition(self, node: Expr) -> Expr | None:
         typed = self.expr(node)
-        if typed is None or typed.type is None:
+        if typed is None or typed.type is UNTYPED:
             return None
         if typed.type != BOOLEAN:
             self.report(m.CONDITION_TYPE, node.span, got=typed.type,
@@ -437,7 +438,7 @@ class _Inferrer:
         typed = self.expr(node)
         if typed is None:
             return None
-        if not coerces(typed.type, want):  # type: ignore[arg-type]
+        if not coerces(typed.type, want):
             self.report(m.ARG_TYPE, node.span, index=index, func=func, want=want,
                              got=typed.type, notes=_coerce_hint(typed.type, want))
             return None
@@ -466,7 +467,7 @@ class _Inferrer:
                                      notes=_condition_hint(node.operand, operand.type))
                     return None
                 return replace(node, operand=operand, type=BOOLEAN)
-            if not is_numeric(operand.type):  # type: ignore[arg-type]
+            if not is_numeric(operand.type):
                 self.report(m.NOT_NUMERIC, node.span, op=node.op, got=operand.type)
                 return None
             return replace(node, operand=operand, type=operand.type)
@@ -483,7 +484,7 @@ class _Inferrer:
             body, orelse = self.expr(node.body), self.expr(node.orelse)
             if test is None or body is None or orelse is None:
                 return None
-            rtype = join(body.type, orelse.type)  # type: ignore[arg-type]
+            rtype = join(body.type, orelse.type)
             if rtype is None or isinstance(rtype, DataType):
                 self.report(m.OPERAND_TYPE, node.span, op="a if c else b", left=body.type,
                                  right=orelse.type)
@@ -501,7 +502,7 @@ class _Inferrer:
     def name(self, node: Name, allow_data: bool) -> Expr | None:
         var = self.body.scope.lookup(node.id)
         if var is not None:
-            if var.type is None:
+            if var.type is UNTYPED:
                 return None
             return replace(node, type=var.type, ref=var.ref)
         if node.id in self.body.data_args:
@@ -541,7 +542,7 @@ class _Inferrer:
     def binop(self, node: BinOp) -> Expr | None:
         """Rule (1) of the operators: two comparable numbers, the result is the higher type."""
         left, right = node.left, node.right
-        if left.type is None or right.type is None:
+        if left.type is UNTYPED or right.type is UNTYPED:
             return None
         for operand in (left, right):
             if not is_numeric(_type_of(operand)):
@@ -565,15 +566,15 @@ class _Inferrer:
         if node.op in ("==", "!="):
             # (2) equality is an operator: comparable operands, one boolean result
             # (datasets never get here: `name` refuses them outside call arguments)
-            if not comparable(left.type, right.type):  # type: ignore[arg-type]
+            if not comparable(left.type, right.type):
                 self.report(m.OPERAND_TYPE, node.span, op=node.op, left=left.type,
-                                 right=right.type, notes=_operand_hint(left.type, right.type))  # type: ignore[arg-type]
+                                 right=right.type, notes=_operand_hint(left.type, right.type))
                 return None
-            common = join(left.type, right.type)  # type: ignore[arg-type]
+            common = join(left.type, right.type)
             return replace(node, left=_cast(left, common), right=_cast(right, common),
                            type=BOOLEAN)
         # (3) ordering is a function of two floats; ints coerce, nothing else does
-        if not (coerces(left.type, FLOAT) and coerces(right.type, FLOAT)):  # type: ignore[arg-type]
+        if not (coerces(left.type, FLOAT) and coerces(right.type, FLOAT)):
             self.report(m.VECTOR_ORDER, node.span, op=node.op, left=left.type,
                              right=right.type, notes=(
                                  "compare components (v.x < 1) or lengths (length(v) < 1)",))
@@ -636,7 +637,7 @@ class _Inferrer:
                 self.expr(arg, allow_data=True)
             return None
         args = [self.expr(a, allow_data=True) for a in node.args]
-        if any(a is None or a.type is None for a in args):
+        if any(a is None or a.type is UNTYPED for a in args):
             return None
         if name in self.functions:
             return self.user_call(node, self.functions[name], args)  # type: ignore[arg-type]
@@ -684,13 +685,14 @@ class _Inferrer:
             return None
         cast_args = []
         for i, (arg, (pname, want)) in enumerate(zip(args, builtin.params), 1):
-            assert want is not None and arg.type is not None
+            assert want is not None and arg.type is not UNTYPED
             if not coerces(arg.type, want):
                 self.report(m.ARG_TYPE, arg.span, index=i, func=builtin.name,
                                  want=f"{want} ({pname})", got=arg.type,
                                  notes=_coerce_hint(arg.type, want))
                 return None
             cast_args.append(_cast(arg, want))
+        assert builtin.result is not None  # a function of one signature has its result
         return replace(node, args=tuple(cast_args), type=builtin.result)
 
     def call_elementwise(self, node: Call, builtin: Builtin, args: list[Expr]) -> Expr | None:
@@ -699,7 +701,7 @@ class _Inferrer:
             return None
         common: Type | None = None
         for i, arg in enumerate(args, 1):
-            assert arg.type is not None
+            assert arg.type is not UNTYPED
             lifted = float_of(arg.type)
             if not (lifted == FLOAT or (isinstance(lifted, Vec) and lifted.elem == "float")):
                 self.report(m.ARG_TYPE, arg.span, index=i, func=builtin.name,
@@ -764,7 +766,7 @@ class _Inferrer:
             f"[{p}={d}]" for p, d in bound)
         if key not in self.instance_results:
             self.calls.append(f"{key} called on line {node.span.line}")
-            self.instance_results[key] = self.instantiate(key, fdef, types, bound)  # type: ignore[arg-type]
+            self.instance_results[key] = self.instantiate(key, fdef, types, bound)
             self.calls.pop()
         result = self.instance_results[key]
         if result is None:
@@ -809,7 +811,7 @@ class _Inferrer:
 
 def _type_of(expr: Expr) -> Type:
     """The type of an expression inference has typed (every typed expression has one)."""
-    assert expr.type is not None, expr
+    assert expr.type is not UNTYPED, expr
     return expr.type
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .types import Type
+from .types import UNTYPED, Type
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,14 +34,14 @@ class Span:
 class Const:
     value: bool | int | float
     span: Span
-    type: Type | None = None
+    type: Type = UNTYPED
 
 
 @dataclass(frozen=True, slots=True)
 class Name:
     id: str
     span: Span
-    type: Type | None = None
+    type: Type = UNTYPED
     #: what the name refers to once inferred: 'var', 'arg', 'param', 'data', 'predefined'
     ref: str | None = None
 
@@ -54,7 +54,7 @@ class BinOp:
     left: Expr
     right: Expr
     span: Span
-    type: Type | None = None
+    type: Type = UNTYPED
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,7 +62,7 @@ class UnaryOp:
     op: str  # '-', '+', 'not'
     operand: Expr
     span: Span
-    type: Type | None = None
+    type: Type = UNTYPED
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,7 +70,7 @@ class BoolOp:
     op: str  # 'and', 'or'
     values: tuple[Expr, ...]
     span: Span
-    type: Type | None = None
+    type: Type = UNTYPED
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,7 +81,7 @@ class Compare:
     left: Expr
     right: Expr
     span: Span
-    type: Type | None = None
+    type: Type = UNTYPED
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,7 +90,7 @@ class IfExp:
     body: Expr
     orelse: Expr
     span: Span
-    type: Type | None = None
+    type: Type = UNTYPED
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,7 +101,7 @@ class Call:
     args: tuple[Expr, ...]
     span: Span
     func_span: Span
-    type: Type | None = None
+    type: Type = UNTYPED
     #: for user functions, the key of the inferred instance in `TypedModule.instances`
     instance: str | None = None
 
@@ -111,7 +111,7 @@ class Swizzle:
     value: Expr
     components: str  # as written: 'xyz', 'rgb', 'x'
     span: Span
-    type: Type | None = None
+    type: Type = UNTYPED
 
     @property
     def indices(self) -> tuple[int, ...]:
@@ -123,7 +123,7 @@ class Index:
     value: Expr
     index: int
     span: Span
-    type: Type | None = None
+    type: Type = UNTYPED
 
 
 @dataclass(frozen=True, slots=True)
@@ -262,7 +262,7 @@ class ParamDecl:
     max: float | int | None
     key: str | None
     span: Span
-    type: Type | None = None
+    type: Type = UNTYPED
 
 
 @dataclass(frozen=True, slots=True)

@@ -775,7 +775,7 @@ class _Converter:
         if isinstance(node, (ast.Attribute, ast.Subscript)) and isinstance(node.value, ast.Name):
             target = self.expr(node)
             assert target is None or isinstance(target, (Swizzle, Index))
-            return target  # type: ignore[return-value]
+            return target
         if isinstance(node, (ast.Tuple, ast.List)):
             self.unsupported(node, "assigning to several names at once",
                              notes=("write one assignment per line",))

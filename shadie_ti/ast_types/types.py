@@ -58,7 +58,19 @@ class DataType:
         return self.name
 
 
-Type = Scalar | Vec | DataType
+@dataclass(frozen=True, slots=True)
+class Untyped:
+    """The type of an expression before inference types it (what the parser makes), and
+    of a variable whose first assignment had an error (reported already): a type of no
+    value, which coerces to nothing and joins with nothing, so no check passes on it."""
+
+    def __str__(self) -> str:
+        return "untyped"
+
+
+Type = Scalar | Vec | DataType | Untyped
+
+UNTYPED = Untyped()
 
 BOOLEAN = Scalar("boolean")
 INT = Scalar("int")

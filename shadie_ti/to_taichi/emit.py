@@ -35,7 +35,7 @@ from typing import TypeVar
 
 from ..ast_types import nodes as n
 from ..ast_types.builtins import BUILTINS
-from ..ast_types.types import FLOAT, INT, DataType, Scalar, Type, Vec
+from ..ast_types.types import FLOAT, INT, UNTYPED, DataType, Scalar, Type, Vec
 from ..version import __version__
 from . import resident, skipping
 from .arguments import kernel_arrays
@@ -603,17 +603,17 @@ class _Emitter:
         if isinstance(e, n.Name):
             return self.name(e)
         if isinstance(e, n.Cast):
-            assert e.value.type is not None
+            assert e.value.type is not UNTYPED
             return self.cast_value(self.expr(e.value), e.value.type, e.type)
         if isinstance(e, n.BinOp):
             left, right = self.expr(e.left), self.expr(e.right)
             if e.op in ("min", "max"):
                 return _call(f"ti.{e.op}", left, right)
-            is_int = e.type is not None and _element_name(e.type) == "int"
+            is_int = e.type is not UNTYPED and _element_name(e.type) == "int"
             if e.op in ("/", "//", "%", "pow", "**") and _python_constant(left):
                 # Taichi folds operations on Python numbers in Python, where 0.0 / 0.0 raises:
                 # make the left side a Taichi value, so IEEE arithmetic applies (NaN, inf)
-                assert e.left.type is not None
+                assert e.left.type is not UNTYPED
                 left = _call("ti.cast", left, _attr(_ti_type(e.left.type)))
             if e.op in ("pow", "**"):
                 return _call("_sl.int_pow" if is_int else "ti.pow", left, right)
@@ -694,10 +694,10 @@ class _Emitter:
         if kind == "elementwise":
             return _call(_ELEMENTWISE[e.func], *args)
         if kind == "constructor":
-            assert e.type is not None
+            assert e.type is not UNTYPED
             if isinstance(e.type, Scalar):  # float(x), int(x)
                 [arg] = e.args
-                assert arg.type is not None
+                assert arg.type is not UNTYPED
                 return self.cast_value(args[0], arg.type, e.type, copy=True)
             assert isinstance(e.type, Vec)
             if len(e.args) == 1 and e.args[0].type == e.type:

@@ -33,7 +33,8 @@ from dataclasses import dataclass, field
 
 from ..ast_types import nodes as n
 from ..ast_types.nodes import walk_expr, walk_statements
-from ..ast_types.types import Scalar, Vec
+from ..ast_types.types import UNTYPED, Scalar, Vec
+from .emitter import Emitter
 
 
 @dataclass
@@ -120,7 +121,7 @@ def parse_query(func: str) -> tuple[str, str, bool] | None:
 class RayFinder:
     """Steps 2-4 for one loop; `emitter` translates invariant expressions (emit.py)."""
 
-    def __init__(self, emitter, facts: LoopFacts, start: str, step: str, count: str):
+    def __init__(self, emitter: Emitter, facts: LoopFacts, start: str, step: str, count: str):
         self.emitter = emitter
         self.facts = facts
         self.start, self.step, self.count = start, step, count
@@ -211,7 +212,7 @@ class RayFinder:
             return Affine(_neg(inner.base), _neg(inner.slope) if inner.slope else None)
         if isinstance(e, n.Cast):
             inner = self.affine(e.value)
-            if inner is None or e.value.type is None:
+            if inner is None or e.value.type is UNTYPED:
                 return None
             cast = self.emitter.cast_value
             return Affine(cast(inner.base, e.value.type, e.type),

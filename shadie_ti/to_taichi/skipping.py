@@ -57,6 +57,7 @@ from dataclasses import dataclass, field
 from ..ast_types import nodes as n
 from ..ast_types.nodes import walk_expr, walk_statements
 from ..ast_types.types import BOOLEAN, FLOAT, INT
+from .emitter import Emitter
 from .rays import (
     LoopFacts,
     LoopRays,
@@ -110,7 +111,7 @@ class _Scope:
         return _Scope(self.values + ((name, value),), self.function)
 
 
-def plan(emitter, loop: n.ForLinspace, facts: LoopFacts, rays: LoopRays,
+def plan(emitter: Emitter, loop: n.ForLinspace, facts: LoopFacts, rays: LoopRays,
          linspace: tuple[str, str, str, str], first: str, end: str,
          instances: dict[str, n.FunctionInstance], result: n.Expr | None = None,
          level: str = "_s_level") -> SkipPlan | None:
@@ -220,7 +221,7 @@ def _statement_exprs_shallow(stmt: n.Stmt) -> list[n.Expr]:
     return []
 
 
-def _only_effect(emitter, loop, facts, rays, linspace, first, end, instances,
+def _only_effect(emitter: Emitter, loop, facts, rays, linspace, first, end, instances,
                  saturating) -> bool:
     """Every path through the body changes nothing but m's reductions."""
     probe = _Analysis(emitter, facts, rays, linspace, first, end, instances)
@@ -239,7 +240,7 @@ def _and(a: Cond, b: Cond) -> Cond:
         return b
     if b is True:
         return a
-    return ast.BoolOp(ast.And(), [a, b])  # type: ignore[list-item]
+    return ast.BoolOp(ast.And(), [a, b])
 
 
 def _or(a: Cond, b: Cond) -> Cond:
@@ -249,7 +250,7 @@ def _or(a: Cond, b: Cond) -> Cond:
         return b
     if b is False:
         return a
-    return ast.BoolOp(ast.Or(), [a, b])  # type: ignore[list-item]
+    return ast.BoolOp(ast.Or(), [a, b])
 
 
 def _not(a: Cond) -> Cond:
@@ -269,7 +270,7 @@ def _compare(left: ast.expr, op: ast.cmpop, right: ast.expr) -> ast.expr:
 
 
 class _Analysis:
-    def __init__(self, emitter, facts: LoopFacts, rays: LoopRays,
+    def __init__(self, emitter: Emitter, facts: LoopFacts, rays: LoopRays,
                  linspace: tuple[str, str, str, str], first: str, end: str,
                  instances: dict[str, n.FunctionInstance]):
         self.emitter = emitter
@@ -528,7 +529,7 @@ class _Analysis:
             return value, ast.UnaryOp(ast.Not(), value)
         if isinstance(e, n.Name):
             known = self.name(e, scope)
-            return known if isinstance(known, tuple) else None  # type: ignore[return-value]
+            return known if isinstance(known, tuple) else None
         if isinstance(e, n.UnaryOp) and e.op == "not":
             inner = self.condition(e.operand, scope)
             return None if inner is None else (inner[1], inner[0])

@@ -54,7 +54,7 @@ def run_legacy(viewer: Viewer, title: str, size: tuple[int, int], frames: int | 
                     widgets[control.label] = slider.value
             if zoom:
                 viewer.camera = viewer.camera.zoom(zoom)
-            inp = Input(size=size, cursor=tuple(gui.get_cursor_pos()),  # type: ignore[arg-type]
+            inp = Input(size=size, cursor=tuple(gui.get_cursor_pos()),
                         held=frozenset(held), keys=tuple(keys), now=now(), widgets=widgets)
             shown = viewer.step(inp)
             for control in viewer.values.controls:  # keys and arrows move the sliders too

@@ -1643,7 +1643,7 @@ def _read_roi(structure_path: Path, images: list[_Image], folder: Path, options:
                 "frame_of_reference_uid": structures.frame_of_reference}
     if not options.mask:  # beyond the grid is outside the ROI: the largest distance
         metadata["outside"] = "maximum"
-    return Dataset(values=values, dims=3, spacing=spacing, affine=affine,  # type: ignore[arg-type]
+    return Dataset(values=values, dims=3, spacing=spacing, affine=affine,
                    units=units, source=source, metadata=metadata), np.dtype(np.float32)
 
 
