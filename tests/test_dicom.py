@@ -22,7 +22,7 @@ from pydicom.uid import (
     generate_uid,
 )
 
-from shadie_ti.volumes4d import dicom, dicom_header
+from shadie_ti.volumes4d import dicom, dicom_header, dicom_pixels, dicom_slices
 from shadie_ti.volumes4d.dataset import DataError, Options
 from shadie_ti.volumes4d.dicom import DicomFileReader, DicomSeriesReader
 from shadie_ti.volumes4d.readers import NpyReader
@@ -377,7 +377,7 @@ def test_memory_is_checked_before_reading_pixels(tmp_path, monkeypatch):
     def no_pixels(*args):
         raise AssertionError("pixel data read before the memory check")
 
-    monkeypatch.setattr(dicom, "_pixel_array", no_pixels)
+    monkeypatch.setattr(dicom_pixels, "_pixel_array", no_pixels)
     monkeypatch.setattr("shadie_ti.volumes4d.dataset.available_memory", lambda: 1000)
     message = one_line_error(read_folder, tmp_path / "ct")
     assert message.startswith(f"{tmp_path / 'ct'}: error: 16x12x10 as float32 needs about ")
@@ -673,10 +673,10 @@ def assert_agrees_with_pydicom(path: Path) -> None:
 
 
 def images_both_ways(path: Path, monkeypatch) -> tuple:
-    fast = dicom._read_header(path)
+    fast = dicom_slices.read_image_header(path)
     with monkeypatch.context() as patch:
-        patch.setattr(dicom, "read_fast_header", lambda path: None)
-        slow = dicom._read_header(path)
+        patch.setattr(dicom_slices, "read_fast_header", lambda path: None)
+        slow = dicom_slices.read_image_header(path)
     return fast, slow
 
 
@@ -697,7 +697,7 @@ def assert_same_image(fast, slow) -> None:
 def test_fast_header_agrees_with_pydicom(tmp_path, implicit, monkeypatch):
     """The writer of `shadie sample-data` (a 4D phase: temporal tags) and the tests' own
     series, explicit and implicit VR: every kept value, the pixel offset, and the image
-    `_interpret_header` makes of it are pydicom's."""
+    `dicom_slices.interpret_header` makes of it are pydicom's."""
     from pydicom.uid import ImplicitVRLittleEndian
 
     from shadie_ti.volumes4d.writers import uid, write_dicom_series
@@ -757,10 +757,10 @@ def test_fast_header_leaves_other_files_to_pydicom(name, monkeypatch):
     path = Path(get_testdata_file(name))
     assert dicom_header.read_header(path) is None
     calls = []
-    monkeypatch.setattr(dicom, "read_fast_header",
+    monkeypatch.setattr(dicom_slices, "read_fast_header",
                         lambda p: calls.append(p) or dicom_header.read_header(p))
     try:
-        dicom._read_header(path)
+        dicom_slices.read_image_header(path)
     except DataError:
         pass
     assert calls == [path]
@@ -821,7 +821,7 @@ def test_series_streams_into_the_field_as_pydicom_reads_it(tmp_path, monkeypatch
     from shadie_ti.volumes4d.stream import Slices, stream_into
 
     init_taichi("cpu")
-    monkeypatch.setattr(dicom, "BLOCK_SHARE", share)
+    monkeypatch.setattr(dicom_pixels, "BLOCK_SHARE", share)
     shape = (19, 7, 10)  # 19 columns: two whole tiles of lib.TURN and a part
     if dtype == "int16":  # whole numbers: slopes of 1, whole intercepts
         slopes, intercepts = np.ones(10), np.where(np.arange(10) % 3, -1024.0, -1000.0)

@@ -11,7 +11,7 @@ Steps of `read_header(path)`:
 4. convert the kept values as pydicom converts them, strictly: numbers of the exact
    form and multiplicity DICOM allows, printable ASCII text without backslashes.
 
-It returns a `Header` that `dicom._interpret_header` reads as it reads a pydicom
+It returns a `Header` that `dicom_slices.interpret_header` reads as it reads a pydicom
 dataset (`get`, `in`, attributes, `file_meta`), or None for anything it does not read
 exactly as pydicom does: another transfer syntax, an RT Dose, a multi-frame or enhanced
 image, a tag out of order, a value of another VR or form, a missing tag, a file cut

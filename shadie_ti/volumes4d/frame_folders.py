@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .dataset import DataError, Dataset, Options, check_memory, progress, warnings_of
-from .dicom import has_preamble
+from .dicom_slices import has_preamble
 from .phases import Phase, natural_key, order
 from .readers import Reader
 from .stream import FrameSource, array_source, read_whole

@@ -12,7 +12,7 @@ from .registry import READERS, resolve_path
 
 
 def _is_structure_set(path: Path) -> bool:
-    from .dicom import has_preamble, sop_class
+    from .dicom_slices import has_preamble, sop_class
     from .rtstruct import RT_STRUCTURE_SET_STORAGE
 
     if not (has_preamble(path) or path.suffix.lower() == ".dcm"):
@@ -22,7 +22,7 @@ def _is_structure_set(path: Path) -> bool:
 
 def _segments(path: Path) -> dict[int, str]:
     """A DICOM SEG file's segments (number -> label); {} for any other file."""
-    from .dicom import SEGMENTATION_STORAGE, has_preamble
+    from .dicom_slices import SEGMENTATION_STORAGE, has_preamble
 
     if not (has_preamble(path) or path.suffix.lower() == ".dcm"):
         return {}
