@@ -34,8 +34,8 @@ How sampling is made cheap (docs/compiled.md, "Lean sampling"):
 - Padded coordinates of points in the box are positive, so `int()` (truncation) is
   the floor.
 
-The chunk functions (`chunk_end`, `chunk_range`) and the `iv_*` interval helpers
-serve empty-space skipping (`to_taichi/skipping.py`): the range of values a query
+The chunk functions (`chunk_end`, `chunk_range`) and the `iv_*` interval helpers (from
+`intervals.py`, called through this module) serve empty-space skipping (`to_taichi/skipping.py`): the range of values a query
 can return over a run of samples, from each dataset's table of per-brick minima and
 maxima, and interval arithmetic over it, evaluated in the same f32 operations as
 the samples themselves, so a bound holds for the values the samples compute.
@@ -48,6 +48,31 @@ This module imports Taichi and nothing of the compiler. It must not use
 import taichi as ti
 
 from .frontend_speedups import install
+from .intervals import (  # noqa: F401 - the generated code calls them as lib.iv_*
+    iv_abs,
+    iv_add,
+    iv_after_max,
+    iv_after_min,
+    iv_at_least,
+    iv_at_most,
+    iv_ceil,
+    iv_checked,
+    iv_clamp,
+    iv_div,
+    iv_floor,
+    iv_hull,
+    iv_max,
+    iv_min,
+    iv_mul,
+    iv_neg,
+    iv_point,
+    iv_select,
+    iv_sqrt,
+    iv_sub,
+    iv_unknown,
+    not_negative_zero,
+    not_positive_zero,
+)
 
 install()  # before the definitions below: `kernel_impl._inside_class` is asked by each
 
@@ -656,170 +681,6 @@ def dataset_range(vol: ti.template()):
     unknown where a value is not finite or may overflow an interpolation
     (`fields.GpuDataset.range_all`)."""
     return vec2(vol.constants[RANGE_LO], vol.constants[RANGE_HI])
-
-
-# Interval arithmetic on vec2(lo, hi): every value v a sample computes there satisfies
-# lo <= v <= hi, and none is NaN. Each bound is computed by the same f32 operation as the
-# value it bounds (IEEE operations are monotone), so the bounds hold for the f32 values
-# the samples compute. Where a value may be NaN (0 * inf, inf - inf, inf / inf, x / 0,
-# the square root of a negative, a NaN operand, data that are not finite) the interval
-# is unknown: (NaN, NaN), which every operation passes on (`_nan_min`, `_nan_max`: Taichi's
-# min and max return the operand that is not NaN) and every comparison of a skip
-# condition fails on, so a chunk with such a bound is always evaluated.
-
-@ti.func
-def _nan_min(a, b):
-    return ti.select(ti.math.isnan(a) or ti.math.isnan(b), NAN, ti.min(a, b))
-
-
-@ti.func
-def _nan_max(a, b):
-    return ti.select(ti.math.isnan(a) or ti.math.isnan(b), NAN, ti.max(a, b))
-
-
-@ti.func
-def iv_point(x):
-    v = ti.cast(x, ti.f32)
-    return iv_checked(vec2(v, v))
-
-
-@ti.func
-def iv_unknown():
-    return vec2(NAN, NAN)
-
-
-@ti.func
-def iv_checked(r):
-    """A NaN bound (inf - inf, 0 * inf) makes the interval unknown."""
-    out = r
-    if ti.math.isnan(r[0]) or ti.math.isnan(r[1]):
-        out = iv_unknown()
-    return out
-
-
-@ti.func
-def iv_add(a, b):
-    return iv_checked(vec2(a[0] + b[0], a[1] + b[1]))
-
-
-@ti.func
-def iv_sub(a, b):
-    return iv_checked(vec2(a[0] - b[1], a[1] - b[0]))
-
-
-@ti.func
-def iv_neg(a):
-    return vec2(-a[1], -a[0])
-
-
-@ti.func
-def iv_mul(a, b):
-    p, q, r, s = a[0] * b[0], a[0] * b[1], a[1] * b[0], a[1] * b[1]
-    return iv_checked(vec2(_nan_min(_nan_min(p, q), _nan_min(r, s)),
-                           _nan_max(_nan_max(p, q), _nan_max(r, s))))
-
-
-@ti.func
-def iv_div(a, b):
-    out = iv_unknown()
-    if b[0] > 0.0 or b[1] < 0.0:
-        p, q, r, s = a[0] / b[0], a[0] / b[1], a[1] / b[0], a[1] / b[1]
-        out = iv_checked(vec2(_nan_min(_nan_min(p, q), _nan_min(r, s)),
-                              _nan_max(_nan_max(p, q), _nan_max(r, s))))
-    return out
-
-
-@ti.func
-def iv_min(a, b):
-    return iv_checked(vec2(_nan_min(a[0], b[0]), _nan_min(a[1], b[1])))
-
-
-@ti.func
-def iv_max(a, b):
-    return iv_checked(vec2(_nan_max(a[0], b[0]), _nan_max(a[1], b[1])))
-
-
-@ti.func
-def iv_abs(a):
-    out = a
-    if a[1] <= 0.0:
-        out = vec2(-a[1], -a[0])
-    elif a[0] < 0.0:
-        out = vec2(0.0, ti.max(-a[0], a[1]))
-    return out
-
-
-@ti.func
-def iv_clamp(x, lo, hi):
-    return iv_min(iv_max(x, lo), hi)
-
-
-@ti.func
-def iv_sqrt(a):
-    out = iv_unknown()
-    if a[0] >= 0.0:
-        out = vec2(ti.sqrt(a[0]), ti.sqrt(a[1]))
-    return out
-
-
-@ti.func
-def iv_floor(a):
-    return vec2(ti.floor(a[0]), ti.floor(a[1]))
-
-
-@ti.func
-def iv_ceil(a):
-    return vec2(ti.ceil(a[0]), ti.ceil(a[1]))
-
-
-@ti.func
-def iv_hull(a, b):
-    return iv_checked(vec2(_nan_min(a[0], b[0]), _nan_max(a[1], b[1])))
-
-
-@ti.func
-def iv_select(always, never, a, b):
-    """`a if c else b` where c is proven true (`always`), proven false (`never`) or neither."""
-    out = iv_hull(a, b)
-    if always:
-        out = a
-    elif never:
-        out = b
-    return out
-
-
-@ti.func
-def iv_at_least(m):
-    """What m can become by `m = max(m, x)` updates: [m, inf] (unknown for a NaN m, which
-    the first update replaces)."""
-    return iv_checked(vec2(m, INF))
-
-
-@ti.func
-def iv_at_most(m):
-    return iv_checked(vec2(-INF, m))
-
-
-@ti.func
-def iv_after_max(m, e):
-    """What m can be after `m = max(m, x)` for x in e."""
-    return iv_checked(vec2(m, _nan_max(m, e[1])))
-
-
-@ti.func
-def iv_after_min(m, e):
-    return iv_checked(vec2(_nan_min(m, e[0]), m))
-
-
-@ti.func
-def not_negative_zero(x):
-    """x is not -0.0: adding a zero to it gives it back, bit for bit (-0.0 + 0.0 is +0.0)."""
-    return x != 0.0 or ti.bit_cast(x, ti.i32) == 0
-
-
-@ti.func
-def not_positive_zero(x):
-    return x != 0.0 or ti.bit_cast(x, ti.i32) != 0
 
 
 @ti.func
