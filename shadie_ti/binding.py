@@ -54,8 +54,6 @@ class Binding:
         #: the frames the last render read, per dataset with frames on demand
         self.shown: dict[str, set[int]] = {}
         if datasets:
-            from .volumes4d.dataset import check_device_memory
-
             largest = max(datasets, key=lambda name: datasets[name].values.nbytes)
             check_device_memory(largest, str(path), device_bytes(datasets, self.on_demand),
                                 arch)
@@ -330,6 +328,36 @@ def device_bytes(datasets: Mapping[str, Dataset], on_demand: Mapping[str, int]) 
     return sum(volume_bytes(d, on_demand.get(name)) for name, d in datasets.items())
 
 
+def cuda_free_memory() -> int | None:
+    """Free memory of the first CUDA GPU in bytes (from nvidia-smi), None if unknown."""
+    import shutil
+    import subprocess
+
+    if shutil.which("nvidia-smi") is None:
+        return None
+    try:
+        out = subprocess.run(["nvidia-smi", "--query-gpu=memory.free",
+                              "--format=csv,noheader,nounits"], capture_output=True, text=True,
+                             timeout=10, check=True).stdout
+        return int(out.split()[0]) * 2**20
+    except (OSError, subprocess.SubprocessError, ValueError, IndexError):
+        return None
+
+
+def check_device_memory(name: str, source: str, total_bytes: int, arch: str,
+                        free: int | None = None) -> None:
+    """Before the arrays of a shader's datasets are allocated on a GPU: do they fit?"""
+    from .volumes4d.dataset import DataError, format_bytes
+
+    if arch != "cuda":
+        return
+    free = cuda_free_memory() if free is None else free
+    if free is not None and total_bytes > free:
+        raise DataError(f"{source}: error: the datasets need about {format_bytes(total_bytes)} "
+                        f"on the GPU, but only {format_bytes(free)} is free "
+                        f"(dtype='float16' on '{name}' keeps it in half the memory)")
+
+
 def frames_on_demand(path: Path, table: ModuleTable, datasets: Mapping[str, Dataset],
                      arch: str, budget: int | None) -> dict[str, int]:
     """Which 4D datasets keep only the frames a render reads on the device, with how many
@@ -338,7 +366,7 @@ def frames_on_demand(path: Path, table: ModuleTable, datasets: Mapping[str, Data
     (`frames_known`: a pair per query site), until it fits; then two pairs per site
     where the budget allows (`Shader.prefetch` fills the second). An error before
     anything is allocated when it cannot fit."""
-    from .volumes4d.dataset import DataError, cuda_free_memory, format_bytes
+    from .volumes4d.dataset import DataError, format_bytes
 
     if budget is None and arch == "cuda":
         budget = cuda_free_memory()

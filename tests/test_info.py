@@ -67,7 +67,7 @@ def test_too_large_for_memory_names_both_figures_and_the_float16_hint(tmp_path, 
 
 
 def test_device_memory_is_checked_on_cuda_only():
-    from shadie_ti.volumes4d.dataset import check_device_memory
+    from shadie_ti.binding import check_device_memory
 
     check_device_memory("ct", "s.py", 10 * 2**30, "cpu", free=2**30)  # the CPU: not a GPU
     check_device_memory("ct", "s.py", 2**20, "cuda", free=2**30)

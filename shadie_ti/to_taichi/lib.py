@@ -35,10 +35,11 @@ How sampling is made cheap (docs/compiled.md, "Lean sampling"):
   the floor.
 
 The chunk functions (`chunk_end`, `chunk_range`) and the `iv_*` interval helpers (from
-`intervals.py`, called through this module) serve empty-space skipping (`to_taichi/skipping.py`): the range of values a query
-can return over a run of samples, from each dataset's table of per-brick minima and
-maxima, and interval arithmetic over it, evaluated in the same f32 operations as
-the samples themselves, so a bound holds for the values the samples compute.
+`intervals.py`, called through this module) serve empty-space skipping
+(`to_taichi/skipping.py`): the range of values a query can return over a run of
+samples, from each dataset's table of per-brick minima and maxima, and interval
+arithmetic over it, evaluated in the same f32 operations as the samples themselves, so
+a bound holds for the values the samples compute.
 
 This module imports Taichi and nothing of the compiler. It must not use
 `from __future__ import annotations`: Taichi reads the annotations as objects.

@@ -363,34 +363,6 @@ def progress(items: Iterable[T], total: int, description: str) -> Iterator[T]:
                     disable=False if forced else None)
 
 
-def cuda_free_memory() -> int | None:
-    """Free memory of the first CUDA GPU in bytes (from nvidia-smi), None if unknown."""
-    import shutil
-    import subprocess
-
-    if shutil.which("nvidia-smi") is None:
-        return None
-    try:
-        out = subprocess.run(["nvidia-smi", "--query-gpu=memory.free",
-                              "--format=csv,noheader,nounits"], capture_output=True, text=True,
-                             timeout=10, check=True).stdout
-        return int(out.split()[0]) * 2**20
-    except (OSError, subprocess.SubprocessError, ValueError, IndexError):
-        return None
-
-
-def check_device_memory(name: str, source: str, total_bytes: int, arch: str,
-                        free: int | None = None) -> None:
-    """Before the fields of a shader's datasets are allocated on a GPU: do they fit?"""
-    if arch != "cuda":
-        return
-    free = cuda_free_memory() if free is None else free
-    if free is not None and total_bytes > free:
-        raise DataError(f"{source}: error: the datasets need about {format_bytes(total_bytes)} "
-                        f"on the GPU, but only {format_bytes(free)} is free "
-                        f"(dtype='float16' on '{name}' keeps it in half the memory)")
-
-
 def grid_text(data: Dataset) -> str:
     """A dataset's grid in messages and summaries: '32x24x16', frames, RGBA."""
     text = "x".join(map(str, data.grid_shape))
