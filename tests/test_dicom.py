@@ -630,6 +630,29 @@ def test_file_that_holds_no_image():
                       f"Structure Set Storage)"
 
 
+def test_a_file_without_an_image_and_an_overlong_sop_class_warns_nothing(tmp_path):
+    """Naming the SOP class of a file that holds no image must not let pydicom's warning
+    about a UID longer than 64 characters through (a fuzzed file found it)."""
+    import warnings
+
+    from pydicom.dataset import FileMetaDataset
+    from pydicom.uid import ExplicitVRLittleEndian
+
+    ds = pydicom.dcmread(get_testdata_file("rtstruct.dcm"), force=True)
+    ds.file_meta = FileMetaDataset()
+    ds.file_meta.TransferSyntaxUID = ExplicitVRLittleEndian
+    path = tmp_path / "long_uid.dcm"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # pydicom warns as the test makes it, too
+        ds.SOPClassUID = "1.2.840.10008." + "5" * 80
+        ds.save_as(path, enforce_file_format=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        message = one_line_error(DicomFileReader().read, path, Options())
+    assert message.startswith(f"{path}: error: this DICOM file holds no image (long_uid.dcm: "
+                              f"1.2.840.10008.555")
+
+
 def test_series_option_on_a_file():
     path = Path(get_testdata_file("rtdose.dcm"))
     message = one_line_error(DicomFileReader().read, path, Options(series="1.2.3"))

@@ -339,7 +339,9 @@ def _sop_name(path: Path, force: bool = False) -> str:
     found = sop_class(path, force)
     if not found:
         return path.name
-    printable = "".join(c if c.isprintable() else "?" for c in UID(found).name)
+    with Caught():  # a UID longer than DICOM allows: pydicom warns as it names it
+        name = UID(found).name
+    printable = "".join(c if c.isprintable() else "?" for c in name)
     return f"{path.name}: {printable[:64]}{'...' if len(printable) > 64 else ''}"
 
 
