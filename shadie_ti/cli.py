@@ -18,10 +18,8 @@ from .version import __version__
 COMMANDS = ("check", "render", "view", "movie", "gallery", "compile", "sample-data", "info")
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] not in COMMANDS and not argv[0].startswith("-"):
-        argv.insert(0, "view")  # `shadie FILE` is `shadie view FILE`
+def _parser() -> argparse.ArgumentParser:
+    """The command line: `check`, `render` and `view` here, the rest in `_more_commands`."""
     parser = argparse.ArgumentParser(
         prog="shadie", description="Shadie-Ti: Python-syntax volume shaders on Taichi. "
                                    "`shadie FILE` opens the viewer (shadie view FILE).")
@@ -69,6 +67,12 @@ def main(argv: list[str] | None = None) -> int:
                            "still)")
     view.add_argument("--exr", action="store_true",
                       help="Return saves EXR (float RGBA) instead of PNG")
+    _more_commands(sub)
+    return parser
+
+
+def _more_commands(sub) -> None:
+    """`movie`, `gallery`, `compile`, `sample-data` and `info`."""
     movie = sub.add_parser("movie", help="render a 4D or orbit movie (MP4, GIF, frames)",
                            description="Render frame i at T = start + i / fps, optionally "
                                        "with a camera orbit or keyframes; MP4, GIF, or a folder "
@@ -126,6 +130,13 @@ def main(argv: list[str] | None = None) -> int:
                           description="Format, shape, spacing, origin, orientation, frames, "
                                       "value range and memory of a dataset.")
     info.add_argument("paths", nargs="+", metavar="PATH")
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] not in COMMANDS and not argv[0].startswith("-"):
+        argv.insert(0, "view")  # `shadie FILE` is `shadie view FILE`
+    parser = _parser()
     args = parser.parse_args(argv)
     if args.command == "info":
         return info_command(args.paths)

@@ -548,16 +548,8 @@ class _Converter:
             self.sink.report(m.DECL_ARGS_MISSING, self.span(call), kind=kind,
                              missing=" and ".join(missing))
             return None
-        raw_key = values.get("key")
-        if raw_key is not None and not (isinstance(raw_key, str) and len(raw_key) == 1):
-            self.sink.report(m.DECL_KEY_LENGTH, self.span(call), name=name, key=raw_key)
-            return None
-        key = raw_key if isinstance(raw_key, str) else None
-        if isinstance(key, str) and not key.isprintable():  # it is printed, in the panel too
-            self.sink.report(m.DECL_KEY_PRINTABLE, self.span(call), name=name, key=key)
-            return None
-        if isinstance(key, str) and key in self.keys:
-            self.sink.report(m.DECL_KEY_TAKEN, self.span(call), key=key, other=self.keys[key])
+        usable, key = self.param_key(values.get("key"), call, name)
+        if not usable:
             return None
         # Every value must be of the parameter's kind.
         if kind == "bool_param":
@@ -605,6 +597,22 @@ class _Converter:
         return ParamDecl(name, kind, default, widened_lo, widened_hi, key, self.span(node),
                          ptype)
 
+    def param_key(self, raw_key: LiteralValue | None, call: ast.expr, name: str
+                  ) -> tuple[bool, str | None]:
+        """A parameter's key: (False, None) after a diagnostic when it is not one
+        printable character free of other parameters, else (True, the key or None)."""
+        if raw_key is not None and not (isinstance(raw_key, str) and len(raw_key) == 1):
+            self.sink.report(m.DECL_KEY_LENGTH, self.span(call), name=name, key=raw_key)
+            return False, None
+        key = raw_key if isinstance(raw_key, str) else None
+        if isinstance(key, str) and not key.isprintable():  # it is printed, in the panel too
+            self.sink.report(m.DECL_KEY_PRINTABLE, self.span(call), name=name, key=key)
+            return False, None
+        if isinstance(key, str) and key in self.keys:
+            self.sink.report(m.DECL_KEY_TAKEN, self.span(call), key=key, other=self.keys[key])
+            return False, None
+        return True, key
+
     # ------------------------------------------------------------------ statements
 
     def statements(self, nodes: list[ast.stmt]) -> list[Stmt]:
@@ -651,26 +659,7 @@ class _Converter:
         if isinstance(node, (ast.If, ast.For, ast.While)) and not self.may_nest(node):
             return None
         if isinstance(node, ast.Assign):
-            kind = _declaration_kind(node)
-            if kind is not None:
-                self.sink.report(m.DECL_PLACE, span, func=kind, what=(
-                    "dataset" if kind in DATASET_KINDS else "parameter"),
-                    notes=("declarations belong at the top level of the file, "
-                           "outside any block or function",))
-                self.poisoned.update(t.id for t in node.targets if isinstance(t, ast.Name))
-                return None
-            if len(node.targets) != 1:
-                self.unsupported(node, "assigning to several targets at once")
-                return None
-            target = self.target(node.targets[0])
-            if isinstance(node.targets[0], (ast.Tuple, ast.List)):
-                return None  # `a, b = 1, 2`: one error is enough, not another for the tuple
-            value = self.expr(node.value)
-            if target is None or value is None:
-                if isinstance(node.targets[0], ast.Name):
-                    self.poisoned.add(node.targets[0].id)
-                return None
-            return Assign(target, value, span)
+            return self.assignment(node, span)
         if isinstance(node, ast.AugAssign):
             op = _BINOPS.get(type(node.op))
             if op is None:
@@ -736,6 +725,30 @@ class _Converter:
             return None
         self.unsupported(node)
         return None
+
+    def assignment(self, node: ast.Assign, span: Span) -> Stmt | None:
+        """`x = e` inside the shader's body or a function (declarations are refused
+        there)."""
+        kind = _declaration_kind(node)
+        if kind is not None:
+            self.sink.report(m.DECL_PLACE, span, func=kind, what=(
+                "dataset" if kind in DATASET_KINDS else "parameter"),
+                notes=("declarations belong at the top level of the file, "
+                       "outside any block or function",))
+            self.poisoned.update(t.id for t in node.targets if isinstance(t, ast.Name))
+            return None
+        if len(node.targets) != 1:
+            self.unsupported(node, "assigning to several targets at once")
+            return None
+        target = self.target(node.targets[0])
+        if isinstance(node.targets[0], (ast.Tuple, ast.List)):
+            return None  # `a, b = 1, 2`: one error is enough, not another for the tuple
+        value = self.expr(node.value)
+        if target is None or value is None:
+            if isinstance(node.targets[0], ast.Name):
+                self.poisoned.add(node.targets[0].id)
+            return None
+        return Assign(target, value, span)
 
     def for_loop(self, node: ast.For) -> Stmt | None:
         head = self.head_span(node)
@@ -807,30 +820,7 @@ class _Converter:
     def _expr(self, node: ast.expr) -> Expr | None:
         span = self.span(node)
         if isinstance(node, ast.Constant):
-            value = node.value
-            if isinstance(value, float) and not _fits_float32(value):
-                self.sink.report(m.FLOAT_RANGE, span, value=self.segment(node),
-                                 notes=("for infinity write 1.0 / 0",))
-                return None
-            if isinstance(value, bool) or isinstance(value, float):
-                return Const(value, span)
-            if isinstance(value, int):
-                if not INT_MIN <= value <= INT_MAX:
-                    self.sink.report(m.INT_RANGE, span, value=_int_text(value))
-                    return None
-                return Const(value, span)
-            if isinstance(value, str):
-                self.unsupported(node, "a string", notes=(
-                    "strings are only allowed as arguments of declarations",))
-            elif isinstance(value, complex):
-                self.unsupported(node, "a complex number")
-            elif value is None:
-                self.unsupported(node, "None")
-            elif value is Ellipsis:
-                self.unsupported(node, "'...'")
-            else:
-                self.unsupported(node, "a bytes literal")
-            return None
+            return self.constant(node, span)
         if isinstance(node, ast.Name):
             return Name(node.id, span)
         if isinstance(node, ast.BinOp):
@@ -887,23 +877,7 @@ class _Converter:
         if isinstance(node, ast.Call):
             return self.call(node)
         if isinstance(node, ast.Attribute):
-            base = self.expr(node.value)
-            attr = node.attr
-            if not (1 <= len(attr) <= 4 and set(attr) <= set("xyzwrgba")):
-                hint = (f"call '{attr}(...)' directly: Shadie has no modules"
-                        if isinstance(node.value, ast.Name) and node.value.id in (
-                            "math", "np", "numpy", "ti", "taichi", "scipy")
-                        else "only swizzles are allowed: .x .y .z .w or .r .g .b .a, "
-                             "one to four letters")
-                self.unsupported(node, f"attribute access '.{attr}'", notes=(hint,))
-                return None
-            if not any(set(attr) <= set(letters) for letters in _SWIZZLE_SETS):
-                self.sink.report(m.SWIZZLE_MIXED, span,
-                                 ("use one set per swizzle: '.xyz' or '.rgb'",), components=attr)
-                return None
-            if base is None:
-                return None
-            return Swizzle(base, attr, span)
+            return self.swizzle(node, span)
         if isinstance(node, ast.Subscript):
             base = self.expr(node.value)
             index = node.slice
@@ -920,6 +894,53 @@ class _Converter:
             return Index(base, literal, span)
         self.unsupported(node)
         return None
+
+    def constant(self, node: ast.Constant, span: Span) -> Expr | None:
+        """A literal: a bool, an int within int32, a float within float32."""
+        value = node.value
+        if isinstance(value, float) and not _fits_float32(value):
+            self.sink.report(m.FLOAT_RANGE, span, value=self.segment(node),
+                             notes=("for infinity write 1.0 / 0",))
+            return None
+        if isinstance(value, bool) or isinstance(value, float):
+            return Const(value, span)
+        if isinstance(value, int):
+            if not INT_MIN <= value <= INT_MAX:
+                self.sink.report(m.INT_RANGE, span, value=_int_text(value))
+                return None
+            return Const(value, span)
+        if isinstance(value, str):
+            self.unsupported(node, "a string", notes=(
+                "strings are only allowed as arguments of declarations",))
+        elif isinstance(value, complex):
+            self.unsupported(node, "a complex number")
+        elif value is None:
+            self.unsupported(node, "None")
+        elif value is Ellipsis:
+            self.unsupported(node, "'...'")
+        else:
+            self.unsupported(node, "a bytes literal")
+        return None
+
+    def swizzle(self, node: ast.Attribute, span: Span) -> Expr | None:
+        """`v.xyz`, `c.rgb`: the only attributes there are."""
+        base = self.expr(node.value)
+        attr = node.attr
+        if not (1 <= len(attr) <= 4 and set(attr) <= set("xyzwrgba")):
+            hint = (f"call '{attr}(...)' directly: Shadie has no modules"
+                    if isinstance(node.value, ast.Name) and node.value.id in (
+                        "math", "np", "numpy", "ti", "taichi", "scipy")
+                    else "only swizzles are allowed: .x .y .z .w or .r .g .b .a, "
+                         "one to four letters")
+            self.unsupported(node, f"attribute access '.{attr}'", notes=(hint,))
+            return None
+        if not any(set(attr) <= set(letters) for letters in _SWIZZLE_SETS):
+            self.sink.report(m.SWIZZLE_MIXED, span,
+                             ("use one set per swizzle: '.xyz' or '.rgb'",), components=attr)
+            return None
+        if base is None:
+            return None
+        return Swizzle(base, attr, span)
 
     def compare(self, node: ast.Compare) -> Expr | None:
         operands = [self.expr(node.left)] + [self.expr(c) for c in node.comparators]

@@ -524,6 +524,13 @@ class _Emitter:
         if plan is None:
             plain = ast.For(_name(index, ast.Store()), _call("range", _name(total)), body, [])
             return [_tagged(s, line) for s in head] + [plain]
+        return self.chunked_loop(plan, line, head, body, index, first, end, level, total, flag)
+
+    def chunked_loop(self, plan: skipping.SkipPlan, line: int, head: list[ast.stmt],
+                     body: list[ast.stmt], index: str, first: str, end: str, level: str,
+                     total: str, flag: str | None) -> list[ast.stmt]:
+        """A linspace loop with a skip plan: chunk by chunk, a chunk skipped where the
+        plan's condition holds over it (`linspace`)."""
         self.skipping.append(line)
         for dataset, method in plan.tables:
             self.tables.add((dataset, method))

@@ -295,10 +295,9 @@ def read_image_header(path: Path, force: bool = False) -> DicomImage | None:
                         f"({type(err).__name__}: {reason_of(err)})") from None
 
 
-def interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offset: int
-                      ) -> DicomImage | None:
-    meta = getattr(ds, "file_meta", None)
-    syntax = meta.get("TransferSyntaxUID") if meta is not None else None
+def _sop_class(ds, path: Path, force: bool, meta, syntax):
+    """The file's SOP class UID, checked: a header without it (or without a transfer
+    syntax, unless forced), or cut inside it, is a one-line error."""
     sop_class = ds.get("SOPClassUID")
     if sop_class is None and meta is not None:  # a DICOMDIR names its class in the meta only
         sop_class = meta.get("MediaStorageSOPClassUID")
@@ -311,25 +310,15 @@ def interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offset
     if declared != sop_class and declared.startswith(sop_class):  # cut inside the UID
         raise DataError(f"{path}: error: not a readable DICOM file, perhaps truncated (its "
                         f"SOPClassUID stops at {sop_class!r})")
-    is_dose = sop_class == RT_DOSE_STORAGE or ds.get("Modality") == "RTDOSE"
-    is_seg = sop_class == SEGMENTATION_STORAGE
-    if not (is_dose or is_seg or "Image Storage" in sop_class.name
-            or ("Rows" in ds and "ImagePositionPatient" in ds)):
-        return None
-    for keyword in ("Rows", "Columns", "BitsAllocated"):
-        if ds.get(keyword) in (None, ""):
-            raise DataError(f"{path}: error: truncated or incomplete DICOM image: no {keyword}")
-    rows, columns = _integer(ds, "Rows", path, 0), _integer(ds, "Columns", path, 0)
-    frames = _integer(ds, "NumberOfFrames", path, default=1)
-    samples = _integer(ds, "SamplesPerPixel", path, default=1)
-    bits = _integer(ds, "BitsAllocated", path, 0)
-    if min(rows, columns, frames) < 1 or bits not in (1, 8, 16, 32):
-        raise DataError(f"{path}: error: an image of {columns}x{rows} pixels, {frames} frames, "
-                        f"{bits} bits allocated")
-    photometric = str(ds.get("PhotometricInterpretation", "") or "").strip().upper()
-    if samples != 1 or photometric in ("PALETTE COLOR", "RGB") or photometric.startswith("YBR"):
-        what = f"{samples} samples per pixel" if samples != 1 else photometric
-        raise DataError(f"{path}: error: colour images ({what}) cannot be a volume")
+    return sop_class
+
+
+def _check_pixel_data(ds, path: Path, syntax, size: int | None, pixel_offset: int,
+                      shape: tuple[int, int, int], bits: int) -> str | None:
+    """The transfer syntax readable, the file long enough for its pixels (uncompressed),
+    the pixel data's length as the header says, a multi-frame volume within memory; a
+    warning where the pixel data is longer than its pixels."""
+    columns, rows, frames = shape
     if syntax is not None:
         _check_transfer_syntax(_uid(str(syntax)), path)
     implicit = _implicit(ds, syntax)
@@ -349,6 +338,38 @@ def interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offset
                                      (rows * columns * frames * bits + 7) // 8)
     if frames > 1:  # before a slice is made per frame (NumberOfFrames 99999999)
         check_memory(path, (columns, rows, frames), "float32")
+    return longer
+
+
+def interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offset: int
+                     ) -> DicomImage | None:
+    """A header read (by pydicom or `dicom_header`) as a `DicomImage`: its slices, stored
+    type, units and metadata; None for an object that is not an image."""
+    meta = getattr(ds, "file_meta", None)
+    syntax = meta.get("TransferSyntaxUID") if meta is not None else None
+    sop_class = _sop_class(ds, path, force, meta, syntax)
+    is_dose = sop_class == RT_DOSE_STORAGE or ds.get("Modality") == "RTDOSE"
+    is_seg = sop_class == SEGMENTATION_STORAGE
+    if not (is_dose or is_seg or "Image Storage" in sop_class.name
+            or ("Rows" in ds and "ImagePositionPatient" in ds)):
+        return None
+    for keyword in ("Rows", "Columns", "BitsAllocated"):
+        if ds.get(keyword) in (None, ""):
+            raise DataError(f"{path}: error: truncated or incomplete DICOM image: no {keyword}")
+    rows, columns = _integer(ds, "Rows", path, 0), _integer(ds, "Columns", path, 0)
+    frames = _integer(ds, "NumberOfFrames", path, default=1)
+    samples = _integer(ds, "SamplesPerPixel", path, default=1)
+    bits = _integer(ds, "BitsAllocated", path, 0)
+    if min(rows, columns, frames) < 1 or bits not in (1, 8, 16, 32):
+        raise DataError(f"{path}: error: an image of {columns}x{rows} pixels, {frames} frames, "
+                        f"{bits} bits allocated")
+    photometric = str(ds.get("PhotometricInterpretation", "") or "").strip().upper()
+    if samples != 1 or photometric in ("PALETTE COLOR", "RGB") or photometric.startswith("YBR"):
+        what = f"{samples} samples per pixel" if samples != 1 else photometric
+        raise DataError(f"{path}: error: colour images ({what}) cannot be a volume")
+    longer = _check_pixel_data(ds, path, syntax, size, pixel_offset, (columns, rows, frames),
+                               bits)
+    implicit = _implicit(ds, syntax)
     representation = _integer(ds, "PixelRepresentation", path, default=0)
     if representation not in (0, 1):
         raise DataError(f"{path}: error: PixelRepresentation {representation}: DICOM allows 0 "
@@ -381,26 +402,33 @@ def interpret_header(ds, path: Path, force: bool, size: int | None, pixel_offset
             kind = f"<{'i' if signed else 'u'}"
             slices = [replace(slices[0], raw=(pixel_offset, not implicit, f"{kind}{bits // 8}"))]
     slices = _checked_rescale(slices, path, bits_stored, signed, photometric)
-    series_uid = str(ds.get("SeriesInstanceUID", "") or "")  # none: a series of its own
-    if is_seg:
-        segments = {int(item.SegmentNumber): str(item.get("SegmentLabel", "") or "")
-                    for item in ds.get("SegmentSequence", []) if "SegmentNumber" in item}
-    metadata = {"modality": modality, "series_uid": series_uid,
-                "series_description": str(ds.get("SeriesDescription", "") or ""),
-                "frame_of_reference_uid": str(ds.get("FrameOfReferenceUID", "") or ""),
-                "patient_position": str(ds.get("PatientPosition", "") or ""),
-                "sop_class": sop_class.name,
-                **({"segments": segments} if is_seg else {})}
+    metadata = _image_metadata(ds, sop_class, modality, is_seg)
     number = _number(ds, "SeriesNumber", path, None)
     phase = {key: value for key in PHASE_KEYS
              if (value := _number(ds, key, path, None)) is not None}
-    return DicomImage(path=path, series_uid=series_uid,
-                  sop_uid=str(ds.get("SOPInstanceUID", "") or ""), modality=modality,
-                  description=metadata["series_description"],
-                  multi_frame=is_dose or frames > 1 or "PerFrameFunctionalGroupsSequence" in ds,
-                  slices=slices, stored=stored, units=units, metadata=metadata,
-                  warnings=tuple(warnings),
-                  series_number=int(number) if number is not None else None, phase=phase)
+    return DicomImage(path=path, series_uid=metadata["series_uid"],
+                      sop_uid=str(ds.get("SOPInstanceUID", "") or ""), modality=modality,
+                      description=metadata["series_description"],
+                      multi_frame=is_dose or frames > 1
+                      or "PerFrameFunctionalGroupsSequence" in ds,
+                      slices=slices, stored=stored, units=units, metadata=metadata,
+                      warnings=tuple(warnings),
+                      series_number=int(number) if number is not None else None, phase=phase)
+
+
+def _image_metadata(ds, sop_class, modality: str, is_seg: bool) -> dict:
+    """What a `Dataset`'s metadata keeps of an image's header."""
+    series_uid = str(ds.get("SeriesInstanceUID", "") or "")  # none: a series of its own
+    segments = {}
+    if is_seg:
+        segments = {int(item.SegmentNumber): str(item.get("SegmentLabel", "") or "")
+                    for item in ds.get("SegmentSequence", []) if "SegmentNumber" in item}
+    return {"modality": modality, "series_uid": series_uid,
+            "series_description": str(ds.get("SeriesDescription", "") or ""),
+            "frame_of_reference_uid": str(ds.get("FrameOfReferenceUID", "") or ""),
+            "patient_position": str(ds.get("PatientPosition", "") or ""),
+            "sop_class": sop_class.name,
+            **({"segments": segments} if is_seg else {})}
 
 
 def _check_pixel_length(path: Path, offset: int, size: int, implicit: bool, little: bool,

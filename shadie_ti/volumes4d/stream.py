@@ -336,14 +336,28 @@ def read_all(source: FrameSource) -> tuple[np.ndarray, Streamed]:
     return sink.values, streamed
 
 
+@dataclass
+class _Tally:
+    """What `stream_into` finds while the blocks pass: the finite values as read (NaN's
+    fill, the warning's figures) and as stored, the non-finite ones, the frames to mend."""
+
+    lo: float = np.inf
+    hi: float = -np.inf
+    stored_lo: float = np.inf
+    stored_hi: float = -np.inf
+    counts: list[int] = field(default_factory=lambda: [0, 0, 0])  # NaN, +inf, -inf
+    overflowed: int = 0  # finite values float16 stores as +-inf
+    to_mend: list[int] = field(default_factory=list)
+
+    def finite(self, low: float, high: float) -> None:
+        self.lo, self.hi = min(self.lo, low), max(self.hi, high)
+        self.stored_lo, self.stored_hi = min(self.stored_lo, low), max(self.stored_hi, high)
+
+
 def stream_into(source: FrameSource, sink) -> Streamed:
     """Steps 1-5 of the module docstring: every block of `source` into `sink`."""
     options = source.options
-    lo, hi = np.inf, -np.inf  # finite values as read (NaN's fill, the warning's figures)
-    stored_lo, stored_hi = np.inf, -np.inf  # finite values stored
-    counts = [0, 0, 0]  # NaN, +inf, -inf
-    overflowed = 0  # finite values float16 stores as +-inf
-    to_mend: list[int] = []
+    tally = _Tally()
     fill = None if options is None or options.outside is None else np.float32(options.outside)
     bar = progress_bytes(source.nbytes, f"reading {_short(source.where)}")
     for frame in range(max(source.frames, 1)):
@@ -353,8 +367,7 @@ def stream_into(source: FrameSource, sink) -> Streamed:
                     low, high = block.extremes()  # integer pixels: finite values
                     if source.dtype != np.int16 or (INT16_RANGE[0] <= low
                                                     and high <= INT16_RANGE[1]):
-                        lo, hi = min(lo, low), max(hi, high)
-                        stored_lo, stored_hi = min(stored_lo, low), max(stored_hi, high)
+                        tally.finite(low, high)
                         sink.write_slices(frame, start, block)
                         bar(block.nbytes * source.itemsize // 4)
                         continue
@@ -366,64 +379,82 @@ def stream_into(source: FrameSource, sink) -> Streamed:
             whole = bool(np.isfinite(low) and np.isfinite(high))
             if whole:
                 if values.size:
-                    lo, hi = min(lo, low), max(hi, high)
-                    stored_lo, stored_hi = min(stored_lo, low), max(stored_hi, high)
+                    tally.finite(low, high)
             else:
-                finite = np.isfinite(values)
-                if values is block:
-                    values = values.copy()  # the reader's block may be a view of its data
-                seen = values[finite]
-                if seen.size:
-                    lo, hi = min(lo, float(seen.min())), max(hi, float(seen.max()))
-                nan = np.isnan(values)
-                counts[0] += int(nan.sum())
-                counts[1] += int(np.isposinf(values).sum())
-                counts[2] += int(np.isneginf(values).sum())
-                if options is not None and fill is not None:
-                    values[nan] = fill
-                if options is not None and not np.isfinite(values).all():
-                    if frame not in to_mend:
-                        to_mend.append(frame)
-                    if source.dtype == np.int16:
-                        raise DataError(f"{source.where}: error: dtype='int16' stores whole "
-                                        f"numbers from {INT16_RANGE[0]} to {INT16_RANGE[1]}, "
-                                        f"but this dataset holds NaN or infinity (outside= "
-                                        f"sets the value NaN reads as)")
-                kept = values[np.isfinite(values)]
-                if kept.size:
-                    stored_lo = min(stored_lo, float(kept.min()))
-                    stored_hi = max(stored_hi, float(kept.max()))
+                values = _non_finite(values, values is block, frame, source, fill, tally)
             converted, over = _converted(values, source.dtype, whole, low, high,
                                          source.where)
-            overflowed += over
+            tally.overflowed += over
             sink.write(frame, axis, start, converted)
             bar(block.nbytes * source.itemsize // 4)
     bar(None)
+    return _streamed(source, sink, tally, fill)
+
+
+def _non_finite(values: np.ndarray, shared: bool, frame: int, source: FrameSource, fill,
+                tally: _Tally) -> np.ndarray:
+    """A block with NaN or infinity: counted, NaN read as `fill` (outside=), its frame
+    mended after the last block (`_streamed`); `shared`: the block is the reader's."""
+    options = source.options
+    finite = np.isfinite(values)
+    if shared:
+        values = values.copy()  # the reader's block may be a view of its data
+    seen = values[finite]
+    if seen.size:
+        tally.lo, tally.hi = min(tally.lo, float(seen.min())), max(tally.hi, float(seen.max()))
+    nan = np.isnan(values)
+    tally.counts[0] += int(nan.sum())
+    tally.counts[1] += int(np.isposinf(values).sum())
+    tally.counts[2] += int(np.isneginf(values).sum())
+    if options is not None and fill is not None:
+        values[nan] = fill
+    if options is not None and not np.isfinite(values).all():
+        if frame not in tally.to_mend:
+            tally.to_mend.append(frame)
+        if source.dtype == np.int16:
+            raise DataError(f"{source.where}: error: dtype='int16' stores whole "
+                            f"numbers from {INT16_RANGE[0]} to {INT16_RANGE[1]}, "
+                            f"but this dataset holds NaN or infinity (outside= "
+                            f"sets the value NaN reads as)")
+    kept = values[np.isfinite(values)]
+    if kept.size:
+        tally.stored_lo = min(tally.stored_lo, float(kept.min()))
+        tally.stored_hi = max(tally.stored_hi, float(kept.max()))
+    return values
+
+
+def _streamed(source: FrameSource, sink, tally: _Tally, fill) -> Streamed:
+    """After the last block: the warnings, the frames with NaN or infinity mended (the
+    largest and smallest finite values in place of infinities), the stored range."""
+    options = source.options
     total = source.size
+    lo, hi = tally.lo, tally.hi
     found = (lo, hi) if lo <= hi else None
     warnings = []
+    stored_lo, stored_hi = tally.stored_lo, tally.stored_hi
+    counts = tally.counts
     if any(counts) and options is not None:
         text = non_finite_words((counts[0], counts[1], counts[2]), found, total,
                                 options.outside)
         if found is None:
             raise DataError(f"{source.where}: error: {text}")
         warnings.append(f"{source.where}: warning: {text}")
-        for frame in to_mend if getattr(sink, "keeps", True) else ():
+        for frame in tally.to_mend if getattr(sink, "keeps", True) else ():
             volume = sink.read_frame(frame)
             volume[np.isnan(volume)] = lo if fill is None else fill
             volume[np.isposinf(volume)] = hi
             volume[np.isneginf(volume)] = lo
             sink.write(frame, 0, 0, to_storage(volume, source.dtype)[0])
         stored_lo, stored_hi = min(stored_lo, lo), max(stored_hi, hi)
-    if overflowed:
-        warnings.append(overflow_words(source.where, overflowed, total, source.dtype))
+    if tally.overflowed:
+        warnings.append(overflow_words(source.where, tally.overflowed, total, source.dtype))
     if stored_lo > stored_hi:
         stored_lo = stored_hi = 0.0
     cast = np.dtype(source.dtype).type
     with np.errstate(over="ignore"):
         value_range = (float(cast(stored_lo)), float(cast(stored_hi)))
     return Streamed(value_range, warnings=warnings,
-                    non_finite=bool(any(counts) and options is None) or overflowed > 0)
+                    non_finite=bool(any(counts) and options is None) or tally.overflowed > 0)
 
 
 def _converted(values: np.ndarray, dtype: np.dtype, whole: bool, low: float, high: float,
