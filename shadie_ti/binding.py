@@ -24,6 +24,9 @@ from .volumes4d import read_dataset
 from .volumes4d.dataset import Dataset, DataWarning, Options, grid_text
 from .volumes4d.placement import Scene, place
 
+#: `load(datasets=...)`: values by dataset name, or a function of each declaration giving
+#: its value (None: the declared file)
+Given = Mapping[str, object] | Callable[[DatasetEntry], object]
 #: `load(reuse=...)`: a dataset read before from this file with this declaration, or None
 Reuse = Callable[[Path, DatasetEntry], "Dataset | None"]
 
@@ -216,7 +219,7 @@ class Binding:
         return read
 
 
-def read_declared(path: Path, table: ModuleTable, given: Mapping[str, object] | None,
+def read_declared(path: Path, table: ModuleTable, given: Given | None,
                   folder: Path, record_paths: bool = False, reuse: Reuse | None = None
                   ) -> tuple[dict[str, Dataset], dict[str, Path], dict[str, Path]]:
     """Each declared dataset's header (the values stream in when a `Binding` is made):
@@ -227,6 +230,8 @@ def read_declared(path: Path, table: ModuleTable, given: Mapping[str, object] | 
     before from that file (resolved) in place of reading it again (the viewer's reload)."""
     from .volumes4d.registry import resolve_path
 
+    if callable(given):  # a function of each declaration: its value, or None for the file
+        given = {d.name: value for d in table.datasets if (value := given(d)) is not None}
     given = dict(given or {})
     declared = {d.name for d in table.datasets}
     unknown = sorted(set(given) - declared)

@@ -5,7 +5,7 @@ the viewer take values through it). Imports the standard library only."""
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 ParamValue = float | int | bool | tuple[float, ...]
@@ -61,3 +61,16 @@ def checked_value(param: Param, value: object) -> ParamValue:
             raise ValueError(f"parameter '{param.name}' is an int, not {value!r}")
         return int(number)
     return number
+
+
+def param_values(params: Mapping[str, Param], overrides: Mapping[str, object] | None,
+                 shader: str) -> dict[str, ParamValue]:
+    """Every parameter's value: its default, or the override given for it, checked; a
+    ValueError for a name the shader (`shader`, its file name) does not declare."""
+    values = {name: p.default for name, p in params.items()}
+    for name, value in (overrides or {}).items():
+        if name not in params:
+            known = ", ".join(params) or "none"
+            raise ValueError(f"{shader} has no parameter '{name}' (its parameters: {known})")
+        values[name] = checked_value(params[name], value)
+    return values

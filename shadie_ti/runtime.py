@@ -25,11 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .binding import Binding, Reuse, parse_size, read_declared
+from .binding import Binding, Given, Reuse, parse_size, read_declared
 from .camera import DEFAULT_DISTANCE, DEFAULT_FOV, Camera, camera_values, framing_distance
 from .errors import ShaderRuntimeError
 from .frames import Frame
-from .params import Param, ParamValue, checked_value
+from .params import Param, ParamValue, param_values
 from .pieces import PIECE_SECONDS, Stopped, launch_in_pieces
 from .pipeline import compile as compile_shader
 from .taichi_start import ARCHS, init_taichi
@@ -128,29 +128,15 @@ class Shader:
 
     def param_values(self, overrides: Mapping[str, object] | None = None
                      ) -> dict[str, ParamValue]:
-        values = {name: p.default for name, p in self.params.items()}
-        for name, value in (overrides or {}).items():
-            if name not in self.params:
-                known = ", ".join(self.params) or "none"
-                raise ValueError(f"{self.path.name} has no parameter '{name}' "
-                                 f"(its parameters: {known})")
-            values[name] = checked_value(self.params[name], value)
-        return values
+        """The parameters' values: the defaults, `overrides` checked in their place."""
+        return param_values(self.params, overrides, self.path.name)
 
     def set_data(self, name: str, value: object) -> bool:
-        """Replace the values of dataset `name`; the kernel stays (no recompile).
-
-        `value` is anything `load(datasets=...)` takes: a path (relative to the current
-        folder), a `Dataset`, a NumPy array, `shadie_ti.volume(...)`, a nibabel or
-        SimpleITK image, pydicom datasets; it is read with the dataset's declared options.
-        It must have the same shape (and frame count) and lie at the same place in the
-        scene (the same geometry, or none where there was none): anything else is a
-        ValueError, and a new `load` is the way. What is made from the values is made
-        again into new arrays: the padded copy, the brick tables of empty-space skipping,
-        the cubic prefilter coefficients, the value range and the outside value (uniforms
-        the kernel reads). Renders equal a fresh `load` with the new data. Returns False:
-        the kernel was kept (a True, a rebuild, is no longer needed for any data).
-        """
+        """Replace the values of dataset `name` with `value` (anything `load(datasets=...)`
+        takes, read with the declared options) on the same grid and at the same place in
+        the scene; anything else is a ValueError that says what differs. The kernel stays
+        (it never recompiles: `Binding.set_data`, docs/python.md), and renders equal a
+        fresh `load` with the new data. Returns False (the kernel was kept)."""
         self._check_open()
         self.binding.set_data(name, value)
         return False
@@ -332,7 +318,7 @@ class _Image:
 
 
 def load(path: str | Path, arch: str = "cpu",
-         datasets: Mapping[str, object] | None = None, skip: bool = True,
+         datasets: Given | None = None, skip: bool = True,
          count_samples: bool = False, max_memory: int | str | None = None,
          reuse: Reuse | None = None) -> Shader:
     """Compile the shader at `path` (or import a `*.ti.py` module) and bind its data.
@@ -341,7 +327,9 @@ def load(path: str | Path, arch: str = "cpu",
     (relative paths in the shader are relative to its folder; these to the caller's), a
     `Dataset` already read (the viewer's reload reuses them), or data in memory (a NumPy
     array, `shadie_ti.volume(array, ...)`, a nibabel or SimpleITK image, pydicom
-    datasets: docs/python.md), read as its file would be.
+    datasets: docs/python.md), read as its file would be; or a function of each
+    declaration (`module_table.DatasetEntry`: name, kind, declared path, options)
+    returning such a value, or None to read the declared file.
     `skip=False` compiles without empty-space skipping (the same image, every sample
     evaluated: for comparison); `count_samples=True` compiles loops that count the samples
     they evaluate and skip, reported in `Frame.metadata["samples"]` (slower).
@@ -417,7 +405,7 @@ def _source_file(text: str, name: str) -> Path:
 
 
 def _bind(path: Path, module_file: Path, warnings: list, arch: str,
-          datasets: Mapping[str, object] | None, folder: Path, count_samples: bool,
+          datasets: Given | None, folder: Path, count_samples: bool,
           record_paths: bool = False, max_memory: int | str | None = None,
           reuse: Reuse | None = None) -> Shader:
     """Import the generated module, check its table, read and place its datasets

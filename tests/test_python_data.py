@@ -534,6 +534,32 @@ def test_compile_source_names_its_diagnostics():
         shadie_ti.compile_source(text.encode())
 
 
+def test_datasets_as_a_function_of_each_declaration(tmp_path):
+    """`load(datasets=f)`: f(entry) gives a dataset's value from its declaration (name,
+    kind, declared path, options), or None for the declared file; the front end runs
+    once, in `load` (the gallery's `--data` is this)."""
+    array = RNG.random((20, 16, 12)).astype(np.float32)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    np.save(elsewhere / "vol.npy", array)
+    (tmp_path / "mip.py").write_text(MIP)
+    seen = []
+
+    def where(entry):
+        seen.append((entry.name, entry.kind, entry.path))
+        return elsewhere / entry.path
+
+    shader = shadie_ti.load(tmp_path / "mip.py", datasets=where)
+    assert seen == [("vol", "data3d", "vol.npy")]
+    assert shader.data_paths == {"vol": elsewhere / "vol.npy"}
+    np.testing.assert_array_equal(shader.render(16, 12, view="x").rgba[..., 0],
+                                  array.max(axis=0).T)
+    np.save(tmp_path / "vol.npy", array * 2)  # None: the declared file
+    declared = shadie_ti.load(tmp_path / "mip.py", datasets=lambda entry: None)
+    np.testing.assert_array_equal(declared.render(16, 12, view="x").rgba[..., 0],
+                                  2 * array.max(axis=0).T)
+
+
 def test_compile_source_renders_as_the_same_file(tmp_path, monkeypatch):
     array = RNG.random((20, 16, 12)).astype(np.float32)
     np.save(tmp_path / "vol.npy", array)

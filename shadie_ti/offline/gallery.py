@@ -56,14 +56,18 @@ def caption(source: str) -> str:
     return (match.group(1) if match else text).rstrip(":.") + "." if text else ""
 
 
-def datasets_in(path: Path, data: Path | None) -> dict[str, str]:
-    """With `data`, the shader's `../data/NAME` datasets read from data/NAME."""
+def datasets_in(data: Path | None):
+    """With `data`, the shaders' `../data/NAME` datasets read from data/NAME: a function
+    of each declaration (`load(datasets=...)`), so the front end runs once, in `load`."""
     if data is None:
-        return {}
-    from ..pipeline import compile
+        return None
 
-    return {d.name: str(data / d.path.removeprefix("../data/"))
-            for d in compile(path).module.datasets if d.path.startswith("../data/")}
+    def where(entry) -> str | None:
+        prefix = "../data/"
+        return str(data / entry.path.removeprefix(prefix)) \
+            if entry.path.startswith(prefix) else None
+
+    return where
 
 
 def make_gallery(out: Path, shaders: Path, data: Path | None = None, size: int = 384,
@@ -80,7 +84,7 @@ def make_gallery(out: Path, shaders: Path, data: Path | None = None, size: int =
     entries = []
     movie_file = None
     for path, label, table1 in shaders_in_order(shaders):
-        datasets = datasets_in(path, data)
+        datasets = datasets_in(data)
         name = f"{path.stem}.png"
         command = (f"shadie render {path.name} -o {name} --size {size}x{size} "
                    f"--yaw {VIEW['yaw']:g} --pitch {VIEW['pitch']:g} --time {VIEW['time']:g}")
@@ -95,7 +99,7 @@ def make_gallery(out: Path, shaders: Path, data: Path | None = None, size: int =
                 "--orbit 60")
             spec = MovieSpec(path, images / movie_file, 0.0, movie_seconds, fps, movie_size,
                              movie_size, CameraPath(yaw=0.0, pitch=VIEW["pitch"], orbit=60.0),
-                             {}, datasets, arch)
+                             {}, {k: str(v) for k, v in shader.data_paths.items()}, arch)
             _remove_stale(spec.work)
             make_movie(spec, shader=shader, progress=False)
         shader.close()
