@@ -20,6 +20,7 @@ import numpy as np
 from .errors import ShaderRuntimeError
 from .params import Param, ParamValue
 from .to_taichi.module_table import DatasetEntry, ModuleTable
+from .transfer import TransferFunction
 from .volumes4d import read_dataset
 from .volumes4d.dataset import Dataset, DataWarning, Options, grid_text
 from .volumes4d.placement import Scene, place
@@ -110,6 +111,9 @@ class Binding:
             raise ValueError(f"{self.path.name} declares no dataset {name!r} (it declares: "
                              f"{', '.join(declared) or 'none'})")
         decl = declared[name]
+        if decl.kind == "tf_param":
+            raise ValueError(f"set_data: '{name}' is a transfer function: give its points "
+                             f"as a parameter, render(params={{'{name}': ...}})")
         if name in self.on_demand:
             raise ValueError(f"set_data: dataset '{name}' keeps its frames on demand "
                              f"(max_memory): load the shader again with the new data")
@@ -141,7 +145,7 @@ class Binding:
                     f"load the shader again")
         before = views[name].target
         # new arrays: a read that fails midway leaves the old data as they were
-        after = GpuDataset(name, new, Options.from_declaration(decl.options),
+        after = GpuDataset(name, new, declared_options(decl),
                            scene.to_voxel(name, new) if new.dims == 3 else None, decl.tables)
         if after.compiled_facts() != before.compiled_facts():
             after.release()
@@ -160,6 +164,25 @@ class Binding:
 
             self.overrides[name] = Path(value)
             self.files[name] = resolve_path(Path(value))
+
+    def show_transfer(self, name: str, tf: TransferFunction) -> bool:
+        """Transfer function `name` as `tf` from the next launch: its table into new
+        arrays of the same layout (`fields.DatasetView`), no kernel rebuilt; False when
+        it is shown already."""
+        from .to_taichi.fields import GpuDataset
+
+        if self.datasets[name].metadata.get("transfer_function") == tf:
+            return False
+        view = self.context.datasets[name]
+        data = transfer_dataset(tf, self.datasets[name].source)
+        after = GpuDataset(name, data, Options(), None, ())
+        assert after.compiled_facts() == view.target.compiled_facts()
+        after.users = 1
+        before, view.target = view.target, after
+        before.release()
+        self.context.rebind()
+        self.datasets[name] = data
+        return True
 
     def write_uniforms(self, time: float, values: Sequence[tuple[Param, ParamValue]]) -> None:
         """T and each parameter's value (checked) into the uniform arrays, at the slots
@@ -242,6 +265,12 @@ def read_declared(path: Path, table: ModuleTable, given: Given | None,
     paths: dict[str, Path] = {}
     files: dict[str, Path] = {}
     for decl in table.datasets:
+        if decl.kind == "tf_param":  # its points: the declared source, or one given
+            value = given.get(decl.name, decl.path)
+            loaded[decl.name] = transfer_dataset(
+                declared_transfer(decl, value, folder if decl.name not in given else None),
+                str(value) if isinstance(value, (str, os.PathLike)) else "")
+            continue
         if decl.name in given:
             value = given[decl.name]
             if not isinstance(value, (str, os.PathLike)):
@@ -257,6 +286,27 @@ def read_declared(path: Path, table: ModuleTable, given: Given | None,
         if decl.name in given or record_paths:
             paths[decl.name] = where
     return loaded, paths, files
+
+
+def declared_options(decl: DatasetEntry) -> Options:
+    """The reader's options of a declaration (a transfer function has none of its own)."""
+    return Options() if decl.kind == "tf_param" else Options.from_declaration(decl.options)
+
+
+def transfer_dataset(tf: TransferFunction, source: str = "") -> Dataset:
+    """A transfer function as the 1D RGBA table its queries read (`transfer.py`)."""
+    return Dataset(tf.table(), dims=1, rgba=True, source=source or "tf_param",
+                   metadata={"domain": (tf.lo, tf.hi), "transfer_function": tf})
+
+
+def declared_transfer(decl: DatasetEntry, value: object, folder: Path | None
+                      ) -> TransferFunction:
+    """The transfer function of a `tf_param` declaration from `value` (any source
+    `transfer.transfer_function` takes; relative paths from `folder`)."""
+    from .transfer import transfer_function
+
+    lo, hi = float(decl.options["lo"]), float(decl.options["hi"])
+    return transfer_function(value, lo, hi, folder)
 
 
 def dataset_value(value: object, decl: DatasetEntry, stream: bool = False) -> Dataset:
@@ -292,7 +342,7 @@ def uploaded(decl: DatasetEntry, data: Dataset, scene: Scene, slots: int):
     found = _UPLOADED.get(key)
     if found is not None and found.dataset is data and found.users > 0:
         return found
-    made = GpuDataset(decl.name, data, Options.from_declaration(decl.options), to_voxel,
+    made = GpuDataset(decl.name, data, declared_options(decl), to_voxel,
                       decl.tables, slots=slots)
     _UPLOADED[key] = made
     return made

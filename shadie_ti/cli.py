@@ -257,12 +257,17 @@ def _assignment(text: str) -> tuple[str, str]:
 
 
 def _parse_value(text: str) -> object:
-    """A --set value: a number, a comma-separated vector, or true/false."""
-    if "," in text:
-        return [float(v) for v in text.split(",")]
+    """A --set value: a number, a comma-separated vector, true/false, or else the text
+    itself (a transfer function's preset or file: `--set tf=points.json`; a parameter
+    that is a number says so when it gets one)."""
     if text.lower() in ("true", "false", "yes", "no", "on", "off"):
         return text
-    return float(text)
+    try:
+        if "," in text:
+            return [float(v) for v in text.split(",")]
+        return float(text)
+    except ValueError:
+        return text
 
 
 def _params(args: argparse.Namespace, parser: argparse.ArgumentParser) -> dict[str, object]:

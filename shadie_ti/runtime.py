@@ -34,6 +34,7 @@ from .pieces import PIECE_SECONDS, Stopped, launch_in_pieces
 from .pipeline import compile as compile_shader
 from .taichi_start import ARCHS, init_taichi
 from .to_taichi.module_table import ModuleTable, ModuleTableError
+from .transfer import TransferFunction
 from .volumes4d.dataset import Dataset, DataWarning
 from .volumes4d.placement import Scene, place
 
@@ -71,6 +72,11 @@ class Shader:
         #: the data on the device (binding.py): datasets, scene, uniforms, frames on demand
         self.binding = Binding(path, table, datasets, scene, arch, max_memory, floats, ints)
         self.warnings = [*(warnings or []), *self.binding.warnings]
+        #: each transfer function (`tf_param`) as declared, or as `load` was given it: what
+        #: a render shows unless its `params` give other points
+        self.transfer_functions: dict[str, TransferFunction] = {
+            d.name: self.datasets[d.name].metadata["transfer_function"]
+            for d in table.datasets if d.kind == "tf_param"}
         self.context = self.binding.context
         #: launches of the render kernel so far (tests count them: pieces, warm-ups)
         self.launches = 0
@@ -128,8 +134,30 @@ class Shader:
 
     def param_values(self, overrides: Mapping[str, object] | None = None
                      ) -> dict[str, ParamValue]:
-        """The parameters' values: the defaults, `overrides` checked in their place."""
-        return param_values(self.params, overrides, self.path.name)
+        """The parameters' values: the defaults, `overrides` checked in their place (a
+        transfer function's is checked too, and left to `transfer_values`)."""
+        self.transfer_values(overrides)
+        numbers = {k: v for k, v in (overrides or {}).items()
+                   if k not in self.transfer_functions}
+        return param_values(self.params, numbers, self.path.name)
+
+    def transfer_values(self, overrides: Mapping[str, object] | None = None
+                        ) -> dict[str, TransferFunction]:
+        """Each transfer function a render with `overrides` shows: the one given there (a
+        preset, a .json, .png or .npy file, points, a `TransferFunction`), else its
+        own. A ValueError names what cannot be one."""
+        from .binding import declared_transfer
+
+        shown = dict(self.transfer_functions)
+        for name, value in (overrides or {}).items():
+            if name in shown:
+                try:
+                    shown[name] = declared_transfer(self.table.dataset(name), value, None)
+                except ValueError as err:  # a file's error names the file
+                    raise ValueError(str(err) if ": error: " in str(err) else
+                                     f"{self.path.name}: transfer function '{name}': "
+                                     f"{err}") from None
+        return shown
 
     def set_data(self, name: str, value: object) -> bool:
         """Replace the values of dataset `name` with `value` (anything `load(datasets=...)`
@@ -261,6 +289,10 @@ class Shader:
             image.metadata, frames=self.binding.frames_shown(),
             # pixels whose colour is NaN or infinite: magenta in PNG and on screen
             not_finite=int(not_finite(out).sum()))
+        if self.transfer_functions:
+            metadata["transfer_functions"] = {
+                name: self.datasets[name].metadata["transfer_function"].to_json()
+                for name in self.transfer_functions}
         if self.counts_samples:
             evaluated, skipped = (int(v) for v in self.context.counters.to_numpy())
             metadata["samples"] = {"evaluated": evaluated, "skipped": skipped}
@@ -270,6 +302,8 @@ class Shader:
         """T and the parameters (checked, defaults filled in) into the uniform arrays."""
         values = self.param_values(params)
         self.binding.write_uniforms(time, [(self.params[k], v) for k, v in values.items()])
+        for name, tf in self.transfer_values(params).items():
+            self.binding.show_transfer(name, tf)
         return values
 
     def _launch(self, out: np.ndarray) -> None:

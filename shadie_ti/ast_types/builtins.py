@@ -204,7 +204,12 @@ CALLABLE = frozenset(name for name in BUILTINS if name.isidentifier()
                      and name not in ("and", "or", "not"))
 
 # Declarations: handled by `parse`, listed here for the docs and for `decl-place`.
-DATASET_KINDS = ("data1d", "data1d_rgba", "data2d", "data2d_rgba", "data3d", "data4d")
+DATASET_KINDS = ("data1d", "data1d_rgba", "data2d", "data2d_rgba", "data3d", "data4d",
+                 "tf_param")
+#: the presets a `tf_param` may start from (their points: `shadie_ti.transfer.PRESETS`)
+TF_PRESETS = ("ct_bone", "ct_soft_tissue", "ct_lung", "ct_vessels", "dose", "mr")
+#: the type of each dataset kind (a transfer function is queried as a 1D RGBA table)
+DATASET_TYPES = {**{kind: kind for kind in DATASET_KINDS[:-1]}, "tf_param": "data1d_rgba"}
 PARAM_KINDS = ("float_param", "int_param", "bool_param", "float2_param", "float3_param",
                "float4_param")
 DATASET_OPTIONS: dict[str, tuple[type | tuple[type, ...], str]] = {

@@ -24,7 +24,7 @@ import difflib
 from dataclasses import dataclass, field, replace
 
 from . import messages as m
-from .builtins import BUILTINS, CALLABLE, PREDEFINED, Builtin
+from .builtins import BUILTINS, CALLABLE, DATASET_TYPES, PREDEFINED, Builtin
 from .diagnostics import Sink
 from .nodes import (
     Assign,
@@ -514,7 +514,8 @@ class _Inferrer:
             if not allow_data:
                 self.report(m.DATA_VALUE, node.span, name=node.id)
                 return None
-            return replace(node, type=BY_NAME[self.datasets[node.id].kind], ref="data")
+            return replace(node, type=BY_NAME[DATASET_TYPES[self.datasets[node.id].kind]],
+                           ref="data")
         if node.id in PREDEFINED:
             return replace(node, type=PREDEFINED[node.id][0], ref="predefined")
         if node.id in self.module.poisoned:

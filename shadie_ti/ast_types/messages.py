@@ -244,6 +244,15 @@ DECL_KEY_LENGTH = _message(
 DECL_KEY_PRINTABLE = _message(
     DECL_KEY, "the key of '{name}' must be a printable character, not {key!r}")
 DECL_KEY_TAKEN = _message(DECL_KEY, "key '{key}' is already used by parameter '{other}'")
+TF_PARAM = _code(
+    "tf-param", "error", VARIES,
+    "A transfer function whose value range is empty, or whose source is neither a preset "
+    "nor a .json, .png or .npy file.",
+    "tf = tf_param('ct_bone', 2000, -1000)\nreturn linear_query_1d_rgba(tf, 0.5)\n",
+)
+TF_RANGE = _message(TF_PARAM, "tf_param's range needs lo < hi, not [{lo}, {hi}]")
+TF_SOURCE = _message(TF_PARAM, "{source!r} is no transfer-function preset ({presets}) and "
+                               "no .json, .png or .npy file")
 DUPLICATE = _code(
     "duplicate", "error", "'{name}' is already defined on line {line}",
     "Two declarations or functions with the same name.",

@@ -37,6 +37,7 @@ from .builtins import (
     DATASET_OPTIONS,
     PARAM_KINDS,
     PREDEFINED,
+    TF_PRESETS,
 )
 from .diagnostics import Sink
 from .nodes import (
@@ -431,9 +432,70 @@ class _Converter:
             return None
         if not self._claim_name(name, node.targets[0], what):
             return None
+        if kind == "tf_param":
+            return self.transfer(node, name, args, kwargs)
         if kind in DATASET_KINDS:
             return self.dataset(node, name, kind, args, kwargs)
         return self.parameter(node, name, kind, args, kwargs)
+
+    def transfer(self, node: ast.Assign, name: str, args: list[LiteralValue],
+                 kwargs: dict[str, tuple[LiteralValue, ast.keyword]]) -> DatasetDecl | None:
+        """`tf = tf_param(source, lo, hi, key)`: a transfer function over [lo, hi] whose
+        points start from `source` (a preset, or a .json, .png or .npy file), a dataset
+        of kind 'tf_param' queried as a 1D RGBA table by value (docs/language.md)."""
+        call = node.value
+        kind, names = "tf_param", ["source", "lo", "hi", "key"]
+        if len(args) > len(names):
+            self.sink.report(m.DECL_ARGS_TOO_MANY, self.span(call), kind=kind,
+                             most=len(names), names=", ".join(names), got=len(args))
+            return None
+        values: dict[str, LiteralValue] = dict(zip(names, args))
+        for option, (value, kw) in kwargs.items():
+            if option not in names or option in values:
+                why = "given twice" if option in values else "not an option"
+                self.sink.report(m.DECL_ARGS_KEYWORD, self.span(kw), key=option, why=why,
+                                 kind=kind, names=", ".join(names))
+                return None
+            values[option] = value
+        missing = [n for n in names[:3] if n not in values]
+        if missing:
+            self.sink.report(m.DECL_ARGS_MISSING, self.span(call), kind=kind,
+                             missing=" and ".join(missing))
+            return None
+        source = values["source"]
+        if not isinstance(source, str):
+            self.sink.report(m.DECL_ARGS_VALUE_TYPE, self.span(call), field="source", kind=kind,
+                             want="a preset name or a file name", value=source)
+            return None
+        for field in ("lo", "hi"):
+            if not isinstance(values[field], (int, float)) or isinstance(values[field], bool):
+                self.sink.report(m.DECL_ARGS_VALUE_TYPE, self.span(call), field=field,
+                                 kind=kind, want="a number", value=values[field])
+                return None
+        lo, hi = float(values["lo"]), float(values["hi"])
+        if not lo < hi:
+            self.sink.report(m.TF_RANGE, self.span(call), lo=_literal_text(values["lo"]),
+                             hi=_literal_text(values["hi"]))
+            return None
+        if source not in TF_PRESETS:
+            problem = _path_problem(source, self.path)
+            if not source.lower().endswith((".json", ".png", ".npy")):
+                self.sink.report(m.TF_SOURCE, self.span(call), source=source,
+                                 presets=", ".join(TF_PRESETS))
+                return None
+            if problem is not None:
+                message, notes, fields = problem
+                self.sink.report(message, self.span(call), notes, **fields)
+                return None
+        usable, key = self.param_key(values.get("key"), call, name)
+        if not usable:
+            return None
+        if key:
+            self.keys[key] = name
+        options: list[tuple[str, bool | int | float | str]] = [("lo", lo), ("hi", hi)]
+        if key:
+            options.append(("key", key))
+        return DatasetDecl(name, kind, source, tuple(options), self.span(node))
 
     def literal(self, node: ast.expr, func: str) -> LiteralValue | _Bad:
         value: LiteralValue

@@ -253,6 +253,9 @@ class GpuDataset:
         self.slots = slots if dataset.frames and dataset.dims == 3 and not dataset.rgba else 0
         self.periodic = bool(options.periodic)
         self.grid_shape = tuple(int(n) for n in dataset.grid_shape)
+        #: the values a 1D table spans: (0, 1), or a transfer function's declared range
+        #: (`tf_param`, compiled in: a query maps its value onto the table)
+        self.domain = tuple(float(v) for v in dataset.metadata.get("domain", (0.0, 1.0)))
         values = dataset.values
         #: what streaming the values found to say (NaN read as the outside value, ...)
         self.warnings: list[str] = []
@@ -322,7 +325,8 @@ class GpuDataset:
         """What a kernel compiles in of this dataset (its layout): another `GpuDataset`
         with the same facts can stand in for it under the same kernel (`DatasetView`)."""
         tables = tuple((t.bricks, t.macro.bricks) for t in self.tables_by_footprint)
-        return (self.grid_shape, self.frames, self.slots, self.periodic, self.to_padded,
+        return (self.grid_shape, self.domain, self.frames, self.slots, self.periodic,
+                self.to_padded,
                 getattr(self, "strides", None), getattr(self, "frame_stride", None),
                 self.values.dtype, self.values.n, tuple(self.tables), tables)
 

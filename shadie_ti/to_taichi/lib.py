@@ -709,7 +709,11 @@ def _fetch_2d(tab: ti.template(), i, j):
 
 @ti.func
 def _table_1d(tab: ti.template(), x):
+    """The table at x in [0, 1] (cell centres at (i + 0.5) / n); a transfer function's
+    table (`tf_param`) at the value x of its declared range (`GpuDataset.domain`)."""
     n = ti.static(tab.grid_shape[0])
+    if ti.static(tab.domain != (0.0, 1.0)):
+        x = (x - ti.static(tab.domain[0])) / ti.static(tab.domain[1] - tab.domain[0])
     u = ti.min(ti.max(x * n - 0.5, 0.0), n - 1.0)
     i = ti.cast(ti.floor(u), ti.i32)
     f = u - i
