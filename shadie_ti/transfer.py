@@ -109,10 +109,9 @@ class TransferFunction:
                 "points": [list(p) for p in self.points]}
 
     def with_points(self, points: Sequence[Sequence[float]]) -> TransferFunction:
-        """The same range, these points (sorted by value, each clamped to [0, 1])."""
+        """The same range, these points (sorted by value; checked as any)."""
         ordered = sorted((tuple(float(v) for v in p) for p in points), key=lambda p: p[0])
-        return TransferFunction(self.lo, self.hi, tuple(
-            (p[0], *(min(max(c, 0.0), 1.0) for c in p[1:])) for p in ordered))  # type: ignore
+        return TransferFunction(self.lo, self.hi, tuple(ordered))  # type: ignore[arg-type]
 
     def save_json(self, path: str | Path) -> Path:
         """Written atomically: what `--set NAME=FILE.json` and `tf_param('FILE.json', ...)`
@@ -125,11 +124,14 @@ class TransferFunction:
     def save_png(self, path: str | Path) -> Path:
         """The table as a 1x256 RGBA PNG (8 bits: a picture of it, and what
         `data1d_rgba` reads)."""
-        from .frames import save_image
+        import numpy as np
+        from PIL import Image
 
-        rgba = self.table()[None, :, :]
-        save_image(rgba, Path(path))
-        return Path(path)
+        from .atomic import write_with
+
+        data = np.clip(np.round(self.table() * 255), 0, 255).astype(np.uint8)[None]
+        return write_with(Path(path), lambda tmp: Image.fromarray(data, "RGBA").save(
+            tmp, format="PNG"), ".png")
 
 
 def preset(name: str, lo: float, hi: float) -> TransferFunction:
@@ -164,8 +166,8 @@ def from_json(data: object, lo: float, hi: float, where: str) -> TransferFunctio
         raise TransferFunctionError(f"{where}: a transfer function is {{\"points\": [[value, "
                                     f"r, g, b, a], ...]}} or a list of such points")
     try:
-        return TransferFunction(float(lo), float(hi), tuple(
-            tuple(float(v) for v in p) for p in points)).with_points(points)  # type: ignore
+        return TransferFunction(float(lo), float(hi), ((float(lo), 0.0, 0.0, 0.0, 0.0),)
+                                ).with_points(points)
     except (TypeError, ValueError) as err:
         raise TransferFunctionError(f"{where}: {err}") from None
 
