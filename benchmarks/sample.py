@@ -20,7 +20,9 @@ def ensure_sample_data(data: Path, small: bool = False) -> None:
 
 
 def shipped_datasets(shader: Path, data: Path) -> dict[str, str]:
-    """The shader's `../data/NAME` datasets, read from data/NAME."""
-    from shadie_ti.offline.gallery import datasets_in
+    """The shader's `../data/NAME` datasets (and transfer-function files), read from
+    data/NAME (`load(datasets=...)`, a movie's spec)."""
+    from shadie_ti.pipeline import compile
 
-    return datasets_in(shader, data)
+    return {d.name: str(data / d.path.removeprefix("../data/"))
+            for d in compile(shader).module.datasets if d.path.startswith("../data/")}

@@ -145,7 +145,8 @@ def table1_rows(data: Path, small: bool, size: int, frames: int, counts: bool = 
     for name, stem, paper in TABLE1:
         path = SHADERS / f"{stem}.py"
         declared = compile(path).module.datasets
-        datasets = {d.name: data / d.path.removeprefix("../data/") for d in declared}
+        datasets = {d.name: data / d.path.removeprefix("../data/") for d in declared
+                    if d.path.startswith("../data/")}  # a transfer function's preset: none
         shader = shadie_ti.load(path, datasets=datasets)
         evaluated = None
         if counts:

@@ -3,7 +3,7 @@
 ct = data4d('../data/thorax_export')
 dose = data4d('../data/thorax_export', series='4D dose', outside=0)
 colormap = data1d_rgba('../data/tf/jet.png')
-tf = data1d_rgba('../data/tf/bone.png')
+tf = tf_param('ct_bone', -1000, 2000, 'F')  # the points: a preset, the viewer, --set
 
 step = float_param(0.004, 0.001, 0.01, 'S')
 breaths = float_param(0.25, 0, 2, 'B')          # breathing cycles per second
@@ -11,8 +11,6 @@ dose_threshold = float_param(10, 0, 70, 'D')    # Gy: below this, no dose shown
 dose_max = float_param(60, 1, 80, 'M')          # Gy at the top of the colormap
 dose_opacity = float_param(0.25, 0, 1, 'O')
 cut = float_param(0, -1, 1, 'C')                # 0 cuts through the centre; -1 keeps all
-tf_pos = float_param(400, -1000, 2000, 'P')
-tf_width = float_param(450, 10, 2000, 'W')
 light = float3_param(2, -2, 2, min=-4, max=4)
 
 frame = T * breaths * frame_count(ct)
@@ -24,7 +22,7 @@ see_through = 1.0
 for t in linspace(jitter / steps, 1.0, steps):  # jitter: no fixed-step rings
     P = (1 - t) * S + t * E
     density = cubic_query_4d_cut(ct, P, V, cut, frame)
-    rgba = linear_query_1d_rgba(tf, (density - tf_pos + tf_width) / (2 * tf_width))
+    rgba = linear_query_1d_rgba(tf, density)  # by value, in HU
     color = float3(0)
     alpha = rgba.a
     if alpha > 0:

@@ -267,9 +267,12 @@ def read_declared(path: Path, table: ModuleTable, given: Given | None,
     for decl in table.datasets:
         if decl.kind == "tf_param":  # its points: the declared source, or one given
             value = given.get(decl.name, decl.path)
+            base = folder if decl.name not in given else None
             loaded[decl.name] = transfer_dataset(
-                declared_transfer(decl, value, folder if decl.name not in given else None),
+                declared_transfer(decl, value, base),
                 str(value) if isinstance(value, (str, os.PathLike)) else "")
+            if isinstance(value, (str, os.PathLike)) and not is_preset(value):
+                files[decl.name] = base / value if base is not None else Path(value)
             continue
         if decl.name in given:
             value = given[decl.name]
@@ -286,6 +289,13 @@ def read_declared(path: Path, table: ModuleTable, given: Given | None,
         if decl.name in given or record_paths:
             paths[decl.name] = where
     return loaded, paths, files
+
+
+def is_preset(value: object) -> bool:
+    """Whether a transfer function's source names a preset (no file)."""
+    from .transfer import PRESETS
+
+    return isinstance(value, str) and value in PRESETS
 
 
 def declared_options(decl: DatasetEntry) -> Options:

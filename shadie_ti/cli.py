@@ -552,6 +552,8 @@ def summary_text(path: str, module: Module, result: str) -> str:
     lines = [f"{path}: ok, returns {result}"]
     for d in module.datasets:
         options = "".join(f", {k}={v!r}" for k, v in d.options)
+        if d.kind == "tf_param":  # as declared: source, lo, hi, key
+            options = "".join(f", {v!r}" if k == "key" else f", {v:g}" for k, v in d.options)
         lines.append(f"  dataset    {d.name} = {d.kind}({d.path!r}{options})")
     for p in module.params:
         default = p.default if not isinstance(p.default, tuple) else \

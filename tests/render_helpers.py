@@ -56,4 +56,4 @@ def shipped_datasets(shader, folder: Path) -> dict[str, Path]:
     from shadie_ti.pipeline import compile
 
     return {d.name: folder / d.path.removeprefix("../data/")
-            for d in compile(shader).module.datasets}
+            for d in compile(shader).module.datasets if d.path.startswith("../data/")}

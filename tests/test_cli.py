@@ -119,7 +119,7 @@ def test_summary_prints_declarations():
     result = shadie("check", "--summary", "shaders/tf.py")
     assert result.returncode == 0
     assert "shaders/tf.py: ok, returns float3" in result.stdout
-    assert "dataset    tf = data1d_rgba('../data/tf/bone.png')" in result.stdout
+    assert "dataset    tf = tf_param('ct_bone', -1000, 2000, 'F')" in result.stdout
 
 
 def test_check_does_not_import_taichi():

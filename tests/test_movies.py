@@ -151,10 +151,10 @@ def test_bad_options_fail_before_any_frame(movie_shader, tmp_path, capsys):
     cases = [
         (["--size", "41x32"], 2, "even width and height"),
         (["--fps", "0"], 2, "--fps must be positive"),
-        (["--set", "step=abc"], 2, "could not convert"),
+        (["--set", "step=abc"], 2, "parameter 'step' takes a number, not 'abc'"),
         (["--set", "nope=1"], 2, "no parameter 'nope'"),
         (["--set", "nope=1", "--workers", "2"], 2, "no parameter 'nope'"),
-        (["--set", "step=x", "--scheduler", "tcp://127.0.0.1:9"], 2, "could not convert"),
+        (["--set", "step=x", "--scheduler", "tcp://127.0.0.1:9"], 2, "takes a number, not 'x'"),
         (["--data", f"ct={tmp_path / 'none'}"], 1, "no such file"),
         (["--path", str(tmp_path / "none.json")], 1, "cannot read the camera path"),
     ]

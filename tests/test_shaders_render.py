@@ -130,10 +130,8 @@ def test_lung_view_differs_from_plain_tf_exactly_where_the_wall_was_skipped(samp
     # a sample before phase 2 that the transfer function makes visible
     skipped = variant("lung_phases.py", sample_data, tmp_path,
                       "    if phase == 2:\n",
-                      "    if phase < 2 and (density - tf_pos + tf_width) / (2 * tf_width) > 0:\n"
-                      "        if linear_query_1d_rgba(tf, (density - tf_pos + tf_width) / "
-                      "(2 * tf_width)).a > 0:\n"
-                      "            return float3(1)\n"
+                      "    if phase < 2 and linear_query_1d_rgba(tf, density).a > 0:\n"
+                      "        return float3(1)\n"
                       "    if phase == 2:\n").render(**size).rgba[..., 0] == 1
     assert 0 < skipped.sum() < skipped.size
     np.testing.assert_allclose(lung[~skipped], plain[~skipped], atol=1e-6)

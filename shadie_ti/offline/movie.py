@@ -167,8 +167,16 @@ def check_params(path: Path, params: dict) -> None:
 
     if path.name.endswith(".ti.py") or not params:
         return  # a compiled module's values are checked by the workers that load it
-    declared = {p.name: p for p in compile(path).module.params}
+    module = compile(path).module
+    declared = {p.name: p for p in module.params}
+    transfers = {d.name: d for d in module.datasets if d.kind == "tf_param"}
     for name, value in params.items():
+        if name in transfers:  # a transfer function's points: read as the workers will
+            from ..transfer import transfer_function
+
+            options = transfers[name].option_dict
+            transfer_function(value, float(options["lo"]), float(options["hi"]))
+            continue
         if name not in declared:
             raise ValueError(f"{path.name} has no parameter '{name}' (its parameters: "
                              f"{', '.join(declared) or 'none'})")

@@ -69,7 +69,11 @@ def data_paths(spec: MovieSpec) -> dict[str, Path]:
     out = {}
     if spec.shader.name.endswith(".ti.py"):
         return {name: Path(path) for name, path in spec.datasets.items()}
+    from ..binding import is_preset
+
     for d in compile(spec.shader).module.datasets:
+        if d.kind == "tf_param" and is_preset(spec.datasets.get(d.name, d.path)):
+            continue  # a preset's points: in the settings' parameters, no file
         where = Path(spec.datasets[d.name]) if d.name in spec.datasets \
             else spec.shader.parent / d.path
         try:
