@@ -531,7 +531,8 @@ def test_front_end_and_code_generator_never_fail_internally():
 
 #: the files of the prelude's datasets, and what replaces a shipped shader's of each kind
 DATA_FILES = {"data1d": "tbl.npy", "data1d_rgba": "tf.png", "data2d": "img.npy",
-              "data2d_rgba": "photo.png", "data3d": "ct.npy", "data4d": "lung.npy"}
+              "data2d_rgba": "photo.png", "data3d": "ct.npy", "data4d": "lung.npy",
+              "tf_param": "tf.png"}  # a transfer function's points: the PNG's table
 
 
 @pytest.fixture(scope="module")

@@ -824,7 +824,7 @@ def check_diagnostics(diagnostics, source: str) -> None:
 
 
 DECLARATIONS = ("data1d", "data1d_rgba", "data2d", "data2d_rgba", "data3d", "data4d",
-                "float_param", "int_param", "bool_param", "float2_param", "float3_param",
+                "tf_param", "float_param", "int_param", "bool_param", "float2_param", "float3_param",
                 "float4_param")
 
 
