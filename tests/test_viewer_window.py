@@ -249,3 +249,57 @@ def test_without_vulkan_the_viewer_falls_back_to_ti_gui(screen, folder):
     output = screen.output()
     assert "falling back to the X11 window of ti.GUI" in output
     assert "the ti.GUI window lacks checkboxes" in output
+
+
+def test_a_drag_in_the_transfer_function_strip_changes_the_picture_and_is_saved(screen,
+                                                                               folder):
+    """The transfer-function editor in a real window: a drag on a point of the strip
+    changes the picture, Return saves its points beside the view, and the printed
+    `shadie render` command makes the saved picture."""
+    import shlex
+
+    from shadie_ti.ui.transfer_editor import STRIP
+
+    from .test_transfer_editor import SHADER as TF_SHADER
+
+    shader = folder / "tf_view.py"
+    shader.write_text(TF_SHADER)
+    width, height = 360, 300
+    screen.open(shader, f"{width}x{height}")
+    left = PANEL_PIXELS
+    first = screen.shot(4.0)
+    # the 'mr' preset's third point: value 1 of [0, 2], opacity 0.3
+    x0, y0, x1, y1 = STRIP
+    x = left + round((x0 + 0.5 * (x1 - x0)) * width)
+    y = round((1 - (y0 + 0.3 * (y1 - y0))) * height)
+    # slowly: a frame on a busy machine takes a while, and each step must be seen by one
+    screen.xdotool("mousemove", "--window", screen.window, str(x), str(y))
+    time.sleep(1.0)
+    screen.xdotool("mousedown", "1")
+    time.sleep(0.5)
+    for _ in range(6):
+        screen.xdotool("mousemove_relative", "--", "0", "-8")
+        time.sleep(0.2)
+    time.sleep(0.5)
+    screen.xdotool("mouseup", "1")
+    dragged = screen.shot()
+    assert changed(first, dragged, left)
+    screen.xdotool("key", "--window", screen.window, "Return")
+    deadline = time.monotonic() + 60
+    while "saved " not in screen.output():
+        assert time.monotonic() < deadline, screen.output()
+        time.sleep(0.3)
+    screen.xdotool("key", "--window", screen.window, "Escape")
+    assert screen.viewer.wait(timeout=30) == 0, screen.output()
+    [command] = [line for line in screen.output().splitlines()
+                 if line.startswith("shadie render")]
+    saved = folder / "tf_view-view1.png"
+    points = json.loads((folder / "tf_view-view1-tf.json").read_text())["points"]
+    assert len(points) == 4 and points[2][4] > 0.6  # the point moved up, none was added
+    again = folder / "again.png"
+    args = shlex.split(command)[1:]  # render FILE -o OUT ...
+    args[args.index("-o") + 1] = str(again)
+    done = subprocess.run([sys.executable, "-m", "shadie_ti.cli", *args], cwd=folder,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    np.testing.assert_array_equal(np.asarray(Image.open(again)), np.asarray(Image.open(saved)))

@@ -71,6 +71,7 @@ def run(viewer, window, frames: int | None = None) -> int:
             inp.widgets = window.panel(viewer, viewer.status(shown))
             shown = viewer.step(inp)
             window.show(shown.image)
+            window.overlay(viewer)
             window.present()
             count += 1
             if frames is not None and count >= frames:

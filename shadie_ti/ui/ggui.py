@@ -17,10 +17,14 @@ from typing import Any
 
 import numpy as np
 
+from ..transfer import PRESETS
+from .transfer_editor import BINS, STRIP
 from .viewer import Input, Viewer
 
-PANEL_PIXELS = 280  # wide enough for a slider and its label
-ERROR_WIDTH = 40    # characters of an error line the panel shows before wrapping
+PANEL_PIXELS = 280  # wide enough for a slider (its label goes on the line above it)
+#: characters of a line the panel shows before wrapping (ImGui's font is 7 pixels wide,
+#: less the window's padding)
+ERROR_WIDTH = 36
 MOUSE_KEYS = {"LMB", "RMB", "MMB"}
 MODIFIERS = {"Shift", "Control", "Alt", "CapsLock"}
 #: display fields kept, one per window size shown: a field is an SNode tree, and freeing
@@ -47,6 +51,8 @@ class Window:
         #: per shape shown: the field's SNode tree, the Taichi field shown, the pixels
         #: written into it (oldest first)
         self._display: dict[tuple[int, int], tuple[Any, Any, np.ndarray]] = {}
+        #: the transfer-function strip's vertices, made when it is first drawn
+        self._strip: _StripFields | None = None
 
     @property
     def running(self) -> bool:
@@ -92,9 +98,71 @@ class Window:
                 if np.float32(speed) != np.float32(viewer.speed):
                     changes["@speed"] = speed
             self._parameters(g, viewer, changes)
+            self._transfer(g, viewer, changes)
             for line in viewer.help():
-                g.text(line)
+                for piece in textwrap.wrap(line, ERROR_WIDTH):
+                    g.text(piece)
         return changes
+
+    def _transfer(self, g, viewer: Viewer, changes: dict[str, object]) -> None:
+        """The transfer function's panel part: its name, the selected point's colour and
+        value, the presets (the strip itself is drawn over the view: `overlay`)."""
+        editor = viewer.editor
+        if editor is None:
+            return
+        key = viewer.shader.table.dataset(editor.name).options.get("key")
+        shown = "shown" if editor.visible else "hidden"
+        g.text(f"transfer function {editor.name}{f' [{key}]' if key else ''}: {shown}")
+        if editor.selected is not None and editor.selected < len(editor.tf.points):
+            point = editor.tf.points[editor.selected]
+            g.text(f"point {editor.selected + 1}: {point[0]:.4g}, opacity {point[4]:.2f}")
+            rgb = g.color_edit_3("##tf colour", point[1:4])
+            if any(np.float32(a) != np.float32(b) for a, b in zip(rgb, point[1:4])):
+                changes["@tf_colour"] = tuple(float(c) for c in rgb)
+        for name in PRESETS:
+            if g.button(f"{name}##tf"):
+                changes["@tf_preset"] = name
+
+    def overlay(self, viewer: Viewer) -> None:
+        """The transfer-function strip over the bottom of the view: histogram, frame,
+        opacity curve, colour bar and points (canvas lines, triangles and circles)."""
+        editor = viewer.editor
+        if editor is None or not editor.visible:
+            return
+        if self._strip is None:
+            self._strip = _StripFields(self.ti)
+        width, height = self.window.get_window_shape()
+        view = max(width - PANEL_PIXELS, 1)
+
+        def place(points):
+            return [((PANEL_PIXELS + x * view) / max(width, 1), y) for x, y in points]
+
+        geometry = editor.geometry()
+        strip = self._strip
+        grey, white = (0.45, 0.45, 0.5), (0.95, 0.95, 0.95)
+        segments = [(place(geometry.histogram), grey), (place(geometry.frame), grey),
+                    (place(geometry.curve), white)]
+        strip.lines([p for points, _ in segments for p in points],
+                    [c for points, c in segments for _ in points])
+        self.canvas.lines(strip.line_vertices, 0.003, per_vertex_color=strip.line_colours)
+        triangles, colours = [], []
+        y0 = STRIP[1]
+        for xa, xb, ca, cb in geometry.bar:  # the colour bar just under the strip
+            a, b, c, d = place([(xa, y0 - 0.02), (xb, y0 - 0.02), (xb, y0), (xa, y0)])
+            triangles += [a, b, c, a, c, d]
+            colours += [ca, cb, cb, ca, cb, ca]
+        strip.triangles(triangles, colours)
+        self.canvas.triangles(strip.triangle_vertices, per_vertex_color=strip.triangle_colours)
+        points = place(geometry.points)
+        if geometry.selected is not None and geometry.selected < len(points):
+            strip.selected([points[geometry.selected]], [white])
+            self.canvas.circles(strip.selected_vertex, 9.0 / max(height, 1),
+                                per_vertex_color=strip.selected_colour)
+        strip.circles(points, geometry.colours)
+        # a circle's radius is a fraction of the window's height (not pixels, as Taichi's
+        # docstring says: measured)
+        self.canvas.circles(strip.circle_vertices, 6.0 / max(height, 1),
+                            per_vertex_color=strip.circle_colours)
 
     def _parameters(self, g, viewer: Viewer, changes: dict[str, object]) -> None:
         values = viewer.values
@@ -112,20 +180,25 @@ class Window:
                 sel = ">" if selected and selected.startswith(control.param + ".") else " "
                 rgb = values.values[control.param]
                 assert isinstance(rgb, tuple)  # a float3 parameter's value
-                got = g.color_edit_3(f"{sel} {control.param}{key}##{control.param}", rgb)
+                g.text(f"{sel} {control.param}{key}")
+                got = g.color_edit_3(f"##{control.param}", rgb)
                 for i, (a, b) in enumerate(zip(got, rgb)):
                     if np.float32(a) != np.float32(b):
                         changes[f"{control.param}.{'xyz'[i]}"] = float(a)
                 continue
             if control.param in done:
                 continue
-            label = f"{mark} {control.label}{key}##{control.label}"
             current = values.get(control)
             if control.kind == "bool":
-                got = g.checkbox(label, bool(current))
+                got = g.checkbox(f"{mark} {control.label}{key}##{control.label}", bool(current))
                 if got != current:
                     changes[control.label] = got
-            elif control.kind == "int":
+                continue
+            # the label on a line of its own: a slider takes the panel's width, and a label
+            # beside it was cut off (`tf_width [` in tf_phong.py)
+            g.text(f"{mark} {control.label}{key}")
+            label = f"##{control.label}"
+            if control.kind == "int":
                 assert control.lo is not None and control.hi is not None  # numbers have ranges
                 got = g.slider_int(label, int(current), int(control.lo), int(control.hi))
                 if got != current:
@@ -170,6 +243,46 @@ class Window:
         self._display = {}  # freed with the process: destroying them would recompile
         self.window.destroy()
         self._layout.put_away()
+
+
+class _StripFields:
+    """Fields of fixed size for the strip's vertices and colours (made once: freeing a
+    field's SNode tree would make Taichi drop every compiled kernel); vertices not used
+    are put off the window."""
+
+    LINES, TRIANGLES, CIRCLES = 2 * (BINS + 40) + 32, 6 * 40, 64
+
+    def __init__(self, ti):
+        vec2, vec3 = (lambda n: ti.Vector.field(2, ti.f32, n)), (
+            lambda n: ti.Vector.field(3, ti.f32, n))
+        self.line_vertices, self.line_colours = vec2(self.LINES), vec3(self.LINES)
+        self.triangle_vertices = vec2(self.TRIANGLES)
+        self.triangle_colours = vec3(self.TRIANGLES)
+        self.circle_vertices, self.circle_colours = vec2(self.CIRCLES), vec3(self.CIRCLES)
+        self.selected_vertex, self.selected_colour = vec2(1), vec3(1)
+
+    @staticmethod
+    def _fill(vertices, colours, points, rgb, size: int) -> None:
+        xy = np.full((size, 2), -2.0, np.float32)
+        rgb_out = np.zeros((size, 3), np.float32)
+        count = min(len(points), size)
+        if count:
+            xy[:count] = np.asarray(points[:count], np.float32)
+            rgb_out[:count] = np.asarray(rgb[:count], np.float32)
+        vertices.from_numpy(xy)
+        colours.from_numpy(rgb_out)
+
+    def lines(self, points, rgb) -> None:
+        self._fill(self.line_vertices, self.line_colours, points, rgb, self.LINES)
+
+    def triangles(self, points, rgb) -> None:
+        self._fill(self.triangle_vertices, self.triangle_colours, points, rgb, self.TRIANGLES)
+
+    def circles(self, points, rgb) -> None:
+        self._fill(self.circle_vertices, self.circle_colours, points, rgb, self.CIRCLES)
+
+    def selected(self, points, rgb) -> None:
+        self._fill(self.selected_vertex, self.selected_colour, points, rgb, 1)
 
 
 class _ImguiLayout:

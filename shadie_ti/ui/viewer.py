@@ -28,6 +28,8 @@ from ..volumes4d.files import signature
 from .camera import Camera, Drag
 from .controls import Values
 from .progressive import Progressive, Shown
+from .transfer_editor import TransferEditor
+from .transfer_editor import histogram as data_histogram
 from .watch import Watcher
 
 #: keys the viewer itself uses (parameter keys are letters)
@@ -75,6 +77,14 @@ class Viewer:
         self.cache: dict[tuple, tuple[tuple, object]] = {}
         self.shader = self._load()  # the first load's errors go to the caller
         self.values = Values(self.shader.params, self.shader.param_values(sets))
+        #: transfer functions shown in place of the declared ones (`--set tf=...`, edits)
+        self.transfer: dict[str, object] = {
+            name: value for name, value in (sets or {}).items()
+            if name in self.shader.transfer_functions}
+        self.editor = self._editor()
+        #: the cursor while no button was held, and a drag's start (`_edit`)
+        self._hover: tuple[float, float] = (0.5, 0.5)
+        self._anchor: tuple[tuple[float, float], tuple[float, float]] = ((0, 0), (0, 0))
         self.home = Camera(distance=self.shader.framing_distance(*size))
         self.camera = self.home
         self.time, self.speed, self.playing = float(time), 1.0, False
@@ -118,6 +128,66 @@ class Viewer:
         shader.warm_up()
         return shader
 
+    def _editor(self) -> TransferEditor | None:
+        """The editor of the shader's first transfer function, over the histogram of its
+        first volume (read from the device: no file is read again)."""
+        if not self.shader.transfer_functions:
+            return None
+        name = next(iter(self.shader.transfer_functions))
+        tf = self.shader.transfer_values(self.transfer)[name]
+        counts = None
+        for data_name, data in self.shader.datasets.items():
+            if data.dims == 3 and not data.rgba:
+                view = self.shader.context.datasets[data_name]
+                stored = view.host if view.slots else view.values.to_numpy()
+                counts = data_histogram(stored, tf.lo, tf.hi)
+                break
+        return TransferEditor(name, tf, counts)
+
+    def _transfer_key(self, key: str) -> bool:
+        """The transfer function's key shows or hides its editor."""
+        if self.editor is None:
+            return False
+        declared = self.shader.table.dataset(self.editor.name).options.get("key")
+        if isinstance(declared, str) and key.lower() == declared.lower():
+            self.editor.visible = not self.editor.visible
+            return True
+        return False
+
+    def _edit(self, inp: Input, buttons: frozenset[str]) -> bool:
+        """A press, drag or release in the editor's strip; whether it took the mouse."""
+        editor = self.editor
+        if editor is None or not editor.visible or self.drag is not None:
+            return False
+        # GLFW hides the cursor while a button is held and may report a jump as it does:
+        # a press lands where the cursor was last seen free (or, with no such frame, where
+        # it is), drags follow its moves
+        where = self._hover if editor.inside(self._hover) else inp.cursor
+        if not editor.dragging and not (buttons and not self.drag_buttons
+                                        and editor.inside(where)):
+            return False
+        if buttons and not self.drag_buttons:
+            self._anchor = (where, inp.cursor)
+            editor.press(where, "RMB" if "RMB" in buttons else "LMB")
+        elif buttons:
+            (x, y), (cx, cy) = self._anchor
+            editor.drag((x + inp.cursor[0] - cx, y + inp.cursor[1] - cy))
+        else:
+            editor.release()
+        self._edited()
+        return True
+
+    def _edited(self) -> None:
+        if self.editor is not None and self.editor.changed:
+            self.transfer[self.editor.name] = self.editor.tf
+            self.editor.changed = False
+
+    @property
+    def params(self) -> dict[str, object]:
+        """What a render takes as `params`: the panel's values and the transfer functions
+        shown."""
+        return {**self.values.values, **self.transfer}
+
     def _watched(self) -> list[Path]:
         """The shader and the files its data came from (`Shader.data_paths`)."""
         return [self.path, *self.shader.data_paths.values()]
@@ -141,6 +211,10 @@ class Viewer:
         values = Values(shader.params, shader.param_values())
         values.keep_from(self.values)
         old, self.shader, self.values = self.shader, shader, values
+        # an edited transfer function stays while the shader declares it on the same range
+        self.transfer = {name: tf for name, tf in self.transfer.items()
+                         if _same_range(shader, name, tf)}
+        self.editor = self._editor()
         old.close()
         self.error = None
         self.progressive.forget()
@@ -184,7 +258,7 @@ class Viewer:
         if self.playing and self.shader.uses_time and self.shader.on_demand and dt > 0:
             # frames on demand: the next step's frames go up now, once this one is done
             ahead = (self.time + dt * self.speed) % self.span
-            self.shader.prefetch(ahead, params=self.values.values)
+            self.shader.prefetch(ahead, params=self.params)
         return shown
 
     def _follow_size(self, size: tuple[int, int], now: float) -> None:
@@ -198,7 +272,7 @@ class Viewer:
     def key(self, key: str) -> None:
         action = KEYS.get(key)
         if action is None:
-            if len(key) == 1 and key.isalpha():
+            if len(key) == 1 and key.isalpha() and not self._transfer_key(key):
                 self.values.select_key(key.lower())
             return
         if action == "cycle":
@@ -217,6 +291,11 @@ class Viewer:
 
     def _drags(self, inp: Input) -> None:
         buttons = inp.held & {"LMB", "RMB", "MMB"}
+        if not buttons:
+            self._hover = inp.cursor  # where the cursor is while no button is held
+        if self._edit(inp, buttons):
+            self.drag_buttons = buttons
+            return
         if self.drag is None and buttons and not self.drag_buttons:
             if not self.in_panel(inp.cursor):  # a drag on the panel moves its widgets
                 mode = "zoom" if "RMB" in buttons else "pan" if (
@@ -238,18 +317,25 @@ class Viewer:
                 self.speed = float(value)  # type: ignore[arg-type]
             elif label == "@play":
                 self.playing = bool(value)
+            elif label == "@tf_colour" and self.editor is not None:
+                self.editor.set_colour(value)  # type: ignore[arg-type]
+                self._edited()
+            elif label == "@tf_preset" and self.editor is not None:
+                self.editor.use_preset(str(value))
+                self._edited()
             else:
                 for control in self.values.controls:
                     if control.label == label:
                         self.values.set(control, value)  # type: ignore[arg-type]
 
     def view_key(self) -> tuple:
-        params = tuple(sorted((k, v) for k, v in self.values.values.items()))
+        params = tuple(sorted((k, v) for k, v in self.values.values.items())) + tuple(
+            sorted((k, repr(v)) for k, v in self.transfer.items()))
         return (id(self.shader), self.size, self.camera, params,
                 self.time if self.shader.uses_time else None)
 
     def render(self, width: int, height: int, rows=None):
-        kwargs = dict(self.camera.render_kwargs(), time=self.time, params=self.values.values)
+        kwargs = dict(self.camera.render_kwargs(), time=self.time, params=self.params)
         cost = self.progressive.cost
         if rows is None and (cost is None or cost * width * height > PIECE_SECONDS):
             # a whole image that may be slow (nothing measured yet, or a runaway shader):
@@ -286,15 +372,21 @@ class Viewer:
             n += 1
         out = self.path.parent / f"{stem}-view{n}{suffix}"
         frame = self.shader.render_in_pieces(width, height, **self.camera.render_kwargs(),
-                                             time=self.time, params=self.values.values)
+                                             time=self.time, params=self.params)
         frame.save(out)
-        command = self.command(out)
+        # each transfer function shown, beside the view: its points (JSON) and its table
+        kept = {}
+        for name, tf in self.shader.transfer_values(self.transfer).items():
+            if name in self.transfer:
+                kept[name] = tf.save_json(out.with_name(f"{out.stem}-{name}.json"))
+                tf.save_png(out.with_name(f"{out.stem}-{name}.png"))
+        command = self.command(out, kept)
         self.saved.append((out, command))
         print(command, flush=True)
         self.log(f"saved {out}")
         return out
 
-    def command(self, out: Path) -> str:
+    def command(self, out: Path, transfer: dict[str, Path] | None = None) -> str:
         c = self.camera
         width, height = self.size
         parts = ["shadie", "render", str(self.path), "-o", str(out), f"--size={width}x{height}",
@@ -308,6 +400,7 @@ class Viewer:
             else:
                 text = repr(value)
             parts.append(f"--set={name}={text}")
+        parts += [f"--set={name}={path}" for name, path in (transfer or {}).items()]
         parts += [f"--data={name}={path}" for name, path in self.overrides.items()]
         if self.arch != "cpu":
             parts.append(f"--arch={self.arch}")
@@ -336,7 +429,17 @@ class Viewer:
     @staticmethod
     def help() -> list[str]:
         return ["drag: turn  right-drag: zoom  shift-drag: pan",
-                "Backspace: reset  Return: save  Esc: quit"]
+                "Backspace: reset  Return: save  Esc: quit",
+                "strip: drag a point, click adds one,",
+                "right-click removes it; its key hides it"]
+
+
+def _same_range(shader, name: str, tf: object) -> bool:
+    """Whether `shader` declares a transfer function `name` over the range of `tf`."""
+    declared = shader.transfer_functions.get(name)
+    return declared is not None and (getattr(tf, "lo", declared.lo),
+                                     getattr(tf, "hi", declared.hi)) == (declared.lo,
+                                                                         declared.hi)
 
 
 def now() -> float:
