@@ -824,8 +824,8 @@ def check_diagnostics(diagnostics, source: str) -> None:
 
 
 DECLARATIONS = ("data1d", "data1d_rgba", "data2d", "data2d_rgba", "data3d", "data4d",
-                "tf_param", "float_param", "int_param", "bool_param", "float2_param", "float3_param",
-                "float4_param")
+                "tf_param", "float_param", "int_param", "bool_param", "float2_param",
+                "float3_param", "float4_param")
 
 
 def check_nothing_dropped(compiled) -> None:
