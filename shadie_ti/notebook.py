@@ -24,11 +24,13 @@ def interact(shader, width: int = 384, height: int = 384, **render_kwargs):
     """A widget box: the image (an `ipywidgets.Image` of `width` x `height` PNG) and a
     control per parameter: FloatSlider / IntSlider over the declared range, Checkbox for
     `bool_param`, a ColorPicker for a float3 whose range lies within [0, 1], else a
-    slider per component; yaw and pitch sliders (unless `view=` is given) and a time
-    slider when the shader reads T. `render_kwargs` go to every `render` (`params=`,
-    `yaw=`, `pitch=` and `time=` set the controls' first values).
+    slider per component; a `TransferEditor` per transfer function (`tf_param`); yaw
+    and pitch sliders (unless `view=` is given) and a time slider when the shader reads
+    T. `render_kwargs` go to every `render` (`params=`, `yaw=`, `pitch=` and `time=` set
+    the controls' first values).
 
-    The box has `controls` (name -> widget; 'yaw', 'pitch', 'time' included), `image`,
+    The box has `controls` (name -> widget or editor; 'yaw', 'pitch', 'time' included),
+    `image`,
     `status` (an HTML line showing the last error) and `update()` (render again)."""
     try:
         import ipywidgets as widgets
@@ -36,7 +38,8 @@ def interact(shader, width: int = 384, height: int = 384, **render_kwargs):
         raise ImportError(INSTALL_HINT) from None
 
     kwargs = dict(render_kwargs)
-    start = shader.param_values(kwargs.pop("params", None))
+    start_tf = kwargs.pop("params", None)
+    start = shader.param_values(start_tf)
     controls: dict[str, Any] = {}  # ipywidgets has no type information
     for name, param in shader.params.items():
         controls[name] = _param_control(widgets, param, start[name])
@@ -54,12 +57,16 @@ def interact(shader, width: int = 384, height: int = 384, **render_kwargs):
                                                description="time (s)", continuous_update=False)
     image = widgets.Image(format="png", width=width, height=height)
     status = widgets.HTML()
+    editors = {name: TransferEditor(widgets, tf, lambda: update())
+               for name, tf in shader.transfer_values(start_tf).items()}
+    controls.update(editors)
 
     def update(change=None) -> None:
         camera = {key: controls[key].value for key in ("yaw", "pitch", "time")
                   if key in controls}
         params = {name: _control_value(controls[name], shader.params[name])
                   for name in shader.params}
+        params.update({name: editor.tf for name, editor in editors.items()})
         try:
             frame = shader.render(width, height, **{**kwargs, **camera}, params=params)
         except Exception as err:  # noqa: BLE001 - shown beside the image, not lost in a log
@@ -68,16 +75,143 @@ def interact(shader, width: int = 384, height: int = 384, **render_kwargs):
         status.value = ""
         image.value = frame._repr_png_()
 
-    for control in controls.values():
+    for name, control in controls.items():
+        if name in editors:
+            continue  # an editor calls `update` itself, once per edit
         for widget in _widgets_of(control):
             widget.observe(update, names="value")
     update()
-    box = widgets.HBox([image, widgets.VBox([*controls.values(), status])])
+    box = widgets.HBox([image, widgets.VBox(
+        [c.box if isinstance(c, TransferEditor) else c for c in controls.values()] + [status])])
     box.controls = controls
     box.image = image
     box.status = status
     box.update = update
     return box
+
+
+class TransferEditor:
+    """A transfer function's editor in a notebook (`tf_param`): the same edits as the
+    viewer's strip, as widgets: a preset menu, a point menu, the point's value (across
+    the range) and opacity sliders and its colour, add and remove buttons, and a colour
+    bar of the table (RGB over the checkerboard its opacity shows). `tf` is the
+    transfer function shown; each edit calls `changed()` once."""
+
+    def __init__(self, widgets, tf, changed):
+        from .transfer import PRESETS
+
+        self.tf = tf
+        self.changed = changed
+        self._quiet = False
+        self.preset = widgets.Dropdown(options=["(points)", *PRESETS], value="(points)",
+                                       description="preset")
+        self.point = widgets.Dropdown(options=self._point_options(), value=0,
+                                      description="point")
+        step = (tf.hi - tf.lo) / SLIDER_STEPS
+        self.value = widgets.FloatSlider(min=tf.lo, max=tf.hi, step=step, description="value",
+                                         continuous_update=False, readout_format=".4g")
+        self.opacity = widgets.FloatSlider(min=0.0, max=1.0, step=0.005,
+                                           description="opacity", continuous_update=False)
+        self.colour = widgets.ColorPicker(description="colour", concise=False)
+        self.add = widgets.Button(description="add point")
+        self.remove = widgets.Button(description="remove point")
+        self.bar = widgets.Image(format="png", width=256, height=16)
+        self._show_point()
+        self.preset.observe(self._preset, names="value")
+        self.point.observe(lambda change: self._show_point(), names="value")
+        for widget in (self.value, self.opacity, self.colour):
+            widget.observe(self._edit, names="value")
+        self.add.on_click(self._add)
+        self.remove.on_click(self._remove)
+        self.box = widgets.VBox([self.preset, self.point, self.value, self.opacity,
+                                 self.colour, widgets.HBox([self.add, self.remove]),
+                                 self.bar])
+
+    def _point_options(self):
+        return [(f"{i + 1}: {p[0]:.4g}", i) for i, p in enumerate(self.tf.points)]
+
+    def _show_point(self) -> None:
+        """The selected point into the widgets (no edit)."""
+        self._quiet = True
+        try:
+            p = self.tf.points[self.point.value]
+            self.value.value, self.opacity.value = p[0], p[4]
+            self.colour.value = _hex(p[1:4])
+            self.bar.value = _table_png(self.tf.table())
+        finally:
+            self._quiet = False
+
+    def _set(self, tf, selected: int) -> None:
+        self.tf = tf
+        self._quiet = True
+        try:
+            self.point.options = self._point_options()
+            self.point.value = min(selected, len(tf.points) - 1)
+        finally:
+            self._quiet = False
+        self._show_point()
+        self.changed()
+
+    def _edit(self, change=None) -> None:
+        if self._quiet:
+            return
+        i = self.point.value
+        points = list(self.tf.points)
+        low = points[i - 1][0] if i > 0 else self.tf.lo
+        high = points[i + 1][0] if i + 1 < len(points) else self.tf.hi
+        rgb = _rgb(self.colour.value, points[i][1:4])
+        points[i] = (min(max(float(self.value.value), low), high), *rgb,
+                     float(self.opacity.value))
+        self._set(self.tf.with_points(points), i)
+
+    def _add(self, button=None) -> None:
+        """A point halfway between the selected one and the next (or the previous)."""
+        points = list(self.tf.points)
+        i = self.point.value
+        j = i + 1 if i + 1 < len(points) else i - 1
+        if j < 0:
+            new = (self.tf.lo + 0.5 * (self.tf.hi - self.tf.lo), *points[0][1:])
+        else:
+            a, b = points[i], points[j]
+            new = tuple((x + y) / 2 for x, y in zip(a, b))
+        tf = self.tf.with_points([*points, new])
+        self._set(tf, tf.points.index(new))
+
+    def _remove(self, button=None) -> None:
+        if len(self.tf.points) > 1:
+            points = list(self.tf.points)
+            del points[self.point.value]
+            self._set(self.tf.with_points(points), self.point.value)
+
+    def _preset(self, change) -> None:
+        from .transfer import preset
+
+        if change["new"] != "(points)":
+            self._set(preset(change["new"], self.tf.lo, self.tf.hi), 0)
+
+
+def _table_png(table) -> bytes:
+    """A transfer function's table as a colour bar: its colour over a checkerboard, by its
+    opacity."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    checks = ((np.arange(16)[:, None] // 4 + np.arange(256)[None, :] // 4) % 2) * 0.3 + 0.35
+    alpha = table[None, :, 3:4]
+    rgb = table[None, :, :3] * alpha + checks[..., None] * (1 - alpha)
+    out = io.BytesIO()
+    Image.fromarray((np.clip(rgb, 0, 1) * 255).astype(np.uint8), "RGB").save(out, "PNG")
+    return out.getvalue()
+
+
+def _rgb(text: str, default) -> tuple[float, float, float]:
+    value = text.lstrip("#")
+    try:
+        return tuple(int(value[i:i + 2], 16) / 255.0 for i in (0, 2, 4))  # type: ignore
+    except ValueError:  # a colour typed by name
+        return tuple(default)
 
 
 def _param_control(widgets, param, value):

@@ -164,3 +164,59 @@ def test_the_tutorial_notebook_runs(tmp_path):
     widget = code[-1].outputs[-1]["data"]
     assert "application/vnd.jupyter.widget-view+json" in widget
     assert "recompiled: False" in "".join(o.get("text", "") for c in code for o in c.outputs)
+
+
+def test_interact_edits_a_transfer_function_as_the_viewer_does(tmp_path):
+    """A `tf_param`'s editor in the notebook: moving a point, its colour, adding and
+    removing one, a preset; each re-renders what `render` with those points gives, and
+    nothing recompiles."""
+    pytest.importorskip("ipywidgets")
+    from shadie_ti.transfer import preset
+
+    source = textwrap.dedent("""\
+        vol = data3d('vol.npy')
+        tf = tf_param('mr', 0, 1, 'F')
+        result = float3(0)
+        see = 1.0
+        for t in linspace(0.0, 1.0, 24):
+            rgba = linear_query_1d_rgba(tf, linear_query_3d(vol, (1 - t) * S + t * E))
+            result += see * 0.2 * rgba.a * rgba.rgb
+            see *= 1 - 0.2 * rgba.a
+        return result
+        """)
+    shader = shadie_ti.compile_source(source, name="tf_panel.py", datasets={"vol": VOLUME})
+    box = shader.interact(20, 16, yaw=10)
+    editor = box.controls["tf"]
+    assert editor.tf == preset("mr", 0, 1)
+    count = shader.compile_count
+
+    def shown():
+        return np.asarray(Image.open(io.BytesIO(box.image.value)).convert("RGB"))
+
+    def rendered():
+        frame = shader.render(20, 16, yaw=10, pitch=0.0, params={"tf": editor.tf})
+        return np.asarray(Image.open(io.BytesIO(frame._repr_png_())).convert("RGB"))
+
+    first = shown()
+    editor.point.value = 2  # (0.5, ..., 0.3)
+    editor.opacity.value = 0.9
+    assert editor.tf.points[2][4] == pytest.approx(0.9)
+    assert not np.array_equal(first, shown())
+    np.testing.assert_array_equal(shown(), rendered())
+    editor.point.value = 1  # (0.2, ...): moved beyond the next point's value, held at it
+    editor.value.value = 0.7
+    assert editor.tf.points[1][0] == pytest.approx(0.5)
+    editor.point.value = 2
+    editor.colour.value = "#ff0000"
+    assert editor.tf.points[2][1:4] == (1.0, 0.0, 0.0)
+    np.testing.assert_array_equal(shown(), rendered())
+    editor.add.click()
+    assert len(editor.tf.points) == 5
+    editor.remove.click()
+    editor.remove.click()
+    assert len(editor.tf.points) == 3
+    np.testing.assert_array_equal(shown(), rendered())
+    editor.preset.value = "ct_bone"
+    assert editor.tf == preset("ct_bone", 0, 1)
+    np.testing.assert_array_equal(shown(), rendered())
+    assert shader.compile_count == count
