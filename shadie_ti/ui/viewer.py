@@ -75,6 +75,8 @@ class Viewer:
         self.exr = exr
         self.log = log or (lambda line: print(line, file=sys.stderr))
         self.cache: dict[tuple, tuple[tuple, object]] = {}
+        #: the editor's histogram, by the device array and range it was made from
+        self._histogram: tuple[tuple, list[int] | None] = ((), None)
         self.shader = self._load()  # the first load's errors go to the caller
         self.values = Values(self.shader.params, self.shader.param_values(sets))
         #: transfer functions shown in place of the declared ones (`--set tf=...`, edits)
@@ -138,9 +140,14 @@ class Viewer:
         counts = None
         for data_name, data in self.shader.datasets.items():
             if data.dims == 3 and not data.rgba:
-                view = self.shader.context.datasets[data_name]
-                stored = view.host if view.slots else view.values.to_numpy()
-                counts = data_histogram(stored, tf.lo, tf.hi)
+                # kept per device array and range: a reload that shares the data (the
+                # same `GpuDataset`) copies nothing back
+                target = self.shader.context.datasets[data_name].target
+                key = (target, tf.lo, tf.hi)  # the object, not its id: ids are reused
+                if self._histogram[0] != key:
+                    stored = target.host if target.slots else target.values.to_numpy()
+                    self._histogram = (key, data_histogram(stored, tf.lo, tf.hi))
+                counts = self._histogram[1]
                 break
         return TransferEditor(name, tf, counts)
 
