@@ -250,7 +250,9 @@ class _StripFields:
     field's SNode tree would make Taichi drop every compiled kernel); vertices not used
     are put off the window."""
 
-    LINES, TRIANGLES, CIRCLES = 2 * (BINS + 40) + 32, 6 * 40, 64
+    #: a table source (a PNG's 256 entries) gives as many points
+    POINTS = 260
+    LINES, TRIANGLES, CIRCLES = 2 * BINS + 8 + 2 * (POINTS + 1), 6 * (POINTS + 1), POINTS
 
     def __init__(self, ti):
         vec2, vec3 = (lambda n: ti.Vector.field(2, ti.f32, n)), (

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..transfer import PRESETS, TransferFunction, preset
+from ..transfer import TransferFunction, preset
 
 #: the strip in view fractions: x0, y0, x1, y1 (y up)
 STRIP = (0.04, 0.03, 0.96, 0.27)
@@ -191,4 +191,4 @@ def histogram(values, lo: float, hi: float, bins: int = BINS) -> list[int]:
     return [int(c) for c in counts]
 
 
-__all__ = ["BINS", "PICK", "PRESETS", "STRIP", "Geometry", "TransferEditor", "histogram"]
+__all__ = ["BINS", "PICK", "STRIP", "Geometry", "TransferEditor", "histogram"]
