@@ -137,6 +137,10 @@ class Shader:
         """The parameters' values: the defaults, `overrides` checked in their place (a
         transfer function's is checked too, and left to `transfer_values`)."""
         self.transfer_values(overrides)
+        return self._numbers(overrides)
+
+    def _numbers(self, overrides: Mapping[str, object] | None) -> dict[str, ParamValue]:
+        """The numeric parameters' values (transfer functions left out, unchecked)."""
         numbers = {k: v for k, v in (overrides or {}).items()
                    if k not in self.transfer_functions}
         return param_values(self.params, numbers, self.path.name)
@@ -300,9 +304,10 @@ class Shader:
 
     def _write_uniforms(self, time: float, params: Mapping[str, object] | None) -> dict:
         """T and the parameters (checked, defaults filled in) into the uniform arrays."""
-        values = self.param_values(params)
+        shown = self.transfer_values(params)  # once: a file given is read once a render
+        values = self._numbers(params)
         self.binding.write_uniforms(time, [(self.params[k], v) for k, v in values.items()])
-        for name, tf in self.transfer_values(params).items():
+        for name, tf in shown.items():
             self.binding.show_transfer(name, tf)
         return values
 
