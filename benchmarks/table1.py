@@ -136,17 +136,14 @@ def main(argv: list[str] | None = None) -> int:
 def table1_rows(data: Path, small: bool, size: int, frames: int, counts: bool = True
                 ) -> list[Row]:
     import shadie_ti
-    from shadie_ti.pipeline import compile
 
-    from .sample import ensure_sample_data
+    from .sample import ensure_sample_data, shipped_datasets
 
     ensure_sample_data(data, small=small)
     rows, shaders = [], []
     for name, stem, paper in TABLE1:
         path = SHADERS / f"{stem}.py"
-        declared = compile(path).module.datasets
-        datasets = {d.name: data / d.path.removeprefix("../data/") for d in declared
-                    if d.path.startswith("../data/")}  # a transfer function's preset: none
+        datasets = shipped_datasets(path, data)
         shader = shadie_ti.load(path, datasets=datasets)
         evaluated = None
         if counts:

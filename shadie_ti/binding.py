@@ -269,7 +269,7 @@ def read_declared(path: Path, table: ModuleTable, given: Given | None,
             value = given.get(decl.name, decl.path)
             base = folder if decl.name not in given else None
             loaded[decl.name] = transfer_dataset(
-                declared_transfer(decl, value, base),
+                declared_transfer(decl.options, value, base),
                 str(value) if isinstance(value, (str, os.PathLike)) else "")
             if isinstance(value, (str, os.PathLike)) and not is_preset(value):
                 files[decl.name] = base / value if base is not None else Path(value)
@@ -309,13 +309,14 @@ def transfer_dataset(tf: TransferFunction, source: str = "") -> Dataset:
                    metadata={"domain": (tf.lo, tf.hi), "transfer_function": tf})
 
 
-def declared_transfer(decl: DatasetEntry, value: object, folder: Path | None
+def declared_transfer(options: Mapping[str, object], value: object, folder: Path | None
                       ) -> TransferFunction:
-    """The transfer function of a `tf_param` declaration from `value` (any source
-    `transfer.transfer_function` takes; relative paths from `folder`)."""
+    """The transfer function of a `tf_param` declaration (its `options`: lo, hi) from
+    `value` (any source `transfer.transfer_function` takes; relative paths from
+    `folder`)."""
     from .transfer import transfer_function
 
-    lo, hi = float(decl.options["lo"]), float(decl.options["hi"])
+    lo, hi = float(options["lo"]), float(options["hi"])  # type: ignore[arg-type]
     return transfer_function(value, lo, hi, folder)
 
 

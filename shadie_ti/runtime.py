@@ -156,7 +156,8 @@ class Shader:
         for name, value in (overrides or {}).items():
             if name in shown:
                 try:
-                    shown[name] = declared_transfer(self.table.dataset(name), value, None)
+                    shown[name] = declared_transfer(self.table.dataset(name).options, value,
+                                                    None)
                 except ValueError as err:  # a file's error names the file
                     raise ValueError(str(err) if ": error: " in str(err) else
                                      f"{self.path.name}: transfer function '{name}': "

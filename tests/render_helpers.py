@@ -52,8 +52,7 @@ def probe(shader, **params) -> np.ndarray:
 
 def shipped_datasets(shader, folder: Path) -> dict[str, Path]:
     """Where a shipped shader's datasets (`../data/NAME`, shaders/README.md) lie in a
-    sample-data `folder`."""
-    from shadie_ti.pipeline import compile
+    sample-data `folder` (`benchmarks.sample.shipped_datasets`, as paths)."""
+    from benchmarks.sample import shipped_datasets as in_folder
 
-    return {d.name: folder / d.path.removeprefix("../data/")
-            for d in compile(shader).module.datasets if d.path.startswith("../data/")}
+    return {name: Path(where) for name, where in in_folder(Path(shader), folder).items()}

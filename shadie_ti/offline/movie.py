@@ -172,10 +172,9 @@ def check_params(path: Path, params: dict) -> None:
     transfers = {d.name: d for d in module.datasets if d.kind == "tf_param"}
     for name, value in params.items():
         if name in transfers:  # a transfer function's points: read as the workers will
-            from ..transfer import transfer_function
+            from ..binding import declared_transfer
 
-            options = transfers[name].option_dict
-            transfer_function(value, float(options["lo"]), float(options["hi"]))
+            declared_transfer(transfers[name].option_dict, value, None)
             continue
         if name not in declared:
             raise ValueError(f"{path.name} has no parameter '{name}' (its parameters: "
