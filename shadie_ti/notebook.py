@@ -156,32 +156,24 @@ class TransferEditor:
         if self._quiet:
             return
         i = self.point.value
-        points = list(self.tf.points)
-        low = points[i - 1][0] if i > 0 else self.tf.lo
-        high = points[i + 1][0] if i + 1 < len(points) else self.tf.hi
-        rgb = _rgb(self.colour.value, points[i][1:4])
-        points[i] = (min(max(float(self.value.value), low), high), *rgb,
-                     float(self.opacity.value))
-        self._set(self.tf.with_points(points), i)
+        self._set(self.tf.moved(i, value=float(self.value.value),
+                                rgb=_rgb(self.colour.value, self.tf.points[i][1:4]),
+                                opacity=float(self.opacity.value)), i)
 
     def _add(self, button=None) -> None:
         """A point halfway between the selected one and the next (or the previous)."""
-        points = list(self.tf.points)
+        points = self.tf.points
         i = self.point.value
         j = i + 1 if i + 1 < len(points) else i - 1
         if j < 0:
             new = (self.tf.lo + 0.5 * (self.tf.hi - self.tf.lo), *points[0][1:])
         else:
-            a, b = points[i], points[j]
-            new = tuple((x + y) / 2 for x, y in zip(a, b))
-        tf = self.tf.with_points([*points, new])
-        self._set(tf, tf.points.index(new))
+            new = tuple((x + y) / 2 for x, y in zip(points[i], points[j]))
+        self._set(*self.tf.added(new))
 
     def _remove(self, button=None) -> None:
         if len(self.tf.points) > 1:
-            points = list(self.tf.points)
-            del points[self.point.value]
-            self._set(self.tf.with_points(points), self.point.value)
+            self._set(self.tf.without(self.point.value), self.point.value)
 
     def _preset(self, change) -> None:
         from .transfer import preset

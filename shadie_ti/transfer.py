@@ -113,6 +113,44 @@ class TransferFunction:
         ordered = sorted((tuple(float(v) for v in p) for p in points), key=lambda p: p[0])
         return TransferFunction(self.lo, self.hi, tuple(ordered))  # type: ignore[arg-type]
 
+    def colour_at(self, value: float) -> tuple[float, float, float]:
+        """The curve's colour at `value` (linear between points, held beyond them)."""
+        points = self.points
+        if value <= points[0][0]:
+            return points[0][1:4]
+        for a, b in zip(points, points[1:]):
+            if value <= b[0]:
+                f = 0.0 if b[0] == a[0] else (value - a[0]) / (b[0] - a[0])
+                return (a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2]),
+                        a[3] + f * (b[3] - a[3]))
+        return points[-1][1:4]
+
+    def moved(self, i: int, value: float | None = None,
+              rgb: Sequence[float] | None = None,
+              opacity: float | None = None) -> TransferFunction:
+        """Point i with another value (held between its neighbours' values, or the range's
+        ends), colour or opacity: what an editor's drag or colour does."""
+        p = self.points[i]
+        low = self.points[i - 1][0] if i > 0 else self.lo
+        high = self.points[i + 1][0] if i + 1 < len(self.points) else self.hi
+        v = p[0] if value is None else min(max(float(value), low), high)
+        r, g, b = p[1:4] if rgb is None else (float(c) for c in rgb)
+        a = p[4] if opacity is None else float(opacity)
+        return TransferFunction(self.lo, self.hi,
+                                (*self.points[:i], (v, r, g, b, a), *self.points[i + 1:]))
+
+    def added(self, point: Sequence[float]) -> tuple[TransferFunction, int]:
+        """With `point` among the others (in value order), and where it went."""
+        new = tuple(float(v) for v in point)
+        tf = self.with_points([*self.points, new])
+        return tf, tf.points.index(new)
+
+    def without(self, i: int) -> TransferFunction:
+        """Point i removed; the last point stays."""
+        if len(self.points) == 1:
+            return self
+        return TransferFunction(self.lo, self.hi, self.points[:i] + self.points[i + 1:])
+
     def save_json(self, path: str | Path) -> Path:
         """Written atomically: what `--set NAME=FILE.json` and `tf_param('FILE.json', ...)`
         read back."""

@@ -95,63 +95,37 @@ class TransferEditor:
         hit = self.pick(cursor)
         if button == "RMB":
             if hit is not None and len(self.tf.points) > 1:
-                points = list(self.tf.points)
-                del points[hit]
-                self._set(points)
+                self._set(self.tf.without(hit))
                 self.selected = None
             return
         if hit is None:
             value, opacity = self.to_strip(cursor)
-            rgb = self.colour_at(value)
-            points = sorted([*self.tf.points, (value, *rgb, opacity)], key=lambda p: p[0])
-            hit = points.index((value, *rgb, opacity))
-            self._set(points)
+            tf, hit = self.tf.added((value, *self.tf.colour_at(value), opacity))
+            self._set(tf)
         self.selected, self.dragging = hit, True
 
     def drag(self, cursor: tuple[float, float]) -> None:
         if not self.dragging or self.selected is None:
             return
         value, opacity = self.to_strip(cursor)
-        points = list(self.tf.points)
-        i = self.selected
-        low = points[i - 1][0] if i > 0 else self.tf.lo
-        high = points[i + 1][0] if i + 1 < len(points) else self.tf.hi
-        value = min(max(value, low), high)
-        if (value, opacity) != (points[i][0], points[i][4]):
-            points[i] = (value, *points[i][1:4], opacity)
-            self._set(points)
+        self._set(self.tf.moved(self.selected, value=value, opacity=opacity))
 
     def release(self) -> None:
         self.dragging = False
 
     def set_colour(self, rgb: tuple[float, float, float]) -> None:
-        if self.selected is None:
-            return
-        points = list(self.tf.points)
-        p = points[self.selected]
-        rgb = tuple(min(max(float(c), 0.0), 1.0) for c in rgb)  # type: ignore[assignment]
-        if rgb != p[1:4]:
-            points[self.selected] = (p[0], *rgb, p[4])
-            self._set(points)
+        if self.selected is not None:
+            self._set(self.tf.moved(self.selected,
+                                    rgb=[min(max(float(c), 0.0), 1.0) for c in rgb]))
 
     def use_preset(self, name: str) -> None:
         self.tf = preset(name, self.tf.lo, self.tf.hi)
         self.selected, self.changed = None, True
 
-    def colour_at(self, value: float) -> tuple[float, float, float]:
-        """The curve's colour at `value` (linear between points, held beyond them)."""
-        points = self.tf.points
-        if value <= points[0][0]:
-            return points[0][1:4]
-        for a, b in zip(points, points[1:]):
-            if value <= b[0]:
-                f = 0.0 if b[0] == a[0] else (value - a[0]) / (b[0] - a[0])
-                return tuple(a[c] + f * (b[c] - a[c]) for c in (1, 2, 3))  # type: ignore
-        return points[-1][1:4]
-
-    def _set(self, points) -> None:
-        self.tf = TransferFunction(self.tf.lo, self.tf.hi, tuple(points))
-        self.changed = True
+    def _set(self, tf: TransferFunction) -> None:
+        """`tf` shown from now on, if it is another one."""
+        if tf != self.tf:
+            self.tf, self.changed = tf, True
 
     # -------------------------------------------------------------- drawing
 
@@ -170,8 +144,8 @@ class TransferEditor:
             curve += [a, b]
         curve += [view[-1], (x1, view[-1][1])]
         bar = []
-        ends = [(self.tf.lo, self.colour_at(self.tf.lo))] + [
-            (p[0], p[1:4]) for p in self.tf.points] + [(self.tf.hi, self.colour_at(self.tf.hi))]
+        ends = [(self.tf.lo, self.tf.colour_at(self.tf.lo))] + [
+            (p[0], p[1:4]) for p in self.tf.points] + [(self.tf.hi, self.tf.colour_at(self.tf.hi))]
         for (va, ca), (vb, cb) in zip(ends, ends[1:]):
             if vb > va:
                 bar.append((self.to_view(va, 0)[0], self.to_view(vb, 0)[0], ca, cb))
