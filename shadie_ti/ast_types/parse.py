@@ -445,22 +445,8 @@ class _Converter:
         of kind 'tf_param' queried as a 1D RGBA table by value (docs/language.md)."""
         call = node.value
         kind, names = "tf_param", ["source", "lo", "hi", "key"]
-        if len(args) > len(names):
-            self.sink.report(m.DECL_ARGS_TOO_MANY, self.span(call), kind=kind,
-                             most=len(names), names=", ".join(names), got=len(args))
-            return None
-        values: dict[str, LiteralValue] = dict(zip(names, args))
-        for option, (value, kw) in kwargs.items():
-            if option not in names or option in values:
-                why = "given twice" if option in values else "not an option"
-                self.sink.report(m.DECL_ARGS_KEYWORD, self.span(kw), key=option, why=why,
-                                 kind=kind, names=", ".join(names))
-                return None
-            values[option] = value
-        missing = [n for n in names[:3] if n not in values]
-        if missing:
-            self.sink.report(m.DECL_ARGS_MISSING, self.span(call), kind=kind,
-                             missing=" and ".join(missing))
+        values = self.bound(call, kind, names, names, names[:3], args, kwargs)
+        if values is None:
             return None
         source = values["source"]
         if not isinstance(source, str):
@@ -590,25 +576,10 @@ class _Converter:
             names = ["default", "min", "max", "key"]
         allowed_kw = (["default", "key"] if kind == "bool_param" else
                       ["min", "max", "key"] if size > 1 else names)
-        values: dict[str, LiteralValue] = {}
-        if len(args) > len(names):
-            self.sink.report(m.DECL_ARGS_TOO_MANY, self.span(call), kind=kind,
-                             most=len(names), names=", ".join(names), got=len(args))
-            return None
-        values.update(zip(names, args))
-        for option, (value, kw) in kwargs.items():
-            if option not in allowed_kw or option in values:
-                why = "given twice" if option in values else "not an option"
-                self.sink.report(m.DECL_ARGS_KEYWORD, self.span(kw), key=option, why=why,
-                                 kind=kind, names=", ".join(names)
-                                 + (", min=, max=, key=" if size > 1 else ""))
-                return None
-            values[option] = value
         numbers = names[:size] if size > 1 else ["default"]
-        missing = [n for n in numbers if n not in values]
-        if missing:
-            self.sink.report(m.DECL_ARGS_MISSING, self.span(call), kind=kind,
-                             missing=" and ".join(missing))
+        values = self.bound(call, kind, names, allowed_kw, numbers, args, kwargs,
+                            ", min=, max=, key=" if size > 1 else "")
+        if values is None:
             return None
         usable, key = self.param_key(values.get("key"), call, name)
         if not usable:
@@ -658,6 +629,32 @@ class _Converter:
         ptype = INT if want_int else (FLOAT if size == 1 else Vec("float", size))
         return ParamDecl(name, kind, default, widened_lo, widened_hi, key, self.span(node),
                          ptype)
+
+    def bound(self, call: ast.expr, kind: str, names: list[str], keywords: list[str],
+              required: list[str], args: list[LiteralValue],
+              kwargs: dict[str, tuple[LiteralValue, ast.keyword]], more: str = ""
+              ) -> dict[str, LiteralValue] | None:
+        """A declaration's arguments by name: positional ones in the order of `names`,
+        then the `keywords` it may take, each once, with every `required` one given; a
+        diagnostic and None otherwise (`more`: further keywords the message names)."""
+        if len(args) > len(names):
+            self.sink.report(m.DECL_ARGS_TOO_MANY, self.span(call), kind=kind,
+                             most=len(names), names=", ".join(names), got=len(args))
+            return None
+        values: dict[str, LiteralValue] = dict(zip(names, args))
+        for option, (value, kw) in kwargs.items():
+            if option not in keywords or option in values:
+                why = "given twice" if option in values else "not an option"
+                self.sink.report(m.DECL_ARGS_KEYWORD, self.span(kw), key=option, why=why,
+                                 kind=kind, names=", ".join(names) + more)
+                return None
+            values[option] = value
+        missing = [n for n in required if n not in values]
+        if missing:
+            self.sink.report(m.DECL_ARGS_MISSING, self.span(call), kind=kind,
+                             missing=" and ".join(missing))
+            return None
+        return values
 
     def param_key(self, raw_key: LiteralValue | None, call: ast.expr, name: str
                   ) -> tuple[bool, str | None]:
