@@ -16,10 +16,13 @@ wall time unless it says otherwise, the shaders taking turns round by round:
   (the process without the interpreter's start);
 - **next frame**: in this process, after a load and a first frame, another frame at
   another yaw;
-- **edit** (in this process, the viewer's step without a window): the shader saved with
-  one more line (`edit_marker = N.5`) `--edits` times in a row; from the save to the
-  first picture of the new shader, to its refined picture, and the longest step
-  (the window does not answer during a step); the first and the last edit's time;
+- **edit** (the viewer's step without a window, in this process and the viewer's render
+  processes; `--viewer one-process` as `shadie view --one-process` runs): the shader
+  saved with one more line (`edit_marker = N.5`) `--edits` times in a row, each once
+  the render processes are idle; from the save to the first picture of the new shader
+  (the camera dragged meanwhile, so each step renders), to its refined picture, the
+  longest step (the window does not answer during a step) and the frames a second
+  until the new picture; the first and the last edit's time;
 - **diagnostics**: a save with an undefined name until the viewer shows the error.
 
 Writes benchmarks/results/startup.md, and with `--update-docs` the "Time to picture"
@@ -120,8 +123,11 @@ def time_next_frame(stem: str, data: Path, size: tuple[int, int], rounds: int) -
 
 
 def time_edits(stem: str, data: Path, size: tuple[int, int], edits: int,
-               scratch: Path) -> dict[str, object]:
-    """The viewer on a copy of the shader, edited `edits` times, then broken three times."""
+               scratch: Path, workers: bool = True) -> dict[str, object]:
+    """The viewer on a copy of the shader, edited `edits` times, then broken three times.
+    With `workers` (as `shadie view` runs), each save waits until the render processes
+    are idle (the spare has read the data: a user looking at the picture), and the
+    steps drag the camera until the new shader shows, so every step renders."""
     from benchmarks.sample import shipped_datasets
     from shadie_ti.pipeline import compile as front_end
     from shadie_ti.ui.viewer import Input, Viewer
@@ -132,23 +138,35 @@ def time_edits(stem: str, data: Path, size: tuple[int, int], edits: int,
     path = Path(tempfile.mkdtemp(dir=scratch)) / original.name
     path.write_text(edit_text(source, first, 0), encoding="utf-8")
     viewer = Viewer(path, datasets=shipped_datasets(original, data), size=size,
-                    log=lambda line: None)
+                    log=lambda line: None, workers=workers)
 
-    def step() -> tuple[object, float]:
+    def step(drag: int | None = None) -> tuple[object, float]:
         began = time.perf_counter()
-        shown = viewer.step(Input(size=size, now=time.monotonic()))
+        held = frozenset({"LMB"}) if drag is not None else frozenset()
+        x = 0.5 if drag is None else 0.3 + 0.01 * (drag % 30)
+        shown = viewer.step(Input(size=size, now=time.monotonic(), cursor=(x, 0.5),
+                                  held=held))
         return shown, time.perf_counter() - began
 
-    while step()[0].state != "done":
-        pass
-    pictures, refined, longest = [], [], 0.0
+    def settle() -> None:
+        while step()[0].state != "done":
+            pass
+        if viewer.pool is not None:
+            if viewer.pool.wants_spare(viewer.shader):
+                step()  # a done picture starts the spare
+            viewer.pool.wait_idle()
+
+    settle()
+    pictures, refined, longest, frames = [], [], 0.0, []
     for n in range(1, edits + 1):
+        settle()
         old = viewer.shader
         path.write_text(edit_text(source, first, n), encoding="utf-8")
         saved = time.perf_counter()
-        picture = None
+        picture, count = None, 0
         while True:
-            shown, took = step()
+            shown, took = step(count if picture is None else None)
+            count += picture is None
             longest = max(longest, took)
             if viewer.shader is not old:
                 picture = picture or time.perf_counter() - saved
@@ -157,6 +175,7 @@ def time_edits(stem: str, data: Path, size: tuple[int, int], edits: int,
             time.sleep(0.005)  # a window's frame
         pictures.append(picture)
         refined.append(time.perf_counter() - saved)
+        frames.append(count / picture)
     diagnostics = []
     for n in range(3):
         path.write_text(edit_text(source, first, 0) + f"undefined_{n} = nowhere{n}\n",
@@ -166,9 +185,9 @@ def time_edits(stem: str, data: Path, size: tuple[int, int], edits: int,
             step()
             time.sleep(0.005)
         diagnostics.append(time.perf_counter() - saved)
-    viewer.shader.close()
+    viewer.close()
     return {"pictures": pictures, "refined": refined, "longest": longest,
-            "diagnostics": diagnostics}
+            "diagnostics": diagnostics, "fps": frames}
 
 
 def report(found: dict, edits: dict, size: tuple[int, int], command: str) -> str:
@@ -193,22 +212,26 @@ def report(found: dict, edits: dict, size: tuple[int, int], command: str) -> str
             f"{span(entry['ratio'])} | "
             f"{statistics.median(i['load_and_first'] for i in inside):.2f} | "
             f"{statistics.median(entry['next']):.2f} |")
-    if edits:
-        count = len(next(iter(edits.values()))["pictures"])
+    for mode, by_shader in edits.items():
+        count = len(next(iter(by_shader.values()))["pictures"])
+        how = ("with render processes, as `shadie view` runs (each save once the spare is "
+               "idle; the camera dragged until the new shader shows)" if mode == "workers"
+               else "in one process (`shadie view --one-process`)")
         lines += [
-            "", f"Live edits in the viewer ({count} saves in a row, each a new kernel; "
-            f"{w}x{h} view):", "",
+            "", f"Live edits in the viewer, {how}: {count} saves in a row, each a new "
+            f"kernel; {w}x{h} view.", "",
             "| shader | save to new picture (median, max) | first / last edit | "
             "save to refined picture | longest step (window not answering) | "
-            "save to error shown |",
-            "| --- | --- | --- | --- | --- | --- |",
+            "frames a second until the new picture | save to error shown |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
         ]
-        for stem, e in edits.items():
+        for stem, e in by_shader.items():
             p = e["pictures"]
             lines.append(
                 f"| `{stem}.py` | {statistics.median(p):.2f}, {max(p):.2f} | "
                 f"{p[0]:.2f} / {p[-1]:.2f} | {statistics.median(e['refined']):.2f} | "
-                f"{e['longest']:.2f} | {max(e['diagnostics']):.2f} |")
+                f"{e['longest']:.2f} | {statistics.median(e['fps']):.1f} | "
+                f"{max(e['diagnostics']):.2f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -230,6 +253,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--edits", type=int, default=20, help="0: no viewer edits")
     parser.add_argument("--size", type=int, default=512)
+    parser.add_argument("--viewer", nargs="+", choices=("workers", "one-process"),
+                        default=["workers"], help="how the viewer runs for the edits")
+    parser.add_argument("--skip-commands", action="store_true",
+                        help="only the viewer's edits (no cold, warm, API, next frame)")
     parser.add_argument("--data", type=Path, default=ROOT / "data")
     parser.add_argument("--update-docs", type=Path)
     args = parser.parse_args(argv)
@@ -240,17 +267,21 @@ def main(argv: list[str] | None = None) -> int:
     size = (args.size, args.size)
     with tempfile.TemporaryDirectory(prefix="shadie-startup-") as folder:
         scratch = Path(folder)
-        found = time_commands(args.shaders, args.data, size, args.rounds, scratch)
+        found = {} if args.skip_commands else time_commands(args.shaders, args.data, size,
+                                                              args.rounds, scratch)
         os.environ.update(caches(scratch / "warm"))  # the kernels of the renders above
         from shadie_ti.runtime import init_taichi
 
         init_taichi("cpu")
-        for stem in args.shaders:
+        for stem in found:
             found[stem]["next"] = time_next_frame(stem, args.data, size, args.rounds)
-        edits = {}
-        for stem in args.shaders if args.edits else ():
-            edits[stem] = time_edits(stem, args.data, size, args.edits, scratch)
-            print(f"edits {stem}: {edits[stem]}", flush=True)
+        edits: dict[str, dict] = {}
+        for mode in args.viewer if args.edits else ():
+            edits[mode] = {}
+            for stem in args.shaders:
+                edits[mode][stem] = time_edits(stem, args.data, size, args.edits, scratch,
+                                               workers=mode == "workers")
+                print(f"edits {mode} {stem}: {edits[mode][stem]}", flush=True)
     command = "python -m benchmarks.startup " + " ".join(
         a for a in (argv if argv is not None else sys.argv[1:]) if a != "--update-docs"
         and not a.endswith(".md"))

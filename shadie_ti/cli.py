@@ -65,6 +65,11 @@ def _parser() -> argparse.ArgumentParser:
     view.add_argument("-p", "--progressive", action="store_true",
                       help="while the view moves, render one ray per 2x2 pixels (refined when "
                            "still)")
+    view.add_argument("--one-process", action="store_true",
+                      help="compile and render every shader in the viewer's own process (the "
+                           "window does not answer while a saved shader compiles); by "
+                           "default a save compiles in a render process while the view "
+                           "keeps rendering")
     view.add_argument("--exr", action="store_true",
                       help="Return saves EXR (float RGBA) instead of PNG")
     _more_commands(sub)
@@ -448,7 +453,8 @@ def view_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         try:
             return view(args.file, arch=args.arch, datasets=dict(args.data), sets=params,
                         time_=args.time, progressive=args.progressive, exr=args.exr,
-                        size=args.size, max_memory=args.max_memory)
+                        size=args.size, max_memory=args.max_memory,
+                        workers=not args.one_process)
         except KeyboardInterrupt:
             return 130
 

@@ -225,7 +225,9 @@ def test_the_window_answers_drags_keys_and_edits_and_quits_cleanly(screen, folde
 
     # a type error keeps the window alive, and says where
     shader.write_text(SHADER.replace("v = 2 - v", "v = float3(1)"))
-    time.sleep(3.0)
+    deadline = time.monotonic() + 30  # checked in a render process, maybe still starting
+    while "error[assign-type]" not in screen.output() and time.monotonic() < deadline:
+        time.sleep(0.3)
     assert screen.viewer.poll() is None
     assert "view.py:11:" in screen.output() and "error[assign-type]" in screen.output()
 

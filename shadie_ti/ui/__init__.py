@@ -6,6 +6,8 @@
 Modules: `camera` (the orbit camera and drags), `controls` (parameters as keys and
 sliders), `progressive` (bounded launches: coarse while moving, refined when still),
 `watch` (polling the shader and its data), `viewer` (the state and the frame step),
+`loading` (a load that reuses unchanged data), `workers` (render processes: a save
+compiles in one while the shader shown renders in another),
 `ggui` (the Taichi GGUI window), `legacy` (the X11 `ti.GUI` fallback). A client of
 the public API only; nothing outside `ui` imports it. docs/viewer.md is the user's
 page.
@@ -35,16 +37,19 @@ def check_display(path="FILE") -> None:
 
 def view(path, *, arch: str = "cpu", datasets=None, sets=None, time_: float = 0.0,
          progressive: bool = False, exr: bool = False, size: tuple[int, int] = (512, 512),
-         frames: int | None = None, max_memory: int | None = None) -> int:
+         frames: int | None = None, max_memory: int | None = None,
+         workers: bool = True) -> int:
     """Open the viewer on the shader at `path` until the window closes; the exit status.
-    `frames` stops after that many frames (for tests and benchmarks)."""
+    `frames` stops after that many frames (for tests and benchmarks); `workers=False`
+    compiles and renders every shader in this process (`workers.py`)."""
     from ..runtime import init_taichi
     from .viewer import Viewer
 
     check_display(path)
     init_taichi(arch)
     viewer = Viewer(path, arch=arch, datasets=datasets, sets=sets, time=time_,
-                    progressive=progressive, exr=exr, size=size, max_memory=max_memory)
+                    progressive=progressive, exr=exr, size=size, max_memory=max_memory,
+                    workers=workers)
     title = f"shadie: {viewer.path.name}"
     try:
         from .ggui import Window
@@ -82,5 +87,5 @@ def run(viewer, window, frames: int | None = None) -> int:
                 time.sleep(IDLE_SLEEP)
     finally:
         window.close()
-        viewer.shader.close()
+        viewer.close()
     return 0

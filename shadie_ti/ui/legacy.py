@@ -73,5 +73,5 @@ def run_legacy(viewer: Viewer, title: str, size: tuple[int, int], frames: int | 
                 time.sleep(1 / 20)
     finally:
         gui.close()
-        viewer.shader.close()
+        viewer.close()
     return 0

@@ -24,19 +24,22 @@ from pathlib import Path
 
 from ..ast_types import CompileError, render_all
 from ..pieces import PIECE_SECONDS
-from ..volumes4d.files import signature
 from .camera import Camera, Drag
 from .controls import Values
+from .loading import Counts, DataCache, load_reusing
 from .progressive import Progressive, Shown
 from .transfer_editor import TransferEditor
-from .transfer_editor import histogram as data_histogram
 from .watch import Watcher
+from .workers import LoadFailed, Pool, RemoteShader, WorkerDied
 
 #: keys the viewer itself uses (parameter keys are letters)
 KEYS = {"Tab": "cycle", "Up": "up", "Down": "down", "Left": "left", "Right": "right",
         " ": "play", "BackSpace": "reset", "Return": "save", "Escape": "quit"}
 #: the time slider's span when no 4D dataset says how long its cycle is
 DEFAULT_SPAN = 10.0
+#: the most seconds a frame waits, while a render process compiles, so that the compile
+#: has a core of its own (on 2 cores the view's renders would otherwise halve its speed)
+LOADING_YIELD = 0.1
 #: seconds the window size must stay the same before the render size follows it
 RESIZE_SETTLE = 0.25
 
@@ -67,17 +70,24 @@ class Viewer:
                  datasets: dict[str, str] | None = None, sets: dict[str, object] | None = None,
                  time: float = 0.0, progressive: bool = False, exr: bool = False,
                  size: tuple[int, int] = (512, 512), log=None,
-                 max_memory: int | None = None):
+                 max_memory: int | None = None, workers: bool = False):
         self.path = Path(path)
         self.arch = arch
         self.max_memory = max_memory
         self.overrides = dict(datasets or {})
         self.exr = exr
         self.log = log or (lambda line: print(line, file=sys.stderr))
-        self.cache: dict[tuple, tuple[tuple, object]] = {}
-        #: the editor's histogram, by the device array and range it was made from
-        self._histogram: tuple[tuple, list[int] | None] = ((), None)
+        self.cache: DataCache = {}
+        #: the editor's histogram, kept per device array and range
+        self._counts = Counts()
         self.shader = self._load()  # the first load's errors go to the caller
+        #: render processes (workers.py): a save compiles the new shader in one while the
+        #: shader shown renders; None: everything in this process
+        self.pool = Pool(arch, self.overrides, max_memory) if workers else None
+        #: what to do with the load in flight when it ends, the file having changed since
+        #: it started: None (show it), 'again' (load the file again), 'drop' (the file
+        #: has an error now, shown)
+        self._then: str | None = None
         self.values = Values(self.shader.params, self.shader.param_values(sets))
         #: transfer functions shown in place of the declared ones (`--set tf=...`, edits)
         self.transfer: dict[str, object] = {
@@ -107,28 +117,9 @@ class Viewer:
     # ------------------------------------------------------------------ loading
 
     def _load(self):
-        """Compile and load the shader, reusing datasets whose files have not changed (and,
-        while the shader they came from is alive, their arrays on the device: nothing is
-        uploaded again), and make its kernel ready (`Shader.warm_up`: a Taichi error shows
-        here, not later). The loader names each file as it reads the declarations
-        (`load(reuse=...)`): the front end runs once."""
-        import shadie_ti
-
-        seen: dict[str, tuple[tuple, tuple]] = {}
-
-        def reuse(where: Path, decl) -> object | None:
-            key = (str(where), decl.kind, repr(sorted(decl.options.items())))
-            seen[decl.name] = (key, signature(where))
-            cached = self.cache.get(key)
-            return cached[1] if cached is not None and cached[0] == seen[decl.name][1] \
-                else None
-
-        shader = shadie_ti.load(self.path, arch=self.arch, datasets=dict(self.overrides),
-                                max_memory=self.max_memory, reuse=reuse)
-        for name, (key, sig) in seen.items():
-            self.cache[key] = (sig, shader.datasets[name])
-        shader.warm_up()
-        return shader
+        """The first load, in this process (`loading.load_reusing`)."""
+        return load_reusing(self.path, self.cache, arch=self.arch, datasets=self.overrides,
+                            max_memory=self.max_memory)
 
     def _editor(self) -> TransferEditor | None:
         """The editor of the shader's first transfer function, over the histogram of its
@@ -137,18 +128,8 @@ class Viewer:
             return None
         name = next(iter(self.shader.transfer_functions))
         tf = self.shader.transfer_values(self.transfer)[name]
-        counts = None
-        for data_name, data in self.shader.datasets.items():
-            if data.dims == 3 and not data.rgba:
-                # kept per device array and range: a reload that shares the data (the
-                # same `GpuDataset`) copies nothing back
-                target = self.shader.context.datasets[data_name].target
-                key = (target, tf.lo, tf.hi)  # the object, not its id: ids are reused
-                if self._histogram[0] != key:
-                    stored = target.host if target.slots else target.values.to_numpy()
-                    self._histogram = (key, data_histogram(stored, tf.lo, tf.hi))
-                counts = self._histogram[1]
-                break
+        counts = self.shader.histogram(tf.lo, tf.hi) if isinstance(
+            self.shader, RemoteShader) else self._counts(self.shader, tf.lo, tf.hi)
         return TransferEditor(name, tf, counts)
 
     def _transfer_key(self, key: str) -> bool:
@@ -200,21 +181,85 @@ class Viewer:
         return [self.path, *self.shader.data_paths.values()]
 
     def reload(self) -> bool:
-        """Load the shader again; on an error keep the last good one and show why."""
+        """Load the shader again (and wait for it); on an error keep the last good one
+        and show why."""
+        if self.pool is None:
+            try:
+                shader = self._load()
+            except Exception as err:  # noqa: BLE001 - `_failed` re-raises the unexpected
+                return self._failed(err)
+            self._show(shader)
+            return True
+        if self.pool.loading is None:
+            self.pool.start(self.path, self.shader)
+        while (got := self.pool.finished()) is None:
+            clock.sleep(0.005)
+        return self._loaded(got)
+
+    def _changed(self) -> None:
+        """The shader or its data changed: in this process, load now; with render
+        processes, start the load in the spare (`_poll_load` shows it when it is done)."""
+        if self.pool is None:
+            self.reload()
+            return
+        from ..pipeline import ShaderFileError
+        from ..pipeline import compile as front_end
+
+        busy = self.pool.loading is not None
+        try:  # here, so that its diagnostics show even while the spare is busy
+            front_end(self.path, stop_after="infer")
+        except (CompileError, ShaderFileError) as err:
+            self._failed(err)
+            self._then = "drop" if busy else None
+            return
+        if busy:
+            self._then = "again"
+        else:
+            self.pool.start(self.path, self.shader)
+
+    def _poll_load(self) -> None:
+        got = self.pool.finished() if self.pool is not None else None
+        if got is None:
+            return
+        then, self._then = self._then, None
+        if then is not None:  # what was loaded is already old
+            if isinstance(got, RemoteShader):
+                got.close()
+            if then == "again":
+                self.pool.start(self.path, self.shader)
+            return
+        self._loaded(got)
+
+    def _loaded(self, got) -> bool:
+        if isinstance(got, Exception):
+            return self._failed(got)
+        local = not isinstance(self.shader, RemoteShader)
+        self._show(got)
+        if local:  # this process renders no more: its data can go
+            self.cache.clear()
+        return True
+
+    def _failed(self, err: Exception) -> bool:
         from ..pipeline import ShaderFileError
         from ..runtime import ShaderRuntimeError
         from ..volumes4d import DataError
 
-        try:
-            shader = self._load()
-        except CompileError as err:
+        if isinstance(err, CompileError):
             self.error = _message(err)
             self.log(render_all(err.diagnostics, err.source))
-            return False
-        except (ShaderFileError, DataError, ShaderRuntimeError, ValueError, OSError) as err:
+        elif isinstance(err, LoadFailed):
+            self.error = str(err)
+            self.log(err.log)
+        elif isinstance(err, (ShaderFileError, DataError, ShaderRuntimeError, ValueError,
+                              OSError)):
             self.error = _message(err)
             self.log(self.error)
-            return False
+        else:
+            raise err
+        return False
+
+    def _show(self, shader) -> None:
+        """Show `shader` in place of the one shown (closed)."""
         values = Values(shader.params, shader.param_values())
         values.keep_from(self.values)
         old, self.shader, self.values = self.shader, shader, values
@@ -227,7 +272,12 @@ class Viewer:
         self.progressive.forget()
         self.watcher.watch(self._watched())
         self.log(f"reloaded {self.path}")
-        return True
+
+    def close(self) -> None:
+        """Close the shader shown and the render processes."""
+        self.shader.close()
+        if self.pool is not None:
+            self.pool.close()
 
     # ------------------------------------------------------------------ one frame
 
@@ -259,9 +309,16 @@ class Viewer:
         if self.playing and self.shader.uses_time:
             self.time = (self.time + dt * self.speed) % self.span
         if self.watcher.changed():
-            self.reload()
+            self._changed()
+        self._poll_load()
         self._follow_size(inp.size, inp.now)
         shown = self.render_step()
+        if self.pool is not None and self.pool.loading is not None:
+            # a render process compiles: leave it a core (a frame's time each frame)
+            clock.sleep(min(shown.rendered, LOADING_YIELD))
+        if self.pool is not None and shown.state == "done" and self.pool.loading is None \
+                and self.pool.wants_spare(self.shader):
+            self.pool.prewarm(self.path, self.shader)  # the next save's process, ready
         if self.playing and self.shader.uses_time and self.shader.on_demand and dt > 0:
             # frames on demand: the next step's frames go up now, once this one is done
             ahead = (self.time + dt * self.speed) % self.span
@@ -363,6 +420,12 @@ class Viewer:
         except ShaderRuntimeError as err:
             self.error = _message(err)
             self.progressive.forget()
+            if isinstance(err, WorkerDied) and isinstance(self.shader, RemoteShader):
+                # its process is gone: load the shader again in another
+                assert self.pool is not None
+                self.pool.forget(self.shader.worker)
+                if self.pool.loading is None:
+                    self.pool.start(self.path, self.shader)
             assert self.progressive.shown is not None
             return self.progressive.shown
 

@@ -1,0 +1,201 @@
+"""The viewer with render processes (shadie_ti/ui/workers.py): a save compiles the new
+shader in another process while the shader shown keeps rendering.
+
+Checked with the viewer's frame step and synthetic drags (no window): during a load no
+step takes anywhere near the load's time and the view keeps following the camera; the
+new shader's picture, and a saved view, equal `Shader.render` of the same file in this
+process; errors of the new shader (its diagnostics, a missing file) show while the old
+shader stays; a render process that dies is replaced; closing the viewer ends its
+processes.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import shadie_ti
+from shadie_ti.ui.viewer import Input, Viewer
+from shadie_ti.ui.workers import RemoteShader
+
+SIZE = (48, 40)
+#: a MIP with a gain: each test writes its own gain, so each save makes a new kernel
+SHADER = """\
+vol = data3d('vol.npy')
+m = 0.0
+for t in linspace(0.0, 1.0, 48):
+    m = max(m, linear_query_3d(vol, (1 - t) * S + t * E))
+return float3(m * {gain}, m, 0.5)
+"""
+#: seconds a load in a render process may take here, its start included (a busy CI
+#: machine); a test that waits longer fails
+PATIENCE = 120.0
+
+
+def write(folder, gain: float) -> None:
+    (folder / "view.py").write_text(SHADER.format(gain=gain))
+
+
+@pytest.fixture(scope="module")
+def viewer(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("workers")
+    rng = np.random.default_rng(11)
+    np.save(folder / "vol.npy", rng.random((18, 16, 14)).astype(np.float32))
+    write(folder, 0.25)
+    v = Viewer(folder / "view.py", size=SIZE, workers=True, log=lambda line: None)
+    yield v
+    v.close()
+
+
+def step(v: Viewer, x: float | None = None):
+    """One frame: a left drag at x (window fractions), or no button held."""
+    held = frozenset({"LMB"}) if x is not None else frozenset()
+    return v.step(Input(size=SIZE, cursor=(x if x is not None else 0.5, 0.5), held=held,
+                        now=time.monotonic()))
+
+
+def settle(v: Viewer):
+    """Steps without input until the picture is done."""
+    deadline = time.monotonic() + PATIENCE
+    while (shown := step(v)).state != "done":
+        assert time.monotonic() < deadline
+    return shown
+
+
+def wait_for(v: Viewer, done, drag: bool = True) -> list[tuple[float, np.ndarray]]:
+    """Steps (dragging, so every frame renders a new view) until `done()`; each step's
+    seconds and image."""
+    steps = []
+    deadline = time.monotonic() + PATIENCE
+    while not done():
+        assert time.monotonic() < deadline, f"nothing happened in {PATIENCE} s: {v.error}"
+        began = time.perf_counter()
+        shown = step(v, 0.3 + 0.01 * (len(steps) % 30) if drag else None)
+        steps.append((time.perf_counter() - began, shown.image.copy()))
+        time.sleep(0.01)
+    step(v)  # the drag ends
+    return steps
+
+
+def local_render(v: Viewer) -> np.ndarray:
+    """The viewer's view rendered by a shader loaded in this process."""
+    shader = shadie_ti.load(v.path)
+    try:
+        return shader.render(*SIZE, camera=v.camera, params=v.params).rgba
+    finally:
+        shader.close()
+
+
+def test_the_view_keeps_rendering_while_a_save_compiles_elsewhere(viewer, tmp_path):
+    settle(viewer)
+    old = viewer.shader
+    write(viewer.path.parent, 1.75)
+    began = time.perf_counter()
+    steps = wait_for(viewer, lambda: viewer.shader is not old)
+    load = time.perf_counter() - began
+    assert isinstance(viewer.shader, RemoteShader) and viewer.error is None
+    # the old shader answered each frame: no step took a fraction of the load's time (in
+    # one process a step took all of it), and the pictures followed the drag
+    assert len(steps) >= 5
+    assert max(s for s, _ in steps) < load / 3, (load, [s for s, _ in steps])
+    distinct = {hash(image.tobytes()) for _, image in steps[:-1]}
+    assert len(distinct) >= 3
+
+    # the new shader's picture is this file's, rendered in this process
+    shown = settle(viewer)
+    np.testing.assert_array_equal(shown.image, local_render(viewer))
+    # and so is a saved view
+    out = viewer.save()
+    expected = np.clip(local_render(viewer)[..., :3], 0, 1)
+    got = np.asarray(Image.open(out).convert("RGB"), dtype=np.float64) / 255
+    assert np.abs(got - expected).max() <= 1 / 255 + 1e-6
+    out.unlink()
+
+
+def test_the_next_save_goes_to_the_other_process_and_back(viewer):
+    settle(viewer)
+    seen = set()
+    for gain in (0.5, 2.5, 1.25):
+        old = viewer.shader
+        write(viewer.path.parent, gain)
+        wait_for(viewer, lambda: viewer.shader is not old, drag=False)
+        seen.add(viewer.shader.worker.process.pid)
+        np.testing.assert_array_equal(settle(viewer).image, local_render(viewer))
+    assert len(seen) == 2  # the spare loads, the one shown before becomes the spare
+    assert len(viewer.pool.workers) == 2
+
+
+def test_an_error_of_the_saved_shader_shows_and_the_old_one_stays(viewer):
+    settle(viewer)
+    old = viewer.shader
+    write(viewer.path.parent, "nowhere")  # an undefined name
+    wait_for(viewer, lambda: viewer.error is not None)
+    assert "view.py:5:" in viewer.error and "nowhere" in viewer.error
+    assert viewer.shader is old and not old.closed
+    before = settle(viewer).image.copy()
+    step(viewer, 0.2)
+    assert not np.array_equal(step(viewer, 0.8).image, before)  # it still renders
+
+    (viewer.path.parent / "view.py").write_text(
+        SHADER.format(gain=1.0).replace("'vol.npy'", "'missing.npy'"))
+    wait_for(viewer, lambda: viewer.error is not None and "missing.npy" in viewer.error)
+    assert viewer.shader is old
+
+    write(viewer.path.parent, 3.0)
+    wait_for(viewer, lambda: viewer.shader is not old)
+    assert viewer.error is None
+    np.testing.assert_array_equal(settle(viewer).image, local_render(viewer))
+
+
+def test_an_error_saved_during_a_load_drops_that_load(viewer):
+    settle(viewer)
+    old = viewer.shader
+    viewer.watcher.interval = 0.0  # each step looks at the file
+    try:
+        write(viewer.path.parent, 0.125)
+        wait_for(viewer, lambda: viewer.pool.loading is not None, drag=False)
+        write(viewer.path.parent, "nowhere")
+        step(viewer)
+        assert viewer.error is not None and "nowhere" in viewer.error
+        wait_for(viewer, lambda: viewer.pool.loading is None)
+        # the load of the good text ended after the error was saved: not shown
+        assert viewer.shader is old and "nowhere" in viewer.error
+        write(viewer.path.parent, 0.625)
+        wait_for(viewer, lambda: viewer.shader is not old)
+    finally:
+        viewer.watcher.interval = 0.2
+    assert viewer.error is None
+    np.testing.assert_array_equal(settle(viewer).image, local_render(viewer))
+
+
+def test_a_render_process_that_dies_is_replaced(viewer):
+    settle(viewer)
+    if not isinstance(viewer.shader, RemoteShader):  # this test alone: make it remote
+        old = viewer.shader
+        write(viewer.path.parent, 0.75)
+        wait_for(viewer, lambda: viewer.shader is not old)
+    dead = viewer.shader
+    os.kill(dead.worker.process.pid, signal.SIGKILL)
+    dead.worker.process.wait()
+    viewer.camera = viewer.home  # a new view: the next step renders
+    step(viewer)
+    assert viewer.error is not None and "render process stopped" in viewer.error
+    wait_for(viewer, lambda: viewer.shader is not dead)
+    assert viewer.error is None
+    np.testing.assert_array_equal(settle(viewer).image, local_render(viewer))
+
+
+def test_closing_the_viewer_ends_its_processes(tmp_path):
+    np.save(tmp_path / "vol.npy", np.ones((8, 8, 8), np.float32))
+    write(tmp_path, 0.5)
+    v = Viewer(tmp_path / "view.py", size=SIZE, workers=True, log=lambda line: None)
+    settle(v)  # a done picture starts the spare
+    processes = [w.process for w in v.pool.workers]
+    assert processes
+    v.close()
+    assert all(p.poll() is not None for p in processes)
