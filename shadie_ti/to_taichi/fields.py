@@ -23,16 +23,26 @@ Every array is a Taichi ndarray (`DeviceArray`), which the kernels take as argum
 - the library's kernels that stream a volume in (`lib.write_block`, ...) take an ndarray
   argument too, so they are compiled once per element type, not once per field.
 
+On the CPU an ndarray's memory is the process's own, and every copy in or out of it is
+NumPy's, on a view of that memory (`host_view`): no copy kernel at all. Each of
+Taichi's copy kernels (`from_numpy`, `to_numpy`, `fill`) and of the library's
+(`write_block`, `write_slices`, `pad_block`, `brick_extremes`, `read_block`,
+`copy_into`) cost 0.1-0.6 s the first time a process launched it, even when found in
+the offline cache (Taichi 1.7 caches LLVM IR: machine code is made again at each
+process's first launch), against milliseconds for NumPy's copy of the sample data.
+
 Volumes (3D and 4D) are stored flat, padded by `lib.PAD` edge copies on every
 side (docs/compiled.md, "Lean sampling"), and may carry `BrickTable`s: the
 minimum and maximum over each 8^3 brick, widened by a query's footprint, which
 empty-space skipping reads. Both are built here, at load: the values streamed in a
 block at a time (`FieldSink`; DICOM slices as read, turned by a kernel), the brick
-tables by a kernel on the array (NumPy on the host frames with frames on demand).
+tables by a kernel on the array (NumPy on the host frames with frames on demand, and on
+the CPU, where the array is host memory: `HostSink` on its `host_view`).
 """
 
 from __future__ import annotations
 
+import ctypes
 import math
 from collections.abc import Callable, Sequence, Set
 
@@ -103,13 +113,45 @@ class DeviceArray:
         return self.array.dtype
 
     def from_numpy(self, values: np.ndarray) -> None:
-        self.array.from_numpy(np.ascontiguousarray(values))
+        view = host_view(self.array)
+        if view is None:
+            self.array.from_numpy(np.ascontiguousarray(values))
+        elif np.shape(values) != view.shape:
+            raise ValueError(f"cannot copy an array of shape {np.shape(values)} into one "
+                             f"of shape {view.shape}")
+        else:
+            view[...] = values
 
     def to_numpy(self) -> np.ndarray:
-        return self.array.to_numpy()
+        view = host_view(self.array)
+        return self.array.to_numpy() if view is None else view.copy()
 
     def fill(self, value) -> None:
-        self.array.fill(value)
+        view = host_view(self.array)
+        if view is None:
+            self.array.fill(value)
+        else:
+            view[...] = value
+
+
+def host_view(array) -> np.ndarray | None:
+    """A NumPy view of a Taichi ndarray's memory where that is host memory (arch=cpu),
+    of the array's shape and element shape; None elsewhere. Taichi's CPU kernels have
+    ended when their launch returns (`ti.sync()` is made sure of first), so the view
+    reads what they wrote. It must not outlive the array: callers use it and drop it."""
+    if impl.current_cfg().arch != ti.cpu:
+        return None
+    from taichi.lang.util import to_numpy_type
+
+    ti.sync()
+    dtype = np.dtype(to_numpy_type(array.dtype))
+    shape = tuple(array.shape) + tuple(getattr(array, "element_shape", ()))
+    count = math.prod(shape)
+    if count == 0:
+        return np.empty(shape, dtype)
+    address = impl.get_runtime().prog.get_ndarray_data_ptr_as_int(array.arr)
+    memory = (ctypes.c_byte * (count * dtype.itemsize)).from_address(address)
+    return np.frombuffer(memory, dtype, count).reshape(shape)
 
 
 class DeviceArrays:
@@ -378,8 +420,11 @@ class GpuDataset:
             self.values = self.arrays.scalar(taichi_dtype(source.dtype), total)
             if self.frames:  # a kernel argument of every 4D dataset, read only on demand
                 self.slot_of = self.arrays.scalar(ti.i32, 1)
+            view = host_view(self.values.array)  # the CPU: NumPy writes the array itself
             self._sink = FieldSink(self.values, self.grid_shape, self.strides,
-                                   self.frame_stride, max(self.frames, 1))
+                                   self.frame_stride, max(self.frames, 1)) if view is None \
+                else HostSink(view, self.grid_shape, self.strides, self.frame_stride,
+                              max(self.frames, 1))
         return stream_into(source, self._sink)
 
     def ensure(self, wanted: set[int], keep: Set[int] = frozenset()) -> int:
@@ -396,8 +441,13 @@ class GpuDataset:
             free = [k for k in range(self.slots) if self.in_slot[k] not in wanted | keep]
             slot = min(free, key=lambda k: self._used[k])
             stride = self.frame_stride
-            lib.copy_into(self.values.array, self.host[frame * stride:(frame + 1) * stride],
-                          slot * stride)
+            frame_values = self.host[frame * stride:(frame + 1) * stride]
+            view = host_view(self.values.array)
+            if view is None:
+                lib.copy_into(self.values.array, frame_values, slot * stride)
+            else:
+                view[slot * stride:(slot + 1) * stride] = frame_values
+            del view  # not past the array's life
             self.in_slot[slot], self._used[slot] = frame, self._uses
             uploaded += 1
         self.uploads += uploaded
