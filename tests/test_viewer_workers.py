@@ -123,7 +123,7 @@ def test_the_next_save_goes_to_the_other_process_and_back(viewer):
     for gain in (0.5, 2.5, 1.25):
         old = viewer.shader
         write(viewer.path.parent, gain)
-        wait_for(viewer, lambda: viewer.shader is not old, drag=False)
+        wait_for(viewer, lambda old=old: viewer.shader is not old, drag=False)
         seen.add(viewer.shader.worker.process.pid)
         np.testing.assert_array_equal(settle(viewer).image, local_render(viewer))
     assert len(seen) == 2  # the spare loads, the one shown before becomes the spare

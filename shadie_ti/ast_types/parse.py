@@ -21,11 +21,8 @@ from __future__ import annotations
 
 import ast
 import contextlib
-import difflib
 import math
-import os
 import re
-import struct
 import warnings
 from typing import Protocol
 
@@ -33,13 +30,12 @@ from . import messages as m
 from .builtins import (
     CALLABLE,
     DATASET_KINDS,
-    DATASET_OPTION_VALUES,
-    DATASET_OPTIONS,
     PARAM_KINDS,
     PREDEFINED,
-    TF_PRESETS,
 )
+from .declarations import Declarations, declaration_kind
 from .diagnostics import Sink
+from .literals import EXACT_BITS, INT_MAX, INT_MIN, fits_float32, int_text, short
 from .nodes import (
     Assign,
     AugAssign,
@@ -70,9 +66,7 @@ from .nodes import (
     UnaryOp,
     While,
 )
-from .types import BOOLEAN, FLOAT, INT, Vec
 
-INT_MIN, INT_MAX = -(2**31), 2**31 - 1
 #: deepest expression nesting accepted; every later pass recurses over expressions
 MAX_DEPTH = 200
 #: blocks (if, for, while) inside one another, loops inside one another, and `elif` in one
@@ -80,16 +74,9 @@ MAX_DEPTH = 200
 #: at most) and a few blocks per block (it parses 100 levels of indentation), and every
 #: pass recurses over blocks
 MAX_BLOCK_DEPTH, MAX_LOOP_DEPTH, MAX_ELIFS = 24, 8, 100
-#: a longer dataset path names no file (PATH_MAX on Linux is 4096 bytes)
-MAX_PATH_CHARS = 4096
-#: folders of devices and system state: a dataset path in them is refused (docs/language.md,
-#: "Dataset paths"); the readers refuse device files wherever they are
-SYSTEM_FOLDERS = ("/dev", "/proc", "/sys")
 #: operators on int literals that `_folded_int` evaluates exactly (`//` and `%` keep their
 #: documented wrap-around: `-2147483648 // -1`)
 _FOLDED_OPS = ("+", "-", "*", "**")
-#: powers of literals are computed exactly up to this size (`10 ** 400` is 1329 bits)
-_EXACT_BITS = 4096
 
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.FloorDiv: "//",
            ast.Mod: "%", ast.Pow: "**"}
@@ -98,8 +85,6 @@ _BITOPS = {ast.BitOr: "|", ast.BitAnd: "&", ast.BitXor: "^", ast.LShift: "<<",
 _CMPOPS = {ast.Eq: "==", ast.NotEq: "!=", ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">",
            ast.GtE: ">="}
 _SWIZZLE_SETS = ("xyzw", "rgba")
-#: what a declaration's argument may be
-LiteralValue = bool | int | float | str
 
 
 class _Located(Protocol):
@@ -200,36 +185,6 @@ def _split_lines(source: str) -> list[str]:
     return re.split(r"\r\n|\r|\n", source)
 
 
-def _literal_text(value: object) -> str:
-    return repr(value)
-
-
-def _short(text: str, limit: int = 40) -> str:
-    """`text` for a message: a 10,000-digit literal is shown by its two ends."""
-    return text if len(text) <= limit else f"{text[:limit // 2]}...{text[-(limit // 4):]}"
-
-
-def _int_text(value: int | float) -> str:
-    """An int for a message; one too long to print (Python refuses str() of an int of
-    over 4300 digits) by its size, and infinity (`_folded_int`) as too large to compute."""
-    if isinstance(value, float):
-        return f"a number of more than {_EXACT_BITS} bits"
-    if value.bit_length() <= 128:
-        return str(value)
-    return f"about {'-' if value < 0 else ''}10^{int(math.log10(abs(value)))}"
-
-
-def _fits_float32(value: float) -> bool:
-    """`value` is a finite number a 32-bit float holds (3.4028235e38 rounds to the largest)."""
-    if math.isinf(value):
-        return False
-    try:
-        struct.pack("<f", value)
-    except OverflowError:
-        return False
-    return True
-
-
 def _folded_int(op: str, left: Expr, right: Expr) -> int | float | None:
     """The exact value of `left op right` when both are int literals (or such arithmetic),
     None otherwise; a power too large to compute is infinity of its sign."""
@@ -246,7 +201,7 @@ def _folded_int(op: str, left: Expr, right: Expr) -> int | float | None:
         return a * b
     if b < 0:  # truncated towards zero (docs/language.md): 0, or +-1 for a base of +-1
         return (-1 if a == -1 and b % 2 else 1) if abs(a) == 1 else 0
-    if abs(a) <= 1 or b * a.bit_length() <= _EXACT_BITS:
+    if abs(a) <= 1 or b * a.bit_length() <= EXACT_BITS:
         return a ** b
     return math.inf if a > 0 or b % 2 == 0 else -math.inf
 
@@ -264,7 +219,7 @@ def _int_value(node: Expr) -> int | None:
     return None
 
 
-class _Converter:
+class _Converter(Declarations):
     """Python AST -> Shadie nodes for one file, reporting into `sink`."""
 
     def __init__(self, source: str, path: str, sink: Sink):
@@ -326,7 +281,7 @@ class _Converter:
             return "?"
         data = self.line_bytes[line - 1]
         end = node.end_col_offset if end_line == line else len(data)
-        return _short(data[node.col_offset:end].decode("utf-8", "replace"))
+        return short(data[node.col_offset:end].decode("utf-8", "replace"))
 
     # ------------------------------------------------------------------ errors
 
@@ -344,7 +299,7 @@ class _Converter:
         functions: list[FunctionDef] = []
         body: list[Stmt] = []
         for node in tree.body:
-            kind = _declaration_kind(node)
+            kind = declaration_kind(node)
             if kind is not None and isinstance(node, ast.Assign):
                 decl = self.declaration(node, kind)
                 if decl is None:
@@ -410,267 +365,6 @@ class _Converter:
         # A function with errors in its head is still returned (they are reported, so the
         # compile fails), so its calls are checked instead of reported as unknown.
         return FunctionDef(node.name, tuple(names), tuple(body), self.head_span(node))
-
-    def declaration(self, node: ast.Assign, kind: str) -> DatasetDecl | ParamDecl | None:
-        call = node.value
-        assert isinstance(call, ast.Call)
-        what = "dataset" if kind in DATASET_KINDS else "parameter"
-        if len(node.targets) != 1 or not isinstance(node.targets[0], ast.Name):
-            self.sink.report(m.DECL_PLACE, self.span(node), func=kind, what=what)
-            return None
-        name = node.targets[0].id
-        read = [self.literal(a, kind) for a in call.args]
-        read_kw = {k.arg: (self.literal(k.value, kind), k) for k in call.keywords
-                   if k.arg is not None}
-        for k in call.keywords:
-            if k.arg is None:
-                self.unsupported(k.value, "'**' unpacking")
-                return None
-        args = [a for a in read if not isinstance(a, _Bad)]
-        kwargs = {key: (v, k) for key, (v, k) in read_kw.items() if not isinstance(v, _Bad)}
-        if len(args) != len(read) or len(kwargs) != len(read_kw):
-            return None
-        if not self._claim_name(name, node.targets[0], what):
-            return None
-        if kind == "tf_param":
-            return self.transfer(node, name, args, kwargs)
-        if kind in DATASET_KINDS:
-            return self.dataset(node, name, kind, args, kwargs)
-        return self.parameter(node, name, kind, args, kwargs)
-
-    def transfer(self, node: ast.Assign, name: str, args: list[LiteralValue],
-                 kwargs: dict[str, tuple[LiteralValue, ast.keyword]]) -> DatasetDecl | None:
-        """`tf = tf_param(source, lo, hi, key)`: a transfer function over [lo, hi] whose
-        points start from `source` (a preset, or a .json, .png or .npy file), a dataset
-        of kind 'tf_param' queried as a 1D RGBA table by value (docs/language.md)."""
-        call = node.value
-        kind, names = "tf_param", ["source", "lo", "hi", "key"]
-        values = self.bound(call, kind, names, names, names[:3], args, kwargs)
-        if values is None:
-            return None
-        source = values["source"]
-        if not isinstance(source, str):
-            self.sink.report(m.DECL_ARGS_VALUE_TYPE, self.span(call), field="source", kind=kind,
-                             want="a preset name or a file name", value=source)
-            return None
-        for field in ("lo", "hi"):
-            if not isinstance(values[field], (int, float)) or isinstance(values[field], bool):
-                self.sink.report(m.DECL_ARGS_VALUE_TYPE, self.span(call), field=field,
-                                 kind=kind, want="a number", value=values[field])
-                return None
-        lo, hi = float(values["lo"]), float(values["hi"])
-        if not lo < hi:
-            self.sink.report(m.TF_RANGE, self.span(call), lo=_literal_text(values["lo"]),
-                             hi=_literal_text(values["hi"]))
-            return None
-        if source not in TF_PRESETS:
-            problem = _path_problem(source, self.path)
-            if not source.lower().endswith((".json", ".png", ".npy")):
-                self.sink.report(m.TF_SOURCE, self.span(call), source=source,
-                                 presets=", ".join(TF_PRESETS))
-                return None
-            if problem is not None:
-                message, notes, fields = problem
-                self.sink.report(message, self.span(call), notes, **fields)
-                return None
-        usable, key = self.param_key(values.get("key"), call, name)
-        if not usable:
-            return None
-        if key:
-            self.keys[key] = name
-        options: list[tuple[str, bool | int | float | str]] = [("lo", lo), ("hi", hi)]
-        if key:
-            options.append(("key", key))
-        return DatasetDecl(name, kind, source, tuple(options), self.span(node))
-
-    def literal(self, node: ast.expr, func: str) -> LiteralValue | _Bad:
-        value: LiteralValue
-        if isinstance(node, ast.Constant) and isinstance(node.value, (bool, int, float, str)):
-            value = node.value
-        elif (isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd))
-              and isinstance(node.operand, ast.Constant)
-              and isinstance(node.operand.value, (int, float))
-              and not isinstance(node.operand.value, bool)):
-            value = -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
-        else:
-            self.sink.report(m.DECL_ARGS_NOT_LITERAL, self.span(node), notes=(
-                "declarations are read before the shader runs, so they cannot use names or "
-                "expressions",), func=func)
-            return _Bad()
-        if isinstance(value, int) and not isinstance(value, bool) and not (
-                INT_MIN <= value <= INT_MAX):
-            self.sink.report(m.INT_RANGE, self.span(node), value=_int_text(value))
-            return _Bad()
-        if isinstance(value, float) and not _fits_float32(value):
-            self.sink.report(m.FLOAT_RANGE, self.span(node), value=self.segment(node))
-            return _Bad()
-        return value
-
-    def dataset(self, node: ast.Assign, name: str, kind: str, args: list[LiteralValue],
-                kwargs: dict[str, tuple[LiteralValue, ast.keyword]]) -> DatasetDecl | None:
-        call = node.value
-        if len(args) != 1 or not isinstance(args[0], str):
-            self.sink.report(m.DECL_ARGS_PATH, self.span(call), kind=kind, name=name)
-            return None
-        problem = _path_problem(args[0], self.path)
-        if problem is not None:
-            assert isinstance(call, ast.Call)  # as `declaration` checked
-            message, notes, fields = problem
-            self.sink.report(message, self.span(call.args[0]), notes, **fields)
-            return None
-        options: list[tuple[str, bool | int | float | str]] = []
-        for key, (value, kw) in kwargs.items():
-            if key not in DATASET_OPTIONS:
-                close = difflib.get_close_matches(key, DATASET_OPTIONS, n=1)
-                hints = [f"did you mean '{close[0]}'?"] if close else []
-                hints.append("options: " + ", ".join(DATASET_OPTIONS))
-                self.sink.report(m.DECL_OPTION_UNKNOWN, self.span(kw), hints, key=key,
-                                 kind=kind)
-                continue
-            want, _ = DATASET_OPTIONS[key]
-            bad_bool = isinstance(value, bool) and want is not bool
-            if bad_bool or not isinstance(value, want):
-                wanted = "True or False" if want is bool else "a string" if want is str \
-                    else "a string or a number" if want == (str, int) else "a number"
-                self.sink.report(m.DECL_OPTION_TYPE, self.span(kw.value), key=key,
-                                 want=wanted, value=value)
-                continue
-            allowed = DATASET_OPTION_VALUES.get(key)
-            if allowed and value not in allowed:
-                self.sink.report(m.DECL_OPTION_VALUE, self.span(kw.value), key=key,
-                                 allowed=", ".join(map(repr, allowed)), value=value)
-                continue
-            if key == "periodic" and kind != "data4d":
-                self.sink.report(m.DECL_OPTION_PERIODIC, self.span(kw), kind=kind)
-                continue
-            if key == "prefilter" and kind not in ("data3d", "data4d"):
-                self.sink.report(m.DECL_OPTION_PREFILTER, self.span(kw), kind=kind)
-                continue
-            if key in ("roi", "segment") and kind != "data3d":
-                self.sink.report(m.DECL_OPTION_ROI, self.span(kw), key=key, kind=kind)
-                continue
-            if key in ("mask", "spacing") and "roi" not in kwargs:
-                self.sink.report(m.DECL_OPTION_NEEDS_ROI, self.span(kw), key=key)
-                continue
-            if key == "spacing" and not (isinstance(value, (int, float)) and value > 0):
-                self.sink.report(m.DECL_OPTION_TYPE, self.span(kw.value), key=key,
-                                 want="a positive number of mm", value=value)
-                continue
-            options.append((key, value))
-        chosen = dict(options)
-        if chosen.get("dtype") == "int16" and chosen.get("prefilter"):
-            # B-spline coefficients are not whole numbers: int16 would round them
-            self.sink.report(m.DECL_OPTION_INT16_PREFILTER, self.span(kwargs["dtype"][1].value))
-            options = [(k, v) for k, v in options if k != "dtype"]
-        return DatasetDecl(name, kind, args[0], tuple(options), self.span(node))
-
-    def parameter(self, node: ast.Assign, name: str, kind: str, args: list[LiteralValue],
-                  kwargs: dict[str, tuple[LiteralValue, ast.keyword]]) -> ParamDecl | None:
-        call = node.value
-        size = {"float2_param": 2, "float3_param": 3, "float4_param": 4}.get(kind, 1)
-        if kind == "bool_param":
-            names = ["default", "key"]
-        elif size > 1:
-            names = ["xyzw"[i] for i in range(size)]
-        else:
-            names = ["default", "min", "max", "key"]
-        allowed_kw = (["default", "key"] if kind == "bool_param" else
-                      ["min", "max", "key"] if size > 1 else names)
-        numbers = names[:size] if size > 1 else ["default"]
-        values = self.bound(call, kind, names, allowed_kw, numbers, args, kwargs,
-                            ", min=, max=, key=" if size > 1 else "")
-        if values is None:
-            return None
-        usable, key = self.param_key(values.get("key"), call, name)
-        if not usable:
-            return None
-        # Every value must be of the parameter's kind.
-        if kind == "bool_param":
-            flag = values["default"]
-            if not isinstance(flag, bool):
-                self.sink.report(m.DECL_ARGS_BOOL_DEFAULT, self.span(call), value=flag)
-                return None
-            if key:
-                self.keys[key] = name
-            return ParamDecl(name, kind, flag, None, None, key, self.span(node), BOOLEAN)
-        want_int = kind == "int_param"
-        numeric: dict[str, int | float] = {}
-        for field in numbers + ["min", "max"]:
-            if field not in values:
-                continue
-            value = values[field]
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or (
-                    want_int and not isinstance(value, int)):
-                want = "an int" if want_int else "a number"
-                self.sink.report(m.DECL_ARGS_VALUE_TYPE, self.span(call), field=field,
-                                 kind=kind, want=want, value=value)
-                return None
-            numeric[field] = value
-        components = [numeric[n] for n in numbers]
-        lo, hi = numeric.get("min"), numeric.get("max")
-        if lo is None or hi is None:
-            # No range given: a slider around the default (documented in docs/language.md).
-            lo = min(0, 2 * min(components)) if lo is None else lo
-            hi = max(1, 2 * max(components)) if hi is None else hi
-            if want_int:  # the slider of an int stays within the ints the kernels hold
-                lo, hi = max(lo, INT_MIN), min(hi, INT_MAX)
-        widened_lo = min([lo, hi, *components])
-        widened_hi = max([lo, hi, *components])
-        if (widened_lo, widened_hi) != (lo, hi):
-            self.sink.report(m.PARAM_RANGE, self.span(call), func=kind,
-                             lo=_literal_text(widened_lo), hi=_literal_text(widened_hi),
-                             notes=(f"the default lies outside [min, max] = "
-                                    f"[{_literal_text(lo)}, {_literal_text(hi)}]"
-                                    if lo <= hi else "min is greater than max",))
-        if key:
-            self.keys[key] = name
-        default: float | tuple[float, ...] = \
-            tuple(float(c) for c in components) if size > 1 else components[0]
-        ptype = INT if want_int else (FLOAT if size == 1 else Vec("float", size))
-        return ParamDecl(name, kind, default, widened_lo, widened_hi, key, self.span(node),
-                         ptype)
-
-    def bound(self, call: ast.expr, kind: str, names: list[str], keywords: list[str],
-              required: list[str], args: list[LiteralValue],
-              kwargs: dict[str, tuple[LiteralValue, ast.keyword]], more: str = ""
-              ) -> dict[str, LiteralValue] | None:
-        """A declaration's arguments by name: positional ones in the order of `names`,
-        then the `keywords` it may take, each once, with every `required` one given; a
-        diagnostic and None otherwise (`more`: further keywords the message names)."""
-        if len(args) > len(names):
-            self.sink.report(m.DECL_ARGS_TOO_MANY, self.span(call), kind=kind,
-                             most=len(names), names=", ".join(names), got=len(args))
-            return None
-        values: dict[str, LiteralValue] = dict(zip(names, args))
-        for option, (value, kw) in kwargs.items():
-            if option not in keywords or option in values:
-                why = "given twice" if option in values else "not an option"
-                self.sink.report(m.DECL_ARGS_KEYWORD, self.span(kw), key=option, why=why,
-                                 kind=kind, names=", ".join(names) + more)
-                return None
-            values[option] = value
-        missing = [n for n in required if n not in values]
-        if missing:
-            self.sink.report(m.DECL_ARGS_MISSING, self.span(call), kind=kind,
-                             missing=" and ".join(missing))
-            return None
-        return values
-
-    def param_key(self, raw_key: LiteralValue | None, call: ast.expr, name: str
-                  ) -> tuple[bool, str | None]:
-        """A parameter's key: (False, None) after a diagnostic when it is not one
-        printable character free of other parameters, else (True, the key or None)."""
-        if raw_key is not None and not (isinstance(raw_key, str) and len(raw_key) == 1):
-            self.sink.report(m.DECL_KEY_LENGTH, self.span(call), name=name, key=raw_key)
-            return False, None
-        key = raw_key if isinstance(raw_key, str) else None
-        if isinstance(key, str) and not key.isprintable():  # it is printed, in the panel too
-            self.sink.report(m.DECL_KEY_PRINTABLE, self.span(call), name=name, key=key)
-            return False, None
-        if isinstance(key, str) and key in self.keys:
-            self.sink.report(m.DECL_KEY_TAKEN, self.span(call), key=key, other=self.keys[key])
-            return False, None
-        return True, key
 
     # ------------------------------------------------------------------ statements
 
@@ -788,7 +482,7 @@ class _Converter:
     def assignment(self, node: ast.Assign, span: Span) -> Stmt | None:
         """`x = e` inside the shader's body or a function (declarations are refused
         there)."""
-        kind = _declaration_kind(node)
+        kind = declaration_kind(node)
         if kind is not None:
             self.sink.report(m.DECL_PLACE, span, func=kind, what=(
                 "dataset" if kind in DATASET_KINDS else "parameter"),
@@ -895,7 +589,7 @@ class _Converter:
                 self.sink.report(m.INT_OVERFLOW, span, notes=(
                     "ints are 32-bit in the kernels, so this would wrap around; write a "
                     "float literal (2.0 instead of 2) for a float",),
-                    expr=_short(self.segment(node)), value=_int_text(folded))
+                    expr=short(self.segment(node)), value=int_text(folded))
                 return None
             return BinOp(op, left, right, span)
         if isinstance(node, ast.UnaryOp):
@@ -905,9 +599,9 @@ class _Converter:
                 # a negative literal: folded first, so -2147483648 is in range
                 value = -node.operand.value
                 if isinstance(value, int) and not INT_MIN <= value <= INT_MAX:
-                    self.sink.report(m.INT_RANGE, span, value=_int_text(value))
+                    self.sink.report(m.INT_RANGE, span, value=int_text(value))
                     return None
-                if isinstance(value, float) and not _fits_float32(value):
+                if isinstance(value, float) and not fits_float32(value):
                     self.sink.report(m.FLOAT_RANGE, span, value=self.segment(node),
                                      notes=("for minus infinity write -1.0 / 0",))
                     return None
@@ -957,7 +651,7 @@ class _Converter:
     def constant(self, node: ast.Constant, span: Span) -> Expr | None:
         """A literal: a bool, an int within int32, a float within float32."""
         value = node.value
-        if isinstance(value, float) and not _fits_float32(value):
+        if isinstance(value, float) and not fits_float32(value):
             self.sink.report(m.FLOAT_RANGE, span, value=self.segment(node),
                              notes=("for infinity write 1.0 / 0",))
             return None
@@ -965,7 +659,7 @@ class _Converter:
             return Const(value, span)
         if isinstance(value, int):
             if not INT_MIN <= value <= INT_MAX:
-                self.sink.report(m.INT_RANGE, span, value=_int_text(value))
+                self.sink.report(m.INT_RANGE, span, value=int_text(value))
                 return None
             return Const(value, span)
         if isinstance(value, str):
@@ -1058,39 +752,3 @@ class _Converter:
         if not ok or any(a is None for a in args):
             return None
         return Call(name, tuple(args), span, self.span(func))  # type: ignore[arg-type]
-
-
-class _Bad:
-    """A declaration argument that was already reported."""
-
-
-def _path_problem(path: str, shader: str
-                  ) -> tuple[m.Message, tuple[str, ...], dict[str, object]] | None:
-    """Why the dataset path `path` of the shader at `shader` can name no data file (the
-    message, its notes and its fields), or None.
-
-    Lexical only (nothing is opened): the readers refuse device files where they are.
-    """
-    if not path.strip():
-        return m.DATA_PATH_EMPTY, (
-            "name the file or folder, relative to the shader's folder: data3d('data/ct')",), {}
-    control = next((c for c in path if ord(c) < 32 or 127 <= ord(c) < 160), None)
-    if control is not None:
-        return m.DATA_PATH_CONTROL, (), {"char": control}
-    if len(path) > MAX_PATH_CHARS:
-        return m.DATA_PATH_TOO_LONG, (), {"length": len(path), "limit": MAX_PATH_CHARS}
-    full = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(shader)), path))
-    for folder in SYSTEM_FOLDERS:
-        if full == folder or full.startswith(folder + os.sep):
-            return m.DATA_PATH_SYSTEM, ("datasets are read from regular files and folders",), \
-                {"path": _short(path), "folder": folder}
-    return None
-
-
-def _declaration_kind(node: ast.stmt) -> str | None:
-    """The declaration function an `x = data3d(...)`-style statement calls, if any."""
-    if (isinstance(node, ast.Assign) and isinstance(node.value, ast.Call)
-            and isinstance(node.value.func, ast.Name)
-            and node.value.func.id in DATASET_KINDS + PARAM_KINDS):
-        return node.value.func.id
-    return None

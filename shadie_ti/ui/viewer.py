@@ -218,8 +218,7 @@ class Viewer:
             self.pool.start(self.path, self.shader)
 
     def _poll_load(self) -> None:
-        got = self.pool.finished() if self.pool is not None else None
-        if got is None:
+        if self.pool is None or (got := self.pool.finished()) is None:
             return
         then, self._then = self._then, None
         if then is not None:  # what was loaded is already old

@@ -165,7 +165,8 @@ class RemoteShader:
         return self.worker.call("transfer_values", overrides)
 
     def framing_distance(self, width: int, height: int, fov: float = DEFAULT_FOV) -> float:
-        return framing_distance(*self._box, width, height, fov)
+        lo, hi = self._box
+        return framing_distance(lo, hi, width, height, fov)
 
     def render(self, width: int = 512, height: int = 512, **kwargs):
         return self.worker.call("render", width, height, kwargs)
