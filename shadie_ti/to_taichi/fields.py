@@ -134,6 +134,14 @@ class DeviceArray:
             view[...] = value
 
 
+#: voxels (all frames, padded) up to which a volume is written into a CPU array by NumPy
+#: (`HostSink` on its `host_view`) rather than by the library's kernels (`FieldSink`): a
+#: kernel's first launch in a process costs 0.1-1.1 s, compile or cache load, and saves
+#: 2.5-10 ns a voxel against NumPy (DICOM slices turned, brick tables), so beyond about
+#: 10^8 voxels the kernels pay (measured: docs/data.md, "Into the device array")
+HOST_COPY_VOXELS = 2**27
+
+
 def host_view(array) -> np.ndarray | None:
     """A NumPy view of a Taichi ndarray's memory where that is host memory (arch=cpu),
     of the array's shape and element shape; None elsewhere. Taichi's CPU kernels have
@@ -420,7 +428,9 @@ class GpuDataset:
             self.values = self.arrays.scalar(taichi_dtype(source.dtype), total)
             if self.frames:  # a kernel argument of every 4D dataset, read only on demand
                 self.slot_of = self.arrays.scalar(ti.i32, 1)
-            view = host_view(self.values.array)  # the CPU: NumPy writes the array itself
+            # on the CPU, up to HOST_COPY_VOXELS, NumPy writes the array itself; larger
+            # volumes go through the library's kernels, whose compile then pays
+            view = host_view(self.values.array) if total <= HOST_COPY_VOXELS else None
             self._sink = FieldSink(self.values, self.grid_shape, self.strides,
                                    self.frame_stride, max(self.frames, 1)) if view is None \
                 else HostSink(view, self.grid_shape, self.strides, self.frame_stride,
