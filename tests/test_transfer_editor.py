@@ -150,3 +150,11 @@ def test_the_histogram_is_numpys_over_the_range():
     assert all(x0 <= x <= x1 and y0 <= y <= y1 for x, y in geometry.histogram)
     tallest = max(range(20), key=lambda i: counts[i])
     assert geometry.histogram[2 * tallest + 1][1] == pytest.approx(y0 + 0.9 * (y1 - y0))
+
+
+def test_the_strip_shows_the_histogram_of_the_data_as_read(viewer):
+    """The viewer's histogram is NumPy's of the volume's own voxels, not of the array as
+    stored (its edge copies counted the faces twice)."""
+    volume = np.load(viewer.path.parent / "vol.npy")
+    want, _ = np.histogram(volume, bins=len(viewer.editor.counts), range=(0.0, 2.0))
+    assert viewer.editor.counts == list(want)

@@ -199,3 +199,37 @@ def test_closing_the_viewer_ends_its_processes(tmp_path):
     assert processes
     v.close()
     assert all(p.poll() is not None for p in processes)
+
+
+TF_SHADER = """\
+vol = data3d('vol.npy')
+tf = tf_param('mr', 0, 1, 'F')
+result = float3(0)
+for t in linspace(0.0, 1.0, 32):
+    rgba = linear_query_1d_rgba(tf, linear_query_3d(vol, (1 - t) * S + t * E))
+    result += {gain} * rgba.a * rgba.rgb
+return result
+"""
+
+
+def test_the_transfer_function_editor_works_on_a_shader_in_a_render_process(viewer):
+    from shadie_ti.ui.transfer_editor import histogram
+
+    settle(viewer)
+    old = viewer.shader
+    (viewer.path.parent / "view.py").write_text(TF_SHADER.format(gain=0.05))
+    wait_for(viewer, lambda: viewer.shader is not old)
+    assert isinstance(viewer.shader, RemoteShader) and viewer.editor is not None
+    # the histogram the strip shows is NumPy's of the data, made in the render process
+    volume = np.load(viewer.path.parent / "vol.npy")
+    assert viewer.editor.counts == histogram(volume, 0.0, 1.0)
+    # an edited point is sent with each render: the picture is this process's render
+    # with the same points
+    viewer.editor.tf = viewer.editor.tf.moved(1, opacity=1.0)
+    viewer.editor.changed = True
+    viewer._edited()
+    shown = settle(viewer)
+    np.testing.assert_array_equal(shown.image, local_render(viewer))
+    assert viewer.params["tf"].points[1][4] == 1.0
+    write(viewer.path.parent, 0.25)  # back to the shader without a transfer function
+    wait_for(viewer, lambda: viewer.editor is None)

@@ -371,6 +371,15 @@ class GpuDataset:
         self.to_padded = None if self.to_voxel is None else tuple(
             row[:3] + (float(np.float32(row[3] + lib.PAD)),) for row in self.to_voxel)
 
+    def stored(self) -> np.ndarray:
+        """A volume's stored values as a host array (frames, x, y, z), without the padding
+        (the viewer's histogram: edge copies would count twice)."""
+        flat = self.host if self.slots else self.values.to_numpy()
+        pad = lib.PAD
+        shape = (max(self.frames, 1),) + tuple(n + 2 * pad for n in self.grid_shape)
+        return flat.reshape(shape)[(slice(None),) + tuple(slice(pad, pad + n)
+                                                          for n in self.grid_shape)]
+
     def compiled_facts(self) -> tuple:
         """What a kernel compiles in of this dataset (its layout): another `GpuDataset`
         with the same facts can stand in for it under the same kernel (`DatasetView`)."""

@@ -57,7 +57,6 @@ class Counts:
                 target = shader.context.datasets[data_name].target
                 key = (target, lo, hi)  # the object, not its id: ids are reused
                 if self._kept[0] != key:
-                    stored = target.host if target.slots else target.values.to_numpy()
-                    self._kept = (key, histogram(stored, lo, hi))
+                    self._kept = (key, histogram(target.stored(), lo, hi))
                 return self._kept[1]
         return None
