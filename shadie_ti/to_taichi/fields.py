@@ -27,7 +27,7 @@ On the CPU an ndarray's memory is the process's own, and every copy in or out of
 NumPy's, on a view of that memory (`host_view`): no copy kernel at all. Each of
 Taichi's copy kernels (`from_numpy`, `to_numpy`, `fill`) and of the library's
 (`write_block`, `write_slices`, `pad_block`, `brick_extremes`, `read_block`,
-`copy_into`) cost 0.1-0.6 s the first time a process launched it, even when found in
+`copy_into`) cost 0.1-1.1 s the first time a process launched it, even when found in
 the offline cache (Taichi 1.7 caches LLVM IR: machine code is made again at each
 process's first launch), against milliseconds for NumPy's copy of the sample data.
 

@@ -423,8 +423,11 @@ class Viewer:
                 # its process is gone: load the shader again in another
                 assert self.pool is not None
                 self.pool.forget(self.shader.worker)
-                if self.pool.loading is None:
-                    self.pool.start(self.path, self.shader)
+                try:
+                    if self.pool.loading is None:
+                        self.pool.start(self.path, self.shader)
+                except WorkerDied as again:  # none starts: the error says so
+                    self.error = _message(again)
             assert self.progressive.shown is not None
             return self.progressive.shown
 
