@@ -125,6 +125,7 @@ def test_the_next_save_goes_to_the_other_process_and_back(viewer):
         write(viewer.path.parent, gain)
         wait_for(viewer, lambda old=old: viewer.shader is not old, drag=False)
         seen.add(viewer.shader.worker.process.pid)
+        assert viewer.shader.compile_count == 1  # one Taichi compile per reload
         np.testing.assert_array_equal(settle(viewer).image, local_render(viewer))
     assert len(seen) == 2  # the spare loads, the one shown before becomes the spare
     assert len(viewer.pool.workers) == 2

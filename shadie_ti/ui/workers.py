@@ -155,6 +155,8 @@ class RemoteShader:
         self.warnings: list[str] = described["warnings"]
         #: seconds the load took in its process (compile included)
         self.seconds: float = described["seconds"]
+        #: the Taichi kernels its load built (`Shader.compile_count`): one per load
+        self.compile_count: int = described["compile_count"]
         self._box = described["box"]
         self.closed = False
 
@@ -280,7 +282,8 @@ def describe(shader, seconds: float) -> dict:
                      for name, data in shader.datasets.items()},
         "data_paths": shader.data_paths, "uses_time": bool(shader.uses_time),
         "on_demand": bool(shader.on_demand), "warnings": [str(w) for w in shader.warnings],
-        "box": (shader.scene.box_lo, shader.scene.box_hi), "seconds": seconds}
+        "box": (shader.scene.box_lo, shader.scene.box_hi), "seconds": seconds,
+        "compile_count": shader.compile_count}
 
 
 class Server:
