@@ -96,7 +96,11 @@ def test_the_view_keeps_rendering_while_a_save_compiles_elsewhere(viewer, tmp_pa
     old = viewer.shader
     write(viewer.path.parent, 1.75)
     began = time.perf_counter()
-    steps = wait_for(viewer, lambda: viewer.shader is not old)
+    said = []
+    steps = wait_for(viewer, lambda: said.append(viewer.status(None)) or
+                     viewer.shader is not old)
+    assert any("compiling the saved shader" in " ".join(lines) for lines in said)
+    assert "compiling" not in " ".join(viewer.status(None))
     load = time.perf_counter() - began
     assert isinstance(viewer.shader, RemoteShader) and viewer.error is None
     # the old shader answered each frame: no step took a fraction of the load's time (in

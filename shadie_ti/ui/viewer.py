@@ -488,6 +488,8 @@ class Viewer:
                      "refining": f"refining {100 * shown.done_rows // max(height, 1)} %"}
             took = f"{1000 * shown.rendered:.0f} ms" if shown.rendered else "idle"
             lines.append(f"{state[shown.state]}, {took}, {self.fps:.0f} fps")
+        if self.pool is not None and self.pool.loading is not None:
+            lines.append("compiling the saved shader...")  # in a render process
         if self.shader.uses_time:
             lines.append(f"T = {self.time:.2f} s, {'playing' if self.playing else 'paused'}"
                          " (space)")
