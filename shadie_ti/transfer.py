@@ -97,7 +97,7 @@ class TransferFunction:
         """(size, 4) float32 RGBA: the points interpolated at the cell centres."""
         import numpy as np
 
-        at = self.lo + (np.arange(size) + 0.5) / size * (self.hi - self.lo)
+        at = cell_centres(size, self.lo, self.hi)
         values = np.array([p[0] for p in self.points], np.float64)
         out = np.empty((size, 4), np.float64)
         for channel in range(4):
@@ -172,6 +172,14 @@ class TransferFunction:
             tmp, format="PNG"), ".png")
 
 
+def cell_centres(n: int, lo: float, hi: float) -> np.ndarray:
+    """The values at which the entries of an n-entry table over [lo, hi] lie: entry i at
+    lo + (i + 0.5) / n * (hi - lo), as `linear_query_1d_rgba` reads a table."""
+    import numpy as np
+
+    return lo + (np.arange(n) + 0.5) / n * (hi - lo)
+
+
 def preset(name: str, lo: float, hi: float) -> TransferFunction:
     """The preset `name` over [lo, hi] (its CT points in HU; dose and MR across the
     range)."""
@@ -189,8 +197,7 @@ def from_table(table: np.ndarray, lo: float, hi: float) -> TransferFunction:
     import numpy as np
 
     table = np.asarray(table, np.float64).reshape(-1, 4)
-    n = len(table)
-    at = lo + (np.arange(n) + 0.5) / n * (hi - lo)
+    at = cell_centres(len(table), lo, hi)
     return TransferFunction(float(lo), float(hi), tuple(
         (float(v), *(float(min(max(c, 0.0), 1.0)) for c in row))  # type: ignore[misc]
         for v, row in zip(at, table)))
