@@ -24,6 +24,7 @@ import numpy as np
 from .dataset import DataError, Options, check_memory
 from .dicom_header import PastTheEnd
 from .dicom_header import read_header as read_fast_header
+from .files import first_bytes
 from .phases import PHASE_KEYS
 
 POSITION_TOLERANCE_MM = 1e-3
@@ -183,12 +184,8 @@ def why_of(err: BaseException) -> str:
 
 def has_preamble(path: Path) -> bool:
     """Whether bytes 128:132 of the file are b"DICM" (the DICOM Part 10 preamble)."""
-    try:
-        with open(path, "rb") as f:
-            head = f.read(132)
-    except OSError:
-        return False
-    return head[128:132] == b"DICM"
+    first = first_bytes(path, 132)
+    return first is not None and first[128:132] == b"DICM"
 
 
 @dataclass(frozen=True)

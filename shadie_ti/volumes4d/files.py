@@ -2,8 +2,9 @@
 
 A file's signature is its modification time and size; a folder's (a DICOM series) is
 that of every file in it. The viewer polls them to reload (`ui.watch`), a movie keeps
-them in its settings so that `--resume` notices new data (`offline.movie`). Standard
-library only: nothing is opened or read.
+them in its settings so that `--resume` notices new data (`offline.movie`).
+`first_bytes` are a file's first bytes, which the readers look at to tell formats
+apart. Standard library only.
 """
 
 from __future__ import annotations
@@ -24,3 +25,13 @@ def signature(path: Path) -> tuple:
         return (info.st_mtime_ns, info.st_size)
     except OSError:
         return ("missing",)
+
+
+def first_bytes(path: Path, size: int) -> bytes | None:
+    """The first `size` bytes of the file at `path` (fewer for a shorter file), or None
+    when it cannot be read."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(size)
+    except OSError:
+        return None

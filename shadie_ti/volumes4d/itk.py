@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .dataset import DataError, Dataset, Options, check_memory, check_not_empty
+from .files import first_bytes
 from .stream import FrameSource, Slices, array_source, read_whole, slab_length
 
 FORMAT_OF_SUFFIX = {".mha": "MetaImage", ".mhd": "MetaImage", ".nrrd": "NRRD", ".nhdr": "NRRD"}
@@ -153,14 +154,13 @@ def _streams(path: Path) -> bool:
     """Whether SimpleITK reads a region of the file without reading the rest: raw
     (uncompressed) MetaImage and NRRD data. A compressed file is inflated from its start
     for every region, so it is read whole instead (its stored type, not float32)."""
-    try:
-        with open(path, "rb") as f:
-            head = f.read(8192).decode("latin-1").lower()
-    except OSError:
+    first = first_bytes(path, 8192)
+    if first is None:
         return False
+    text = first.decode("latin-1").lower()
     if path.suffix.lower() in (".mha", ".mhd"):
-        return "compresseddata = true" not in head and "compresseddata=true" not in head
-    encoding = next((line.split(":", 1)[1].strip() for line in head.splitlines()
+        return "compresseddata = true" not in text and "compresseddata=true" not in text
+    encoding = next((line.split(":", 1)[1].strip() for line in text.splitlines()
                      if line.startswith("encoding:")), "raw")
     return encoding == "raw"
 

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .dataset import DataError, Dataset, Options, check_memory, check_not_empty
+from .files import first_bytes
 from .stream import FrameSource, read_whole, slab_length
 
 RAS_TO_LPS = np.diag([-1.0, -1.0, 1.0, 1.0])
@@ -195,13 +196,10 @@ def _check_header_size(path: Path) -> None:
 
 
 def _has_analyze_header(path: Path) -> bool:
-    try:
-        with open(path, "rb") as f:
-            head = f.read(4)
-    except OSError:
-        return False
-    return len(head) == 4 and (int.from_bytes(head, "little") in HEADER_SIZES
-                               or int.from_bytes(head, "big") in HEADER_SIZES)
+    first = first_bytes(path, 4)
+    return first is not None and len(first) == 4 and (
+        int.from_bytes(first, "little") in HEADER_SIZES
+        or int.from_bytes(first, "big") in HEADER_SIZES)
 
 
 def _units(header) -> tuple[str, str]:
