@@ -251,7 +251,7 @@ def read_declared(path: Path, table: ModuleTable, given: Given | None,
     place of the declared ones (all of them with `record_paths`), and every file read
     (resolved: `Shader.data_paths`). `reuse(file, entry)` may return a `Dataset` read
     before from that file (resolved) in place of reading it again (the viewer's reload)."""
-    from .volumes4d.registry import resolve_path
+    from .volumes4d.registry import reading_together
 
     if callable(given):  # a function of each declaration: its value, or None for the file
         given = {d.name: value for d in table.datasets if (value := given(d)) is not None}
@@ -264,31 +264,41 @@ def read_declared(path: Path, table: ModuleTable, given: Given | None,
     loaded: dict[str, Dataset] = {}
     paths: dict[str, Path] = {}
     files: dict[str, Path] = {}
-    for decl in table.datasets:
-        if decl.kind == "tf_param":  # its points: the declared source, or one given
-            value = given.get(decl.name, decl.path)
-            base = folder if decl.name not in given else None
-            loaded[decl.name] = transfer_dataset(
-                declared_transfer(decl.options, value, base),
-                str(value) if isinstance(value, (str, os.PathLike)) else "")
-            if isinstance(value, (str, os.PathLike)) and not is_preset(value):
-                files[decl.name] = base / value if base is not None else Path(value)
-            continue
-        if decl.name in given:
-            value = given[decl.name]
-            if not isinstance(value, (str, os.PathLike)):
-                loaded[decl.name] = dataset_value(value, decl, stream=True)
-                continue
-            where = Path(value)
-        else:
-            where = folder / decl.path
-        files[decl.name] = resolve_path(where)
-        found = reuse(files[decl.name], decl) if reuse is not None else None
-        loaded[decl.name] = found if found is not None else read_dataset(
-            where, decl.kind, decl.options, stream=True)
-        if decl.name in given or record_paths:
-            paths[decl.name] = where
+    with reading_together():  # one planning export's headers read once for all its datasets
+        for decl in table.datasets:
+            _read_one(decl, given, folder, record_paths, reuse, loaded, paths, files)
     return loaded, paths, files
+
+
+def _read_one(decl: DatasetEntry, given: dict, folder: Path, record_paths: bool,
+              reuse: Reuse | None, loaded: dict[str, Dataset], paths: dict[str, Path],
+              files: dict[str, Path]) -> None:
+    """`read_declared` for one declaration, into its three dictionaries."""
+    from .volumes4d.registry import resolve_path
+
+    if decl.kind == "tf_param":  # its points: the declared source, or one given
+        value = given.get(decl.name, decl.path)
+        base = folder if decl.name not in given else None
+        loaded[decl.name] = transfer_dataset(
+            declared_transfer(decl.options, value, base),
+            str(value) if isinstance(value, (str, os.PathLike)) else "")
+        if isinstance(value, (str, os.PathLike)) and not is_preset(value):
+            files[decl.name] = base / value if base is not None else Path(value)
+        return
+    if decl.name in given:
+        value = given[decl.name]
+        if not isinstance(value, (str, os.PathLike)):
+            loaded[decl.name] = dataset_value(value, decl, stream=True)
+            return
+        where = Path(value)
+    else:
+        where = folder / decl.path
+    files[decl.name] = resolve_path(where)
+    found = reuse(files[decl.name], decl) if reuse is not None else None
+    loaded[decl.name] = found if found is not None else read_dataset(
+        where, decl.kind, decl.options, stream=True)
+    if decl.name in given or record_paths:
+        paths[decl.name] = where
 
 
 def is_preset(value: object) -> bool:

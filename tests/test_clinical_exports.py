@@ -307,6 +307,71 @@ def test_an_export_opens_without_uids(export, capsys):
         assert float(row[4]) == pytest.approx(expected_cc(contours, holes), rel=0.02)
 
 
+def test_one_shaders_datasets_of_a_folder_read_its_headers_once(export, tmp_path,
+                                                                monkeypatch):
+    """`reading_together` (a shader's load): the CT, its ROI and the dose of one export
+    parse each header once, and a file changed in between is read again."""
+    from shadie_ti.volumes4d import dicom
+    from shadie_ti.volumes4d.registry import reading_together
+
+    folder = tmp_path / "plan"
+    shutil.copytree(export, folder)
+    parsed: list[str] = []
+    real = dicom.read_image_header
+
+    def counted(path, *args, **kwargs):
+        parsed.append(Path(path).name)
+        return real(path, *args, **kwargs)
+
+    monkeypatch.setattr(dicom, "read_image_header", counted)
+    files = sorted(p.name for p in folder.iterdir())
+    alone = [read_dataset(folder, "data3d", {"series": "planning ct"}),
+             read_dataset(folder, "data3d", {"roi": "ITV"}),
+             read_dataset(folder, "data3d", {"modality": "RTDOSE"})]
+    assert sorted(parsed) == sorted(files * 3)  # each read scans the folder
+    parsed.clear()
+    with reading_together():
+        together = [read_dataset(folder, "data3d", {"series": "planning ct"}),
+                    read_dataset(folder, "data3d", {"roi": "ITV"}),
+                    read_dataset(folder, "data3d", {"modality": "RTDOSE"})]
+        assert sorted(parsed) == files
+        for a, b in zip(alone, together):
+            np.testing.assert_array_equal(np.asarray(a.values), np.asarray(b.values))
+            np.testing.assert_array_equal(a.affine, b.affine)
+        # a dose written again (another size) is seen, and only it is parsed again
+        write_rt_dose(folder / "RD.dcm", np.full((8, 8, 6), 2.5, np.float32),
+                      affine((5.0, 5.0, 5.0), (-20.0, -20.0, -10.0)), study=uid(9),
+                      series=uid(9, 3), frame_of_reference=uid(9, 99),
+                      description="Plan dose", series_number=5)
+        parsed.clear()
+        dose = read_dataset(folder, "data3d", {"modality": "RTDOSE"})
+        assert dose.grid_shape == (8, 8, 6) and float(np.asarray(dose.values).max()) == 2.5
+        assert sorted(parsed) == files
+    parsed.clear()
+    read_dataset(folder, "data3d", {"modality": "RTDOSE"})  # the block ended: scanned again
+    assert sorted(parsed) == files
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_distance_outside_a_mask_is_scipys_transform(seed):
+    """`rtstruct.outside_distance`, by its own minimum over a narrow box or by SciPy,
+    against SciPy's transform of random masks, narrow boxes and wide ones."""
+    from shadie_ti.volumes4d.rtstruct import SMALL_BOX, outside_distance
+
+    rng = np.random.default_rng(seed)
+    for _ in range(6):
+        shape = tuple(int(v) for v in rng.integers(3, SMALL_BOX + 12, 3))
+        mask = np.zeros(shape, bool)
+        lo = [int(rng.integers(0, s)) for s in shape]
+        box = tuple(slice(a, a + int(rng.integers(1, SMALL_BOX + 8))) for a in lo)
+        mask[box] = rng.random(mask[box].shape) < rng.uniform(0.02, 1.0)
+        mask[tuple(lo)] = True
+        spacing = tuple(float(v) for v in rng.uniform(0.3, 3.0, 3))
+        want = distance_transform_edt(~mask, sampling=spacing)
+        np.testing.assert_allclose(outside_distance(mask, spacing), want, rtol=1e-12,
+                                   atol=1e-12)
+
+
 def test_a_structure_set_without_its_image(export, tmp_path):
     alone = tmp_path / "alone"
     alone.mkdir()

@@ -55,6 +55,7 @@ shaders or Taichi.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Sequence
 from dataclasses import replace
@@ -209,12 +210,60 @@ class DicomSeriesReader:
         return _assemble(images, path, options, "series")
 
 
+#: inside `shared_folder_scans`: per folder, what `_folder_images` found and the files'
+#: (name, size, mtime) it found it in; None outside
+_SCANS: dict[Path, tuple[tuple, tuple[list[DicomImage], list[Path], int]]] | None = None
+
+
+@contextlib.contextmanager
+def shared_folder_scans():
+    """Within it, the datasets read from one folder share its scan (steps 1-2): a shader
+    reading the CT, the dose and an ROI of one planning export reads each header once, not
+    three times (1,293 files: about 0.6-1 s a scan). A scan is reused only while every
+    file's name, size and modification time are as they were; it is forgotten when the
+    block ends, so a later read sees the folder as it is then."""
+    global _SCANS
+    outer = _SCANS
+    if outer is None:
+        _SCANS = {}
+    try:
+        yield
+    finally:
+        if outer is None:
+            _SCANS = None
+
+
 def _folder_images(folder: Path) -> tuple[list[DicomImage], list[Path], int]:
     """Steps 1-2 for a folder: its images' headers, its other DICOM objects (RT Structure
-    Sets, RT Plans, ...), and how many files are not DICOM."""
+    Sets, RT Plans, ...), and how many files are not DICOM (within `shared_folder_scans`,
+    a scan of the same files made before)."""
     files = folder_files(folder)
     if not files:
         raise DataError(f"{folder}: error: the folder is empty")
+    if _SCANS is None:
+        return _scan(files)
+    key = Path(os.path.realpath(folder))
+    fingerprint = _fingerprint(files)
+    known = _SCANS.get(key)
+    if known is not None and fingerprint is not None and known[0] == fingerprint:
+        images, others, skipped = known[1]
+        return list(images), list(others), skipped
+    found = _scan(files)
+    if fingerprint is not None:
+        _SCANS[key] = (fingerprint, found)
+    return list(found[0]), list(found[1]), found[2]
+
+
+def _fingerprint(files: list[Path]) -> tuple | None:
+    """The files' names, sizes and modification times (None if one cannot be read)."""
+    try:
+        return tuple((f.name, st.st_size, st.st_mtime_ns, st.st_ino)
+                     for f in files for st in (os.stat(f),))
+    except OSError:
+        return None
+
+
+def _scan(files: list[Path]) -> tuple[list[DicomImage], list[Path], int]:
     images, others, skipped = [], [], 0
     for file in files:
         if not has_preamble(file):

@@ -19,7 +19,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from .dataset import DataError, Dataset, Options
-from .dicom import DicomFileReader, DicomSeriesReader
+from .dicom import DicomFileReader, DicomSeriesReader, shared_folder_scans
 from .frame_folders import FrameFolderReader
 from .itk import ItkReader
 from .nifti import NiftiReader
@@ -58,6 +58,13 @@ def resolve_path(path: Path) -> Path:
         raise DataError(f"{found}: error: {what}, not a data file; datasets are read from "
                         "regular files and folders")
     return found
+
+
+def reading_together():
+    """A block in which the datasets read share what their readers found in a folder: a
+    DICOM folder's headers are read once for its CT, its dose and its ROIs
+    (`dicom.shared_folder_scans`)."""
+    return shared_folder_scans()
 
 
 def read_dataset(path: str | Path, kind: str, options: dict | Options | None = None,
