@@ -37,7 +37,7 @@ from ..ast_types import nodes as n
 from ..ast_types.builtins import BUILTINS
 from ..ast_types.types import FLOAT, INT, UNTYPED, DataType, Scalar, Type, Vec
 from ..version import __version__
-from . import resident, skipping
+from . import resident, shared_functions, skipping
 from .arguments import kernel_arrays
 from .module_table import FORMAT_VERSION, DatasetEntry, ModuleTable, ParamEntry
 from .rays import LoopFacts, RayFinder, RaySite, parse_query
@@ -227,6 +227,17 @@ class _Emitter:
                 function.args.args.insert(2, ast.arg("u_jitter"))
             for call in self.instance_calls:
                 call.args.insert(2, _name("u_jitter"))
+        # the user functions compiled once rather than at each call (shared_functions.py)
+        signatures = {}
+        for key, inst in self.typed.instances.items():
+            types = [_ti_type(t) for t in inst.param_types if not isinstance(t, DataType)]
+            signatures[self.instance_names[key]] = shared_functions.Signature(
+                ("ti.math.vec3", "ti.math.vec3", *(("ti.f32",) if self.reads_jitter else ()),
+                 *types), _ti_type(inst.result))
+        self.shared = shared_functions.mark(
+            {f.name: f for f in functions[:-1]}, [functions[-1], *([probe] if probe else [])],
+            signatures, kernel_arrays(declarations),
+            {d.name for d in m.datasets if d.kind in ("data3d", "data4d")}, LINE_TAG)
         self.table = table = ModuleTable(
             format=FORMAT_VERSION, compiler=f"shadie-ti {__version__}",
             result=str(self.typed.result), datasets=declarations,

@@ -62,10 +62,11 @@ from ..volumes4d.stream import (
     to_storage,
     turn_into,
 )
-from . import lib
+from . import lib, real_functions
 from .arguments import FOOTPRINTS, MAX_KERNEL_ARRAYS, kernel_arrays, table_footprints
 from .footer import CAMERA_SIZE
 from .module_table import DatasetEntry
+from .real_functions import ArrayPassing
 
 #: Taichi indexes arrays with 32-bit integers
 MAX_ELEMENTS = 2**31 - 1
@@ -668,6 +669,8 @@ class Context:
         #: launched with `arrays`, as the render kernel is
         self.probe: Callable[..., None] | None = None
         self._declarations = list(declarations)
+        #: the arrays as the functions compiled once take them (real_functions.py)
+        self.passing = ArrayPassing([], real_functions.wanted(impl.current_cfg().arch))
         self.rebind()
         if len(self._refs) > MAX_KERNEL_ARRAYS:
             raise ValueError(f"the shader's datasets and their tables make {len(self._refs)} "
@@ -691,6 +694,24 @@ class Context:
         """The arrays of `kernel_arrays`, found again (a dataset's were replaced)."""
         self._refs = [self._array(what, name, j)
                       for _, what, name, j in kernel_arrays(self._declarations)]
+        self.passing.refs = self._refs
+
+    # What the generated code calls for a function compiled once (shared_functions.py);
+    # real_functions.ArrayPassing says what each does.
+    def function(self, fn):
+        return self.passing.function(fn)
+
+    def array_type(self, index: int):
+        return self.passing.array_type(index)
+
+    def enter(self, indices: tuple[int, ...], arguments: tuple) -> None:
+        self.passing.enter(indices, arguments)
+
+    def leave(self) -> None:
+        self.passing.leave()
+
+    def argument(self, index: int):
+        return self.passing.argument(index)
 
     @property
     def arrays(self) -> list:

@@ -10,8 +10,10 @@ def build(_ctx):
     _d_tf = _ctx.datasets['tf']
     _s_frames = _ctx.frames
 
-    @ti.func
-    def _f0_sample(u_S, u_E, _a_p, _a_f):
+    @_ctx.function
+    def _f0_sample(u_S: ti.math.vec3, u_E: ti.math.vec3, _a_p: ti.math.vec3, _a_f: ti.f32, _s_id: ti.i32, _k_uniforms: _ctx.array_type(0), _k0_values: _ctx.array_type(6), _k0_constants: _ctx.array_type(7), _k0_slots: _ctx.array_type(8)) -> ti.f32:
+        ti.static(_ctx.enter((0, 6, 7, 8), (_k_uniforms, _k0_values, _k0_constants, _k0_slots)))  # shader line 8
+        _s_label = 0  # shader line 8
         u_p = ti.math.vec3(_a_p)  # shader line 8
         u_f = ti.cast(_a_f, ti.f32)  # shader line 8
         u_cut = _u[1]  # shader line 8
@@ -19,6 +21,7 @@ def build(_ctx):
         _s_done = 0  # shader line 8
         _s_result = _sl.cubic_query_4d_cut(_d_ct, u_p, _sl.normalize(u_S - u_E), u_cut, u_f)  # shader line 8
         _s_done = 1  # shader line 8
+        ti.static(_ctx.leave())  # shader line 8
         return _s_result
 
     @ti.func
@@ -35,8 +38,8 @@ def build(_ctx):
         _s_result = ti.math.vec4(0.0)  # shader line 15
         _s_done = 0  # shader line 15
         u_frame = _u[0] * ti.cast(_sl.frame_count(_d_ct), ti.f32) / 4.0  # shader line 15
-        u_a = _f0_sample(u_S, u_E, u_S, u_frame)  # shader line 16
-        u_b = _f0_sample(u_S, u_E, ti.math.vec3(0.5) * (u_S + u_E), u_frame + 1.0)  # shader line 17
+        u_a = _f0_sample(u_S, u_E, u_S, u_frame, 0, ti.static(_ctx.argument(0)), ti.static(_ctx.argument(6)), ti.static(_ctx.argument(7)), ti.static(_ctx.argument(8)))  # shader line 16
+        u_b = _f0_sample(u_S, u_E, ti.math.vec3(0.5) * (u_S + u_E), u_frame + 1.0, 0, ti.static(_ctx.argument(0)), ti.static(_ctx.argument(6)), ti.static(_ctx.argument(7)), ti.static(_ctx.argument(8)))  # shader line 17
         u_color = _f1_shade(u_S, u_E, u_a) + _f1_shade(u_S, u_E, u_b)  # shader line 18
         u_g = _sl.cubic_gradient_4d(_d_ct, u_E, u_frame)  # shader line 19
         _s_result = ti.math.vec4(u_color.xyz * ti.math.vec3(ti.max(_sl.dot(_sl.normalize(u_g), ti.math.vec3(0.0, 0.0, 1.0)), 0.0)), u_color[3] / 2.0)  # shader line 20
