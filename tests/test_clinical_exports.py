@@ -352,6 +352,52 @@ def test_one_shaders_datasets_of_a_folder_read_its_headers_once(export, tmp_path
     assert sorted(parsed) == files
 
 
+def test_a_large_folders_headers_are_read_from_its_index_until_a_file_changes(
+        export, tmp_path, monkeypatch):
+    """A folder of `INDEX_FILES` files or more: the next read (another process: nothing
+    kept in memory) reads no header while no file changed, and gives the same data; a
+    changed file, or a torn index, makes the folder be read again."""
+    from shadie_ti.volumes4d import dicom
+
+    monkeypatch.setenv("SHADIE_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(dicom, "INDEX_FILES", 3)
+    folder = tmp_path / "plan"
+    shutil.copytree(export, folder)
+    parsed: list[str] = []
+    real = dicom.read_image_header
+
+    def counted(path, *args, **kwargs):
+        parsed.append(Path(path).name)
+        return real(path, *args, **kwargs)
+
+    monkeypatch.setattr(dicom, "read_image_header", counted)
+    files = sorted(p.name for p in folder.iterdir())
+
+    def read(**options):
+        parsed.clear()
+        return read_dataset(folder, "data3d", options)
+
+    first = read(series="planning ct")
+    assert sorted(parsed) == files
+    [index] = (tmp_path / "cache" / "dicom-headers").iterdir()
+    again = read(series="planning ct")
+    assert parsed == []
+    np.testing.assert_array_equal(np.asarray(first.values), np.asarray(again.values))
+    np.testing.assert_array_equal(first.affine, again.affine)
+    assert read(roi="ITV").grid_shape == SHAPE and parsed == []
+    # a dose written again (another size) is seen: the folder is read again
+    write_rt_dose(folder / "RD.dcm", np.full((8, 8, 6), 2.5, np.float32),
+                  affine((5.0, 5.0, 5.0), (-20.0, -20.0, -10.0)), study=uid(9),
+                  series=uid(9, 3), frame_of_reference=uid(9, 99), description="Plan dose",
+                  series_number=5)
+    dose = read(modality="RTDOSE")
+    assert sorted(parsed) == files and dose.grid_shape == (8, 8, 6)
+    assert read(modality="RTDOSE").grid_shape == (8, 8, 6) and parsed == []
+    index.write_bytes(b"torn")
+    assert read(modality="RTDOSE").grid_shape == (8, 8, 6) and sorted(parsed) == files
+    assert read(modality="RTDOSE").grid_shape == (8, 8, 6) and parsed == []
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_the_distance_outside_a_mask_is_scipys_transform(seed):
     """`rtstruct.outside_distance`, by its own minimum over a narrow box or by SciPy,

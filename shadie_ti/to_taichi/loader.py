@@ -8,21 +8,13 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
-import os
 import sys
 from pathlib import Path
 from types import ModuleType
 
 from .. import atomic
+from ..caches import cache_dir
 from ..version import __version__
-
-
-def cache_dir() -> Path:
-    """`$SHADIE_CACHE_DIR`, else `$XDG_CACHE_HOME/shadie-ti`, else `~/.cache/shadie-ti`."""
-    if os.environ.get("SHADIE_CACHE_DIR"):
-        return Path(os.environ["SHADIE_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "shadie-ti"
 
 
 def module_path(source: str, stem: str) -> Path:

@@ -5,8 +5,9 @@ A function instance is marked when it would be inlined at two or more places (co
 through the functions that call it: a function inlined twice inlines its callees twice)
 and is worth a call: it queries a volume (3D or 4D) or loops, itself or through a
 function it calls. Arithmetic and table lookups (a transfer function) stay inlined
-wherever they are called: they compile fast, and a call would cost more than they do. The marked ones are written as `real_functions.py` says: `@_ctx.function`,
-typed parameters, the arrays they read as parameters, and a number that labels them in
+wherever they are called: they compile fast, and a call would cost more than they do.
+The marked ones are written as `real_functions.py` says: `@_ctx.function`, typed
+parameters, the arrays they read as parameters, and a number that labels them in
 Taichi's offline-cache key. No Taichi here: `shadie check` runs the generator without it.
 """
 

@@ -240,18 +240,69 @@ def _folder_images(folder: Path) -> tuple[list[DicomImage], list[Path], int]:
     files = folder_files(folder)
     if not files:
         raise DataError(f"{folder}: error: the folder is empty")
-    if _SCANS is None:
+    indexed = len(files) >= INDEX_FILES
+    if _SCANS is None and not indexed:
         return _scan(files)
     key = Path(os.path.realpath(folder))
     fingerprint = _fingerprint(files)
-    known = _SCANS.get(key)
+    known = _SCANS.get(key) if _SCANS is not None else None
     if known is not None and fingerprint is not None and known[0] == fingerprint:
-        images, others, skipped = known[1]
-        return list(images), list(others), skipped
-    found = _scan(files)
-    if fingerprint is not None:
+        found = known[1]
+    elif indexed and fingerprint is not None:
+        found = _indexed_scan(folder, files, fingerprint)
+    else:
+        found = _scan(files)
+    if _SCANS is not None and fingerprint is not None:
         _SCANS[key] = (fingerprint, found)
     return list(found[0]), list(found[1]), found[2]
+
+
+#: a folder of at least this many files keeps an index of its headers in the cache
+#: folder (`caches.cache_dir()/dicom-headers`), so a later process reads none of them
+#: again while no file changed: a 4D CT's 1,293 headers take about 1 s to read
+INDEX_FILES = 64
+#: indexes kept (the least recently written go first)
+INDEX_KEEP = 32
+#: bumped when what an index holds changes; the package version is part of the key too
+INDEX_FORMAT = 1
+
+
+def _indexed_scan(folder: Path, files: list[Path], fingerprint: tuple
+                  ) -> tuple[list[DicomImage], list[Path], int]:
+    """`_scan` of a large folder through its index: the index's scan if it was made from
+    files of the same names, sizes, modification times and inodes by this version, with
+    the folder named the same way (the headers hold the files' paths as given: a relative
+    folder from the same working folder), else a scan, then written as the index
+    (atomically). An index that cannot be read is made again; one that cannot be written
+    is left out."""
+    import hashlib
+    import pickle
+
+    from .. import atomic
+    from ..caches import cache_dir
+    from ..version import __version__
+
+    named = (os.path.realpath(folder), str(folder),
+             "" if os.path.isabs(folder) else os.getcwd())
+    where = cache_dir() / "dicom-headers"
+    path = where / f"{hashlib.sha256(repr(named).encode()).hexdigest()[:24]}.pickle"
+    key = (INDEX_FORMAT, __version__, named, fingerprint)
+    try:
+        with open(path, "rb") as handle:
+            saved_key, found = pickle.load(handle)
+        if saved_key == key:
+            return found
+    except Exception:  # noqa: BLE001 - absent, torn or from elsewhere: scan again
+        pass
+    found = _scan(files)
+    try:
+        atomic.write_bytes(path, pickle.dumps((key, found), protocol=pickle.HIGHEST_PROTOCOL))
+        kept = sorted(where.glob("*.pickle"), key=lambda p: p.stat().st_mtime, reverse=True)
+        for old in kept[INDEX_KEEP:]:
+            old.unlink(missing_ok=True)
+    except OSError:
+        pass
+    return found
 
 
 def _fingerprint(files: list[Path]) -> tuple | None:
