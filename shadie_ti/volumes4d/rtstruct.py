@@ -227,9 +227,8 @@ def _contour_data(contour) -> np.ndarray:
 
 def signed_distance(mask: np.ndarray, spacing: tuple[float, float, float],
                     where: Path, name: str) -> np.ndarray:
-    """Step 3: mm from the boundary, negative inside (float32)."""
-    from scipy.ndimage import distance_transform_edt
-
+    """Step 3: mm from the boundary, negative inside (float32). SciPy's transforms, by
+    `outside_distance` (a tumour's ROI needs no SciPy: 0.4 s of import)."""
     if not mask.any():
         raise StructureError(f"{where}: error: ROI '{name}' covers no voxel of the grid (its "
                              f"contours lie outside the image, or between its voxels)")
@@ -241,7 +240,8 @@ def signed_distance(mask: np.ndarray, spacing: tuple[float, float, float],
     # the transform of that box is the whole grid's there (and the ROI is small)
     box = tuple(slice(max(int(w.min()) - 1, 0), int(w.max()) + 2) for w in np.nonzero(mask))
     part = mask[box]
-    inside = distance_transform_edt(part, sampling=spacing).astype(np.float32)
+    # mm to the nearest voxel outside: `distance_transform_edt(part, sampling=spacing)`
+    inside = outside_distance(~part, spacing).astype(np.float32)
     distance[box][part] = -inside[part]
     return distance
 
