@@ -16,7 +16,6 @@ are compared too. Last, the transform of each shader's kernel into Taichi's IR
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 import time
@@ -28,20 +27,14 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--shaders", nargs="+")
-    parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--size", type=int, default=512)
-    parser.add_argument("--data", type=Path, default=ROOT / "data")
-    args = parser.parse_args(argv)
     sys.path.insert(0, str(ROOT))
     import taichi as ti
 
     import shadie_ti
-    from benchmarks.sample import ensure_sample_data, shipped_datasets
+    from benchmarks.sample import shader_arguments, shipped_datasets, write_result
     from shadie_ti.runtime import init_taichi
 
-    ensure_sample_data(args.data)
+    args = shader_arguments(__doc__.splitlines()[0], argv, rounds=5)
     ti.init(arch=ti.cpu, offline_cache=False, fast_math=False, log_level=ti.WARN)
     init_taichi("cpu")
     config = ti.lang.impl.current_cfg()
@@ -94,9 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         "| shader | transform, Taichi's / ours (median of 3) | ours / Taichi's, by round |",
         "| --- | --- | --- |",
         *front, ""])
-    out = ROOT / "benchmarks" / "results" / "compile_settings.md"
-    out.write_text(text, encoding="utf-8")
-    print(text)
+    write_result("compile_settings.md", text)
     return 0
 
 

@@ -3,6 +3,7 @@ shader's `../data/NAME` datasets lie in it."""
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 STAMP = ".sample-data-complete"  # the Makefile's stamp too: a folder written whole
@@ -26,3 +27,26 @@ def shipped_datasets(shader: Path, data: Path) -> dict[str, str]:
 
     return {d.name: str(data / d.path.removeprefix("../data/"))
             for d in compile(shader).module.datasets if d.path.startswith("../data/")}
+
+
+def shader_arguments(description: str, argv: list[str] | None, rounds: int
+                     ) -> argparse.Namespace:
+    """The options of a benchmark over the shipped shaders (`--shaders`, `--rounds`,
+    `--size`, `--data`), parsed, with the sample data written into `--data` if need be."""
+    root = Path(__file__).resolve().parent.parent
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--shaders", nargs="+")
+    parser.add_argument("--rounds", type=int, default=rounds)
+    parser.add_argument("--size", type=int, default=512)
+    parser.add_argument("--data", type=Path, default=root / "data")
+    args = parser.parse_args(argv)
+    ensure_sample_data(args.data)
+    return args
+
+
+def write_result(name: str, text: str) -> Path:
+    """benchmarks/results/NAME, and the text printed."""
+    out = Path(__file__).resolve().parent / "results" / name
+    out.write_text(text, encoding="utf-8")
+    print(text)
+    return out

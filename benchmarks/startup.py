@@ -149,8 +149,11 @@ def time_edits(stem: str, data: Path, size: tuple[int, int], edits: int,
         return shown, time.perf_counter() - began
 
     def settle() -> None:
-        while step()[0].state != "done":
-            pass
+        # the picture done, and no load in flight (the first shader's kernel with
+        # skipping, `Viewer._upgrade`)
+        while step()[0].state != "done" or (viewer.pool is not None
+                                             and viewer.pool.loading is not None):
+            time.sleep(0.005)
         if viewer.pool is not None:
             if viewer.pool.wants_spare(viewer.shader):
                 step()  # a done picture starts the spare

@@ -20,6 +20,7 @@ import pytest
 from PIL import Image
 
 import shadie_ti
+from shadie_ti.ui.camera import Camera
 from shadie_ti.ui.viewer import Input, Viewer
 from shadie_ti.ui.workers import RemoteShader
 
@@ -48,8 +49,19 @@ def viewer(tmp_path_factory):
     np.save(folder / "vol.npy", rng.random((18, 16, 14)).astype(np.float32))
     write(folder, 0.25)
     v = Viewer(folder / "view.py", size=SIZE, workers=True, log=lambda line: None)
+    upgraded(v)
     yield v
     v.close()
+
+
+def upgraded(v: Viewer) -> None:
+    """Steps until the first shader, loaded without skipping, is swapped for the one with
+    skipping from a render process (`Viewer._upgrade`)."""
+    deadline = time.monotonic() + PATIENCE
+    while not isinstance(v.shader, RemoteShader) or v.pool.loading is not None:
+        assert time.monotonic() < deadline and v.error is None, v.error
+        step(v)
+        time.sleep(0.01)
 
 
 def step(v: Viewer, x: float | None = None):
@@ -193,6 +205,45 @@ def test_a_render_process_that_dies_is_replaced(viewer):
     wait_for(viewer, lambda: viewer.shader is not dead)
     assert viewer.error is None
     np.testing.assert_array_equal(settle(viewer).image, local_render(viewer))
+
+
+def test_the_first_picture_is_from_a_kernel_without_skipping_then_the_same_with_it(
+        tmp_path):
+    """The first shader compiles without empty-space skipping (sooner); once its first
+    picture shows, the same shader with skipping loads in a render process and takes
+    over: the same pictures, bit for bit, which are this file's in this process."""
+    rng = np.random.default_rng(5)
+    np.save(tmp_path / "vol.npy", rng.random((18, 16, 14)).astype(np.float32))
+    write(tmp_path, 0.5)
+    v = Viewer(tmp_path / "view.py", size=SIZE, workers=True, log=lambda line: None)
+    try:
+        first = v.shader
+        assert not isinstance(first, RemoteShader) and first.table.skipping == ()
+        said = []
+        shown = step(v)
+        assert v.pool.loading is not None  # the first picture started the other load
+        said.append(" ".join(v.status(shown)))
+        before = settle(v).image.copy()
+        camera = v.camera
+        deadline = time.monotonic() + PATIENCE
+        while not isinstance(v.shader, RemoteShader):
+            assert time.monotonic() < deadline, v.error
+            said.append(" ".join(v.status(None)))
+            step(v)
+            time.sleep(0.01)
+        assert any("compiling with empty-space skipping" in line for line in said)
+        assert first.binding.closed and v.error is None and v.shader.table.skipping
+        assert v.camera == camera
+        np.testing.assert_array_equal(settle(v).image, before)
+        v.camera = Camera(yaw=40.0, pitch=10.0, distance=v.home.distance)
+        np.testing.assert_array_equal(settle(v).image, local_render(v))
+        # a save now loads in the spare, as it would have
+        old = v.shader
+        write(tmp_path, 1.5)
+        wait_for(v, lambda: v.shader is not old, drag=False)
+        np.testing.assert_array_equal(settle(v).image, local_render(v))
+    finally:
+        v.close()
 
 
 def test_closing_the_viewer_ends_its_processes(tmp_path):

@@ -234,7 +234,7 @@ class _Emitter:
             signatures[self.instance_names[key]] = shared_functions.Signature(
                 ("ti.math.vec3", "ti.math.vec3", *(("ti.f32",) if self.reads_jitter else ()),
                  *types), _ti_type(inst.result))
-        self.shared = shared_functions.mark(
+        shared_functions.mark(
             {f.name: f for f in functions[:-1]}, [functions[-1], *([probe] if probe else [])],
             signatures, kernel_arrays(declarations),
             {d.name for d in m.datasets if d.kind in ("data3d", "data4d")}, LINE_TAG)

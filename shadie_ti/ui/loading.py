@@ -16,13 +16,14 @@ DataCache = dict[tuple, tuple[tuple, object]]
 
 
 def load_reusing(path: Path, cache: DataCache, *, arch: str, datasets: dict[str, str],
-                 max_memory: int | None, warm: bool = True):
+                 max_memory: int | None, warm: bool = True, skip: bool = True):
     """Compile and load the shader at `path`, reusing the datasets of `cache` whose files
     have not changed (and, while the shader they came from is alive, their arrays on the
     device: nothing is uploaded again), and with `warm` make its kernel ready
     (`Shader.warm_up`: a Taichi error shows here, not later). The loader names each file
     as it reads the declarations (`load(reuse=...)`): the front end runs once. `cache`
-    keeps what this load read, and only that."""
+    keeps what this load read, and only that. `skip=False`: without empty-space skipping
+    (`shadie_ti.load`), a kernel that compiles sooner."""
     import shadie_ti
 
     seen: dict[str, tuple[tuple, tuple]] = {}
@@ -34,7 +35,7 @@ def load_reusing(path: Path, cache: DataCache, *, arch: str, datasets: dict[str,
         return cached[1] if cached is not None and cached[0] == seen[decl.name][1] else None
 
     shader = shadie_ti.load(path, arch=arch, datasets=dict(datasets), max_memory=max_memory,
-                            reuse=reuse)
+                            reuse=reuse, skip=skip)
     kept = {key: (sig, shader.datasets[name]) for name, (key, sig) in seen.items()}
     cache.clear()
     cache.update(kept)

@@ -80,7 +80,14 @@ class Viewer:
         self.cache: DataCache = {}
         #: the editor's histogram, kept per device array and range
         self._counts = Counts()
-        self.shader = self._load()  # the first load's errors go to the caller
+        #: with render processes, the first shader is loaded here without empty-space
+        #: skipping (its kernel compiles sooner: the first picture comes sooner), and once
+        #: that picture shows, the same shader with skipping is loaded in a render process
+        #: and swapped in (the same image; docs/viewer.md): True until that load starts
+        self._unskipped = workers
+        #: the load in flight is that one (not a save's)
+        self._upgrading = False
+        self.shader = self._load(skip=not workers)  # the first load's errors go to the caller
         #: render processes (workers.py): a save compiles the new shader in one while the
         #: shader shown renders; None: everything in this process
         self.pool = Pool(arch, self.overrides, max_memory) if workers else None
@@ -116,10 +123,11 @@ class Viewer:
 
     # ------------------------------------------------------------------ loading
 
-    def _load(self):
-        """The first load, in this process (`loading.load_reusing`)."""
+    def _load(self, skip: bool = True):
+        """A load in this process (`loading.load_reusing`): the first, or every one without
+        render processes."""
         return load_reusing(self.path, self.cache, arch=self.arch, datasets=self.overrides,
-                            max_memory=self.max_memory)
+                            max_memory=self.max_memory, skip=skip)
 
     def _editor(self) -> TransferEditor | None:
         """The editor of the shader's first transfer function, over the histogram of its
@@ -220,6 +228,7 @@ class Viewer:
     def _poll_load(self) -> None:
         if self.pool is None or (got := self.pool.finished()) is None:
             return
+        upgrade, self._upgrading = self._upgrading, False
         then, self._then = self._then, None
         if then is not None:  # what was loaded is already old
             if isinstance(got, RemoteShader):
@@ -227,13 +236,24 @@ class Viewer:
             if then == "again":
                 self.pool.start(self.path, self.shader)
             return
-        self._loaded(got)
+        self._loaded(got, same=upgrade)
 
-    def _loaded(self, got) -> bool:
+    def _upgrade(self) -> None:
+        """Load the shader shown, without skipping, again with it in a render process."""
+        assert self.pool is not None
+        self._unskipped = False
+        try:
+            self.pool.start(self.path, self.shader)
+        except WorkerDied as err:  # the shader shown stays: the same image, slower
+            self.log(f"no render process: {err}")
+            return
+        self._upgrading = True
+
+    def _loaded(self, got, same: bool = False) -> bool:
         if isinstance(got, Exception):
             return self._failed(got)
         local = not isinstance(self.shader, RemoteShader)
-        self._show(got)
+        self._show(got, same)
         if local:  # this process renders no more: its data can go
             self.cache.clear()
         return True
@@ -257,8 +277,10 @@ class Viewer:
             raise err
         return False
 
-    def _show(self, shader) -> None:
-        """Show `shader` in place of the one shown (closed)."""
+    def _show(self, shader, same: bool = False) -> None:
+        """Show `shader` in place of the one shown (closed); `same`: the shader shown with
+        skipping (`_upgrade`), whose pictures are the ones shown, so the view goes on
+        where it is."""
         values = Values(shader.params, shader.param_values())
         values.keep_from(self.values)
         old, self.shader, self.values = self.shader, shader, values
@@ -268,6 +290,8 @@ class Viewer:
         self.editor = self._editor()
         old.close()
         self.error = None
+        if same:
+            return
         self.progressive.forget()
         self.watcher.watch(self._watched())
         self.log(f"reloaded {self.path}")
@@ -312,6 +336,8 @@ class Viewer:
         self._poll_load()
         self._follow_size(inp.size, inp.now)
         shown = self.render_step()
+        if self._unskipped and self.pool is not None and self.pool.loading is None:
+            self._upgrade()  # the first picture shows: now the kernel with skipping
         if self.pool is not None and self.pool.loading is not None:
             # a render process compiles: leave it a core (a frame's time each frame)
             clock.sleep(min(shown.rendered, LOADING_YIELD))
@@ -489,7 +515,8 @@ class Viewer:
             took = f"{1000 * shown.rendered:.0f} ms" if shown.rendered else "idle"
             lines.append(f"{state[shown.state]}, {took}, {self.fps:.0f} fps")
         if self.pool is not None and self.pool.loading is not None:
-            lines.append("compiling the saved shader...")  # in a render process
+            lines.append("compiling with empty-space skipping..." if self._upgrading
+                         else "compiling the saved shader...")  # in a render process
         if self.shader.uses_time:
             lines.append(f"T = {self.time:.2f} s, {'playing' if self.playing else 'paused'}"
                          " (space)")

@@ -56,6 +56,7 @@ shaders or Taichi.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 from collections.abc import Sequence
 from dataclasses import replace
@@ -263,8 +264,23 @@ def _folder_images(folder: Path) -> tuple[list[DicomImage], list[Path], int]:
 INDEX_FILES = 64
 #: indexes kept (the least recently written go first)
 INDEX_KEEP = 32
-#: bumped when what an index holds changes; the package version is part of the key too
+#: bumped when what an index holds changes; the package version and the source of the
+#: modules that read headers (`_reader_digest`) are part of the key too
 INDEX_FORMAT = 1
+
+
+@functools.lru_cache(maxsize=1)
+def _reader_digest() -> str:
+    """A digest of the modules that turn a file into a `DicomImage`: an index made by
+    other code (a development tree between versions) is not read."""
+    import hashlib
+
+    from . import dicom_header, dicom_slices
+
+    digest = hashlib.sha256()
+    for module in (dicom_header, dicom_slices):
+        digest.update(Path(module.__file__ or "").read_bytes())
+    return digest.hexdigest()
 
 
 def _indexed_scan(folder: Path, files: list[Path], fingerprint: tuple
@@ -286,7 +302,7 @@ def _indexed_scan(folder: Path, files: list[Path], fingerprint: tuple
              "" if os.path.isabs(folder) else os.getcwd())
     where = cache_dir() / "dicom-headers"
     path = where / f"{hashlib.sha256(repr(named).encode()).hexdigest()[:24]}.pickle"
-    key = (INDEX_FORMAT, __version__, named, fingerprint)
+    key = (INDEX_FORMAT, __version__, _reader_digest(), named, fingerprint)
     try:
         with open(path, "rb") as handle:
             saved_key, found = pickle.load(handle)
