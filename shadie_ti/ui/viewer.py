@@ -239,7 +239,8 @@ class Viewer:
         self._loaded(got, same=upgrade)
 
     def _upgrade(self) -> None:
-        """Load the shader shown, without skipping, again with it in a render process."""
+        """The shader shown was loaded here without skipping: load it again, with skipping,
+        in a render process (`_poll_load` swaps it in, `_show(same=True)`)."""
         assert self.pool is not None
         self._unskipped = False
         try:
