@@ -246,6 +246,23 @@ def test_the_first_picture_is_from_a_kernel_without_skipping_then_the_same_with_
         v.close()
 
 
+def test_a_shader_that_skips_nothing_is_not_loaded_twice(tmp_path):
+    """No march loop, nothing to skip: the first kernel is the one, and the first done
+    picture starts the spare (no second load of the same shader)."""
+    np.save(tmp_path / "vol.npy", np.random.default_rng(2).random((9, 8, 7), np.float32))
+    (tmp_path / "view.py").write_text("vol = data3d('vol.npy')\n"
+                                      "return float3(linear_query_3d(vol, 0.5 * (S + E)))\n")
+    v = Viewer(tmp_path / "view.py", size=SIZE, workers=True, log=lambda line: None)
+    try:
+        assert not v._unskipped
+        settle(v)
+        assert v.pool.loading is None and not isinstance(v.shader, RemoteShader)
+        assert len(v.pool.workers) == 1  # the spare, prewarmed
+        np.testing.assert_array_equal(settle(v).image, local_render(v))
+    finally:
+        v.close()
+
+
 def test_closing_the_viewer_ends_its_processes(tmp_path):
     np.save(tmp_path / "vol.npy", np.ones((8, 8, 8), np.float32))
     write(tmp_path, 0.5)

@@ -83,11 +83,13 @@ class Viewer:
         #: with render processes, the first shader is loaded here without empty-space
         #: skipping (its kernel compiles sooner: the first picture comes sooner), and once
         #: that picture shows, the same shader with skipping is loaded in a render process
-        #: and swapped in (the same image; docs/viewer.md): True until that load starts
-        self._unskipped = workers
+        #: and swapped in (the same image; docs/viewer.md): True until that load starts.
+        #: A shader whose kernel skips nothing is the same kernel either way: no swap
+        self._unskipped = workers and self._skips()
         #: the load in flight is that one (not a save's)
         self._upgrading = False
-        self.shader = self._load(skip=not workers)  # the first load's errors go to the caller
+        # the first load's errors go to the caller
+        self.shader = self._load(skip=not self._unskipped)
         #: render processes (workers.py): a save compiles the new shader in one while the
         #: shader shown renders; None: everything in this process
         self.pool = Pool(arch, self.overrides, max_memory) if workers else None
@@ -128,6 +130,16 @@ class Viewer:
         render processes."""
         return load_reusing(self.path, self.cache, arch=self.arch, datasets=self.overrides,
                             max_memory=self.max_memory, skip=skip)
+
+    def _skips(self) -> bool:
+        """Whether the shader's kernel skips empty space anywhere (its generated module,
+        without Taichi: 20-70 ms for the shipped shaders)."""
+        from ..pipeline import compile as front_end
+
+        try:
+            return bool(front_end(self.path, stop_after="emit").table.skipping)
+        except Exception:  # noqa: BLE001 - the load that follows says what is wrong
+            return False
 
     def _editor(self) -> TransferEditor | None:
         """The editor of the shader's first transfer function, over the histogram of its
