@@ -137,9 +137,10 @@ class Viewer:
         from ..pipeline import compile as front_end
 
         try:
-            return bool(front_end(self.path, stop_after="emit").table.skipping)
+            table = front_end(self.path, stop_after="emit").table
         except Exception:  # noqa: BLE001 - the load that follows says what is wrong
             return False
+        return table is not None and bool(table.skipping)
 
     def _editor(self) -> TransferEditor | None:
         """The editor of the shader's first transfer function, over the histogram of its
