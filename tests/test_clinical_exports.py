@@ -307,12 +307,11 @@ def test_an_export_opens_without_uids(export, capsys):
         assert float(row[4]) == pytest.approx(expected_cc(contours, holes), rel=0.02)
 
 
-def test_one_shaders_datasets_of_a_folder_read_its_headers_once(export, tmp_path,
-                                                                monkeypatch):
-    """`reading_together` (a shader's load): the CT, its ROI and the dose of one export
-    parse each header once, and a file changed in between is read again."""
+@pytest.fixture
+def counted_copy(export, tmp_path, monkeypatch):
+    """A copy of the export, and the names of the files whose headers are parsed
+    (`dicom.read_image_header`, counted), cleared by the caller; with the copy's files."""
     from shadie_ti.volumes4d import dicom
-    from shadie_ti.volumes4d.registry import reading_together
 
     folder = tmp_path / "plan"
     shutil.copytree(export, folder)
@@ -324,7 +323,23 @@ def test_one_shaders_datasets_of_a_folder_read_its_headers_once(export, tmp_path
         return real(path, *args, **kwargs)
 
     monkeypatch.setattr(dicom, "read_image_header", counted)
-    files = sorted(p.name for p in folder.iterdir())
+    return folder, parsed, sorted(p.name for p in folder.iterdir())
+
+
+def rewrite_dose(folder: Path) -> None:
+    """The export's dose written again, 6 slices of 2.5 Gy in place of 4 of 1.5."""
+    write_rt_dose(folder / "RD.dcm", np.full((8, 8, 6), 2.5, np.float32),
+                  affine((5.0, 5.0, 5.0), (-20.0, -20.0, -10.0)), study=uid(9),
+                  series=uid(9, 3), frame_of_reference=uid(9, 99), description="Plan dose",
+                  series_number=5)
+
+
+def test_one_shaders_datasets_of_a_folder_read_its_headers_once(counted_copy):
+    """`reading_together` (a shader's load): the CT, its ROI and the dose of one export
+    parse each header once, and a file changed in between is read again."""
+    from shadie_ti.volumes4d.registry import reading_together
+
+    folder, parsed, files = counted_copy
     alone = [read_dataset(folder, "data3d", {"series": "planning ct"}),
              read_dataset(folder, "data3d", {"roi": "ITV"}),
              read_dataset(folder, "data3d", {"modality": "RTDOSE"})]
@@ -339,10 +354,7 @@ def test_one_shaders_datasets_of_a_folder_read_its_headers_once(export, tmp_path
             np.testing.assert_array_equal(np.asarray(a.values), np.asarray(b.values))
             np.testing.assert_array_equal(a.affine, b.affine)
         # a dose written again (another size) is seen, and only it is parsed again
-        write_rt_dose(folder / "RD.dcm", np.full((8, 8, 6), 2.5, np.float32),
-                      affine((5.0, 5.0, 5.0), (-20.0, -20.0, -10.0)), study=uid(9),
-                      series=uid(9, 3), frame_of_reference=uid(9, 99),
-                      description="Plan dose", series_number=5)
+        rewrite_dose(folder)
         parsed.clear()
         dose = read_dataset(folder, "data3d", {"modality": "RTDOSE"})
         assert dose.grid_shape == (8, 8, 6) and float(np.asarray(dose.values).max()) == 2.5
@@ -353,7 +365,7 @@ def test_one_shaders_datasets_of_a_folder_read_its_headers_once(export, tmp_path
 
 
 def test_a_large_folders_headers_are_read_from_its_index_until_a_file_changes(
-        export, tmp_path, monkeypatch):
+        counted_copy, tmp_path, monkeypatch):
     """A folder of `INDEX_FILES` files or more: the next read (another process: nothing
     kept in memory) reads no header while no file changed, and gives the same data; a
     changed file, or a torn index, makes the folder be read again."""
@@ -361,17 +373,7 @@ def test_a_large_folders_headers_are_read_from_its_index_until_a_file_changes(
 
     monkeypatch.setenv("SHADIE_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setattr(dicom, "INDEX_FILES", 3)
-    folder = tmp_path / "plan"
-    shutil.copytree(export, folder)
-    parsed: list[str] = []
-    real = dicom.read_image_header
-
-    def counted(path, *args, **kwargs):
-        parsed.append(Path(path).name)
-        return real(path, *args, **kwargs)
-
-    monkeypatch.setattr(dicom, "read_image_header", counted)
-    files = sorted(p.name for p in folder.iterdir())
+    folder, parsed, files = counted_copy
 
     def read(**options):
         parsed.clear()
@@ -386,10 +388,7 @@ def test_a_large_folders_headers_are_read_from_its_index_until_a_file_changes(
     np.testing.assert_array_equal(first.affine, again.affine)
     assert read(roi="ITV").grid_shape == SHAPE and parsed == []
     # a dose written again (another size) is seen: the folder is read again
-    write_rt_dose(folder / "RD.dcm", np.full((8, 8, 6), 2.5, np.float32),
-                  affine((5.0, 5.0, 5.0), (-20.0, -20.0, -10.0)), study=uid(9),
-                  series=uid(9, 3), frame_of_reference=uid(9, 99), description="Plan dose",
-                  series_number=5)
+    rewrite_dose(folder)
     dose = read(modality="RTDOSE")
     assert sorted(parsed) == files and dose.grid_shape == (8, 8, 6)
     assert read(modality="RTDOSE").grid_shape == (8, 8, 6) and parsed == []
