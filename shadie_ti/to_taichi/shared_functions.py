@@ -88,11 +88,7 @@ def mark(instances: dict[str, ast.FunctionDef], roots: Sequence[ast.FunctionDef]
         return marked[name]
 
     chosen = [name for name in sorted(instances) if marked_of(name)]
-    passed = {name: [i for i, (_, what, dataset, _) in enumerate(arrays)
-                     if (dataset and DATASET_PREFIX + dataset in needs_of(name))
-                     or (not dataset and what in {CONTEXT_NAMES[n] for n in needs_of(name)
-                                                  if n in CONTEXT_NAMES})]
-              for name in chosen}
+    passed = {name: _arrays_read(needs_of(name), arrays) for name in chosen}
     for label, name in enumerate(chosen):
         _rewrite(instances[name], label, signatures[name],
                  [arrays[i][0] for i in passed[name]], passed[name], line_tag)
@@ -104,6 +100,15 @@ def mark(instances: dict[str, ast.FunctionDef], roots: Sequence[ast.FunctionDef]
                 node.args.append(ast.Constant(chosen.index(name)))
                 node.args += [_expr(f"ti.static(_ctx.argument({i}))") for i in passed[name]]
     return chosen
+
+
+def _arrays_read(needs: frozenset[str], arrays: Sequence[tuple[str, str, str, int]]
+                 ) -> list[int]:
+    """The indices in `arrays` of what a function reads: every array of each dataset it
+    names, and the context arrays it names."""
+    context = {CONTEXT_NAMES[n] for n in needs if n in CONTEXT_NAMES}
+    return [i for i, (_, what, dataset, _) in enumerate(arrays)
+            if (DATASET_PREFIX + dataset in needs if dataset else what in context)]
 
 
 def _called(f: ast.FunctionDef, instances: dict[str, ast.FunctionDef]) -> list[str]:
