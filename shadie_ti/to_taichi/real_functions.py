@@ -30,7 +30,6 @@ import inspect
 import os
 import textwrap
 
-TAICHI_VERSION = (1, 7)
 #: the line of `Func.__call__` that `install` corrects, and what it becomes
 _WRONG_BUILDER = "ast_builder=impl.get_runtime().current_kernel.ast_builder(),"
 _RIGHT_BUILDER = "ast_builder=impl.get_runtime().compiling_callable.ast_builder(),"
@@ -47,6 +46,8 @@ def install() -> bool:
         return _installed
     import taichi as ti
     from taichi.lang import kernel_impl
+
+    from .frontend_speedups import TAICHI_VERSION  # the minor version both were read from
 
     _installed = False
     if tuple(ti.__version__[:2]) != TAICHI_VERSION:

@@ -212,7 +212,7 @@ class DicomSeriesReader:
 
 
 #: inside `shared_folder_scans`: per folder, what `_folder_images` found and the files'
-#: (name, size, mtime) it found it in; None outside
+#: fingerprint (`_fingerprint`) it found it in; None outside
 _SCANS: dict[Path, tuple[tuple, tuple[list[DicomImage], list[Path], int]]] | None = None
 
 
@@ -221,8 +221,8 @@ def shared_folder_scans():
     """Within it, the datasets read from one folder share its scan (steps 1-2): a shader
     reading the CT, the dose and an ROI of one planning export reads each header once, not
     three times (1,293 files: about 0.6-1 s a scan). A scan is reused only while every
-    file's name, size and modification time are as they were; it is forgotten when the
-    block ends, so a later read sees the folder as it is then."""
+    file's name, size, modification time and inode are as they were; it is forgotten
+    when the block ends, so a later read sees the folder as it is then."""
     global _SCANS
     outer = _SCANS
     if outer is None:
@@ -322,7 +322,8 @@ def _indexed_scan(folder: Path, files: list[Path], fingerprint: tuple
 
 
 def _fingerprint(files: list[Path]) -> tuple | None:
-    """The files' names, sizes and modification times (None if one cannot be read)."""
+    """The files' names, sizes, modification times and inodes (None if one cannot be
+    read)."""
     try:
         return tuple((f.name, st.st_size, st.st_mtime_ns, st.st_ino)
                      for f in files for st in (os.stat(f),))
