@@ -19,6 +19,7 @@ import numpy as np
 
 from .errors import ShaderRuntimeError
 from .params import Param, ParamValue
+from .side_read import Job, SideRead
 from .to_taichi.module_table import DatasetEntry, ModuleTable
 from .transfer import TransferFunction
 from .volumes4d import read_dataset
@@ -38,7 +39,9 @@ class Binding:
 
     def __init__(self, path: Path, table: ModuleTable, datasets: dict[str, Dataset],
                  scene: Scene, arch: str, max_memory: int | None, float_slots: int,
-                 int_slots: int):
+                 int_slots: int, later: Sequence[str] = ()):
+        """`later`: the volumes whose values `arrive` puts in (read aside while the kernel
+        compiles, `side_read`); the others are uploaded here."""
         from .to_taichi.fields import Context, DeviceArrays
 
         self.path = path
@@ -47,6 +50,9 @@ class Binding:
         self.scene = scene
         #: the readers' and the upload's warnings
         self.warnings: list = []
+        #: the volumes whose values were read in a second process while the kernel
+        #: compiled (`side_read`: a first load)
+        self.read_aside: tuple[str, ...] = ()
         #: the dataset files given to `load` in place of the declared ones (a movie's spec)
         self.overrides: dict[str, Path] = {}
         #: every dataset file read, resolved (`Shader.data_paths`)
@@ -64,19 +70,21 @@ class Binding:
         self._float_values = np.zeros(max(float_slots, 1), np.float32)
         self._int_values = np.zeros(max(int_slots, 1), np.int32)
         self._arrays: DeviceArrays | None = DeviceArrays()
-        gpu = {}
+        gpu: dict = {}
         try:
             for decl in table.datasets:
-                # a volume's values stream from its file into its array here, unless a
-                # shader alive shares them
+                # a volume's values stream from its file into its array here (or arrive
+                # later), unless a shader alive shares them
                 gpu[decl.name] = uploaded(decl, datasets[decl.name], scene,
-                                          slots=self.on_demand.get(decl.name, 0))
+                                          slots=self.on_demand.get(decl.name, 0),
+                                          later=decl.name in later)
                 gpu[decl.name].users += 1
-                self.warnings += [DataWarning(text) for text in gpu[decl.name].warnings]
         except BaseException:
             for made in gpu.values():
                 made.release()
             raise
+        self._gpu = gpu
+        self.warnings = self._upload_warnings()
         wanted = sum(len(slots) for slots in table.frames_known.values())
         try:
             self.context = Context(gpu, float_slots, int_slots, self._arrays, table.datasets,
@@ -85,6 +93,23 @@ class Binding:
             for made in gpu.values():
                 made.release()
             raise ShaderRuntimeError(f"{path}: error: {err}") from None
+
+    def _upload_warnings(self) -> list:
+        """What the uploads found to say, in the order of the declarations."""
+        return [DataWarning(text) for gpu in self._gpu.values() for text in gpu.warnings]
+
+    def arrive(self, side: SideRead | None) -> None:
+        """The values of the volumes made to wait (`later`), in the order of the
+        declarations: read aside by `side` where it has them, else here."""
+        aside = []
+        for name, gpu in self._gpu.items():
+            if gpu.waiting:
+                values = side.take(name) if side is not None else None
+                gpu.arrive(values)
+                if values is not None:
+                    aside.append(name)
+        self.read_aside = tuple(aside)
+        self.warnings = self._upload_warnings()
 
     @property
     def closed(self) -> bool:
@@ -351,10 +376,12 @@ def float32_matrix(matrix: np.ndarray) -> tuple:
 _UPLOADED: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
 
 
-def uploaded(decl: DatasetEntry, data: Dataset, scene: Scene, slots: int):
+def uploaded(decl: DatasetEntry, data: Dataset, scene: Scene, slots: int,
+             later: bool = False):
     """The dataset on the device: the one a shader alive made from this very `Dataset`
     with the same declaration, placement and slots (the viewer's reload passes the
-    `Dataset`s of the shader it replaces: nothing is uploaded again), else a new one."""
+    `Dataset`s of the shader it replaces: nothing is uploaded again), else a new one
+    (`later`: a volume's values to `arrive` after the kernel compiles)."""
     from .to_taichi.fields import GpuDataset
 
     to_voxel = scene.to_voxel(decl.name, data) if data.dims == 3 else None
@@ -364,7 +391,7 @@ def uploaded(decl: DatasetEntry, data: Dataset, scene: Scene, slots: int):
     if found is not None and found.dataset is data and found.users > 0:
         return found
     made = GpuDataset(decl.name, data, declared_options(decl), to_voxel,
-                      decl.tables, slots=slots)
+                      decl.tables, slots=slots, later=later)
     _UPLOADED[key] = made
     return made
 
@@ -472,3 +499,34 @@ def frames_on_demand(path: Path, table: ModuleTable, datasets: Mapping[str, Data
                         f"{' with frames on demand' if chosen else ''}, more than the "
                         f"{format_bytes(budget)} allowed (--max-memory){why}")
     return chosen
+
+
+# ------------------------------------------------------------------ read aside
+
+def side_read_jobs(table: ModuleTable, datasets: Mapping[str, Dataset],
+                   on_demand: Mapping[str, int]) -> dict[str, Job]:
+    """The volumes a first load may read aside while its kernel compiles (`side_read`):
+    3D and 4D values still to be read from a file (not RGBA), every frame on the device,
+    laid out as `fields.GpuDataset` lays them out, within the host copy's size."""
+    from .to_taichi import lib
+    from .to_taichi.arguments import table_footprints
+    from .to_taichi.fields import HOST_COPY_VOXELS
+    from .volumes4d.dataset import is_source
+
+    jobs = {}
+    for decl in table.datasets:
+        data = datasets[decl.name]
+        if decl.kind not in ("data3d", "data4d") or data.dims != 3 or data.rgba \
+                or not is_source(data.values) or on_demand.get(decl.name):
+            continue
+        padded = tuple(int(n) + 2 * lib.PAD for n in data.grid_shape)
+        frame_stride = padded[0] * padded[1] * padded[2]
+        if frame_stride * max(data.frames, 1) > HOST_COPY_VOXELS:
+            continue
+        nx, ny, nz = (int(n) for n in data.grid_shape)
+        jobs[decl.name] = Job(data.values, (nx, ny, nz),
+                              data.frames, frame_stride, (padded[1] * padded[2], padded[2], 1),
+                              np.dtype(data.values.dtype),
+                              bool(declared_options(decl).prefilter),
+                              tuple(table_footprints(decl.tables)))
+    return jobs

@@ -20,19 +20,30 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping, Sequence
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .binding import Binding, Given, Reuse, parse_size, read_declared
+from . import side_read
+from .binding import (
+    Binding,
+    Given,
+    Reuse,
+    frames_on_demand,
+    parse_size,
+    read_declared,
+    side_read_jobs,
+)
 from .camera import DEFAULT_DISTANCE, DEFAULT_FOV, Camera, camera_values, framing_distance
 from .errors import ShaderRuntimeError
 from .frames import Frame
 from .params import Param, ParamValue, param_values
 from .pieces import PIECE_SECONDS, Stopped, launch_in_pieces
 from .pipeline import compile as compile_shader
-from .taichi_start import ARCHS, init_taichi
+from .side_read import SideRead
+from .taichi_start import ARCHS, import_taichi, init_taichi, taichi_started
 from .to_taichi.module_table import ModuleTable, ModuleTableError
 from .transfer import TransferFunction
 from .volumes4d.dataset import Dataset, DataWarning
@@ -48,7 +59,8 @@ class Shader:
 
     def __init__(self, path: Path, module, table: ModuleTable, datasets: dict[str, Dataset],
                  scene: Scene, arch: str, warnings: list | None = None,
-                 counts_samples: bool = False, max_memory: int | None = None):
+                 counts_samples: bool = False, max_memory: int | None = None,
+                 later: Sequence[str] = ()):
         self.path = path
         #: what messages and `_repr_html_` call the shader: its path, or the `name` given to
         #: `compile_source`
@@ -70,8 +82,10 @@ class Shader:
         floats = 1 + sum(p.size for p in self.params.values() if p.field == "_u")
         ints = sum(1 for p in self.params.values() if p.field == "_i")
         #: the data on the device (binding.py): datasets, scene, uniforms, frames on demand
-        self.binding = Binding(path, table, datasets, scene, arch, max_memory, floats, ints)
-        self.warnings = [*(warnings or []), *self.binding.warnings]
+        self.binding = Binding(path, table, datasets, scene, arch, max_memory, floats, ints,
+                               later)
+        self._compiler_warnings = list(warnings or [])
+        self.warnings = [*self._compiler_warnings, *self.binding.warnings]
         #: each transfer function (`tf_param`) as declared, or as `load` was given it: what
         #: a render shows unless its `params` give other points
         self.transfer_functions: dict[str, TransferFunction] = {
@@ -234,6 +248,13 @@ class Shader:
             self._check_open()
             self._launch(np.empty((0, 1, 4), np.float32))
             self._ready = True
+
+    def arrive(self, side: SideRead | None = None) -> None:
+        """The values of the volumes that waited for them (`later`: read aside while the
+        kernel compiled, `side_read`) into their arrays; their warnings join the
+        shader's."""
+        self.binding.arrive(side)
+        self.warnings = [*self._compiler_warnings, *self.binding.warnings]
 
     def prefetch(self, time: float = 0.0, params: Mapping[str, object] | None = None) -> int:
         """Frames on demand: upload now the frames a render at `time` (with `params`) will
@@ -454,7 +475,11 @@ def _bind(path: Path, module_file: Path, warnings: list, arch: str,
     folder)."""
     from .to_taichi.loader import import_module
 
-    got_arch = init_taichi(arch)
+    aside = side_read.wanted(arch)  # before Taichi starts: a reader may be forked
+    if aside:
+        import_taichi()
+    else:
+        init_taichi(arch)
     module = import_module(module_file)
     if not hasattr(module, "SHADIE") or not hasattr(module, "build"):
         raise ShaderRuntimeError(f"{path}: error: a .ti.py module must define SHADIE and "
@@ -468,8 +493,22 @@ def _bind(path: Path, module_file: Path, warnings: list, arch: str,
     # the readers' warnings (what a file lacked and what was assumed), after the compiler's
     warnings = [*warnings, *(DataWarning(text) for data in loaded.values()
                              for text in data.metadata.get("warnings", ()))]
-    shader = Shader(path, module, table, loaded, scene, got_arch, warnings, count_samples,
-                    parse_size(max_memory) if max_memory is not None else None)
+    budget = parse_size(max_memory) if max_memory is not None else None
+    aside = aside and not taichi_started()  # (a hand-written module may start it)
+    jobs = side_read_jobs(table, loaded, frames_on_demand(path, table, loaded, arch, budget)
+                          ) if aside else {}
+    # the volumes' values read in a second process while the kernel compiles here
+    with side_read.SideRead(jobs) if side_read.worth_it(jobs) else nullcontext() as side:
+        got_arch = init_taichi(arch)
+        shader = Shader(path, module, table, loaded, scene, got_arch, warnings, count_samples,
+                        budget, later=tuple(side.jobs) if side is not None else ())
+        if side is not None:
+            try:
+                shader.warm_up()
+                shader.arrive(side)
+            except BaseException:
+                shader.close()
+                raise
     shader.binding.overrides, shader.binding.files = paths, files
     return shader
 

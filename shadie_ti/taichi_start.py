@@ -23,9 +23,7 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
     global _taichi_arch
     if arch not in ARCHS:
         raise ValueError(f"arch must be one of {', '.join(ARCHS)}, not {arch!r}")
-    os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")  # keep stdout for the user
-    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")  # no request to the network
-    import taichi as ti
+    ti = import_taichi()
 
     from .to_taichi.frontend_speedups import install
 
@@ -60,6 +58,27 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
         raise ShaderRuntimeError(f"arch {arch} is not available here (Taichi fell back to {got})")
     _taichi_arch = got
     return got
+
+
+def import_taichi():
+    """Taichi imported quietly: no banner on stdout, no request to the network. Every
+    import of Taichi of ours before it starts comes through here (a generated module
+    imports it: `runtime.load` calls this first)."""
+    os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")  # keep stdout for the user
+    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")  # no request to the network
+    import taichi as ti
+
+    return ti
+
+
+def taichi_started() -> bool:
+    """Whether Taichi runs in this process already (ours or the caller's `ti.init`)."""
+    import sys
+
+    if _taichi_arch is not None:
+        return True
+    ti = sys.modules.get("taichi")
+    return ti is not None and ti.lang.impl.get_runtime().prog is not None
 
 
 def _adopt_callers_runtime(ti, arch: str) -> str:

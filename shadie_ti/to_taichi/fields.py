@@ -45,6 +45,7 @@ from __future__ import annotations
 import ctypes
 import math
 from collections.abc import Callable, Sequence, Set
+from dataclasses import dataclass
 
 import numpy as np
 import taichi as ti
@@ -55,7 +56,6 @@ from ..volumes4d.dataset import Dataset, Options, is_source
 from ..volumes4d.stream import (
     FrameSource,
     Slices,
-    Streamed,
     overflow_words,
     raw_source,
     stream_into,
@@ -202,29 +202,38 @@ class BrickTable:
     the voxels a query with footprint (below, above) may read for a sample whose base
     voxel lies in the brick, widened (`widen`) to hold every value an interpolation of
     them rounds to. NaN anywhere in the footprint makes the range the whole line, so a
-    brick with NaN is never skipped."""
+    brick with NaN is never skipped.
 
-    def __init__(self, ranges: np.ndarray, arrays: DeviceArrays):
-        """`ranges`: (frames, bx, by, bz, 2), each frame's `brick_ranges`."""
+    Made for a grid (the arrays, their shape compiled in), then `fill`ed with the ranges:
+    a kernel may compile between the two (`GpuDataset`, values read aside)."""
+
+    def __init__(self, frames: int, grid: tuple[int, ...], arrays: DeviceArrays):
         self.bits = lib.BRICK_BITS
-        self.bricks = tuple(int(n) for n in ranges.shape[1:4])
-        self.values = arrays.filled(arrays.vector(2, ti.f32, ranges[..., 0].size),
-                                    ranges.reshape(-1, 2).astype(np.float32))
+        self.bricks = tuple(-(-int(n) // lib.BRICK) for n in grid)
+        self.values = arrays.vector(2, ti.f32, max(frames, 1) * math.prod(self.bricks))
         #: the same ranges over macro bricks of `lib.MACRO`^3 bricks: a march loop first
         #: tests a macro brick, and steps its bricks only where that proves nothing
-        self.macro = MacroTable(ranges, arrays)
+        self.macro = MacroTable(frames, self.bricks, arrays)
+
+    def fill(self, ranges: np.ndarray) -> None:
+        """`ranges`: (frames, bx, by, bz, 2), each frame's `brick_ranges`."""
+        assert tuple(ranges.shape[1:4]) == self.bricks, (ranges.shape, self.bricks)
+        self.values.from_numpy(ranges.reshape(-1, 2).astype(np.float32))
+        self.macro.fill(ranges)
 
 
 class MacroTable:
     """Per macro brick (`lib.MACRO` bricks a side, per frame), the union of its bricks'
     ranges: it bounds every value a brick's range bounds."""
 
-    def __init__(self, ranges: np.ndarray, arrays: DeviceArrays):
+    def __init__(self, frames: int, bricks: tuple[int, ...], arrays: DeviceArrays):
         self.bits = lib.BRICK_BITS + lib.MACRO_BITS
-        self.values_np = macro_ranges(ranges)
-        self.bricks = tuple(int(n) for n in self.values_np.shape[1:4])
-        self.values = arrays.filled(arrays.vector(2, ti.f32, self.values_np[..., 0].size),
-                                    self.values_np.reshape(-1, 2))
+        factor = 1 << lib.MACRO_BITS
+        self.bricks = tuple(-(-b // factor) for b in bricks)
+        self.values = arrays.vector(2, ti.f32, max(frames, 1) * math.prod(self.bricks))
+
+    def fill(self, ranges: np.ndarray) -> None:
+        self.values.from_numpy(macro_ranges(ranges).reshape(-1, 2))
 
 
 def macro_ranges(ranges: np.ndarray, factor: int = 1 << lib.MACRO_BITS) -> np.ndarray:
@@ -285,14 +294,75 @@ def widen(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return out_lo, out_hi
 
 
+@dataclass
+class VolumeValues:
+    """What putting a volume's values into its stored layout found (`fill_volume`): the
+    readers' and the prefilter's warnings, the data's own range, the range of what is
+    stored (the B-spline coefficients where prefiltered), whether a stored value is not
+    finite, and the brick ranges per footprint (`table_footprints` order), each
+    (frames, bx, by, bz, 2). `flat`: the stored layout itself where it was filled
+    elsewhere (`side_read`), to be copied into the array."""
+
+    warnings: list[str]
+    data_range: tuple[float, float]
+    value_range: tuple[float, float]
+    non_finite: bool
+    ranges: list[np.ndarray]
+    flat: np.ndarray | None = None
+
+
+def fill_volume(name: str, source: FrameSource, sink: FieldSink, frames: int,
+                prefilter: bool, footprints: Sequence[tuple[int, int]]) -> VolumeValues:
+    """A volume's values streamed into `sink` (its padded flat layout), replaced by their
+    B-spline coefficients with `prefilter`, and its brick ranges: everything of a volume
+    that reads its values. NumPy only where `sink` is a `HostSink` (no Taichi: the side
+    reader's process runs it, `side_read`)."""
+    streamed = stream_into(source, sink)
+    warnings = list(streamed.warnings)
+    (low, high), non_finite = streamed.value_range, streamed.non_finite
+    data_range = (float(low), float(high))
+    if prefilter:  # the array holds coefficients: what queries read
+        low, high, non_finite, words = _prefiltered(name, sink, source.dtype, frames)
+        warnings += words
+    ranges = [np.stack([sink.brick_ranges(frame, footprint)
+                        for frame in range(max(frames, 1))]) for footprint in footprints]
+    return VolumeValues(warnings, data_range, (float(low), float(high)), bool(non_finite),
+                        ranges)
+
+
+def _prefiltered(name: str, sink: FieldSink, dtype: np.dtype, frames: int
+                 ) -> tuple[float, float, bool, list[str]]:
+    """`prefilter=True`: each frame's B-spline coefficients in place of its values (read
+    back, filtered, written again); the coefficients' range (they overshoot the
+    data's: a box of ones in zeros has coefficients from -0.68 to 2.55), whether any
+    coefficient is not finite, and the warning of those float16 or int16 cannot hold."""
+    low, high, non_finite, overflowed = math.inf, -math.inf, False, 0
+    for frame, volume in enumerate(sink.frames_back()):
+        coefficients, over = to_storage(bspline_coefficients(volume, frames=0), dtype)
+        overflowed += over + int(np.count_nonzero(np.isinf(coefficients)))  # float32's
+        non_finite |= not np.isfinite(coefficients).all()
+        low = min(low, float(np.min(coefficients)))
+        high = max(high, float(np.max(coefficients)))
+        sink.write(frame, 0, 0, coefficients)
+    words = [overflow_words(f"dataset '{name}' (its B-spline coefficients, prefilter=True)",
+                            overflowed, math.prod(sink.grid) * max(frames, 1), dtype)
+             ] if overflowed else []
+    return low, high, non_finite, words
+
+
 class GpuDataset:
     """One dataset on the device: its arrays (`arrays`: values, the slots of frames on
     demand, brick tables) and the facts its queries compile in. Shaders may share one
     (`users`: a viewer's reload takes the data of the shader it replaces); the last to
-    `release` it frees its arrays."""
+    `release` it frees its arrays.
+
+    A volume made with `later=True` has its arrays and facts but not yet its values: a
+    kernel taking it may compile while they are read (`side_read`), and `arrive` puts
+    them in, before any render."""
 
     def __init__(self, name: str, dataset: Dataset, options: Options,
-                 to_voxel: np.ndarray | None, tables: tuple[str, ...] = (), slots: int = 0):
+                 to_voxel: np.ndarray | None, tables: tuple[str, ...] = (), slots: int = 0,
+                 later: bool = False):
         self.name = name
         self.dataset = dataset
         self.arrays = DeviceArrays()
@@ -303,55 +373,94 @@ class GpuDataset:
         #: of them; 0: every frame is on the device
         self.slots = slots if dataset.frames and dataset.dims == 3 and not dataset.rgba else 0
         self.periodic = bool(options.periodic)
+        self.options = options
         self.grid_shape = tuple(int(n) for n in dataset.grid_shape)
         #: the values a 1D table spans: (0, 1), or a transfer function's declared range
         #: (`tf_param`, compiled in: a query maps its value onto the table)
         self.domain = tuple(float(v) for v in dataset.metadata.get("domain", (0.0, 1.0)))
-        values = dataset.values
         #: what streaming the values found to say (NaN read as the outside value, ...)
         self.warnings: list[str] = []
         self.tables: dict[str, BrickTable] = {}
         #: the tables in the order of `table_footprints` (the kernels' arguments)
         self.tables_by_footprint: list[BrickTable] = []
+        #: scene -> voxel coordinates, 3x4, as Python floats: a compile-time constant
+        self.to_voxel = None if to_voxel is None else tuple(
+            tuple(float(np.float32(v)) for v in row) for row in np.asarray(to_voxel))
+        #: scene -> padded voxel coordinates (the stored layout), 3x4
+        self.to_padded = None if self.to_voxel is None else tuple(
+            row[:3] + (float(np.float32(row[3] + lib.PAD)),) for row in self.to_voxel)
+        #: a volume whose values `arrive` is still to put in (`later=True`): its source
+        self._source: FrameSource | None = None
         try:
+            #: the outside value and the whole range as the kernels read them
+            #: (`lib.OUTSIDE`, ...): an array, not constants compiled in, so new data
+            #: keep the kernel
+            self.constants = self.arrays.scalar(ti.f32, 3)
             if dataset.dims == 3 and not dataset.rgba:
                 # streamed into the array as read: no whole copy of the values on the way
+                values = dataset.values
                 source: FrameSource = values if is_source(values) else raw_source(values)
-                streamed = self._store_volume(source)
-                self.warnings = streamed.warnings
-                (low, high), non_finite = streamed.value_range, streamed.non_finite
-                data_low, data_high = low, high
-                if options.prefilter:  # the array holds coefficients: what queries read
-                    low, high, non_finite = self._prefilter(source.dtype)
-                by_footprint: dict[tuple[int, int], BrickTable] = {}
-                for footprint in table_footprints(tables):  # ranges per frame, by a kernel
-                    ranges = np.stack([self._sink.brick_ranges(frame, footprint)
-                                       for frame in range(max(self.frames, 1))])
-                    by_footprint[footprint] = BrickTable(ranges, self.arrays)
+                self._allocate_volume(source.dtype)
+                #: the footprints of the brick tables, in their order
+                self.footprints = table_footprints(tables)
+                by_footprint = {footprint: BrickTable(self.frames, self.grid_shape, self.arrays)
+                                for footprint in self.footprints}
                 self.tables = {method: by_footprint[FOOTPRINTS[method]] for method in tables}
                 self.tables_by_footprint = list(by_footprint.values())
+                self._source = source
+                if not later:
+                    self.arrive()
             else:
-                if options.prefilter and dataset.dims == 3:
-                    values = bspline_coefficients(values, frames=dataset.frames)
-                low, high = dataset.value_range
-                data_low, data_high = low, high
-                non_finite = not np.isfinite(values).all()
-                if not non_finite and values.size:  # the coefficients, where prefiltered
-                    low, high = float(np.min(values)), float(np.max(values))
-                self._store_table(dataset, values)
+                self._store_table(dataset, options)
         except BaseException:
             self.arrays.destroy()  # what a read that failed midway had made
             raise
-        finally:
-            self.__dict__.pop("_sink", None)  # it holds the array: freed with `arrays` only
+
+    @property
+    def waiting(self) -> bool:
+        """Whether the values are still to come (`later=True`, before `arrive`)."""
+        return self._source is not None
+
+    def arrive(self, values: VolumeValues | None = None) -> None:
+        """A volume's values into its arrays: `values` filled elsewhere in the stored
+        layout (`side_read`: copied in), or, without them, streamed from the source here
+        (`fill_volume`); then its brick tables and constants."""
+        source, self._source = self._source, None
+        assert source is not None, "the values arrived already"
+        try:
+            sink = self._volume_sink()
+            if values is None:
+                values = fill_volume(self.name, source, sink, self.frames,
+                                     bool(self.options.prefilter), self.footprints)
+            else:
+                assert values.flat is not None
+                target = sink.field if isinstance(sink, HostSink) else None
+                if target is not None:
+                    target[:] = values.flat
+                else:
+                    self.values.from_numpy(values.flat)
+        except BaseException:
+            self._source = source  # still waiting: `release` frees the arrays
+            raise
+        self.warnings = list(values.warnings)
+        for table, ranges in zip(self.tables_by_footprint, values.ranges):
+            table.fill(ranges)
+        self._finish(values.data_range, values.value_range, values.non_finite)
+
+    def _finish(self, data_range: tuple[float, float], value_range: tuple[float, float],
+                non_finite: bool) -> None:
+        """The outside value and the bounds of what a query returns, from the ranges."""
+        #: the data's own range, found while streaming them in (kept: nothing reads the
+        #: values again to show it)
+        self.data_range = (float(data_range[0]), float(data_range[1]))
+        low, high = value_range
         #: the value outside the box: by default the data's minimum (not the coefficients'),
         #: the maximum where the reader says so (an ROI's signed distance: outside the
         #: grid is outside the ROI)
-        #: the data's own range, found while streaming them in (kept: nothing reads the
-        #: values again to show it)
-        self.data_range = (float(data_low), float(data_high))
-        default = data_high if dataset.metadata.get("outside") == "maximum" else data_low
-        self.outside = float(options.outside if options.outside is not None else default)
+        default = data_range[1] if self.dataset.metadata.get("outside") == "maximum" \
+            else data_range[0]
+        self.outside = float(self.options.outside if self.options.outside is not None
+                             else default)
         #: bounds on every value a query of this dataset returns, the outside value
         #: included (docs/compiled.md, empty-space skipping): unknown, (NaN, NaN), where a
         #: stored value or the outside value is not finite or reaches `lib.BOUND_LIMIT`
@@ -360,17 +469,7 @@ class GpuDataset:
         if non_finite or math.isnan(self.outside):
             lo = hi = np.nan
         self.range_all = (float(lo), float(hi))
-        #: the outside value and the whole range as the kernels read them (`lib.OUTSIDE`,
-        #: ...): an array, not constants compiled in, so new data keep the kernel
-        self.constants = self.arrays.filled(
-            self.arrays.scalar(ti.f32, 3),
-            np.array([self.outside, *self.range_all], np.float32))
-        #: scene -> voxel coordinates, 3x4, as Python floats: a compile-time constant
-        self.to_voxel = None if to_voxel is None else tuple(
-            tuple(float(np.float32(v)) for v in row) for row in np.asarray(to_voxel))
-        #: scene -> padded voxel coordinates (the stored layout), 3x4
-        self.to_padded = None if self.to_voxel is None else tuple(
-            row[:3] + (float(np.float32(row[3] + lib.PAD)),) for row in self.to_voxel)
+        self.constants.from_numpy(np.array([self.outside, *self.range_all], np.float32))
 
     def stored(self) -> np.ndarray:
         """A volume's stored values as a host array (frames, x, y, z), without the padding
@@ -396,8 +495,17 @@ class GpuDataset:
         if self.users <= 0:
             self.arrays.destroy()
 
-    def _store_table(self, dataset: Dataset, values: np.ndarray) -> None:
-        """A table (1D, 2D, RGBA) as it is."""
+    def _store_table(self, dataset: Dataset, options: Options) -> None:
+        """A table (1D, 2D, RGBA) as it is (a 2D or 3D RGBA one prefiltered where
+        declared), and its ranges."""
+        values = dataset.values
+        if options.prefilter and dataset.dims == 3:
+            values = bspline_coefficients(values, frames=dataset.frames)
+        low, high = dataset.value_range
+        data_range = (low, high)
+        non_finite = not np.isfinite(values).all()
+        if not non_finite and values.size:  # the coefficients, where prefiltered
+            low, high = float(np.min(values)), float(np.max(values))
         if dataset.rgba:
             self.values = self.arrays.filled(self.arrays.vector(4, ti.f32, self.grid_shape),
                                              values)
@@ -407,10 +515,11 @@ class GpuDataset:
                 values = values.astype(np.float32)
             self.values = self.arrays.filled(
                 self.arrays.scalar(taichi_dtype(values.dtype), values.shape), values)
+        self._finish(data_range, (low, high), non_finite)
 
-    def _store_volume(self, source: FrameSource) -> Streamed:
-        """One flat array: frames, then x, y, z (z contiguous), each volume padded. The
-        values stream into it, a block at a time, converted to its type as they arrive."""
+    def _allocate_volume(self, dtype: np.dtype) -> None:
+        """One flat array: frames, then x, y, z (z contiguous), each volume padded, in
+        the storage type (and, for frames on demand, the host array of every frame)."""
         pad = lib.PAD
         padded_shape = tuple(n + 2 * pad for n in self.grid_shape)
         self.strides = (padded_shape[1] * padded_shape[2], padded_shape[2], 1)
@@ -419,12 +528,10 @@ class GpuDataset:
         if total > MAX_ELEMENTS:
             raise DataError(f"dataset '{self.name}': error: {total} voxels with padding, more "
                             f"than Taichi's 32-bit array index reaches ({MAX_ELEMENTS})")
-        self._sink: FieldSink
         if self.slots:
             # frames on demand: all frames in host memory, `slots` of them in the array
-            self.host = np.zeros(total, np.dtype(source.dtype))
-            self.values = self.arrays.scalar(taichi_dtype(source.dtype),
-                                             self.slots * self.frame_stride)
+            self.host = np.zeros(total, np.dtype(dtype))
+            self.values = self.arrays.scalar(taichi_dtype(dtype), self.slots * self.frame_stride)
             self.slot_of = self.arrays.scalar(ti.i32, self.frames)
             #: the frame each slot holds (-1: none yet), and when each was last wanted
             self.in_slot = [-1] * self.slots
@@ -432,20 +539,25 @@ class GpuDataset:
             self._uses = 0
             #: frames uploaded so far (renders and prefetches)
             self.uploads = 0
-            self._sink = HostSink(self.host, self.grid_shape, self.strides, self.frame_stride,
-                                  self.frames)
         else:
-            self.values = self.arrays.scalar(taichi_dtype(source.dtype), total)
+            self.values = self.arrays.scalar(taichi_dtype(dtype), total)
             if self.frames:  # a kernel argument of every 4D dataset, read only on demand
                 self.slot_of = self.arrays.scalar(ti.i32, 1)
-            # on the CPU, up to HOST_COPY_VOXELS, NumPy writes the array itself; larger
-            # volumes go through the library's kernels, whose compile then pays
-            view = host_view(self.values.array) if total <= HOST_COPY_VOXELS else None
-            self._sink = FieldSink(self.values, self.grid_shape, self.strides,
-                                   self.frame_stride, max(self.frames, 1)) if view is None \
-                else HostSink(view, self.grid_shape, self.strides, self.frame_stride,
-                              max(self.frames, 1))
-        return stream_into(source, self._sink)
+
+    def _volume_sink(self) -> FieldSink:
+        """Where a volume's values go: its host array (frames on demand), the array's
+        host memory through NumPy on the CPU up to `HOST_COPY_VOXELS`, else the array
+        through the library's kernels (whose compile then pays)."""
+        frames = max(self.frames, 1)
+        if self.slots:
+            return HostSink(self.host, self.grid_shape, self.strides, self.frame_stride,
+                            self.frames)
+        total = self.frame_stride * frames
+        view = host_view(self.values.array) if total <= HOST_COPY_VOXELS else None
+        if view is None:
+            return FieldSink(self.values, self.grid_shape, self.strides, self.frame_stride,
+                             frames)
+        return HostSink(view, self.grid_shape, self.strides, self.frame_stride, frames)
 
     def ensure(self, wanted: set[int], keep: Set[int] = frozenset()) -> int:
         """Frames on demand: put the frames in `wanted` (at most `slots` of them) in the
@@ -478,25 +590,6 @@ class GpuDataset:
                     slot_of[frame] = slot
             self.slot_of.from_numpy(slot_of)
         return uploaded
-
-    def _prefilter(self, dtype: np.dtype) -> tuple[float, float, bool]:
-        """`prefilter=True`: each frame's B-spline coefficients in place of its values (read
-        back, filtered, written again); the coefficients' range (they overshoot the
-        data's: a box of ones in zeros has coefficients from -0.68 to 2.55) and whether
-        any coefficient is not finite."""
-        low, high, non_finite, overflowed = math.inf, -math.inf, False, 0
-        for frame, volume in enumerate(self._sink.frames_back()):
-            coefficients, over = to_storage(bspline_coefficients(volume, frames=0), dtype)
-            overflowed += over + int(np.count_nonzero(np.isinf(coefficients)))  # float32's
-            non_finite |= not np.isfinite(coefficients).all()
-            low = min(low, float(np.min(coefficients)))
-            high = max(high, float(np.max(coefficients)))
-            self._sink.write(frame, 0, 0, coefficients)
-        if overflowed:
-            self.warnings.append(overflow_words(
-                f"dataset '{self.name}' (its B-spline coefficients, prefilter=True)",
-                overflowed, math.prod(self.grid_shape) * max(self.frames, 1), dtype))
-        return low, high, non_finite
 
 
 class FieldSink:

@@ -42,11 +42,11 @@ def view(path, *, arch: str = "cpu", datasets=None, sets=None, time_: float = 0.
     """Open the viewer on the shader at `path` until the window closes; the exit status.
     `frames` stops after that many frames (for tests and benchmarks); `workers=False`
     compiles and renders every shader in this process (`workers.py`)."""
-    from ..runtime import init_taichi
     from .viewer import Viewer
 
     check_display(path)
-    init_taichi(arch)
+    # Taichi starts in the first load (before it, a first load may read its volumes in a
+    # second process while its kernel compiles: side_read.py)
     viewer = Viewer(path, arch=arch, datasets=datasets, sets=sets, time=time_,
                     progressive=progressive, exr=exr, size=size, max_memory=max_memory,
                     workers=workers)

@@ -98,7 +98,7 @@ from .dicom_slices import (
     reason_of,
     sop_class,
 )
-from .stream import read_whole
+from .stream import FrameSource, computed_source, read_whole
 
 
 def _assemble(images: list[DicomImage], where: Path, options: Options, kind: str,
@@ -395,10 +395,16 @@ def _read_roi(structure_path: Path, images: list[DicomImage], folder: Path, opti
         assert affine is not None
         mask = rtstruct.rasterise(roi, affine, shape, structure_path)
         spacing = tuple(float(v) for v in np.linalg.norm(affine[:3, :3], axis=0))
+        values: np.ndarray | FrameSource
         if options.mask:
             values, what, units = mask.astype(np.float32), "0/1 mask", ""
         else:
-            values = rtstruct.signed_distance(mask, spacing, structure_path, roi.name)  # type: ignore[arg-type]
+            rtstruct.check_boundary(mask, structure_path, roi.name)
+            # computed when the values are streamed (0.5 s for a tumour on the sample
+            # grid), so a load reads it beside the kernel's compile (`side_read`)
+            values = computed_source(mask.shape, functools.partial(
+                rtstruct.signed_distance, mask, spacing, structure_path, roi.name),  # type: ignore[arg-type]
+                structure_path)
             what, units = "signed distance, mm, negative inside", "mm"
     except rtstruct.StructureError as err:
         raise DataError(str(err)) from None

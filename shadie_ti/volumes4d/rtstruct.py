@@ -225,16 +225,22 @@ def _contour_data(contour) -> np.ndarray:
     return np.asarray([float(v) for v in values] if values is not None else [], np.float64)
 
 
-def signed_distance(mask: np.ndarray, spacing: tuple[float, float, float],
-                    where: Path, name: str) -> np.ndarray:
-    """Step 3: mm from the boundary, negative inside (float32). SciPy's transforms, by
-    `outside_distance` (a tumour's ROI needs no SciPy: 0.4 s of import)."""
+def check_boundary(mask: np.ndarray, where: Path, name: str) -> None:
+    """A `StructureError` unless the ROI has a boundary on the grid to measure from: it
+    covers some voxels, and not all."""
     if not mask.any():
         raise StructureError(f"{where}: error: ROI '{name}' covers no voxel of the grid (its "
                              f"contours lie outside the image, or between its voxels)")
     if mask.all():
         raise StructureError(f"{where}: error: ROI '{name}' covers the whole grid: it has no "
                              f"boundary to measure a distance from")
+
+
+def signed_distance(mask: np.ndarray, spacing: tuple[float, float, float],
+                    where: Path, name: str) -> np.ndarray:
+    """Step 3: mm from the boundary, negative inside (float32). SciPy's transforms, by
+    `outside_distance` (a tumour's ROI needs no SciPy: 0.4 s of import)."""
+    check_boundary(mask, where, name)
     distance = outside_distance(mask, spacing).astype(np.float32)
     # inside, the nearest voxel outside lies within the ROI's box grown by one voxel:
     # the transform of that box is the whole grid's there (and the ROI is small)

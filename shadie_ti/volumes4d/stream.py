@@ -221,6 +221,20 @@ def array_source(array: np.ndarray, where: object = "") -> FrameSource:
     return FrameSource(tuple(array.shape), blocks, str(where))
 
 
+def computed_source(shape: tuple[int, ...], compute: Callable[[], np.ndarray],
+                    where: object = "") -> FrameSource:
+    """Values computed when first streamed (`compute()`, once: an ROI's signed distance),
+    then read as `array_source` reads an array."""
+    made: list[FrameSource] = []
+
+    def blocks(frame: int) -> Iterator[Block]:
+        if not made:
+            made.append(array_source(compute(), where))
+        return made[0].blocks(frame)
+
+    return FrameSource(tuple(int(n) for n in shape), blocks, str(where))
+
+
 def raw_source(array: np.ndarray) -> FrameSource:
     """An array as it is (a `Dataset` made by hand, values already final): streamed in its
     own dtype, no option applied, non-finite values kept."""

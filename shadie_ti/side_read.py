@@ -1,0 +1,214 @@
+"""A first load reads its volumes' values in a second process while the kernel compiles.
+
+A process's first load spends about as long compiling the shader's kernel (Taichi's
+front end, then LLVM: 1-2.5 s for the shipped shaders, in one thread that holds the GIL)
+as it does reading its volumes' values (the DICOM pixel data decoded and turned, an
+ROI's signed distance, the brick ranges: 0.5-1.6 s for the sample export). Neither needs
+the other: the kernel compiles against what the headers say (the grid, the type, the
+placement: `GpuDataset.compiled_facts`), and the values need no Taichi. So `runtime.load`
+forks a reader once the headers are read and before Taichi starts
+(`SideRead.start`): the child fills each volume's padded layout (`fields.fill_volume`,
+NumPy only) in memory shared with the parent, while the parent starts Taichi, makes the
+arrays and compiles; then the parent copies each volume into its array (`take`,
+`GpuDataset.arrive`). The image is the same, bit for bit: the same function fills the
+same layout either way (tests/test_side_read.py).
+
+When it is used: on Linux (fork), on the CPU (the copy is NumPy's, into the array's host
+memory), only before Taichi has started in the process and while no other Python thread
+runs (no thread of Taichi's or the caller's yet, so the fork copies no lock another
+thread holds: NumPy's BLAS threads mend themselves at fork),
+for volumes of files whose values are not all on the device at once only
+(`binding.side_read_jobs`), while their stored bytes are at most `MAX_BYTES` and a
+quarter of the memory available (they are held twice until copied). `SHADIE_SIDE_READ=0`
+turns it off. Anything that goes wrong in the child (it dies, is killed, or what it sends
+cannot be read) leaves that volume to the parent, which reads it as it always did; an
+error of the data (a `DataError`) is raised by the parent, as a read in the parent would
+raise it.
+"""
+
+from __future__ import annotations
+
+import mmap
+import os
+import pickle
+import signal
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from multiprocessing.connection import Connection, Pipe
+
+import numpy as np
+
+#: the most bytes of stored values read aside, in all (each is held twice for a moment)
+MAX_BYTES = 1 << 30
+#: below this many stored bytes in all, the fork costs more than it saves
+MIN_BYTES = 1 << 20
+
+
+@dataclass(frozen=True)
+class Job:
+    """One volume to read aside: its values (a `stream.FrameSource`), its stored layout
+    (padded flat, `frames` >= 1 of `frame_stride` values of `dtype`; `grid` unpadded) and
+    what `fields.fill_volume` takes beside them."""
+
+    source: object
+    grid: tuple[int, int, int]
+    frames: int
+    frame_stride: int
+    strides: tuple[int, int, int]
+    dtype: np.dtype
+    prefilter: bool
+    footprints: tuple[tuple[int, int], ...]
+
+    @property
+    def nbytes(self) -> int:
+        return self.frame_stride * max(self.frames, 1) * np.dtype(self.dtype).itemsize
+
+
+def wanted(arch: str) -> bool:
+    """Whether a load on `arch` in this process may read aside (see the docstring)."""
+    import threading
+
+    from .taichi_start import taichi_started
+
+    return (os.environ.get("SHADIE_SIDE_READ", "1") != "0" and arch == "cpu"
+            and sys.platform.startswith("linux") and hasattr(os, "fork")
+            and threading.active_count() == 1 and not taichi_started())
+
+
+def worth_it(jobs: Mapping[str, Job]) -> bool:
+    """Whether these jobs are worth a second process, and fit twice in memory."""
+    total = sum(job.nbytes for job in jobs.values())
+    return MIN_BYTES <= total <= min(MAX_BYTES, available_memory() // 4)
+
+
+def available_memory() -> int:
+    """MemAvailable of /proc/meminfo in bytes (0 when it cannot be read)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0
+
+
+class SideRead:
+    """The child reading the volumes of `jobs`, in their order, each into a shared
+    buffer; `take(name)` waits for one and gives it (`fields.VolumeValues` with `flat`),
+    or None where the parent must read it itself. `close` ends the child and frees
+    the buffers: call it whatever happens (a `with` block)."""
+
+    def __init__(self, jobs: Mapping[str, Job]):
+
+        self.jobs = dict(jobs)
+        self.buffers = {name: mmap.mmap(-1, max(job.nbytes, 1)) for name, job in jobs.items()}
+        self._got: dict[str, object] = {}
+        self._lost = False
+        receive, send = Pipe(duplex=False)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        self.pid = os.fork()
+        if self.pid == 0:  # the child: never returns
+            receive.close()
+            _child(self.jobs, self.buffers, send)
+        send.close()
+        self._receive: Connection | None = receive
+
+    def __enter__(self) -> SideRead:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def take(self, name: str):
+        """Volume `name`'s values, read aside, or None: the parent reads them."""
+        while name not in self._got and not self._lost and self._receive is not None:
+            try:
+                got, what, value = self._receive.recv()
+            except (EOFError, OSError, pickle.UnpicklingError, AttributeError, ImportError):
+                self._lost = True  # the child is gone: the rest are read here
+                break
+            self._got[got] = (what, value)
+        what, value = self._got.pop(name, ("lost", None))  # type: ignore[misc]
+        if what == "raise":
+            raise value
+        if what != "ok":
+            return None
+        job = self.jobs[name]
+        flat = np.frombuffer(self.buffers[name], job.dtype,
+                             count=job.frame_stride * max(job.frames, 1))
+        return replace(value, flat=flat)
+
+    def close(self) -> None:
+        """End the child (killed if it still reads) and free the buffers."""
+        receive, self._receive = getattr(self, "_receive", None), None
+        if receive is None:
+            return
+        receive.close()
+        try:
+            os.kill(self.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        try:
+            os.waitpid(self.pid, 0)
+        except ChildProcessError:
+            pass
+        for buffer in self.buffers.values():
+            try:
+                buffer.close()
+            except BufferError:  # a view of it is alive (a caller's copy failed midway)
+                pass
+
+
+def _child(jobs: Mapping[str, Job], buffers: Mapping[str, mmap.mmap], send) -> None:
+    """The reader: each job's values into its buffer, then what was found (or the error)
+    to the parent; it exits without running the parent's exit handlers."""
+    status = 1
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+        die_with_parent()
+        from .to_taichi.fields import HostSink, fill_volume
+
+        if os.environ.get("SHADIE_SIDE_READ_FAIL"):  # tests: a child that dies midway
+            os._exit(3)
+        found = []  # sent once all are read: a send blocks while the parent compiles
+        for name, job in jobs.items():
+            flat = np.frombuffer(buffers[name], job.dtype,
+                                 count=job.frame_stride * max(job.frames, 1))
+            sink = HostSink(flat, job.grid, job.strides, job.frame_stride, max(job.frames, 1))
+            try:
+                values = fill_volume(name, job.source, sink, job.frames,  # type: ignore[arg-type]
+                                     job.prefilter, job.footprints)
+            except Exception as err:  # noqa: BLE001 - the parent raises it, as it would have
+                found.append((name, "raise", err))
+                break
+            del flat, sink
+            found.append((name, "ok", values))
+        for message in found:
+            _send(send, message)
+        status = 0
+    finally:
+        os._exit(status)
+
+
+def _send(send, message: tuple) -> None:
+    """`message` to the parent; an error that cannot be pickled goes as "lost" (the
+    parent then reads that volume itself, and meets the error there)."""
+    try:
+        send.send(message)
+    except (pickle.PicklingError, TypeError, AttributeError):
+        send.send((message[0], "lost", None))
+
+
+def die_with_parent() -> None:
+    """On Linux, this process gets SIGKILL when its parent dies (PR_SET_PDEATHSIG), so a
+    helper never outlives the process it works for."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
