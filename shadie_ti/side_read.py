@@ -173,7 +173,9 @@ def _child(jobs: Mapping[str, Job], buffers: Mapping[str, mmap.mmap], send) -> N
 
         if os.environ.get("SHADIE_SIDE_READ_FAIL"):  # tests: a child that dies midway
             os._exit(3)
-        found = []  # sent once all are read: a send blocks while the parent compiles
+        # sent once all are read: a send that fills the pipe would wait for the parent,
+        # which reads only once its kernel is compiled
+        found: list[tuple[str, str, object]] = []
         for name, job in jobs.items():
             flat = np.frombuffer(buffers[name], job.dtype,
                                  count=job.frame_stride * max(job.frames, 1))
