@@ -13,31 +13,27 @@ arrays and compiles; then the parent copies each volume into its array (`take`,
 `GpuDataset.arrive`). The image is the same, bit for bit: the same function fills the
 same layout either way (tests/test_side_read.py).
 
-When it is used: on Linux (fork), on the CPU (the copy is NumPy's, into the array's host
-memory), only before Taichi has started in the process and while no other Python thread
-runs (no thread of Taichi's or the caller's yet, so the fork copies no lock another
-thread holds: NumPy's BLAS threads mend themselves at fork),
-for volumes of files whose values are not all on the device at once only
-(`binding.side_read_jobs`), while their stored bytes are at most `MAX_BYTES` and a
-quarter of the memory available (they are held twice until copied). `SHADIE_SIDE_READ=0`
-turns it off. Anything that goes wrong in the child (it dies, is killed, or what it sends
-cannot be read) leaves that volume to the parent, which reads it as it always did; an
-error of the data (a `DataError`) is raised by the parent, as a read in the parent would
-raise it.
+When it is used: on the CPU (the copy is NumPy's, into the array's host memory), where a
+fork is safe (`forking.fork_safe`: Linux, before Taichi starts in the process, while no
+other Python thread runs), for volumes read from files whose every frame is on the device
+(`binding.side_read_jobs`), while their stored bytes are at least `MIN_BYTES` and at
+most `MAX_BYTES` and a quarter of the memory available (they are held twice until
+copied). `SHADIE_SIDE_READ=0` turns it off (`SHADIE_FORK=0`: every helper process of a
+load). Anything that goes wrong in the child (it dies, is killed, or what it sends cannot
+be read) leaves the volumes to the parent, which reads them as it always did; an error of
+the data (a `DataError`) is raised by the parent, as a read in the parent would raise it.
 """
 
 from __future__ import annotations
 
 import mmap
 import os
-import pickle
-import signal
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from multiprocessing.connection import Connection, Pipe
 
 import numpy as np
+
+from .forking import Forked, fork_safe
 
 #: the most bytes of stored values read aside, in all (each is held twice for a moment)
 MAX_BYTES = 1 << 30
@@ -67,13 +63,7 @@ class Job:
 
 def wanted(arch: str) -> bool:
     """Whether a load on `arch` in this process may read aside (see the docstring)."""
-    import threading
-
-    from .taichi_start import taichi_started
-
-    return (os.environ.get("SHADIE_SIDE_READ", "1") != "0" and arch == "cpu"
-            and sys.platform.startswith("linux") and hasattr(os, "fork")
-            and threading.active_count() == 1 and not taichi_started())
+    return os.environ.get("SHADIE_SIDE_READ", "1") != "0" and arch == "cpu" and fork_safe()
 
 
 def worth_it(jobs: Mapping[str, Job]) -> bool:
@@ -96,25 +86,15 @@ def available_memory() -> int:
 
 class SideRead:
     """The child reading the volumes of `jobs`, in their order, each into a shared
-    buffer; `take(name)` waits for one and gives it (`fields.VolumeValues` with `flat`),
-    or None where the parent must read it itself. `close` ends the child and frees
-    the buffers: call it whatever happens (a `with` block)."""
+    buffer; `take(name)` waits for them and gives one (`fields.VolumeValues` with
+    `flat`), or None where the parent must read it itself. `close` ends the child and
+    frees the buffers: call it whatever happens (a `with` block)."""
 
     def __init__(self, jobs: Mapping[str, Job]):
-
         self.jobs = dict(jobs)
         self.buffers = {name: mmap.mmap(-1, max(job.nbytes, 1)) for name, job in jobs.items()}
-        self._got: dict[str, object] = {}
-        self._lost = False
-        receive, send = Pipe(duplex=False)
-        sys.stdout.flush()
-        sys.stderr.flush()
-        self.pid = os.fork()
-        if self.pid == 0:  # the child: never returns
-            receive.close()
-            _child(self.jobs, self.buffers, send)
-        send.close()
-        self._receive: Connection | None = receive
+        self._child: Forked | None = Forked(_read_all, self.jobs, self.buffers)
+        self._got: dict[str, tuple[str, object]] = {}
 
     def __enter__(self) -> SideRead:
         return self
@@ -124,93 +104,51 @@ class SideRead:
 
     def take(self, name: str):
         """Volume `name`'s values, read aside, or None: the parent reads them."""
-        while name not in self._got and not self._lost and self._receive is not None:
+        child, self._child = self._child, None
+        if child is not None:  # the first call waits for the child
             try:
-                got, what, value = self._receive.recv()
-            except (EOFError, OSError, pickle.UnpicklingError, AttributeError, ImportError):
-                self._lost = True  # the child is gone: the rest are read here
-                break
-            self._got[got] = (what, value)
-        what, value = self._got.pop(name, ("lost", None))  # type: ignore[misc]
+                self._got = {got: (what, value) for got, what, value in child.result()}
+            except Exception:  # noqa: BLE001 - the child is lost: the rest are read here
+                self._got = {}
+        what, value = self._got.pop(name, ("lost", None))
         if what == "raise":
-            raise value
+            raise value  # type: ignore[misc]
         if what != "ok":
             return None
         job = self.jobs[name]
         flat = np.frombuffer(self.buffers[name], job.dtype,
                              count=job.frame_stride * max(job.frames, 1))
-        return replace(value, flat=flat)
+        return replace(value, flat=flat)  # type: ignore[type-var]
 
     def close(self) -> None:
         """End the child (killed if it still reads) and free the buffers."""
-        receive, self._receive = getattr(self, "_receive", None), None
-        if receive is None:
-            return
-        receive.close()
-        try:
-            os.kill(self.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        try:
-            os.waitpid(self.pid, 0)
-        except ChildProcessError:
-            pass
+        child, self._child = self._child, None
+        if child is not None:
+            child.close()
         for buffer in self.buffers.values():
             try:
                 buffer.close()
             except BufferError:  # a view of it is alive (a caller's copy failed midway)
                 pass
+        self.buffers = {}
 
 
-def _child(jobs: Mapping[str, Job], buffers: Mapping[str, mmap.mmap], send) -> None:
-    """The reader: each job's values into its buffer, then what was found (or the error)
-    to the parent; it exits without running the parent's exit handlers."""
-    status = 1
-    try:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-        die_with_parent()
-        from .to_taichi.fields import HostSink, fill_volume
+def _read_all(jobs: Mapping[str, Job], buffers: Mapping[str, mmap.mmap]) -> list[tuple]:
+    """In the child: each job's values into its buffer; per job (name, "ok", what
+    `fill_volume` found) or, at the first that fails, (name, "raise", its error)."""
+    from .to_taichi.fields import HostSink, fill_volume
 
-        if os.environ.get("SHADIE_SIDE_READ_FAIL"):  # tests: a child that dies midway
-            os._exit(3)
-        # sent once all are read: a send that fills the pipe would wait for the parent,
-        # which reads only once its kernel is compiled
-        found: list[tuple[str, str, object]] = []
-        for name, job in jobs.items():
-            flat = np.frombuffer(buffers[name], job.dtype,
-                                 count=job.frame_stride * max(job.frames, 1))
-            sink = HostSink(flat, job.grid, job.strides, job.frame_stride, max(job.frames, 1))
-            try:
-                values = fill_volume(name, job.source, sink, job.frames,  # type: ignore[arg-type]
-                                     job.prefilter, job.footprints)
-            except Exception as err:  # noqa: BLE001 - the parent raises it, as it would have
-                found.append((name, "raise", err))
-                break
-            del flat, sink
-            found.append((name, "ok", values))
-        for message in found:
-            _send(send, message)
-        status = 0
-    finally:
-        os._exit(status)
-
-
-def _send(send, message: tuple) -> None:
-    """`message` to the parent; an error that cannot be pickled goes as "lost" (the
-    parent then reads that volume itself, and meets the error there)."""
-    try:
-        send.send(message)
-    except (pickle.PicklingError, TypeError, AttributeError):
-        send.send((message[0], "lost", None))
-
-
-def die_with_parent() -> None:
-    """On Linux, this process gets SIGKILL when its parent dies (PR_SET_PDEATHSIG), so a
-    helper never outlives the process it works for."""
-    if sys.platform.startswith("linux"):
-        import ctypes
-
+    found: list[tuple[str, str, object]] = []
+    for name, job in jobs.items():
+        flat = np.frombuffer(buffers[name], job.dtype,
+                             count=job.frame_stride * max(job.frames, 1))
+        sink = HostSink(flat, job.grid, job.strides, job.frame_stride, max(job.frames, 1))
         try:
-            ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
+            values = fill_volume(name, job.source, sink, job.frames,  # type: ignore[arg-type]
+                                 job.prefilter, job.footprints)
+        except Exception as err:  # noqa: BLE001 - the parent raises it, as it would have
+            found.append((name, "raise", err))
+            break
+        del flat, sink
+        found.append((name, "ok", values))
+    return found

@@ -24,7 +24,7 @@ RULES = {
                    "shadie_ti.version"},
                   {"taichi", "numpy", "scipy"}),
     "volumes4d": ({"shadie_ti", "shadie_ti.volumes4d", "shadie_ti.atomic", "shadie_ti.caches",
-                   "shadie_ti.errors", "shadie_ti.version"},
+                   "shadie_ti.errors", "shadie_ti.forking", "shadie_ti.version"},
                   {"numpy", "scipy", "pydicom", "nibabel", "SimpleITK", "tqdm", "PIL", "skimage"}),
 }
 CLIENTS = ("shadie_ti.ui", "shadie_ti.offline", "shadie_ti.notebook", "shadie_ti.cli",

@@ -111,7 +111,7 @@ def test_a_first_load_reads_its_volumes_aside_into_the_same_image(planning, refe
 
 
 def test_a_reader_that_dies_leaves_its_volumes_to_the_load(planning, reference, tmp_path):
-    rgba, said = fresh_load(planning, tmp_path, SHADIE_SIDE_READ_FAIL="1")
+    rgba, said = fresh_load(planning, tmp_path, SHADIE_FORK_FAIL="1")
     assert said["aside"] == []
     np.testing.assert_array_equal(rgba, reference[0])
     assert said["warnings"] == reference[1]

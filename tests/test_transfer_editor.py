@@ -16,7 +16,7 @@ from PIL import Image
 
 import shadie_ti
 from shadie_ti.transfer import preset, transfer_function
-from shadie_ti.ui.transfer_editor import STRIP, TransferEditor, histogram
+from shadie_ti.ui.transfer_editor import BINS, STRIP, TransferEditor, histogram
 from shadie_ti.ui.viewer import Input, Viewer
 
 SIZE = (64, 48)
@@ -154,7 +154,28 @@ def test_the_histogram_is_numpys_over_the_range():
 
 def test_the_strip_shows_the_histogram_of_the_data_as_read(viewer):
     """The viewer's histogram is NumPy's of the volume's own voxels, not of the array as
-    stored (its edge copies counted the faces twice)."""
+    stored (its edge copies counted the faces twice). It is made once the first picture
+    shows, not before it (the sample's ten phases took 0.5-1 s)."""
+    assert viewer.editor.counts is None
+    shown = viewer.step(Input(SIZE, (0.5, 0.5), now=1.0))
+    assert shown.image is not None and viewer.editor.counts is None  # shown first
+    viewer.step(Input(SIZE, (0.5, 0.5), now=1.1))
     volume = np.load(viewer.path.parent / "vol.npy")
     want, _ = np.histogram(volume, bins=len(viewer.editor.counts), range=(0.0, 2.0))
     assert viewer.editor.counts == list(want)
+
+
+@pytest.mark.parametrize("shape, view", [
+    ((300, 200, 80), (slice(None), slice(None), slice(None))),   # contiguous, 4.8 M
+    ((3, 260, 120, 90), (slice(None), slice(2, -2), slice(1, -3), slice(2, -2))),  # a view
+])
+def test_a_large_volumes_histogram_is_of_every_step_th_value(shape, view):
+    """Over 2 million values, every step-th value in C order (an oracle: NumPy's flat
+    copy, strided), whether the values are a contiguous array or a view of the padded
+    one."""
+    values = np.random.default_rng(5).normal(size=shape).astype(np.float32)[view]
+    values[(0,) * values.ndim] = np.nan
+    flat = np.ascontiguousarray(values).reshape(-1)
+    picked = flat[::flat.size // 2_000_000]
+    want, _ = np.histogram(picked[np.isfinite(picked)], bins=BINS, range=(-2.0, 2.0))
+    assert histogram(values, -2.0, 2.0) == list(want)

@@ -473,8 +473,12 @@ class GpuDataset:
 
     def stored(self) -> np.ndarray:
         """A volume's stored values as a host array (frames, x, y, z), without the padding
-        (the viewer's histogram: edge copies would count twice)."""
-        flat = self.host if self.slots else self.values.to_numpy()
+        (the viewer's histogram: edge copies would count twice). On the CPU a view of the
+        array's own memory (Taichi's `to_numpy` is a kernel: its first launch cost a
+        second with the sample's phases): use it at once, never past `release`."""
+        flat = self.host if self.slots else host_view(self.values.array)
+        if flat is None:
+            flat = self.values.to_numpy()
         pad = lib.PAD
         shape = (max(self.frames, 1),) + tuple(n + 2 * pad for n in self.grid_shape)
         return flat.reshape(shape)[(slice(None),) + tuple(slice(pad, pad + n)

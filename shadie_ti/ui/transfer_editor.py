@@ -157,9 +157,16 @@ def histogram(values, lo: float, hi: float, bins: int = BINS) -> list[int]:
     """Counts of the finite values in [lo, hi] (a subsample of at most 2 million)."""
     import numpy as np
 
-    flat = np.asarray(values, np.float32).reshape(-1)
-    if flat.size > 2_000_000:
-        flat = flat[:: flat.size // 2_000_000]
+    values = np.asarray(values)
+    if values.size > 2_000_000:
+        step = values.size // 2_000_000
+        if values.flags.c_contiguous:
+            flat = values.reshape(-1)[::step].astype(np.float32)
+        else:  # every step-th value in C order, gathered: no whole copy first
+            picked = np.unravel_index(np.arange(0, values.size, step), values.shape)
+            flat = values[picked].astype(np.float32)
+    else:
+        flat = values.astype(np.float32).reshape(-1)
     flat = flat[np.isfinite(flat)]
     counts, _ = np.histogram(flat, bins=bins, range=(lo, hi))
     return [int(c) for c in counts]

@@ -102,7 +102,10 @@ class Viewer:
         self.transfer: dict[str, object] = {
             name: value for name, value in (sets or {}).items()
             if name in self.shader.transfer_functions}
-        self.editor = self._editor()
+        #: the editor's histogram is made in the step after the first picture (`step`):
+        #: 2 before it, 1 in that step, then 0
+        self.editor = self._editor(counted=False)
+        self._count_later = 2 if self.editor is not None else 0
         #: the cursor while no button was held, and a drag's start (`_edit`)
         self._hover: tuple[float, float] = (0.5, 0.5)
         self._anchor: tuple[tuple[float, float], tuple[float, float]] = ((0, 0), (0, 0))
@@ -142,16 +145,24 @@ class Viewer:
             return False
         return table is not None and bool(table.skipping)
 
-    def _editor(self) -> TransferEditor | None:
+    def _editor(self, counted: bool = True) -> TransferEditor | None:
         """The editor of the shader's first transfer function, over the histogram of its
-        first volume (read from the device: no file is read again)."""
+        first volume (read from the device: no file is read again; `counted=False`: none
+        yet, `_count`)."""
         if not self.shader.transfer_functions:
             return None
         name = next(iter(self.shader.transfer_functions))
         tf = self.shader.transfer_values(self.transfer)[name]
-        counts = self.shader.histogram(tf.lo, tf.hi) if isinstance(
-            self.shader, RemoteShader) else self._counts(self.shader, tf.lo, tf.hi)
-        return TransferEditor(name, tf, counts)
+        editor = TransferEditor(name, tf)
+        if counted:
+            self._count(editor)
+        return editor
+
+    def _count(self, editor: TransferEditor) -> None:
+        """The editor's histogram, of the data of the shader shown."""
+        lo, hi = editor.tf.lo, editor.tf.hi
+        editor.counts = self.shader.histogram(lo, hi) if isinstance(
+            self.shader, RemoteShader) else self._counts(self.shader, lo, hi)
 
     def _transfer_key(self, key: str) -> bool:
         """The transfer function's key shows or hides its editor."""
@@ -301,7 +312,11 @@ class Viewer:
         # an edited transfer function stays while the shader declares it on the same range
         self.transfer = {name: tf for name, tf in self.transfer.items()
                          if _same_range(shader, name, tf)}
-        self.editor = self._editor()
+        before = self.editor
+        # the same shader with skipping (`same`) shows the same data: the same histogram
+        self.editor = self._editor(counted=not same or before is None or before.counts is None)
+        if same and before is not None and self.editor is not None:
+            self.editor.counts = before.counts
         old.close()
         self.error = None
         if same:
@@ -350,6 +365,10 @@ class Viewer:
         self._poll_load()
         self._follow_size(inp.size, inp.now)
         shown = self.render_step()
+        if self._count_later == 1:  # after the first picture shows: 0.2-1 s for the phases
+            if self.editor is not None and self.editor.counts is None:
+                self._count(self.editor)
+        self._count_later = max(self._count_later - 1, 0)
         if self._unskipped and self.pool is not None and self.pool.loading is None:
             self._upgrade()  # the first picture shows: now the kernel with skipping
         if self.pool is not None and self.pool.loading is not None:

@@ -65,6 +65,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..forking import ChildLost, Forked, fork_safe
 from .dataset import DataError, Dataset, Options, check_memory
 from .dicom_pixels import pixel_source
 from .dicom_series import (
@@ -331,7 +332,30 @@ def _fingerprint(files: list[Path]) -> tuple | None:
         return None
 
 
+#: a folder of at least this many files has its headers read by two processes, where a
+#: fork is safe (`forking.fork_safe`: a first load, before Taichi starts): the second
+#: half by a forked child, beside the first (a 4D CT's 1,293 headers: 0.6-1.1 s alone)
+SPLIT_FILES = 256
+
+
 def _scan(files: list[Path]) -> tuple[list[DicomImage], list[Path], int]:
+    """Steps 1-2 for these files, in their order: the images' headers, the other DICOM
+    objects, how many files are not DICOM. A large folder's second half is read by a
+    forked child where that is safe; an error is the first file's in order either way,
+    and a child that dies leaves its half to this process."""
+    if len(files) < SPLIT_FILES or not fork_safe():
+        return _scan_part(files)
+    half = len(files) // 2
+    with Forked(_scan_part, files[half:]) as child:
+        first = _scan_part(files[:half])
+        try:
+            second = child.result()
+        except ChildLost:
+            second = _scan_part(files[half:])
+    return first[0] + second[0], first[1] + second[1], first[2] + second[2]
+
+
+def _scan_part(files: list[Path]) -> tuple[list[DicomImage], list[Path], int]:
     images, others, skipped = [], [], 0
     for file in files:
         if not has_preamble(file):

@@ -75,6 +75,7 @@ def describe_structures(path: Path) -> str:
     for roi in structures.rois:
         colour = "-" if roi.colour is None else "/".join(map(str, roi.colour))
         try:
+            roi = structures.with_contours(roi)
             on_affine, on_shape = (affine, shape) if affine is not None else \
                 rtstruct.own_grid([roi], 1.0, path)
             mask = rtstruct.rasterise(roi, on_affine, on_shape, path)

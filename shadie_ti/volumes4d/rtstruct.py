@@ -31,6 +31,7 @@ of `MARGIN_MM` around the ROI. Imports NumPy, SciPy and pydicom only.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,10 +55,15 @@ class Roi:
     name: str
     kind: str = ""  # RTROIInterpretedType: EXTERNAL, ORGAN, GTV, CTV, PTV, ...
     colour: tuple[int, int, int] | None = None
-    #: the closed planar contours, each (N, 3) points in patient millimetres
+    #: the closed planar contours, each (N, 3) points in patient millimetres (those of a
+    #: structure set's ROI are read when `StructureSet.find` gives it)
     contours: list[np.ndarray] = field(default_factory=list)
     #: contours of other types (POINT, OPEN_PLANAR): they bound no volume
     others: int = 0
+    #: its items of the file's ROIContourSequence, and whether their contours are read
+    #: into `contours` (a structure set's ROIs: when `StructureSet.find` gives them)
+    items: list = field(default_factory=list, repr=False, compare=False)
+    read: bool = True
 
 
 @dataclass
@@ -68,8 +74,6 @@ class StructureSet:
     #: the SeriesInstanceUID of the images the contours were drawn on ('' if none named)
     series_uid: str
     label: str
-    #: the SOPInstanceUIDs of the images the contours name (ContourImageSequence)
-    image_sops: frozenset[str] = frozenset()
 
     def find(self, name: str) -> Roi:
         """The ROI called `name` (then without case, then the ROI numbered `name`); an
@@ -78,7 +82,7 @@ class StructureSet:
         loose = exact or [r for r in self.rois if r.name.casefold() == name.casefold()] or \
             [r for r in self.rois if name.strip().isdigit() and r.number == int(name)]
         if len(loose) == 1:
-            return loose[0]
+            return self.with_contours(loose[0])
         names = ", ".join(f"{r.number} '{r.name}'" for r in self.rois) or "none"
         if loose:
             raise StructureError(f"{self.path}: error: {len(loose)} ROIs are called {name!r}: "
@@ -86,6 +90,31 @@ class StructureSet:
                                  f"one by its number (roi='{loose[0].number}')")
         raise StructureError(f"{self.path}: error: no ROI {name!r} in this structure set (its "
                              f"ROIs: {names})")
+
+    @functools.cached_property
+    def image_sops(self) -> frozenset[str]:
+        """The SOPInstanceUIDs of the images the contours name (ContourImageSequence)."""
+        sops: set[str] = set()
+        for roi in self.rois:
+            for item in roi.items:
+                for contour in item.get("ContourSequence", []):
+                    for image in contour.get("ContourImageSequence", []):
+                        sops.add(str(image.get("ReferencedSOPInstanceUID", "") or ""))
+        return frozenset(sops - {""})
+
+    def with_contours(self, roi: Roi) -> Roi:
+        """`roi` with its contours read from the file (once: a thorax's many ROIs are not
+        read for the one asked for)."""
+        if not roi.read:
+            roi.contours, roi.others = [], 0
+            try:
+                for item in roi.items:
+                    _read_contours(roi, item)
+            except (AttributeError, TypeError, ValueError, KeyError, IndexError) as err:
+                raise StructureError(f"{self.path}: error: cannot read the structure set "
+                                     f"({err})") from None
+            roi.read = True
+        return roi
 
 
 def is_structure_set(ds) -> bool:
@@ -111,7 +140,6 @@ def read(path: Path) -> StructureSet:
 
 def _structures(ds, path: Path) -> StructureSet:
     rois: dict[int, Roi] = {}
-    sops: set[str] = set()
     for item in ds.get("StructureSetROISequence", []):
         number = int(item.ROINumber)
         rois[number] = Roi(number, str(item.get("ROIName", "") or f"ROI {number}"))
@@ -125,18 +153,8 @@ def _structures(ds, path: Path) -> StructureSet:
         colour = item.get("ROIDisplayColor")
         if colour is not None and len(colour) == 3:
             roi.colour = tuple(int(c) for c in colour)  # type: ignore[assignment]
-        for contour in item.get("ContourSequence", []):
-            for image in contour.get("ContourImageSequence", []):
-                sops.add(str(image.get("ReferencedSOPInstanceUID", "") or ""))
-            kind = str(contour.get("ContourGeometricType", "CLOSED_PLANAR"))
-            data = _contour_data(contour)
-            if not np.isfinite(data).all():
-                raise ValueError(f"a contour of ROI {roi.name!r} has a point that is not a "
-                                 f"finite number")
-            if kind != "CLOSED_PLANAR" or data.size < 9 or data.size % 3:
-                roi.others += 1
-                continue
-            roi.contours.append(data.reshape(-1, 3))
+        roi.items.append(item)  # its contours: read by `find` for the ROI asked for
+        roi.read = False
     series_uid = ""
     frame_of_reference = ""
     for reference in ds.get("ReferencedFrameOfReferenceSequence", []):
@@ -147,7 +165,21 @@ def _structures(ds, path: Path) -> StructureSet:
                 series_uid = series_uid or str(series.get("SeriesInstanceUID", "") or "")
     label = str(ds.get("StructureSetLabel", "") or ds.get("SeriesDescription", "") or "")
     return StructureSet(path, sorted(rois.values(), key=lambda r: r.number),
-                        frame_of_reference, series_uid, label, frozenset(sops - {""}))
+                        frame_of_reference, series_uid, label)
+
+
+def _read_contours(roi: Roi, item) -> None:
+    """The contours of one ROIContourSequence item into `roi`."""
+    for contour in item.get("ContourSequence", []):
+        kind = str(contour.get("ContourGeometricType", "CLOSED_PLANAR"))
+        data = _contour_data(contour)
+        if not np.isfinite(data).all():
+            raise ValueError(f"a contour of ROI {roi.name!r} has a point that is not a "
+                             f"finite number")
+        if kind != "CLOSED_PLANAR" or data.size < 9 or data.size % 3:
+            roi.others += 1
+            continue
+        roi.contours.append(data.reshape(-1, 3))
 
 
 def rasterise(roi: Roi, affine: np.ndarray, shape: tuple[int, int, int],
