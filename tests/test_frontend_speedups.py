@@ -45,11 +45,15 @@ def test_the_position_of_every_node_is_taichis():
     checked = 0
     for function in (lib.chunk_range, lib._cubic_gradient, lib.iv_div, lib.frame_pair):
         (tree, ctx), _ = _contexts(function)
-        for node in ast.walk(tree):
-            if isinstance(node, (ast.stmt, ast.expr)):
-                assert fs.get_pos_info(ctx, node) == original(ctx, node)
-                checked += 1
-    assert checked > 500
+        nodes = [n for n in ast.walk(tree) if isinstance(n, (ast.stmt, ast.expr))]
+        for node in nodes + nodes:  # the second time, the texts remembered
+            assert fs.get_pos_info(ctx, node) == original(ctx, node)
+            checked += 1
+        # the same places in other lines (a comment changed): the texts of the new lines
+        ctx.src = [line + "  # changed" if line.strip() else line for line in ctx.src]
+        for node in nodes:
+            assert fs.get_pos_info(ctx, node) == original(ctx, node)
+    assert checked > 1000
 
 
 def _ask(check):

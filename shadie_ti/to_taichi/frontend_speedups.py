@@ -9,7 +9,10 @@ load from the offline cache, in the Python thread) went to two things:
    text an error would show), wraps the source line and a caret line with a new
    `textwrap.TextWrapper` each time: a third of the transform. Here the wrapping of a
    line is remembered, and a line of at most 80 printable characters is not wrapped at
-   all (it would come back as it is, its trailing blanks dropped); the text is the same.
+   all (it would come back as it is, its trailing blanks dropped); and the whole text of
+   a node is remembered, keyed by its place and its lines (a function inlined at several
+   places is transformed again at each: a fifth of what was left); the text is the
+   same.
 2. `kernel_impl._get_tree_and_ctx` reads the function's source with `inspect` (the
    tokenizer) and cleans it line by line for every call site: a fifth. Here the source
    of each code object is read once; the tree is still parsed afresh for each call,
@@ -49,11 +52,28 @@ def wrapped(text: str) -> tuple[str, ...]:
 
 
 def get_pos_info(self, node) -> str:
-    """`ASTTransformerContext.get_pos_info` of Taichi 1.7.4 with `wrapped` for its wraps."""
-    msg = (f'File "{self.file}", line {node.lineno + self.lineno_offset}, in '
-           f'{self.func.func.__name__}:\n')
-    col_offset = self.indent + node.col_offset
-    end_col_offset = self.indent + node.end_col_offset
+    """`ASTTransformerContext.get_pos_info` of Taichi 1.7.4 with `wrapped` for its wraps,
+    and each text remembered: a function inlined at many places is transformed again at
+    each, its nodes at the same places of the same lines (the key holds those lines)."""
+    lineno, end_lineno = node.lineno, node.end_lineno
+    if lineno == end_lineno:
+        last = lineno
+    elif node.__class__.__name__ in ("For", "While", "FunctionDef", "If"):
+        last = max(node.body[0].lineno - 1, lineno)
+    else:
+        last = end_lineno
+    return _position_text(
+        f'File "{self.file}", line {lineno + self.lineno_offset}, in '
+        f'{self.func.func.__name__}:\n', self.indent + node.col_offset,
+        self.indent + node.end_col_offset, lineno, end_lineno, last,
+        tuple(self.src[lineno - 1:last]))
+
+
+@functools.lru_cache(maxsize=16384)
+def _position_text(msg: str, col_offset: int, end_col_offset: int, lineno: int,
+                   end_lineno: int, last: int, lines: tuple[str, ...]) -> str:
+    """The text of `get_pos_info`: the node spans `lineno`..`end_lineno` (1-based), shown
+    over its `lines` (those of `lineno`..`last`)."""
 
     def gen_line(code: str, hint: str) -> str:
         hint += " " * (len(code) - len(hint))
@@ -62,27 +82,23 @@ def get_pos_info(self, node) -> str:
             return "\n\n"
         return "".join(c + "\n" + h + "\n" for c, h in zip(code_lines, hint_lines))
 
-    if node.lineno == node.end_lineno:
+    if lineno == end_lineno:
         hint = " " * col_offset + "^" * (end_col_offset - col_offset)
-        return msg + gen_line(self.src[node.lineno - 1], hint)
-    if node.__class__.__name__ in ("For", "While", "FunctionDef", "If"):
-        end_lineno = max(node.body[0].lineno - 1, node.lineno)
-    else:
-        end_lineno = node.end_lineno
-    for i in range(node.lineno - 1, end_lineno):
-        line = self.src[i]
-        last = len(line)
-        while last > 0 and (line[last - 1].isspace() or not line[last - 1].isprintable()):
-            last -= 1
+        return msg + gen_line(lines[0], hint)
+    for i in range(lineno - 1, last):
+        line = lines[i - lineno + 1]
+        end = len(line)
+        while end > 0 and (line[end - 1].isspace() or not line[end - 1].isprintable()):
+            end -= 1
         first = 0
         while first < len(line) and (line[first].isspace() or not line[first].isprintable()):
             first += 1
-        if i == node.lineno - 1:
-            hint = " " * col_offset + "^" * (last - col_offset)
-        elif i == node.end_lineno - 1:
+        if i == lineno - 1:
+            hint = " " * col_offset + "^" * (end - col_offset)
+        elif i == end_lineno - 1:
             hint = " " * first + "^" * (end_col_offset - first)
-        elif first < last:
-            hint = " " * first + "^" * (last - first)
+        elif first < end:
+            hint = " " * first + "^" * (end - first)
         else:
             hint = ""
         msg += gen_line(line, hint)
