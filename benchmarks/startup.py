@@ -149,10 +149,10 @@ def time_edits(stem: str, data: Path, size: tuple[int, int], edits: int,
         return shown, time.perf_counter() - began
 
     def settle() -> None:
-        # the picture done, and no load in flight (the first shader's kernel with
-        # skipping, `Viewer._upgrade`)
-        while step()[0].state != "done" or (viewer.pool is not None
-                                             and viewer.pool.loading is not None):
+        # the picture done, and no load in flight or to come (the shader shown, first
+        # or saved, swapped for the same with skipping, `Viewer._upgrade`)
+        while step()[0].state != "done" or (viewer.pool is not None and (
+                viewer.pool.loading is not None or viewer._unskipped)):
             time.sleep(0.005)
         if viewer.pool is not None:
             if viewer.pool.wants_spare(viewer.shader):

@@ -22,7 +22,10 @@ import signal
 import sys
 import threading
 from collections.abc import Callable
-from multiprocessing.connection import Connection, Pipe
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from multiprocessing.connection import Connection
 
 
 class ChildLost(Exception):
@@ -49,6 +52,8 @@ class Forked:
     end of a `with` block) kills the child if it still runs and reaps it."""
 
     def __init__(self, function: Callable, *args):
+        from multiprocessing.connection import Pipe  # (20 ms of imports: here, not at start)
+
         receive, send = Pipe(duplex=False)
         sys.stdout.flush()
         sys.stderr.flush()

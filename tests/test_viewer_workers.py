@@ -72,9 +72,10 @@ def step(v: Viewer, x: float | None = None):
 
 
 def settle(v: Viewer):
-    """Steps without input until the picture is done."""
+    """Steps without input until the picture is done and nothing is loading: a save's
+    shader, shown without skipping, has been swapped for the same with skipping."""
     deadline = time.monotonic() + PATIENCE
-    while (shown := step(v)).state != "done":
+    while (shown := step(v)).state != "done" or v.pool.loading is not None or v._unskipped:
         assert time.monotonic() < deadline
     return shown
 
@@ -134,15 +135,23 @@ def test_the_view_keeps_rendering_while_a_save_compiles_elsewhere(viewer, tmp_pa
 
 
 def test_the_next_save_goes_to_the_other_process_and_back(viewer):
+    """A save loads in the spare without skipping (its picture comes sooner), and once
+    that picture is done the same file with skipping loads in the other process, which
+    takes over: the same picture, bit for bit."""
     settle(viewer)
     seen = set()
     for gain in (0.5, 2.5, 1.25):
         old = viewer.shader
         write(viewer.path.parent, gain)
         wait_for(viewer, lambda old=old: viewer.shader is not old, drag=False)
-        seen.add(viewer.shader.worker.process.pid)
-        assert viewer.shader.compile_count == 1  # one Taichi compile per reload
-        np.testing.assert_array_equal(settle(viewer).image, local_render(viewer))
+        saved = viewer.shader
+        assert saved.table.skipping == () and saved.compile_count == 1  # one compile
+        first = settle(viewer).image
+        assert viewer.shader is not saved and viewer.shader.table.skipping
+        assert viewer.shader.compile_count == 1
+        seen |= {saved.worker.process.pid, viewer.shader.worker.process.pid}
+        np.testing.assert_array_equal(first, local_render(viewer))
+        np.testing.assert_array_equal(settle(viewer).image, first)
     assert len(seen) == 2  # the spare loads, the one shown before becomes the spare
     assert len(viewer.pool.workers) == 2
 

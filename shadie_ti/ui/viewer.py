@@ -86,8 +86,13 @@ class Viewer:
         #: and swapped in (the same image; docs/viewer.md): True until that load starts.
         #: A shader whose kernel skips nothing is the same kernel either way: no swap
         self._unskipped = workers and self._skips()
+        #: the shader shown came from a save, without skipping: its upgrade waits until
+        #: its picture is done (so the upgrade's compile does not slow the refinement)
+        self._upgrade_when_done = False
         #: the load in flight is that one (not a save's)
         self._upgrading = False
+        #: the load in flight is a save's without skipping (`_start_save`)
+        self._saved_unskipped = False
         # the first load's errors go to the caller
         self.shader = self._load(skip=not self._unskipped)
         #: render processes (workers.py): a save compiles the new shader in one while the
@@ -144,6 +149,15 @@ class Viewer:
         except Exception:  # noqa: BLE001 - the load that follows says what is wrong
             return False
         return table is not None and bool(table.skipping)
+
+    def _start_save(self, skips: bool | None = None) -> None:
+        """Load the saved file in the spare: without empty-space skipping where its kernel
+        skips (it compiles sooner: the new picture comes sooner), then, once that picture
+        is done, with it (`_upgrade`: the same image)."""
+        assert self.pool is not None
+        skips = self._skips() if skips is None else skips
+        self.pool.start(self.path, self.shader, skip=not skips)
+        self._saved_unskipped = skips
 
     def _editor(self, counted: bool = True) -> TransferEditor | None:
         """The editor of the shader's first transfer function, over the histogram of its
@@ -239,34 +253,37 @@ class Viewer:
 
         busy = self.pool.loading is not None
         try:  # here, so that its diagnostics show even while the spare is busy
-            front_end(self.path, stop_after="infer")
+            table = front_end(self.path, stop_after="emit").table
         except (CompileError, ShaderFileError) as err:
             self._failed(err)
             self._then = "drop" if busy else None
             return
+        self._unskipped = False  # an upgrade not yet started is for a shader now old
         if busy:
             self._then = "again"
         else:
-            self.pool.start(self.path, self.shader)
+            self._start_save(table is not None and bool(table.skipping))
 
     def _poll_load(self) -> None:
         if self.pool is None or (got := self.pool.finished()) is None:
             return
         upgrade, self._upgrading = self._upgrading, False
+        unskipped, self._saved_unskipped = self._saved_unskipped, False
         then, self._then = self._then, None
         if then is not None:  # what was loaded is already old
             if isinstance(got, RemoteShader):
                 got.close()
             if then == "again":
-                self.pool.start(self.path, self.shader)
+                self._start_save()
             return
-        self._loaded(got, same=upgrade)
+        if self._loaded(got, same=upgrade) and unskipped:
+            self._unskipped = self._upgrade_when_done = True  # `step` starts the upgrade
 
     def _upgrade(self) -> None:
         """The shader shown was loaded here without skipping: load it again, with skipping,
         in a render process (`_poll_load` swaps it in, `_show(same=True)`)."""
         assert self.pool is not None
-        self._unskipped = False
+        self._unskipped = self._upgrade_when_done = False
         try:
             self.pool.start(self.path, self.shader)
         except WorkerDied as err:  # the shader shown stays: the same image, slower
@@ -369,8 +386,9 @@ class Viewer:
             if self.editor is not None and self.editor.counts is None:
                 self._count(self.editor)
         self._count_later = max(self._count_later - 1, 0)
-        if self._unskipped and self.pool is not None and self.pool.loading is None:
-            self._upgrade()  # the first picture shows: now the kernel with skipping
+        if self._unskipped and self.pool is not None and self.pool.loading is None and (
+                not self._upgrade_when_done or shown.state == "done"):
+            self._upgrade()  # the picture shows: now the kernel with skipping
         if self.pool is not None and self.pool.loading is not None:
             # a render process compiles: leave it a core (a frame's time each frame)
             clock.sleep(min(shown.rendered, LOADING_YIELD))

@@ -220,13 +220,14 @@ class Pool:
         self._spare(shown).send("prewarm", str(path), self.datasets, self.max_memory,
                                 reply=False)
 
-    def start(self, path: Path, shown) -> None:
-        """Load the shader at `path` in a process that does not render `shown`."""
+    def start(self, path: Path, shown, skip: bool = True) -> None:
+        """Load the shader at `path` in a process that does not render `shown` (`skip`:
+        with empty-space skipping)."""
         for _ in range(2):  # a spare that died since its last request: another one
             worker = self._spare(shown)
             try:
                 self.loading = (worker, worker.send("load", str(path), self.datasets,
-                                                    self.max_memory))
+                                                    self.max_memory, skip))
                 return
             except WorkerDied:
                 self.forget(worker)
@@ -300,18 +301,20 @@ class Server:
         self.shader = None
         self.counts = Counts()
 
-    def _load(self, path: str, datasets: dict, max_memory: int | None, warm: bool):
+    def _load(self, path: str, datasets: dict, max_memory: int | None, warm: bool,
+              skip: bool = True):
         from .loading import load_reusing
 
         shader = load_reusing(Path(path), self.cache, arch=self.arch, datasets=datasets,
-                              max_memory=max_memory, warm=warm)
+                              max_memory=max_memory, warm=warm, skip=skip)
         self.close()  # after the load: the new shader shares the old one's arrays
         self.shader = shader
         return shader
 
-    def load(self, path: str, datasets: dict, max_memory: int | None) -> dict:
+    def load(self, path: str, datasets: dict, max_memory: int | None,
+             skip: bool = True) -> dict:
         began = time.perf_counter()
-        shader = self._load(path, datasets, max_memory, True)
+        shader = self._load(path, datasets, max_memory, True, skip)
         return describe(shader, time.perf_counter() - began)
 
     def prewarm(self, path: str, datasets: dict, max_memory: int | None) -> None:
@@ -382,26 +385,17 @@ def _failure(err: BaseException) -> tuple[str, str, str]:
     return "runtime", f"the render process failed: {type(err).__name__}: {err}", text
 
 
-def _die_with_parent() -> None:
-    """On Linux, the kernel kills this process when the viewer's ends."""
-    if sys.platform.startswith("linux"):
-        import ctypes
-        import signal
-
-        try:
-            ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
-
-
 def serve(fd: int, arch: str) -> int:
     from multiprocessing.connection import Connection
 
-    from ..runtime import init_taichi
+    from ..forking import die_with_parent
+    from ..runtime import import_taichi
 
-    _die_with_parent()
+    die_with_parent()  # the kernel kills this process when the viewer's ends
     conn = Connection(fd)
-    init_taichi(arch)
+    # Taichi imported now, started by the first load: before it, that load may read its
+    # volumes in a second process while its kernel compiles (side_read.py)
+    import_taichi()
     server = Server(arch)
     while True:
         try:
