@@ -23,6 +23,7 @@ from collections.abc import Mapping, Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
+from time import perf_counter
 
 import numpy as np
 
@@ -94,8 +95,10 @@ class Shader:
         self.context = self.binding.context
         #: launches of the render kernel so far (tests count them: pieces, warm-ups)
         self.launches = 0
-        #: whether the kernel is compiled and ready (`warm_up`)
+        #: whether the kernel is compiled and ready (`warm_up`), and how long that took
+        #: (Taichi's compile, or its load from the offline cache)
         self._ready = False
+        self.compile_seconds: float | None = None
         #: the Taichi kernels made for this shader's kernel so far (`compile_count`)
         self._built: list = []
         try:
@@ -246,7 +249,9 @@ class Shader:
         launch over no pixels (once)."""
         if not self._ready:
             self._check_open()
+            began = perf_counter()
             self._launch(np.empty((0, 1, 4), np.float32))
+            self.compile_seconds = perf_counter() - began
             self._ready = True
 
     def arrive(self, side: SideRead | None = None) -> None:

@@ -20,6 +20,7 @@ import pytest
 from PIL import Image
 
 import shadie_ti
+from shadie_ti.ui import viewer as viewer_module
 from shadie_ti.ui.camera import Camera
 from shadie_ti.ui.viewer import Input, Viewer
 from shadie_ti.ui.workers import RemoteShader
@@ -134,10 +135,12 @@ def test_the_view_keeps_rendering_while_a_save_compiles_elsewhere(viewer, tmp_pa
     out.unlink()
 
 
-def test_the_next_save_goes_to_the_other_process_and_back(viewer):
-    """A save loads in the spare without skipping (its picture comes sooner), and once
-    that picture is done the same file with skipping loads in the other process, which
-    takes over: the same picture, bit for bit."""
+def test_the_next_save_goes_to_the_other_process_and_back(viewer, monkeypatch):
+    """A save of a shader slow to load with skipping (here: any) loads in the spare
+    without skipping (its picture comes sooner), and once that picture is done the same
+    file with skipping loads in the other process, which takes over: the same picture,
+    bit for bit."""
+    monkeypatch.setattr(viewer_module, "SLOW_COMPILE", 0.0)
     settle(viewer)
     seen = set()
     for gain in (0.5, 2.5, 1.25):
@@ -154,6 +157,22 @@ def test_the_next_save_goes_to_the_other_process_and_back(viewer):
         np.testing.assert_array_equal(settle(viewer).image, first)
     assert len(seen) == 2  # the spare loads, the one shown before becomes the spare
     assert len(viewer.pool.workers) == 2
+
+
+def test_a_shader_quick_to_load_with_skipping_loads_so_at_once(viewer):
+    """Below `SLOW_COMPILE` seconds (this shader's last kernel with skipping), a save
+    loads with skipping: no second load."""
+    settle(viewer)
+    assert viewer._skip_compile is not None
+    assert viewer._skip_compile < viewer_module.SLOW_COMPILE
+    old = viewer.shader
+    write(viewer.path.parent, 0.75)
+    wait_for(viewer, lambda: viewer.shader is not old, drag=False)
+    saved = viewer.shader
+    assert saved.table.skipping and saved.compile_count == 1
+    shown = settle(viewer)
+    assert viewer.shader is saved
+    np.testing.assert_array_equal(shown.image, local_render(viewer))
 
 
 def test_an_error_of_the_saved_shader_shows_and_the_old_one_stays(viewer):

@@ -59,6 +59,14 @@ class Input:
     widgets: dict[str, object] = field(default_factory=dict)
 
 
+#: a save whose shader's last kernel with skipping took this many seconds or more to
+#: compile loads without skipping first (`Viewer._start_save`): with render processes
+#: here, `lung_phases.py`'s and `dose_margin.py`'s new picture came 1.0-1.3 s sooner so
+#: (2.0-2.3 s after the save, against 3.3-3.5), while `mip.py`'s and `position.py`'s,
+#: which compile sooner, refined 1.5-2 times sooner with skipping at once
+SLOW_COMPILE = 1.5
+
+
 def _message(err: Exception) -> str:
     if isinstance(err, CompileError):
         return "\n".join(d.header for d in err.diagnostics if d.severity == "error")
@@ -93,6 +101,9 @@ class Viewer:
         self._upgrading = False
         #: the load in flight is a save's without skipping (`_start_save`)
         self._saved_unskipped = False
+        #: seconds the last kernel with skipping took to compile in a render process
+        #: (None: none yet)
+        self._skip_compile: float | None = None
         # the first load's errors go to the caller
         self.shader = self._load(skip=not self._unskipped)
         #: render processes (workers.py): a save compiles the new shader in one while the
@@ -151,13 +162,17 @@ class Viewer:
         return table is not None and bool(table.skipping)
 
     def _start_save(self, skips: bool | None = None) -> None:
-        """Load the saved file in the spare: without empty-space skipping where its kernel
-        skips (it compiles sooner: the new picture comes sooner), then, once that picture
-        is done, with it (`_upgrade`: the same image)."""
+        """Load the saved file in the spare. Where its kernel skips and the last kernel
+        with skipping took `SLOW_COMPILE` seconds or more to compile, without skipping
+        first (a kernel that compiles sooner: the new picture comes sooner), then, once
+        that picture is done, with it (`_upgrade`: the same image); a shader that
+        compiles sooner loads with skipping at once (its pictures refine fastest so)."""
         assert self.pool is not None
         skips = self._skips() if skips is None else skips
-        self.pool.start(self.path, self.shader, skip=not skips)
-        self._saved_unskipped = skips
+        slow = self._skip_compile is None or self._skip_compile >= SLOW_COMPILE
+        first_unskipped = skips and slow
+        self.pool.start(self.path, self.shader, skip=not first_unskipped)
+        self._saved_unskipped = first_unskipped
 
     def _editor(self, counted: bool = True) -> TransferEditor | None:
         """The editor of the shader's first transfer function, over the histogram of its
@@ -278,6 +293,8 @@ class Viewer:
             return
         if self._loaded(got, same=upgrade) and unskipped:
             self._unskipped = self._upgrade_when_done = True  # `step` starts the upgrade
+        elif isinstance(got, RemoteShader) and not unskipped:
+            self._skip_compile = got.compile_seconds  # a kernel with skipping: its compile
 
     def _upgrade(self) -> None:
         """The shader shown was loaded here without skipping: load it again, with skipping,

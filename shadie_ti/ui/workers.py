@@ -153,8 +153,9 @@ class RemoteShader:
         self.uses_time: bool = described["uses_time"]
         self.on_demand: bool = described["on_demand"]
         self.warnings: list[str] = described["warnings"]
-        #: seconds the load took in its process (compile included)
+        #: seconds the load took in its process (compile included), and its compile
         self.seconds: float = described["seconds"]
+        self.compile_seconds: float | None = described["compile_seconds"]
         #: the Taichi kernels its load built (`Shader.compile_count`): one per load
         self.compile_count: int = described["compile_count"]
         self._box = described["box"]
@@ -284,6 +285,7 @@ def describe(shader, seconds: float) -> dict:
         "data_paths": shader.data_paths, "uses_time": bool(shader.uses_time),
         "on_demand": bool(shader.on_demand), "warnings": [str(w) for w in shader.warnings],
         "box": (shader.scene.box_lo, shader.scene.box_hi), "seconds": seconds,
+        "compile_seconds": shader.compile_seconds,
         "compile_count": shader.compile_count}
 
 
