@@ -172,7 +172,7 @@ class Binding:
         # new arrays: a read that fails midway leaves the old data as they were
         after = GpuDataset(name, new, declared_options(decl),
                            scene.to_voxel(name, new) if new.dims == 3 else None, decl.tables)
-        if after.compiled_facts() != before.compiled_facts():
+        if after.compiled_facts() != before.compiled_facts(decl.tables):
             after.release()
             raise ValueError(f"set_data: the new data of '{name}' are laid out otherwise "
                              f"on the device; load the shader again")
@@ -379,16 +379,20 @@ _UPLOADED: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
 def uploaded(decl: DatasetEntry, data: Dataset, scene: Scene, slots: int,
              later: bool = False):
     """The dataset on the device: the one a shader alive made from this very `Dataset`
-    with the same declaration, placement and slots (the viewer's reload passes the
-    `Dataset`s of the shader it replaces: nothing is uploaded again), else a new one
-    (`later`: a volume's values to `arrive` after the kernel compiles)."""
+    with the same declaration, placement and slots, and the brick tables this one needs
+    among its own (the viewer's reload passes the `Dataset`s of the shader it replaces,
+    with skipping or without: nothing is uploaded again), else a new one (`later`: a
+    volume's values to `arrive` after the kernel compiles)."""
     from .to_taichi.fields import GpuDataset
 
     to_voxel = scene.to_voxel(decl.name, data) if data.dims == 3 else None
-    key = (id(data), repr(sorted(decl.options.items())), decl.tables,
+    key = (id(data), repr(sorted(decl.options.items())),
            None if to_voxel is None else float32_matrix(to_voxel), slots)
     found = _UPLOADED.get(key)
-    if found is not None and found.dataset is data and found.users > 0:
+    # its brick tables may be more than these need (a kernel with empty-space skipping
+    # made them, one without takes none): the kernels take the ones they need by footprint
+    if found is not None and found.dataset is data and found.users > 0 \
+            and set(decl.tables) <= set(found.tables):
         return found
     made = GpuDataset(decl.name, data, declared_options(decl), to_voxel,
                       decl.tables, slots=slots, later=later)

@@ -351,3 +351,37 @@ def test_view_arguments_are_checked(folder, capsys):
 def test_the_viewer_starts_with_the_box_framed(viewer):
     assert viewer.home.distance == pytest.approx(viewer.shader.framing_distance(*viewer.size))
     assert (viewer.home.yaw, viewer.home.pitch, viewer.home.pan) == (0.0, 0.0, (0.0, 0.0))
+
+
+def test_kernels_with_and_without_skipping_share_the_data_on_the_device(folder):
+    """A load without skipping (a save's first, `Viewer._start_save`) takes the arrays of
+    a shader alive with skipping, whose brick tables it does not need; the reverse needs
+    tables, and makes its own. Each renders as a load of its own does, and the one with
+    skipping still does after the other rendered with its arrays."""
+    from shadie_ti.ui.loading import load_reusing
+
+    cache: dict = {}
+    with_skip = load_reusing(folder / "view.py", cache, arch="cpu", datasets={},
+                             max_memory=None, skip=True)
+    target = with_skip.context.datasets["vol"].target
+    assert target.tables  # its brick tables, for skipping
+    without = load_reusing(folder / "view.py", cache, arch="cpu", datasets={},
+                           max_memory=None, skip=False)
+    assert without.table.skipping == () and without.table.dataset("vol").tables == ()
+    assert without.context.datasets["vol"].target is target  # nothing uploaded again
+    fresh = shadie_ti.load(folder / "view.py", skip=False)
+    for yaw in (0.0, 40.0):
+        want = fresh.render(*SIZE, yaw=yaw).rgba
+        np.testing.assert_array_equal(without.render(*SIZE, yaw=yaw).rgba, want)
+        np.testing.assert_array_equal(with_skip.render(*SIZE, yaw=yaw).rgba, want)
+    with_skip.close()
+    without.close()
+    alone = load_reusing(folder / "view.py", cache, arch="cpu", datasets={},
+                         max_memory=None, skip=False)
+    again = load_reusing(folder / "view.py", cache, arch="cpu", datasets={},
+                         max_memory=None, skip=True)
+    assert again.context.datasets["vol"].target is not alone.context.datasets["vol"].target
+    np.testing.assert_array_equal(again.render(*SIZE, yaw=40.0).rgba,
+                                  fresh.render(*SIZE, yaw=40.0).rgba)
+    for shader in (alone, again, fresh):
+        shader.close()

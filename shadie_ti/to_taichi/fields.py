@@ -484,14 +484,20 @@ class GpuDataset:
         return flat.reshape(shape)[(slice(None),) + tuple(slice(pad, pad + n)
                                                           for n in self.grid_shape)]
 
-    def compiled_facts(self) -> tuple:
-        """What a kernel compiles in of this dataset (its layout): another `GpuDataset`
-        with the same facts can stand in for it under the same kernel (`DatasetView`)."""
-        tables = tuple((t.bricks, t.macro.bricks) for t in self.tables_by_footprint)
+    def compiled_facts(self, methods: Sequence[str] | None = None) -> tuple:
+        """What a kernel compiles in of this dataset (its layout), with the brick tables of
+        `methods` (by default all of its own): another `GpuDataset` with the same facts
+        can stand in for it under the same kernel (`DatasetView`)."""
+        methods = tuple(self.tables) if methods is None else tuple(methods)
+        tables = tuple((self.tables[m].bricks, self.tables[m].macro.bricks) for m in methods)
         return (self.grid_shape, self.domain, self.frames, self.slots, self.periodic,
                 self.to_padded,
                 getattr(self, "strides", None), getattr(self, "frame_stride", None),
-                self.values.dtype, self.values.n, tuple(self.tables), tables)
+                self.values.dtype, self.values.n, methods, tables)
+
+    def table_of(self, footprint: tuple[int, int]) -> BrickTable:
+        """The brick table of a footprint (`arguments.FOOTPRINTS`)."""
+        return self.tables_by_footprint[self.footprints.index(footprint)]
 
     def release(self) -> None:
         """A shader that used it is closed: the last one frees the arrays."""
@@ -766,6 +772,8 @@ class Context:
         #: launched with `arrays`, as the render kernel is
         self.probe: Callable[..., None] | None = None
         self._declarations = list(declarations)
+        #: each dataset's declared brick tables (their methods)
+        self._tables = {d.name: d.tables for d in self._declarations}
         #: the arrays as the functions compiled once take them (real_functions.py)
         self.passing = ArrayPassing([], real_functions.wanted(impl.current_cfg().arch))
         self.rebind()
@@ -784,7 +792,9 @@ class Context:
             return data.constants
         if what == "slots":
             return data.slot_of
-        table = data.tables_by_footprint[footprint]
+        # the declaration's `footprint`-th footprint: the dataset may have more tables
+        # (`binding.uploaded` shares one made for a kernel with skipping)
+        table = data.table_of(table_footprints(self._tables[name])[footprint])
         return table.values if what == "bricks" else table.macro.values
 
     def rebind(self) -> None:
