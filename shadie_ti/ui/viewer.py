@@ -60,11 +60,13 @@ class Input:
 
 
 #: a save whose shader's last kernel with skipping took this many seconds or more to
-#: compile loads without skipping first (`Viewer._start_save`): with render processes
-#: here, `lung_phases.py`'s and `dose_margin.py`'s new picture came 1.0-1.3 s sooner so
-#: (2.0-2.3 s after the save, against 3.3-3.5), while `mip.py`'s and `position.py`'s,
-#: which compile sooner, refined 1.5-2 times sooner with skipping at once
-SLOW_COMPILE = 1.5
+#: compile loads without skipping first (`Viewer._start_save`). Measured here with render
+#: processes, 5 saves each: at 2 s, `lung_phases.py`'s new picture came 1.9 s after the
+#: save (3.2 s with skipping at once) and `dose_margin.py`'s 2.5 s (3.7 s), while
+#: `mip.py`, `implicit_phong.py` and `tf_phong.py` loaded with skipping at once (1.7-1.9 s)
+#: and refined in 2.1-2.7 s; at 1.5 s these three went without skipping first, and
+#: refined in 4.1-4.7 s
+SLOW_COMPILE = 2.0
 
 
 def _message(err: Exception) -> str:
