@@ -43,7 +43,6 @@ from .frames import Frame
 from .params import Param, ParamValue, param_values
 from .pieces import PIECE_SECONDS, Stopped, launch_in_pieces
 from .pipeline import compile as compile_shader
-from .side_read import SideRead
 from .taichi_start import ARCHS, import_taichi, init_taichi, taichi_started
 from .to_taichi.module_table import ModuleTable, ModuleTableError
 from .transfer import TransferFunction
@@ -254,7 +253,7 @@ class Shader:
             self.compile_seconds = perf_counter() - began
             self._ready = True
 
-    def arrive(self, side: SideRead | None = None) -> None:
+    def arrive(self, side: side_read.SideRead | None = None) -> None:
         """The values of the volumes that waited for them (`later`: read aside while the
         kernel compiled, `side_read`) into their arrays; their warnings join the
         shader's."""
