@@ -7,7 +7,7 @@ ROI's signed distance, the brick ranges: 0.5-1.6 s for the sample export). Neith
 the other: the kernel compiles against what the headers say (the grid, the type, the
 placement: `GpuDataset.compiled_facts`), and the values need no Taichi. So `runtime.load`
 forks a reader once the headers are read and before Taichi starts
-(`SideRead.start`): the child fills each volume's padded layout (`fields.fill_volume`,
+(`SideRead`): the child fills each volume's padded layout (`fields.fill_volume`,
 NumPy only) in memory shared with the parent, while the parent starts Taichi, makes the
 arrays and compiles; then the parent copies each volume into its array (`take`,
 `GpuDataset.arrive`). The image is the same, bit for bit: the same function fills the
