@@ -512,9 +512,8 @@ def side_read_jobs(table: ModuleTable, datasets: Mapping[str, Dataset],
     """The volumes a first load may read aside while its kernel compiles (`side_read`):
     3D and 4D values still to be read from a file (not RGBA), every frame on the device,
     laid out as `fields.GpuDataset` lays them out, within the host copy's size."""
-    from .to_taichi import lib
     from .to_taichi.arguments import table_footprints
-    from .to_taichi.fields import HOST_COPY_VOXELS
+    from .to_taichi.fields import HOST_COPY_VOXELS, padded_layout
     from .volumes4d.dataset import is_source
 
     jobs = {}
@@ -523,13 +522,11 @@ def side_read_jobs(table: ModuleTable, datasets: Mapping[str, Dataset],
         if decl.kind not in ("data3d", "data4d") or data.dims != 3 or data.rgba \
                 or not is_source(data.values) or on_demand.get(decl.name):
             continue
-        padded = tuple(int(n) + 2 * lib.PAD for n in data.grid_shape)
-        frame_stride = padded[0] * padded[1] * padded[2]
+        strides, frame_stride = padded_layout(data.grid_shape)
         if frame_stride * max(data.frames, 1) > HOST_COPY_VOXELS:
             continue
         nx, ny, nz = (int(n) for n in data.grid_shape)
-        jobs[decl.name] = Job(data.values, (nx, ny, nz),
-                              data.frames, frame_stride, (padded[1] * padded[2], padded[2], 1),
+        jobs[decl.name] = Job(data.values, (nx, ny, nz), data.frames, frame_stride, strides,
                               np.dtype(data.values.dtype),
                               bool(declared_options(decl).prefilter),
                               tuple(table_footprints(decl.tables)))

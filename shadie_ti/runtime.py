@@ -43,7 +43,7 @@ from .frames import Frame
 from .params import Param, ParamValue, param_values
 from .pieces import PIECE_SECONDS, Stopped, launch_in_pieces
 from .pipeline import compile as compile_shader
-from .taichi_start import ARCHS, import_taichi, init_taichi, taichi_started
+from .taichi_start import ARCHS, import_taichi, init_taichi
 from .to_taichi.module_table import ModuleTable, ModuleTableError
 from .transfer import TransferFunction
 from .volumes4d.dataset import Dataset, DataWarning
@@ -498,7 +498,7 @@ def _bind(path: Path, module_file: Path, warnings: list, arch: str,
     warnings = [*warnings, *(DataWarning(text) for data in loaded.values()
                              for text in data.metadata.get("warnings", ()))]
     budget = parse_size(max_memory) if max_memory is not None else None
-    aside = aside and not taichi_started()  # (a hand-written module may start it)
+    aside = aside and side_read.wanted(arch)  # (a hand-written module may start Taichi)
     jobs = side_read_jobs(table, loaded, frames_on_demand(path, table, loaded, arch, budget)
                           ) if aside else {}
     # the volumes' values read in a second process while the kernel compiles here

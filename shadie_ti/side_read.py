@@ -57,8 +57,17 @@ class Job:
     footprints: tuple[tuple[int, int], ...]
 
     @property
+    def size(self) -> int:
+        """Values stored, every frame padded."""
+        return self.frame_stride * max(self.frames, 1)
+
+    @property
     def nbytes(self) -> int:
-        return self.frame_stride * max(self.frames, 1) * np.dtype(self.dtype).itemsize
+        return self.size * np.dtype(self.dtype).itemsize
+
+    def flat(self, buffer: mmap.mmap) -> np.ndarray:
+        """The stored layout in `buffer`, as the volume's array holds it (flat)."""
+        return np.frombuffer(buffer, self.dtype, count=self.size)
 
 
 def wanted(arch: str) -> bool:
@@ -115,10 +124,7 @@ class SideRead:
             raise value  # type: ignore[misc]
         if what != "ok":
             return None
-        job = self.jobs[name]
-        flat = np.frombuffer(self.buffers[name], job.dtype,
-                             count=job.frame_stride * max(job.frames, 1))
-        return replace(value, flat=flat)  # type: ignore[type-var]
+        return replace(value, flat=self.jobs[name].flat(self.buffers[name]))  # type: ignore[type-var]
 
     def close(self) -> None:
         """End the child (killed if it still reads) and free the buffers."""
@@ -140,8 +146,7 @@ def _read_all(jobs: Mapping[str, Job], buffers: Mapping[str, mmap.mmap]) -> list
 
     found: list[tuple[str, str, object]] = []
     for name, job in jobs.items():
-        flat = np.frombuffer(buffers[name], job.dtype,
-                             count=job.frame_stride * max(job.frames, 1))
+        flat = job.flat(buffers[name])
         sink = HostSink(flat, job.grid, job.strides, job.frame_stride, max(job.frames, 1))
         try:
             values = fill_volume(name, job.source, sink, job.frames,  # type: ignore[arg-type]

@@ -71,16 +71,6 @@ def import_taichi():
     return ti
 
 
-def taichi_started() -> bool:
-    """Whether Taichi runs in this process already (ours or the caller's `ti.init`)."""
-    import sys
-
-    if _taichi_arch is not None:
-        return True
-    ti = sys.modules.get("taichi")
-    return ti is not None and ti.lang.impl.get_runtime().prog is not None
-
-
 def _adopt_callers_runtime(ti, arch: str) -> str:
     """The caller called `ti.init` before us: use its runtime (initialising again would
     free every field it made), if it runs on the arch asked for. Its settings stay; the

@@ -530,10 +530,7 @@ class GpuDataset:
     def _allocate_volume(self, dtype: np.dtype) -> None:
         """One flat array: frames, then x, y, z (z contiguous), each volume padded, in
         the storage type (and, for frames on demand, the host array of every frame)."""
-        pad = lib.PAD
-        padded_shape = tuple(n + 2 * pad for n in self.grid_shape)
-        self.strides = (padded_shape[1] * padded_shape[2], padded_shape[2], 1)
-        self.frame_stride = int(np.prod(padded_shape))
+        self.strides, self.frame_stride = padded_layout(self.grid_shape)
         total = self.frame_stride * max(self.frames, 1)
         if total > MAX_ELEMENTS:
             raise DataError(f"dataset '{self.name}': error: {total} voxels with padding, more "
@@ -698,6 +695,13 @@ class HostSink(FieldSink):
         shape = tuple(n + 2 * lib.PAD for n in self.grid)
         return self.field[frame * self.frame_stride:(frame + 1) * self.frame_stride].reshape(
             shape)
+
+
+def padded_layout(grid: Sequence[int]) -> tuple[tuple[int, int, int], int]:
+    """A volume's stored layout, each frame padded by `lib.PAD` on every side, z
+    contiguous: the strides of x, y, z and the values of one frame."""
+    nx, ny, nz = (int(n) + 2 * lib.PAD for n in grid)
+    return (ny * nz, nz, 1), nx * ny * nz
 
 
 def taichi_dtype(dtype: np.dtype):
