@@ -21,8 +21,8 @@ that point into the file. Any other exception, a diagnostic of an unknown code (
 "internal"), or a Taichi error on a shader the front end accepted fails the test, which
 prints the reproducing source.
 
-`FUZZ_CASES` (default 2000) cases go through the front end and the code generator,
-`FUZZ_RENDERS` (default 100) of the clean ones are rendered, half here and half in
+`FUZZ_CASES` (default 1000) cases go through the front end and the code generator,
+`FUZZ_RENDERS` (default 60) of the clean ones are rendered, half here and half in
 tests/test_fuzz_renders.py (so the two pytest workers share them); `FUZZ_SEED`
 (default 11) picks another sequence. `make fuzz` runs 100,000 cases and 500 renders.
 """
@@ -50,10 +50,10 @@ from . import test_properties as gen
 from .test_properties import Node
 
 SEED = int(os.environ.get("FUZZ_SEED", "11"))
-CASES = int(os.environ.get("FUZZ_CASES", "2000"))
+CASES = int(os.environ.get("FUZZ_CASES", "1000"))
 #: each render compiles a kernel of its own (0.7 s for `return T` on a 2-core machine, two
-#: or three for the average case): 100, in two halves, near two minutes each
-RENDERS = int(os.environ.get("FUZZ_RENDERS", "100"))
+#: or three for the average case): 60 in `make test`, in two halves of about 15 s each
+RENDERS = int(os.environ.get("FUZZ_RENDERS", "60"))
 #: the test files the renders are shared between (this one and test_fuzz_renders.py)
 RENDER_PARTS = 2
 SHIPPED = {p.name: p.read_text(encoding="utf-8")

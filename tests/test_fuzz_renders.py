@@ -1,4 +1,4 @@
-"""The second half of the fuzz renders of tests/test_fuzz.py (`FUZZ_RENDERS`, 100 by
+"""The second half of the fuzz renders of tests/test_fuzz.py (`FUZZ_RENDERS`, 60 by
 default): in a file of its own, so the two pytest workers share the renders (each
 compiles a kernel of its own)."""
 

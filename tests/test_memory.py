@@ -11,10 +11,15 @@ render after its kernel was compiled (`Shader.warm_up`, left out: a compile cost
 same whatever the data). What is left is what the data cost; 1 MiB is allowed for the
 allocator's rounding (one malloc arena, so the DICOM reads' threads do not add arenas of
 their own). No time is asserted.
+
+`make test` measures one format, a DICOM series stored as int16 (its slices decoded by
+a pool of threads: the read with the most parts); `MEMORY_FORMATS=all` (as `make fuzz`
+runs it) adds `.npy` as float32 and MHA as float16, 30 s more.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -52,8 +57,11 @@ def _write(folder, fmt: str, frames: int, size: int):
     return folder / "ct"
 
 
-@pytest.mark.parametrize("fmt, dtype", [("npy", "float32"), ("mha", "float16"),
-                                        ("dicom", "int16")])
+FORMATS = [("dicom", "int16")] + ([("npy", "float32"), ("mha", "float16")]
+                                  if os.environ.get("MEMORY_FORMATS") == "all" else [])
+
+
+@pytest.mark.parametrize("fmt, dtype", FORMATS)
 def test_load_and_render_peak_is_within_1_2_of_the_stored_size(tmp_path, fmt, dtype):
     if not Path("/proc/self/clear_refs").exists():
         pytest.skip("the peak of a phase needs Linux's /proc/self/clear_refs")
