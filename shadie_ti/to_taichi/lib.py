@@ -262,6 +262,20 @@ def _row(vol: ti.template(), j, w):
     return _dot4(w, _fetch(vol, j), _fetch(vol, j + 1), _fetch(vol, j + 2), _fetch(vol, j + 3))
 
 
+#: False (the default): a cubic query's 4 planes of taps and a linear gradient's 3 axes
+#: are loops in the kernel, not copies made by Taichi's front end: the same arithmetic in
+#: the same order (the same bits), and kernels that compile in less time (docs/compiled.md,
+#: "Loops, not copies"; `python -m benchmarks.query_loops` compares the two). True:
+#: unrolled, as before; read when a kernel compiles.
+UNROLLED = False
+
+
+@ti.func
+def _plane(vol: ti.template(), j, sy: ti.template(), wy, wz):
+    return _dot4(wy, _row(vol, j, wz), _row(vol, j + sy, wz), _row(vol, j + 2 * sy, wz),
+                 _row(vol, j + 3 * sy, wz))
+
+
 @ti.func
 def _cubic(vol: ti.template(), offset, up):
     b = ti.cast(up, ti.i32)
@@ -270,11 +284,28 @@ def _cubic(vol: ti.template(), offset, up):
     sx, sy = ti.static(vol.strides[0]), ti.static(vol.strides[1])
     wx, wy, wz = bspline_weights(f[0]), bspline_weights(f[1]), bspline_weights(f[2])
     planes = vec4(0.0)
-    for a in ti.static(range(4)):
-        j = i + a * sx
-        planes[a] = _dot4(wy, _row(vol, j, wz), _row(vol, j + sy, wz), _row(vol, j + 2 * sy, wz),
-                          _row(vol, j + 3 * sy, wz))
+    if ti.static(not UNROLLED):
+        for a in range(4):
+            planes[a] = _plane(vol, i + a * sx, sy, wy, wz)
+    else:
+        for a in ti.static(range(4)):
+            planes[a] = _plane(vol, i + a * sx, sy, wy, wz)
     return _dot4(wx, planes[0], planes[1], planes[2], planes[3])
+
+
+@ti.func
+def _gradient_plane(vol: ti.template(), j0, sy: ti.template(), wy, wz, dy, dz):
+    rows = vec4(0.0)
+    rows_dz = vec4(0.0)
+    for c in ti.static(range(4)):
+        j = j0 + c * sy
+        v0, v1 = _fetch(vol, j), _fetch(vol, j + 1)
+        v2, v3 = _fetch(vol, j + 2), _fetch(vol, j + 3)
+        rows[c] = _dot4(wz, v0, v1, v2, v3)
+        rows_dz[c] = _dot4(dz, v0, v1, v2, v3)
+    return (_dot4(wy, rows[0], rows[1], rows[2], rows[3]),
+            _dot4(dy, rows[0], rows[1], rows[2], rows[3]),
+            _dot4(wy, rows_dz[0], rows_dz[1], rows_dz[2], rows_dz[3]))
 
 
 @ti.func
@@ -289,18 +320,14 @@ def _cubic_gradient(vol: ti.template(), offset, up):
     value_yz = vec4(0.0)  # per x tap: the value weights over y and z
     slope_y = vec4(0.0)   # d/dy
     slope_z = vec4(0.0)   # d/dz
-    for a in ti.static(range(4)):
-        rows = vec4(0.0)
-        rows_dz = vec4(0.0)
-        for c in ti.static(range(4)):
-            j = i + a * sx + c * sy
-            v0, v1 = _fetch(vol, j), _fetch(vol, j + 1)
-            v2, v3 = _fetch(vol, j + 2), _fetch(vol, j + 3)
-            rows[c] = _dot4(wz, v0, v1, v2, v3)
-            rows_dz[c] = _dot4(dz, v0, v1, v2, v3)
-        value_yz[a] = _dot4(wy, rows[0], rows[1], rows[2], rows[3])
-        slope_y[a] = _dot4(dy, rows[0], rows[1], rows[2], rows[3])
-        slope_z[a] = _dot4(wy, rows_dz[0], rows_dz[1], rows_dz[2], rows_dz[3])
+    if ti.static(not UNROLLED):
+        for a in range(4):
+            value_yz[a], slope_y[a], slope_z[a] = _gradient_plane(vol, i + a * sx, sy, wy, wz,
+                                                                  dy, dz)
+    else:
+        for a in ti.static(range(4)):
+            value_yz[a], slope_y[a], slope_z[a] = _gradient_plane(vol, i + a * sx, sy, wy, wz,
+                                                                  dy, dz)
     return vec3(_dot4(dx, value_yz[0], value_yz[1], value_yz[2], value_yz[3]),
                 _dot4(wx, slope_y[0], slope_y[1], slope_y[2], slope_y[3]),
                 _dot4(wx, slope_z[0], slope_z[1], slope_z[2], slope_z[3]))
@@ -309,10 +336,16 @@ def _cubic_gradient(vol: ti.template(), offset, up):
 @ti.func
 def _linear_gradient(vol: ti.template(), offset, up):
     gu = vec3(0.0)
-    for axis in ti.static(range(3)):
-        e = vec3(0.0)
-        e[axis] = 1.0
-        gu[axis] = 0.5 * (_linear(vol, offset, up + e) - _linear(vol, offset, up - e))
+    if ti.static(not UNROLLED):
+        for axis in range(3):
+            e = vec3(0.0)
+            e[axis] = 1.0
+            gu[axis] = 0.5 * (_linear(vol, offset, up + e) - _linear(vol, offset, up - e))
+    else:
+        for axis in ti.static(range(3)):
+            e = vec3(0.0)
+            e[axis] = 1.0
+            gu[axis] = 0.5 * (_linear(vol, offset, up + e) - _linear(vol, offset, up - e))
     return gu
 
 
