@@ -167,6 +167,51 @@ def main(argv: list[str] | None = None) -> int:
     return check_command(args.files, as_json=args.json, summary=args.summary)
 
 
+def entry() -> None:
+    """The `shadie` command and `python -m shadie_ti`: `main()`, then the process ends.
+
+    Where the command started Taichi and left nothing running (no other thread, no child
+    process of `multiprocessing`), Taichi's program is finalized here, which writes its
+    offline cache, and the process ends at once (`os._exit`) with the streams flushed. The
+    interpreter's own teardown (every module's objects, Taichi's and LLVM's) took 0.25-0.3
+    s at the end of a `shadie render`, freeing memory the system frees anyway
+    (docs/benchmarks.md, "Time to picture"). Otherwise, and for `main()` called from
+    Python, the usual exit."""
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if _taichi_program() is not None and _alone():
+        import os
+
+        try:
+            _taichi_program().finalize()  # Taichi's offline cache is written here
+        except Exception:  # noqa: BLE001 - Taichi's teardown will try again
+            sys.exit(code)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
+def _taichi_program():
+    """Taichi's running program in this process, or None."""
+    taichi = sys.modules.get("taichi")
+    try:
+        return taichi.lang.impl.get_runtime().prog if taichi is not None else None
+    except Exception:  # noqa: BLE001 - a Taichi we cannot ask: the usual exit
+        return None
+
+
+def _alone() -> bool:
+    """No other thread runs and no child process of `multiprocessing` is alive."""
+    import threading
+
+    if threading.active_count() != 1:
+        return False
+    children = sys.modules.get("multiprocessing")
+    return children is None or not children.active_children()
+
+
 def _size(text: str) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in text.lower().split("x"))

@@ -85,3 +85,51 @@ def test_sample_data_small(tmp_path):
     names = sorted(p.name for p in (tmp_path / "d").iterdir())
     assert names == ["head_ct", "tf", "thorax_4dct.mha", "thorax_ct", "thorax_dose.dcm",
                      "thorax_dose4d.mha", "thorax_export", "thorax_itv.nii.gz"]
+
+
+def test_the_command_ends_at_once_and_keeps_taichis_cache(shader, tmp_path):
+    """`python -m shadie_ti render` ends without the interpreter's teardown once the
+    picture is written (`cli.entry`): Taichi's program is finalized first, so its offline
+    cache holds the kernel, and the exit code and the warnings on stderr come through.
+    The shader returns infinity where the cube is, so a warning is printed; an output
+    that cannot be written is an error found after the render, exit code 1."""
+    nan = tmp_path / "nan.py"
+    nan.write_text(shader.read_text().replace("return m * gain", "return m / (1 - m)"),
+                   encoding="utf-8")
+    env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(tmp_path / "ticache"),
+               SHADIE_CACHE_DIR=str(tmp_path / "cache"))
+    out = tmp_path / "out.exr"
+    done = subprocess.run([sys.executable, "-m", "shadie_ti", "render", str(nan), "-o",
+                           str(out), "--size", "12x10"], env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "pixels are not finite" in done.stderr
+    assert read_exr(out).shape == (10, 12, 4)
+    cached = [p for p in (tmp_path / "ticache").rglob("*") if p.is_file()]
+    assert cached and sum(p.stat().st_size for p in cached) > 10_000, cached
+    failed = subprocess.run([sys.executable, "-m", "shadie_ti", "render", str(nan), "-o",
+                             str(nan / "out.png"), "--size", "12x10"],  # under a file
+                            env=env, capture_output=True, text=True, timeout=120)
+    assert failed.returncode == 1, failed.stderr
+    assert "pixels are not finite" in failed.stderr
+    assert failed.stderr.splitlines()[-1] == (f"shadie render: error: cannot write {nan}/out.png "
+                                              f"({nan} is a file, not a folder)")
+
+
+@pytest.mark.parametrize("where", ["under-a-file", "a-folder", "read-only"])
+def test_an_output_that_cannot_be_written_is_one_line(shader, tmp_path, capsys, where):
+    target = {"under-a-file": shader / "out.png", "a-folder": tmp_path / "f.png",
+              "read-only": tmp_path / "ro" / "out.png"}[where]
+    if where == "a-folder":
+        target.mkdir()
+    if where == "read-only":
+        target.parent.mkdir()
+        target.parent.chmod(0o500)
+        if os.access(target.parent, os.W_OK):
+            pytest.skip("this process writes anywhere (root)")
+    assert main(["render", str(shader), "-o", str(target), "--size", "4x4"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"shadie render: error: cannot write {target} (") and \
+        err.count("\n") == 1 and "Traceback" not in err, err
+    folder = target.parent if target.parent.is_dir() else tmp_path
+    assert [p.name for p in folder.iterdir() if p.name.startswith(".")] == []  # no temporary
