@@ -8,7 +8,7 @@ message that names no file; the API raises them as they are.
 | `DataError` | a data file or folder that cannot be used (`volumes4d`) | 1 |
 | `RunError` | a shader that fails while it runs, no window, a cluster that fails | 1 |
 | `OutputError` | an output that cannot be made as asked (movies) | 1, or 2 for options |
-| `WriteError` (an `OutputError`, and an `OSError`) | an output file that cannot be written (atomic.py) | 1 |
+| `WriteError` (an `OutputError`, an `OSError`) | an output file not writable (atomic.py) | 1 |
 | `UsageError` | a value the shader or command cannot take (a parameter, a camera) | 2 |
 
 Ctrl-C is 130, SIGTERM 143, an interrupted movie 128 + the signal (cli.py). Imports
