@@ -3,6 +3,7 @@
 one process.
 
     python -m benchmarks.query_loops [--shaders mip tf ...] [--rounds 8] [--size 512]
+                                     [--quick]
 
 Taichi's front end copies the body of a `ti.static` loop once per turn, and each copy
 inlines the functions it calls by transforming their source again: a cubic query's 64
@@ -14,6 +15,9 @@ process's first compile pays for more than its kernel); each compile's time is i
 first launch (`Shader.warm_up`). Then frames of both at `--size` squared (yaw 30, T
 0.3), in turn, and the ratio loops / unrolled taken round by round. The pictures are
 compared bit for bit. Writes benchmarks/results/query_loops.md.
+
+`--quick`: the same, a quick kernel (`load(..., quick=True)`: a 4D query's two frames in
+a loop as well) against the default; writes benchmarks/results/query_loops_quick.md.
 """
 
 from __future__ import annotations
@@ -37,6 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     from shadie_ti.runtime import init_taichi
     from shadie_ti.to_taichi import lib
 
+    quick = "--quick" in (argv if argv is not None else sys.argv[1:])
+    argv = [a for a in (argv if argv is not None else sys.argv[1:]) if a != "--quick"]
     args = shader_arguments(__doc__.splitlines()[0], argv, rounds=8)
     ti.init(arch=ti.cpu, offline_cache=False, fast_math=False, log_level=ti.WARN,
             advanced_optimization=False)  # as init_taichi starts it, less the offline cache
@@ -50,9 +56,10 @@ def main(argv: list[str] | None = None) -> int:
         path = ROOT / "shaders" / f"{stem}.py"
         shaders, compiles = {}, {}
         for loops in ((True, False) if number % 2 == 0 else (False, True)):
-            lib.UNROLLED = not loops  # read when the kernel is compiled (its first launch)
+            lib.UNROLLED = not loops and not quick  # read when the kernel compiles
             try:
-                shader = shadie_ti.load(path, datasets=shipped_datasets(path, args.data))
+                shader = shadie_ti.load(path, datasets=shipped_datasets(path, args.data),
+                                        quick=quick and loops)
                 start = time.perf_counter()
                 shader.warm_up()
                 compiles[loops] = time.perf_counter() - start
@@ -77,20 +84,23 @@ def main(argv: list[str] | None = None) -> int:
         print(rows[-1], flush=True)
         for shader in shaders.values():
             shader.close()
+    a, b = ("quick", "default") if quick else ("loops", "unrolled")
     text = "\n".join([
+        "# A quick kernel (a 4D query's frames in a loop) / the default" if quick else
         "# A query's taps: in loops (the default) / copied by Taichi's front end",
         "",
-        f"`python -m benchmarks.query_loops --rounds {args.rounds} --size {args.size}` on "
-        "this machine's CPU; written by benchmarks/query_loops.py. Seconds; frame times at "
-        f"{args.size}x{args.size} are medians of {args.rounds} rounds, the ratio loops / "
-        "unrolled taken round by round. A shader without cubic queries or linear gradients "
-        "has the same kernel both ways (its second compile is Taichi's own cache).",
+        f"`python -m benchmarks.query_loops --rounds {args.rounds} --size {args.size}"
+        f"{' --quick' if quick else ''}` on this machine's CPU; written by "
+        f"benchmarks/query_loops.py. Seconds; frame times at {args.size}x{args.size} are "
+        f"medians of {args.rounds} rounds, the ratio {a} / {b} taken round by round. A "
+        "shader without the queries concerned has the same kernel both ways (its second "
+        "compile is Taichi's own cache).",
         "",
-        "| shader | compile, loops / unrolled | frame, loops / unrolled | "
-        "frame loops / unrolled, by round | pictures |",
+        f"| shader | compile, {a} / {b} | frame, {a} / {b} | frame {a} / {b}, by round | "
+        "pictures |",
         "| --- | --- | --- | --- | --- |",
         *rows, ""])
-    write_result("query_loops.md", text)
+    write_result("query_loops_quick.md" if quick else "query_loops.md", text)
     return 0
 
 

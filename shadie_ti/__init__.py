@@ -14,23 +14,23 @@ __all__ = ["__version__", "compile_source", "load", "volume"]
 
 
 def load(path, arch="cpu", datasets=None, skip=True, count_samples=False, max_memory=None,
-         reuse=None):
+         reuse=None, quick=False):
     """Compile the shader at `path` and bind its datasets; see `shadie_ti.runtime.load`."""
     from .runtime import load as _load
 
     return _load(path, arch=arch, datasets=datasets, skip=skip, count_samples=count_samples,
-                 max_memory=max_memory, reuse=reuse)
+                 max_memory=max_memory, reuse=reuse, quick=quick)
 
 
 def compile_source(text, name="shader.py", arch="cpu", datasets=None, skip=True,
-                   count_samples=False, folder=None, max_memory=None):
+                   count_samples=False, folder=None, max_memory=None, quick=False):
     """A shader from its text, named `name` in diagnostics, relative dataset paths from
     `folder` (default: the current folder); see `shadie_ti.runtime.compile_source`."""
     from .runtime import compile_source as _compile_source
 
     return _compile_source(text, name=name, arch=arch, datasets=datasets, skip=skip,
                            count_samples=count_samples, folder=folder,
-                           max_memory=max_memory)
+                           max_memory=max_memory, quick=quick)
 
 
 def volume(array, spacing=None, origin=None, affine=None):

@@ -39,9 +39,10 @@ class Binding:
 
     def __init__(self, path: Path, table: ModuleTable, datasets: dict[str, Dataset],
                  scene: Scene, arch: str, max_memory: int | None, float_slots: int,
-                 int_slots: int, later: Sequence[str] = ()):
+                 int_slots: int, later: Sequence[str] = (), quick: bool = False):
         """`later`: the volumes whose values `arrive` puts in (read aside while the kernel
-        compiles, `side_read`); the others are uploaded here."""
+        compiles, `side_read`); the others are uploaded here. `quick`: the kernel that
+        takes them reads a 4D dataset's frames in a loop (`load(..., quick=True)`)."""
         from .to_taichi.fields import Context, DeviceArrays
 
         self.path = path
@@ -88,7 +89,7 @@ class Binding:
         wanted = sum(len(slots) for slots in table.frames_known.values())
         try:
             self.context = Context(gpu, float_slots, int_slots, self._arrays, table.datasets,
-                                   wanted)
+                                   wanted, quick)
         except ValueError as err:
             for made in gpu.values():
                 made.release()

@@ -402,8 +402,9 @@ def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
             _report_not_finite(rgba, args.output)
             Frame(rgba).save(args.output)
             return 0
+        # one picture: a kernel that compiles sooner (quick: a 4D query's frames in a loop)
         shader = load(args.file, arch=args.arch, datasets=dict(args.data), skip=not args.no_skip,
-                      max_memory=args.max_memory)
+                      max_memory=args.max_memory, quick=True)
         _print_warnings(shader.warnings, args.file)
         if args.tiles:
             import numpy as np

@@ -60,7 +60,7 @@ class Shader:
     def __init__(self, path: Path, module, table: ModuleTable, datasets: dict[str, Dataset],
                  scene: Scene, arch: str, warnings: list | None = None,
                  counts_samples: bool = False, max_memory: int | None = None,
-                 later: Sequence[str] = ()):
+                 later: Sequence[str] = (), quick: bool = False):
         self.path = path
         #: what messages and `_repr_html_` call the shader: its path, or the `name` given to
         #: `compile_source`
@@ -83,7 +83,9 @@ class Shader:
         ints = sum(1 for p in self.params.values() if p.field == "_i")
         #: the data on the device (binding.py): datasets, scene, uniforms, frames on demand
         self.binding = Binding(path, table, datasets, scene, arch, max_memory, floats, ints,
-                               later)
+                               later, quick)
+        #: its kernel was compiled for a short life (`load(..., quick=True)`)
+        self.quick = quick
         self._compiler_warnings = list(warnings or [])
         self.warnings = [*self._compiler_warnings, *self.binding.warnings]
         #: each transfer function (`tf_param`) as declared, or as `load` was given it: what
@@ -385,7 +387,7 @@ class _Image:
 def load(path: str | Path, arch: str = "cpu",
          datasets: Given | None = None, skip: bool = True,
          count_samples: bool = False, max_memory: int | str | None = None,
-         reuse: Reuse | None = None) -> Shader:
+         reuse: Reuse | None = None, quick: bool = False) -> Shader:
     """Compile the shader at `path` (or import a `*.ti.py` module) and bind its data.
 
     `datasets` maps declared dataset names to what replaces the declared path: a path
@@ -406,6 +408,11 @@ def load(path: str | Path, arch: str = "cpu",
     it again: the viewer's reload passes the datasets whose files have not changed. Raises
     `CompileError` (diagnostics), `DataError` or `ShaderRuntimeError`; a dataset value of
     no accepted type is a `ValueError`.
+    `quick=True` compiles a kernel for one picture or a few: a 4D query reads its two
+    frames in a loop, not in two copies of the query's code, so a shader of 4D queries
+    compiles in up to half the time and renders the same bits, its frames up to about a
+    tenth slower (docs/compiled.md, "Loops, not copies"). `shadie render` and the viewer's
+    first kernel use it.
     """
     from .to_taichi.loader import cached_module
 
@@ -424,13 +431,13 @@ def load(path: str | Path, arch: str = "cpu",
         assert compiled.generated is not None
         module_file = cached_module(compiled.generated, path.stem)
     return _bind(path, module_file, warnings, arch, datasets, path.parent, count_samples,
-                 max_memory=max_memory, reuse=reuse)
+                 max_memory=max_memory, reuse=reuse, quick=quick)
 
 
 def compile_source(text: str, name: str = "shader.py", arch: str = "cpu",
                    datasets: Mapping[str, object] | None = None, skip: bool = True,
                    count_samples: bool = False, folder: str | Path | None = None,
-                   max_memory: int | str | None = None) -> Shader:
+                   max_memory: int | str | None = None, quick: bool = False) -> Shader:
     """A shader from its text, as `load` makes one from a file (the same keywords).
 
     Diagnostics name `name` as the file (`name:LINE:COL: error[...]`). Relative dataset
@@ -450,7 +457,8 @@ def compile_source(text: str, name: str = "shader.py", arch: str = "cpu",
     module_file = cached_module(compiled.generated, Path(name).stem)
     base = Path(folder).resolve() if folder is not None else Path.cwd()
     shader = _bind(_source_file(text, name), module_file, compiled.warnings, arch, datasets,
-                   base, count_samples, record_paths=True, max_memory=max_memory)
+                   base, count_samples, record_paths=True, max_memory=max_memory,
+                   quick=quick)
     shader.name = name
     return shader
 
@@ -472,7 +480,7 @@ def _source_file(text: str, name: str) -> Path:
 def _bind(path: Path, module_file: Path, warnings: list, arch: str,
           datasets: Given | None, folder: Path, count_samples: bool,
           record_paths: bool = False, max_memory: int | str | None = None,
-          reuse: Reuse | None = None) -> Shader:
+          reuse: Reuse | None = None, quick: bool = False) -> Shader:
     """Import the generated module, check its table, read and place its datasets
     (declared paths relative to `folder`), build the Shader. `record_paths`: list every
     dataset file read in `data_paths`, not only the overridden ones (a shader without a
@@ -505,7 +513,8 @@ def _bind(path: Path, module_file: Path, warnings: list, arch: str,
     with side_read.SideRead(jobs) if side_read.worth_it(jobs) else nullcontext() as side:
         got_arch = init_taichi(arch)
         shader = Shader(path, module, table, loaded, scene, got_arch, warnings, count_samples,
-                        budget, later=tuple(side.jobs) if side is not None else ())
+                        budget, later=tuple(side.jobs) if side is not None else (),
+                        quick=quick)
         if side is not None:
             try:
                 shader.warm_up()

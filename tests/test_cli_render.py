@@ -87,6 +87,17 @@ def test_sample_data_small(tmp_path):
                      "thorax_dose4d.mha", "thorax_export", "thorax_itv.nii.gz"]
 
 
+def test_render_loads_a_quick_kernel(shader, tmp_path, monkeypatch):
+    """One picture: `shadie render` asks for the kernel that compiles soonest."""
+    from shadie_ti import runtime
+
+    asked = []
+    real = runtime.load
+    monkeypatch.setattr(runtime, "load", lambda *a, **k: asked.append(k) or real(*a, **k))
+    assert main(["render", str(shader), "-o", str(tmp_path / "q.png"), "--size", "6x5"]) == 0
+    assert [k["quick"] for k in asked] == [True]
+
+
 def test_the_command_ends_at_once_and_keeps_taichis_cache(shader, tmp_path):
     """`python -m shadie_ti render` ends without the interpreter's teardown once the
     picture is written (`cli.entry`): Taichi's program is finalized first, so its offline

@@ -235,18 +235,27 @@ def test_a_render_process_that_dies_is_replaced(viewer):
     np.testing.assert_array_equal(settle(viewer).image, local_render(viewer))
 
 
+#: SHADER on a 4D volume, its frame blended by T: a first kernel without skipping and
+#: quick (its two frames in a loop), a full one after
+SHADER_4D = SHADER.replace("data3d('vol.npy')", "data4d('vol.npy')").replace(
+    "linear_query_3d(vol, (1 - t) * S + t * E)", "linear_query_4d(vol, (1 - t) * S + t * E, "
+    "0.6 + T)")
+
+
 def test_the_first_picture_is_from_a_kernel_without_skipping_then_the_same_with_it(
         tmp_path):
-    """The first shader compiles without empty-space skipping (sooner); once its first
-    picture shows, the same shader with skipping loads in a render process and takes
-    over: the same pictures, bit for bit, which are this file's in this process."""
+    """The first shader compiles without empty-space skipping and quick (sooner); once
+    its first picture shows, the same shader with skipping, in full, loads in a render
+    process and takes over: the same pictures, bit for bit, which are this file's in this
+    process. The volume is 4D, so the frames of the first kernel's query are a loop."""
     rng = np.random.default_rng(5)
-    np.save(tmp_path / "vol.npy", rng.random((18, 16, 14)).astype(np.float32))
-    write(tmp_path, 0.5)
+    np.save(tmp_path / "vol.npy", rng.random((3, 18, 16, 14)).astype(np.float32))
+    (tmp_path / "view.py").write_text(SHADER_4D.format(gain=0.5))
     v = Viewer(tmp_path / "view.py", size=SIZE, workers=True, log=lambda line: None)
     try:
         first = v.shader
         assert not isinstance(first, RemoteShader) and first.table.skipping == ()
+        assert first.quick and first.context.datasets["vol"].frames_in_loop
         said = []
         shown = step(v)
         assert v.pool.loading is not None  # the first picture started the other load
@@ -259,7 +268,7 @@ def test_the_first_picture_is_from_a_kernel_without_skipping_then_the_same_with_
             said.append(" ".join(v.status(None)))
             step(v)
             time.sleep(0.01)
-        assert any("compiling with empty-space skipping" in line for line in said)
+        assert any("compiling the full kernel" in line for line in said)
         assert first.binding.closed and v.error is None and v.shader.table.skipping
         assert v.camera == camera
         np.testing.assert_array_equal(settle(v).image, before)
@@ -267,7 +276,7 @@ def test_the_first_picture_is_from_a_kernel_without_skipping_then_the_same_with_
         np.testing.assert_array_equal(settle(v).image, local_render(v))
         # a save now loads in the spare, as it would have
         old = v.shader
-        write(tmp_path, 1.5)
+        (tmp_path / "view.py").write_text(SHADER_4D.format(gain=1.5))
         wait_for(v, lambda: v.shader is not old, drag=False)
         np.testing.assert_array_equal(settle(v).image, local_render(v))
     finally:
@@ -289,6 +298,23 @@ def test_a_shader_that_skips_nothing_is_not_loaded_twice(tmp_path):
         np.testing.assert_array_equal(settle(v).image, local_render(v))
     finally:
         v.close()
+
+
+def test_a_shader_of_4d_data_shows_a_quick_kernel_first():
+    """`_swaps`, from the module table: a kernel to show first exists where the shader
+    skips empty space, or reads a 4D dataset (a quick kernel, its frames in a loop), and
+    not for a 3D shader without a march loop."""
+    from shadie_ti.pipeline import compile as front_end
+    from shadie_ti.ui.viewer import _swaps
+
+    def table(source: str):
+        return front_end("view.py", source=source, stop_after="emit").table
+
+    no_loop = "vol = data{n}d('vol.npy')\nreturn float3(linear_query_{n}d(vol, S{t}))\n"
+    assert not _swaps(table(no_loop.format(n=3, t="")))
+    assert _swaps(table(no_loop.format(n=4, t=", T")))
+    assert _swaps(table(SHADER.format(gain=1)))
+    assert _swaps(table(SHADER_4D.format(gain=1)))
 
 
 def test_closing_the_viewer_ends_its_processes(tmp_path):

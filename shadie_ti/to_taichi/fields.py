@@ -360,6 +360,10 @@ class GpuDataset:
     kernel taking it may compile while they are read (`side_read`), and `arrive` puts
     them in, before any render."""
 
+    #: what a kernel reads of it directly (the library's own kernels) compiles its 4D
+    #: queries unrolled (`DatasetView.frames_in_loop` for a shader's)
+    frames_in_loop = False
+
     def __init__(self, name: str, dataset: Dataset, options: Options,
                  to_voxel: np.ndarray | None, tables: tuple[str, ...] = (), slots: int = 0,
                  later: bool = False):
@@ -741,10 +745,13 @@ class DatasetView:
     arrays by position (`Context.arrays`), and the facts they compiled in are the same
     (`GpuDataset.compiled_facts`)."""
 
-    __slots__ = ("target",)
+    __slots__ = ("target", "frames_in_loop")
 
-    def __init__(self, target: GpuDataset):
+    def __init__(self, target: GpuDataset, frames_in_loop: bool = False):
         self.target = target
+        #: a 4D query reads its two frames in a loop (`load(..., quick=True)`), read when
+        #: the kernel compiles (to_taichi/lib.py, `_blend`)
+        self.frames_in_loop = frames_in_loop
 
     def __getattr__(self, name: str):
         return getattr(self.target, name)
@@ -756,9 +763,10 @@ class Context:
 
     def __init__(self, datasets: dict[str, GpuDataset], float_slots: int, int_slots: int,
                  fields: DeviceArrays, declarations: Sequence[DatasetEntry] = (),
-                 wanted_count: int = 0):
-        #: the datasets by name, each through this shader's `DatasetView`
-        self.datasets: dict[str, DatasetView] = {name: DatasetView(data)
+                 wanted_count: int = 0, quick: bool = False):
+        #: the datasets by name, each through this shader's `DatasetView` (`quick`: its
+        #: kernel reads a 4D dataset's two frames in a loop, `load(..., quick=True)`)
+        self.datasets: dict[str, DatasetView] = {name: DatasetView(data, quick)
                                                  for name, data in datasets.items()}
         self.uniforms = fields.scalar(ti.f32, max(float_slots, 1))
         self.int_uniforms = fields.scalar(ti.i32, max(int_slots, 1))

@@ -423,10 +423,43 @@ def _frame_offset(vol: ti.template(), f):
 
 
 @ti.func
+def _zero(gradient: ti.template()):
+    """0.0, or vec3(0.0) for a gradient."""
+    if ti.static(gradient):
+        return vec3(0.0)
+    else:
+        return 0.0
+
+
+@ti.func
+def _one_frame(vol: ti.template(), up, f, method: ti.template(), gradient: ti.template()):
+    """The sample (or voxel gradient) of frame `f` at `up`."""
+    if ti.static(gradient):
+        return _gradient(vol, _frame_offset(vol, f), up, method)
+    else:
+        return _sample(vol, _frame_offset(vol, f), up, method)
+
+
+@ti.func
 def _blend(vol: ti.template(), up, pair, method: ti.template(), gradient: ti.template()):
     """The sample (or voxel gradient) at `up`, blended between the frames of `pair`; the
-    second frame is read only when its weight is not zero."""
-    if ti.static(gradient):
+    second frame is read only when its weight is not zero. A quick kernel's view
+    (`DatasetView.frames_in_loop`) reads the frames in a loop: one copy of the query's
+    code, the same arithmetic in the same order."""
+    if ti.static(vol.frames > 0 and vol.frames_in_loop):
+        first = _zero(gradient)
+        second = _zero(gradient)
+        for k in range(1 if pair[2] == 0.0 else 2):
+            got = _one_frame(vol, up, pair[k], method, gradient)
+            if k == 0:
+                first = got
+            else:
+                second = got
+        value = first
+        if pair[2] != 0.0:
+            value = (1.0 - pair[2]) * first + pair[2] * second
+        return value
+    elif ti.static(gradient):
         value = _gradient(vol, _frame_offset(vol, pair[0]), up, method)
         if ti.static(vol.frames > 0):
             if pair[2] != 0.0:

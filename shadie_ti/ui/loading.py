@@ -16,14 +16,16 @@ DataCache = dict[tuple, tuple[tuple, object]]
 
 
 def load_reusing(path: Path, cache: DataCache, *, arch: str, datasets: dict[str, str],
-                 max_memory: int | None, warm: bool = True, skip: bool = True):
+                 max_memory: int | None, warm: bool = True, skip: bool = True,
+                 quick: bool = False):
     """Compile and load the shader at `path`, reusing the datasets of `cache` whose files
     have not changed (and, while the shader they came from is alive, their arrays on the
     device: nothing is uploaded again), and with `warm` make its kernel ready
     (`Shader.warm_up`: a Taichi error shows here, not later). The loader names each file
     as it reads the declarations (`load(reuse=...)`): the front end runs once. `cache`
     keeps what this load read, and only that. `skip=False`: without empty-space skipping
-    (`shadie_ti.load`), a kernel that compiles sooner."""
+    (`shadie_ti.load`), and `quick=True`: a 4D query's frames in a loop, kernels that
+    compile sooner (the viewer's first, swapped for the full one)."""
     import shadie_ti
 
     seen: dict[str, tuple[tuple, tuple]] = {}
@@ -35,7 +37,7 @@ def load_reusing(path: Path, cache: DataCache, *, arch: str, datasets: dict[str,
         return cached[1] if cached is not None and cached[0] == seen[decl.name][1] else None
 
     shader = shadie_ti.load(path, arch=arch, datasets=dict(datasets), max_memory=max_memory,
-                            reuse=reuse, skip=skip)
+                            reuse=reuse, skip=skip, quick=quick)
     kept = {key: (sig, shader.datasets[name]) for name, (key, sig) in seen.items()}
     cache.clear()
     cache.update(kept)

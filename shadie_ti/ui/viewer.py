@@ -69,6 +69,14 @@ class Input:
 SLOW_COMPILE = 2.0
 
 
+def _swaps(table) -> bool:
+    """Whether a shader (its module table) has a kernel that compiles sooner than its
+    full one, to show first: one without empty-space skipping where it skips, a quick one
+    where it reads a 4D dataset (`load(..., skip=False, quick=True)`)."""
+    return table is not None and (bool(table.skipping) or any(
+        d.kind == "data4d" for d in table.datasets))
+
+
 def _message(err: Exception) -> str:
     if isinstance(err, CompileError):
         return "\n".join(d.header for d in err.diagnostics if d.severity == "error")
@@ -91,10 +99,12 @@ class Viewer:
         #: the editor's histogram, kept per device array and range
         self._counts = Counts()
         #: with render processes, the first shader is loaded here without empty-space
-        #: skipping (its kernel compiles sooner: the first picture comes sooner), and once
-        #: that picture shows, the same shader with skipping is loaded in a render process
+        #: skipping and quick (a 4D query's frames in a loop: `shadie_ti.load`), a kernel
+        #: that compiles sooner, so the first picture comes sooner; once that picture
+        #: shows, the same shader with skipping, in full, is loaded in a render process
         #: and swapped in (the same image; docs/viewer.md): True until that load starts.
-        #: A shader whose kernel skips nothing is the same kernel either way: no swap
+        #: A shader that neither skips nor reads 4D data is the same kernel either way
+        #: (`_swaps`): no swap
         self._unskipped = workers and self._skips()
         #: the shader shown came from a save, without skipping: its upgrade waits until
         #: its picture is done (so the upgrade's compile does not slow the refinement)
@@ -107,7 +117,7 @@ class Viewer:
         #: (None: none yet)
         self._skip_compile: float | None = None
         # the first load's errors go to the caller
-        self.shader = self._load(skip=not self._unskipped)
+        self.shader = self._load(skip=not self._unskipped, quick=self._unskipped)
         #: render processes (workers.py): a save compiles the new shader in one while the
         #: shader shown renders; None: everything in this process
         self.pool = Pool(arch, self.overrides, max_memory) if workers else None
@@ -146,22 +156,22 @@ class Viewer:
 
     # ------------------------------------------------------------------ loading
 
-    def _load(self, skip: bool = True):
+    def _load(self, skip: bool = True, quick: bool = False):
         """A load in this process (`loading.load_reusing`): the first, or every one without
         render processes."""
         return load_reusing(self.path, self.cache, arch=self.arch, datasets=self.overrides,
-                            max_memory=self.max_memory, skip=skip)
+                            max_memory=self.max_memory, skip=skip, quick=quick)
 
     def _skips(self) -> bool:
-        """Whether the shader's kernel skips empty space anywhere (its generated module,
-        without Taichi: 20-70 ms for the shipped shaders)."""
+        """Whether a kernel of the shader that compiles sooner exists (`_swaps`; its
+        generated module, without Taichi: 20-70 ms for the shipped shaders)."""
         from ..pipeline import compile as front_end
 
         try:
             table = front_end(self.path, stop_after="emit").table
         except Exception:  # noqa: BLE001 - the load that follows says what is wrong
             return False
-        return table is not None and bool(table.skipping)
+        return _swaps(table)
 
     def _start_save(self, skips: bool | None = None) -> None:
         """Load the saved file in the spare. Where its kernel skips and the last kernel
@@ -173,7 +183,8 @@ class Viewer:
         skips = self._skips() if skips is None else skips
         slow = self._skip_compile is None or self._skip_compile >= SLOW_COMPILE
         first_unskipped = skips and slow
-        self.pool.start(self.path, self.shader, skip=not first_unskipped)
+        self.pool.start(self.path, self.shader, skip=not first_unskipped,
+                        quick=first_unskipped)
         self._saved_unskipped = first_unskipped
 
     def _editor(self, counted: bool = True) -> TransferEditor | None:
@@ -279,7 +290,7 @@ class Viewer:
         if busy:
             self._then = "again"
         else:
-            self._start_save(table is not None and bool(table.skipping))
+            self._start_save(_swaps(table))
 
     def _poll_load(self) -> None:
         if self.pool is None or (got := self.pool.finished()) is None:
@@ -585,7 +596,7 @@ class Viewer:
             took = f"{1000 * shown.rendered:.0f} ms" if shown.rendered else "idle"
             lines.append(f"{state[shown.state]}, {took}, {self.fps:.0f} fps")
         if self.pool is not None and self.pool.loading is not None:
-            lines.append("compiling with empty-space skipping..." if self._upgrading
+            lines.append("compiling the full kernel..." if self._upgrading
                          else "compiling the saved shader...")  # in a render process
         if self.shader.uses_time:
             lines.append(f"T = {self.time:.2f} s, {'playing' if self.playing else 'paused'}"

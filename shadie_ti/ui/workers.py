@@ -221,14 +221,14 @@ class Pool:
         self._spare(shown).send("prewarm", str(path), self.datasets, self.max_memory,
                                 reply=False)
 
-    def start(self, path: Path, shown, skip: bool = True) -> None:
+    def start(self, path: Path, shown, skip: bool = True, quick: bool = False) -> None:
         """Load the shader at `path` in a process that does not render `shown` (`skip`:
-        with empty-space skipping)."""
+        with empty-space skipping; `quick`: a kernel for a short life, `shadie_ti.load`)."""
         for _ in range(2):  # a spare that died since its last request: another one
             worker = self._spare(shown)
             try:
                 self.loading = (worker, worker.send("load", str(path), self.datasets,
-                                                    self.max_memory, skip))
+                                                    self.max_memory, skip, quick))
                 return
             except WorkerDied:
                 self.forget(worker)
@@ -304,19 +304,19 @@ class Server:
         self.counts = Counts()
 
     def _load(self, path: str, datasets: dict, max_memory: int | None, warm: bool,
-              skip: bool = True):
+              skip: bool = True, quick: bool = False):
         from .loading import load_reusing
 
         shader = load_reusing(Path(path), self.cache, arch=self.arch, datasets=datasets,
-                              max_memory=max_memory, warm=warm, skip=skip)
+                              max_memory=max_memory, warm=warm, skip=skip, quick=quick)
         self.close()  # after the load: the new shader shares the old one's arrays
         self.shader = shader
         return shader
 
     def load(self, path: str, datasets: dict, max_memory: int | None,
-             skip: bool = True) -> dict:
+             skip: bool = True, quick: bool = False) -> dict:
         began = time.perf_counter()
-        shader = self._load(path, datasets, max_memory, True, skip)
+        shader = self._load(path, datasets, max_memory, True, skip, quick)
         return describe(shader, time.perf_counter() - began)
 
     def prewarm(self, path: str, datasets: dict, max_memory: int | None) -> None:
