@@ -15,6 +15,11 @@ from .ast_types.nodes import Module
 from .pipeline import ShaderFileError, compile
 from .version import __version__
 
+#: `shadie render` loads a quick kernel (`load(..., quick=True)`) for a picture of at most
+#: this many pixels: its compile saves about 0.5 s for a shader of 4D cubic queries, and
+#: its frame costs 12-15 % more, which at 512x512 is 0.1-0.25 s here (docs/compiled.md)
+QUICK_PIXELS = 512 * 512
+
 COMMANDS = ("check", "render", "view", "movie", "gallery", "compile", "sample-data", "info")
 
 
@@ -402,9 +407,10 @@ def render_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
             _report_not_finite(rgba, args.output)
             Frame(rgba).save(args.output)
             return 0
-        # one picture: a kernel that compiles sooner (quick: a 4D query's frames in a loop)
+        # one picture up to 512x512: the kernel that compiles sooner (quick: a 4D query's
+        # frames in a loop, 0.5 s less compile, a frame 12-15 % slower: docs/compiled.md)
         shader = load(args.file, arch=args.arch, datasets=dict(args.data), skip=not args.no_skip,
-                      max_memory=args.max_memory, quick=True)
+                      max_memory=args.max_memory, quick=width * height <= QUICK_PIXELS)
         _print_warnings(shader.warnings, args.file)
         if args.tiles:
             import numpy as np

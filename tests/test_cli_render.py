@@ -87,15 +87,18 @@ def test_sample_data_small(tmp_path):
                      "thorax_dose4d.mha", "thorax_export", "thorax_itv.nii.gz"]
 
 
-def test_render_loads_a_quick_kernel(shader, tmp_path, monkeypatch):
-    """One picture: `shadie render` asks for the kernel that compiles soonest."""
-    from shadie_ti import runtime
+def test_render_loads_a_quick_kernel_for_a_small_picture(shader, tmp_path, monkeypatch):
+    """One picture up to 512x512: `shadie render` asks for the kernel that compiles
+    soonest; a larger one, whose frame costs more than that saves, for the full one."""
+    from shadie_ti import cli, runtime
 
     asked = []
     real = runtime.load
     monkeypatch.setattr(runtime, "load", lambda *a, **k: asked.append(k) or real(*a, **k))
-    assert main(["render", str(shader), "-o", str(tmp_path / "q.png"), "--size", "6x5"]) == 0
-    assert [k["quick"] for k in asked] == [True]
+    monkeypatch.setattr(cli, "QUICK_PIXELS", 30)
+    for size in ("6x5", "7x5"):
+        assert main(["render", str(shader), "-o", str(tmp_path / "q.png"), "--size", size]) == 0
+    assert [k["quick"] for k in asked] == [True, False]
 
 
 def test_the_command_ends_at_once_and_keeps_taichis_cache(shader, tmp_path):
