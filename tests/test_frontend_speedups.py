@@ -43,7 +43,8 @@ def test_the_tree_and_source_are_taichis():
 def test_the_position_of_every_node_is_taichis():
     original = fs.ORIGINALS["get_pos_info"]
     checked = 0
-    for function in (lib.chunk_range, lib._cubic_gradient, lib.iv_div, lib.frame_pair):
+    for function in (lib.chunk_range, lib._cubic_gradient, lib._gradient_plane, lib.iv_div,
+                     lib.frame_pair):
         (tree, ctx), _ = _contexts(function)
         nodes = [n for n in ast.walk(tree) if isinstance(n, (ast.stmt, ast.expr))]
         for node in nodes + nodes:  # the second time, the texts remembered
