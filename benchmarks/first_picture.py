@@ -1,7 +1,8 @@
 """Cold start to the viewer's first picture, per shipped shader: the viewer as `shadie
-view` runs it (render processes: its first kernel without empty-space skipping, the
-kernel with skipping swapped in later) against `shadie view --one-process` (its first
-kernel with skipping), each a fresh process with empty caches, in turn, round by round.
+view` runs it (render processes: its first kernel without empty-space skipping and quick,
+`load(..., skip=False, quick=True)`, the full kernel swapped in later) against `shadie
+view --one-process` (its first kernel the full one), each a fresh process with empty
+caches, in turn, round by round.
 
     python -m benchmarks.first_picture [--shaders mip tf ...] [--rounds 2] [--size 512]
 
@@ -99,8 +100,8 @@ def main(argv: list[str] | None = None) -> int:
         "this machine (2 cores, the CPU): each figure a fresh process with empty caches, "
         "the two in turn, medians of the rounds; the ratio round by round.",
         "",
-        "| shader | to the first picture, `shadie view` (first kernel without skipping) | "
-        "`--one-process` (with skipping) | ratio by round | its compile | its compile |",
+        "| shader | to the first picture, `shadie view` (first kernel without skipping, quick) | "
+        "`--one-process` (the full kernel) | ratio by round | its compile | its compile |",
         "| --- | --- | --- | --- | --- | --- |",
         *rows, ""])
     write_result("first_picture.md", text)
