@@ -885,3 +885,43 @@ def test_series_streams_into_the_field_as_pydicom_reads_it(tmp_path, monkeypatch
     assert array.dtype == np.dtype(dtype) and array.shape == (2, *shape)
     assert array[1].flags.f_contiguous
     np.testing.assert_array_equal(array, stored)
+
+
+def test_the_uids_known_without_pydicom_are_pydicoms():
+    """The header reading names the common SOP classes and uncompressed transfer
+    syntaxes without importing pydicom (`dicom_slices.KNOWN_UIDS`); each says what
+    pydicom's UID says, and pydicom decodes the native ones without a plugin."""
+    from pydicom.pixels import get_decoder
+    from pydicom.uid import UID
+
+    from shadie_ti.volumes4d.dicom_slices import KNOWN_UIDS, NATIVE_SYNTAXES
+
+    for text, known in KNOWN_UIDS.items():
+        theirs = UID(text)
+        assert (known, known.name, known.is_transfer_syntax) == \
+            (theirs, theirs.name, theirs.is_transfer_syntax), text
+        if theirs.is_transfer_syntax:
+            for attribute in ("is_compressed", "is_deflated", "is_little_endian",
+                              "is_implicit_VR"):
+                assert getattr(known, attribute) == getattr(theirs, attribute), text
+    assert len(NATIVE_SYNTAXES) == 3
+    assert all(get_decoder(UID(u)).is_available for u in NATIVE_SYNTAXES)
+
+
+def test_a_scan_of_plain_slices_imports_no_pydicom(tmp_path):
+    """A series the fast reader reads whole: pydicom, and its decoders, stay unimported
+    (a process's first scan paid 0.25-0.5 s for them)."""
+    import subprocess
+    import sys
+
+    from shadie_ti.volumes4d.writers import uid, write_dicom_series
+
+    write_dicom_series(tmp_path / "ct", np.zeros((4, 3, 5), np.float32), np.eye(4),
+                       study=uid(61), series=uid(61, 1), frame_of_reference=uid(61, 2),
+                       description="CT")
+    code = ("import sys; from pathlib import Path; from shadie_ti.volumes4d import dicom\n"
+            "found = dicom._scan(dicom.folder_files(Path(sys.argv[1])))\n"
+            "print(len(found[0]), 'pydicom' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code, str(tmp_path / "ct")],
+                          capture_output=True, text=True, timeout=60)
+    assert done.stdout.split() == ["5", "False"], done.stderr

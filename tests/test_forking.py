@@ -80,18 +80,21 @@ def test_a_child_that_dies_leaves_its_half_to_the_parent(folder):
     assert got["forks"] == 1 and got["split"] == got["one"]
 
 
-def test_the_first_error_in_file_order_is_the_one_raised(folder, tmp_path):
-    """A truncated file in each half: the first half's is said, as by one process."""
+@pytest.mark.parametrize("bad", [(40, 260), (200, 260), (270, 290)])
+def test_the_first_error_in_file_order_is_the_one_raised(folder, tmp_path, bad):
+    """Two truncated files, wherever the two readers meet (the parent reads from the
+    front, the child from the back, and the child stops at the first bad file it meets,
+    the later one): the first in file order is said, as by one process."""
     copy = tmp_path / "ct"
     copy.mkdir()
     files = sorted(folder.iterdir())
     for path in files:
         (copy / path.name).write_bytes(path.read_bytes())
-    for k in (40, 260):
+    for k in bad:
         (copy / files[k].name).write_bytes(files[k].read_bytes()[:180])
     got = run(SCAN, str(copy))
     assert got["forks"] == 1 and got["split"] == got["one"]
-    assert got["one"].startswith("DataError: ") and files[40].name in got["one"]
+    assert got["one"].startswith("DataError: ") and files[bad[0]].name in got["one"]
 
 
 def test_a_fork_is_refused_with_another_thread_or_taichi_running():

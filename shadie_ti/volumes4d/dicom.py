@@ -333,40 +333,96 @@ def _fingerprint(files: list[Path]) -> tuple | None:
 
 
 #: a folder of at least this many files has its headers read by two processes, where a
-#: fork is safe (`forking.fork_safe`: a first load, before Taichi starts): the second
-#: half by a forked child, beside the first (a 4D CT's 1,293 headers: 0.6-1.1 s alone)
+#: fork is safe (`forking.fork_safe`: a first load, before Taichi starts): this one from
+#: the first file on, a forked child from the last one back, each taking the next file
+#: until they meet (a 4D CT's 1,293 headers: 0.6-1.1 s alone)
 SPLIT_FILES = 256
 
 
 def _scan(files: list[Path]) -> tuple[list[DicomImage], list[Path], int]:
     """Steps 1-2 for these files, in their order: the images' headers, the other DICOM
-    objects, how many files are not DICOM. A large folder's second half is read by a
-    forked child where that is safe; an error is the first file's in order either way,
-    and a child that dies leaves its half to this process."""
+    objects, how many files are not DICOM. A large folder is read by two processes,
+    where that is safe: this one takes files from the front and a forked child from the
+    back, one at a time, until they meet, so neither waits for the other when one's
+    files are slower (a folder's RT Dose and structure set files go to pydicom, whose
+    import alone takes 0.25-0.5 s, and sort last). An error is the first file's in
+    order either way: this process's files all come before the child's, and the child,
+    going backwards, stops at its first. A child that dies leaves its files to this
+    process."""
     if len(files) < SPLIT_FILES or not fork_safe():
         return _scan_part(files)
-    half = len(files) // 2
-    with Forked(_scan_part, files[half:]) as child:
-        first = _scan_part(files[:half])
+    import mmap
+    from multiprocessing import Lock
+
+    ends = np.frombuffer(mmap.mmap(-1, 16), np.int64)  # shared: [front, back) not taken
+    ends[:] = (0, len(files))
+    lock = Lock()
+
+    def take(front: bool) -> int | None:
+        if not lock.acquire(timeout=LOCK_WAIT):
+            return None  # the child died holding it: what is left is read here, after
+        try:
+            if ends[0] >= ends[1]:
+                return None
+            if front:
+                ends[0] += 1
+                return int(ends[0]) - 1
+            ends[1] -= 1
+            return int(ends[1])
+        finally:
+            lock.release()
+
+    with Forked(_scan_taking, files, take, False) as child:
+        first = _scan_taking(files, take, True)
         try:
             second = child.result()
         except ChildLost:
-            second = _scan_part(files[half:])
-    return first[0] + second[0], first[1] + second[1], first[2] + second[2]
+            second = None
+    front, back = int(ends[0]), int(ends[1])
+    # what neither took (none, unless the child died), then the child's, or all it took
+    middle = _scan_part(files[front:back if second is not None else len(files)])
+    second = second or ([], [], 0)
+    return (first[0] + middle[0] + second[0], first[1] + middle[1] + second[1],
+            first[2] + middle[2] + second[2])
+
+
+#: seconds the two readers of a folder wait for their lock (held for microseconds): a
+#: child killed while it held the lock leaves the rest to the parent
+LOCK_WAIT = 10.0
+
+
+def _scan_taking(files: list[Path], take, front: bool
+                 ) -> tuple[list[DicomImage], list[Path], int]:
+    """`_scan_part` of the files `take(front)` gives, one at a time, in file order."""
+    images: list[DicomImage] = []
+    others: list[Path] = []
+    skipped = 0
+    while (i := take(front)) is not None:
+        skipped += _add(files[i], images, others)
+    if not front:
+        images.reverse()
+        others.reverse()
+    return images, others, skipped
 
 
 def _scan_part(files: list[Path]) -> tuple[list[DicomImage], list[Path], int]:
-    images, others, skipped = [], [], 0
-    for file in files:
-        if not has_preamble(file):
-            skipped += 1
-            continue
-        image = read_image_header(file)
-        if image is None:
-            others.append(file)
-        else:
-            images.append(image)
+    images: list[DicomImage] = []
+    others: list[Path] = []
+    skipped = sum(_add(file, images, others) for file in files)
     return images, others, skipped
+
+
+def _add(file: Path, images: list[DicomImage], others: list[Path]) -> int:
+    """The file's header in `images`, or the file in `others` (a DICOM object that is no
+    image); 1 for a file that is not DICOM, else 0."""
+    if not has_preamble(file):
+        return 1
+    image = read_image_header(file)
+    if image is None:
+        others.append(file)
+    else:
+        images.append(image)
+    return 0
 
 
 def _structure_set_of(others: list[Path], folder: Path, roi: str) -> Path:

@@ -255,10 +255,9 @@ def folder_files(folder: Path) -> list[Path]:
 
 
 def read_image_header(path: Path, force: bool = False) -> DicomImage | None:
-    """The image in the file at `path`, or None for a DICOM object that is no image."""
-    import pydicom
-    from pydicom.errors import BytesLengthException
-
+    """The image in the file at `path`, or None for a DICOM object that is no image.
+    pydicom is imported only for a file the fast reader leaves to it: its import, with
+    the decoders it loads, took 0.25-0.5 s of a first scan here, in each process."""
     if not force:
         try:
             header = read_fast_header(path)  # None: pydicom reads the file, and judges it
@@ -267,6 +266,9 @@ def read_image_header(path: Path, force: bool = False) -> DicomImage | None:
                             f"({err})") from None
         if header is not None:
             return interpret_header(header, path, force, header.size, header.pixel_offset)
+    import pydicom
+    from pydicom.errors import BytesLengthException
+
     caught = Caught()
     try:
         size = path.stat().st_size
@@ -500,10 +502,58 @@ def _checked_rescale(slices: list[Slice], path: Path, bits_stored: int, signed: 
             for s in slices]
 
 
+class KnownUID(str):
+    """A UID of `KNOWN_UIDS`, with what the header reading asks of pydicom's `UID`:
+    importing pydicom (0.25-0.5 s here, with the decoders it loads) is left to the
+    files that need it. `tests/test_dicom.py` holds each to pydicom's own."""
+
+    name: str
+    is_transfer_syntax: bool
+    is_compressed = False
+    is_deflated = False
+    is_little_endian = True
+    is_implicit_VR = False
+
+
+def _known(uid: str, name: str, syntax: tuple[bool, bool] | None = None) -> KnownUID:
+    """`syntax`: (little endian, implicit VR) of an uncompressed transfer syntax."""
+    made = KnownUID(uid)
+    made.name = name
+    made.is_transfer_syntax = syntax is not None
+    if syntax is not None:
+        made.is_little_endian, made.is_implicit_VR = syntax
+    return made
+
+
+#: the uncompressed transfer syntaxes and the SOP classes of most images and RT objects
+KNOWN_UIDS: dict[str, KnownUID] = {u: _known(u, *rest) for u, *rest in (
+    ("1.2.840.10008.1.2", "Implicit VR Little Endian", (True, True)),
+    ("1.2.840.10008.1.2.1", "Explicit VR Little Endian", (True, False)),
+    ("1.2.840.10008.1.2.2", "Explicit VR Big Endian", (False, False)),
+    ("1.2.840.10008.5.1.4.1.1.2", "CT Image Storage"),
+    ("1.2.840.10008.5.1.4.1.1.2.1", "Enhanced CT Image Storage"),
+    ("1.2.840.10008.5.1.4.1.1.4", "MR Image Storage"),
+    ("1.2.840.10008.5.1.4.1.1.4.1", "Enhanced MR Image Storage"),
+    ("1.2.840.10008.5.1.4.1.1.128", "Positron Emission Tomography Image Storage"),
+    ("1.2.840.10008.5.1.4.1.1.20", "Nuclear Medicine Image Storage"),
+    ("1.2.840.10008.5.1.4.1.1.7", "Secondary Capture Image Storage"),
+    ("1.2.840.10008.5.1.4.1.1.66.4", "Segmentation Storage"),
+    ("1.2.840.10008.5.1.4.1.1.481.2", "RT Dose Storage"),
+    ("1.2.840.10008.5.1.4.1.1.481.3", "RT Structure Set Storage"),
+    ("1.2.840.10008.5.1.4.1.1.481.5", "RT Plan Storage"),
+)}
+#: transfer syntaxes whose pixels need no decoder (pydicom's native reader)
+NATIVE_SYNTAXES = frozenset(u for u, known in KNOWN_UIDS.items() if known.is_transfer_syntax)
+
+
 @functools.lru_cache(maxsize=256)
 def _uid(text: str):
-    """pydicom's UID of `text`, made once: a series repeats the same few (each made
-    anew costs pydicom's validation, a tenth of the fast header read)."""
+    """The UID of `text`: a `KnownUID`, else pydicom's `UID`, made once (a series repeats
+    the same few; each made anew costs pydicom's validation, a tenth of the fast header
+    read)."""
+    known = KNOWN_UIDS.get(text)
+    if known is not None:
+        return known
     from pydicom.uid import UID
 
     return UID(text)
@@ -516,7 +566,7 @@ _DECODABLE: set[str] = set()
 def _check_transfer_syntax(syntax, path: Path) -> None:
     """Before any pixel is read: a transfer syntax pydicom knows, with a decoder for
     its pixel data installed (JPEG 2000, JPEG-LS, ... need a plugin)."""
-    if syntax in _DECODABLE:
+    if syntax in _DECODABLE or syntax in NATIVE_SYNTAXES:
         return
     _check_decoder(syntax, path)
     _DECODABLE.add(str(syntax))
