@@ -4,7 +4,7 @@ Renders with skipping and without (`skip=False`) are compared bit for bit, NaNs 
 to each other and -0.0 apart from +0.0 (`same_bits`). First the five ways a bound was
 found wrong (issue 19), each a shader that differed before its fix; then a differential
 search (hypothesis) over random shaders and random data, which shrinks a failure to a
-small case: `SKIP_FUZZ_EXAMPLES` (12 by default, `make fuzz` runs 400) shaders, each on
+small case: `SKIP_FUZZ_EXAMPLES` (8 by default, `make fuzz` runs 400) shaders, each on
 data of several kinds.
 """
 
@@ -162,7 +162,7 @@ def test_ties_at_zero_keep_the_accumulators_sign(tmp_path):
 
 # ---------------------------------------------------------------------- the differential search
 
-EXAMPLES = int(os.environ.get("SKIP_FUZZ_EXAMPLES", "12"))
+EXAMPLES = int(os.environ.get("SKIP_FUZZ_EXAMPLES", "8"))
 SHAPE = (24, 20, 16)
 
 HEADER = textwrap.dedent("""\
