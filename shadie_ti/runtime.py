@@ -410,9 +410,9 @@ def load(path: str | Path, arch: str = "cpu",
     no accepted type is a `ValueError`.
     `quick=True` compiles a kernel for one picture or a few: a 4D query reads its two
     frames in a loop, not in two copies of the query's code, so a shader of 4D queries
-    compiles in up to half the time and renders the same bits, its frames up to about a
-    tenth slower (docs/compiled.md, "Loops, not copies"). `shadie render` and the viewer's
-    first kernel use it.
+    compiles sooner (`dose4d_cut.py`: 1.28 s against 1.83 s) and renders the same bits,
+    its frames 12-15 % slower (docs/compiled.md, "Loops, not copies"). `shadie render` up
+    to 512x512 and the viewer's first kernel use it.
     """
     from .to_taichi.loader import cached_module
 

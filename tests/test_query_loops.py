@@ -2,8 +2,9 @@
 (`lib.UNROLLED` False, the default), and a quick kernel's 4D queries read their two
 frames in a loop (`load(..., quick=True)`): less for Taichi to compile, docs/compiled.md.
 A loop computes what the unrolled copies computed, in the same order: a shader of every
-query the loops touch (3D and 4D, values and gradients, frames blended) renders the same
-bits every way, through the edge of the box and outside it. (The values themselves are
+query the loops touch (3D and 4D, values and gradients, frames blended, in the kernel and
+in a function compiled once) renders the same bits every way, through the edge of the box
+and outside it. (The values themselves are
 held to NumPy oracles by tests/test_queries.py, with the default.)"""
 
 from __future__ import annotations
@@ -19,10 +20,18 @@ SHADER = """\
 ct = data3d('ct.npy')
 lung = data4d('lung.npy')
 steps = 12
+
+
+def breath(Q):
+    # called twice: compiled once, a Taichi real function on the CPU
+    return linear_query_4d(lung, Q, T * 2.5) + cubic_gradient_4d(lung, Q, T * 2.5).z
+
+
 total = float3(0)
 for t in linspace(0, 1, steps):
     P = (1 - t) * S + t * E
-    total += float3(cubic_query_3d(ct, P), cubic_query_4d(lung, P, T * 2.5), 0)
+    total += float3(cubic_query_3d(ct, P), cubic_query_4d(lung, P, T * 2.5), breath(P))
+    total.z += breath(0.5 * (P + E))
     total += cubic_gradient_3d(ct, P) * 0.01 + cubic_gradient_4d(lung, P, T * 2.5) * 0.01
     total += linear_gradient_3d(ct, P) + linear_gradient_4d(lung, P, T * 2.5)
 return total / steps
