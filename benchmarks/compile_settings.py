@@ -31,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
     import taichi as ti
 
     import shadie_ti
-    from benchmarks.sample import shader_arguments, shipped_datasets, write_result
+    from benchmarks.sample import frames_in_turn, shader_arguments, shipped_datasets, write_result
     from shadie_ti.runtime import init_taichi
 
     args = shader_arguments(__doc__.splitlines()[0], argv, rounds=5)
@@ -52,16 +52,8 @@ def main(argv: list[str] | None = None) -> int:
             compiles[optimised] = time.perf_counter() - start
             shaders[optimised] = shader
         config.advanced_optimization = False
-        frames: dict[bool, list[float]] = {False: [], True: []}
-        for _ in range(args.rounds):
-            for optimised, shader in shaders.items():
-                start = time.perf_counter()
-                shader.render(args.size, args.size, **view)
-                frames[optimised].append(time.perf_counter() - start)
-        ratios = [a / b for a, b in zip(frames[False], frames[True])]
-        off, on = (shaders[o].render(128, 128, **view).rgba for o in (False, True))
-        same = "identical" if np.array_equal(off, on, equal_nan=True) else \
-            f"within {np.nanmax(np.abs(off - on)):.1g}"
+        frames, ratios, same = frames_in_turn(shaders, (False, True), args.rounds, args.size,
+                                              view)
         rows.append(f"| `{stem}.py` | {compiles[False]:.2f} / {compiles[True]:.2f} | "
                     f"{statistics.median(frames[False]):.3f} / "
                     f"{statistics.median(frames[True]):.3f} | "

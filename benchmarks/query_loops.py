@@ -27,8 +27,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -37,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     import taichi as ti
 
     import shadie_ti
-    from benchmarks.sample import shader_arguments, shipped_datasets, write_result
+    from benchmarks.sample import frames_in_turn, shader_arguments, shipped_datasets, write_result
     from shadie_ti.runtime import init_taichi
     from shadie_ti.to_taichi import lib
 
@@ -66,16 +64,8 @@ def main(argv: list[str] | None = None) -> int:
             finally:
                 lib.UNROLLED = False
             shaders[loops] = shader
-        frames: dict[bool, list[float]] = {False: [], True: []}
-        for turn in range(args.rounds):
-            for loops in ((True, False) if turn % 2 == 0 else (False, True)):
-                start = time.perf_counter()
-                shaders[loops].render(args.size, args.size, **view)
-                frames[loops].append(time.perf_counter() - start)
-        ratios = [a / b for a, b in zip(frames[True], frames[False])]
-        looped, unrolled = (shaders[o].render(128, 128, **view).rgba for o in (True, False))
-        same = "identical" if np.array_equal(looped, unrolled, equal_nan=True) else \
-            f"within {np.nanmax(np.abs(looped - unrolled)):.1g}"
+        frames, ratios, same = frames_in_turn(shaders, (True, False), args.rounds, args.size,
+                                              view, alternate=True)
         rows.append(f"| `{stem}.py` | {compiles[True]:.2f} / {compiles[False]:.2f} | "
                     f"{statistics.median(frames[True]):.3f} / "
                     f"{statistics.median(frames[False]):.3f} | "

@@ -4,6 +4,7 @@ shader's `../data/NAME` datasets lie in it."""
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 STAMP = ".sample-data-complete"  # the Makefile's stamp too: a folder written whole
@@ -50,3 +51,24 @@ def write_result(name: str, text: str) -> Path:
     out.write_text(text, encoding="utf-8")
     print(text)
     return out
+
+
+def frames_in_turn(shaders: dict, order: tuple, rounds: int, size: int, view: dict,
+                   alternate: bool = False) -> tuple[dict, list[float], str]:
+    """Frames of two loaded shaders (`shaders[order[0]]`, `shaders[order[1]]`) at `size`
+    squared, in turn, `rounds` times (`alternate`: which goes first changes each round):
+    each one's seconds, the ratio order[0] / order[1] round by round, and how their
+    pictures at 128x128 compare ('identical', or the largest difference)."""
+    import numpy as np
+
+    frames: dict = {key: [] for key in order}
+    for turn in range(rounds):
+        for key in (order[::-1] if alternate and turn % 2 else order):
+            start = time.perf_counter()
+            shaders[key].render(size, size, **view)
+            frames[key].append(time.perf_counter() - start)
+    ratios = [a / b for a, b in zip(frames[order[0]], frames[order[1]])]
+    one, two = (shaders[key].render(128, 128, **view).rgba for key in order)
+    same = "identical" if np.array_equal(one, two, equal_nan=True) else \
+        f"within {np.nanmax(np.abs(one - two)):.1g}"
+    return frames, ratios, same
