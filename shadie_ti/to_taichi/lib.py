@@ -338,15 +338,19 @@ def _linear_gradient(vol: ti.template(), offset, up):
     gu = vec3(0.0)
     if ti.static(not UNROLLED):
         for axis in range(3):
-            e = vec3(0.0)
-            e[axis] = 1.0
-            gu[axis] = 0.5 * (_linear(vol, offset, up + e) - _linear(vol, offset, up - e))
+            gu[axis] = _central_difference(vol, offset, up, axis)
     else:
         for axis in ti.static(range(3)):
-            e = vec3(0.0)
-            e[axis] = 1.0
-            gu[axis] = 0.5 * (_linear(vol, offset, up + e) - _linear(vol, offset, up - e))
+            gu[axis] = _central_difference(vol, offset, up, axis)
     return gu
+
+
+@ti.func
+def _central_difference(vol: ti.template(), offset, up, axis):
+    """The linear interpolant's difference one voxel apart along `axis`, halved."""
+    e = vec3(0.0)
+    e[axis] = 1.0
+    return 0.5 * (_linear(vol, offset, up + e) - _linear(vol, offset, up - e))
 
 
 @ti.func
@@ -459,19 +463,12 @@ def _blend(vol: ti.template(), up, pair, method: ti.template(), gradient: ti.tem
         if pair[2] != 0.0:
             value = (1.0 - pair[2]) * first + pair[2] * second
         return value
-    elif ti.static(gradient):
-        value = _gradient(vol, _frame_offset(vol, pair[0]), up, method)
-        if ti.static(vol.frames > 0):
-            if pair[2] != 0.0:
-                value = (1.0 - pair[2]) * value + pair[2] * _gradient(
-                    vol, _frame_offset(vol, pair[1]), up, method)
-        return value
     else:
-        value = _sample(vol, _frame_offset(vol, pair[0]), up, method)
+        value = _one_frame(vol, up, pair[0], method, gradient)
         if ti.static(vol.frames > 0):
             if pair[2] != 0.0:
-                value = (1.0 - pair[2]) * value + pair[2] * _sample(
-                    vol, _frame_offset(vol, pair[1]), up, method)
+                value = (1.0 - pair[2]) * value + pair[2] * _one_frame(
+                    vol, up, pair[1], method, gradient)
         return value
 
 
