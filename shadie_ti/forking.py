@@ -1,5 +1,5 @@
 """Work in a forked child, its result read back: the CPU-bound steps of a first load that
-need no Taichi (half of a large DICOM folder's headers, the volumes' values while the
+need no Taichi (part of a large DICOM folder's headers, the volumes' values while the
 kernel compiles: `side_read.py`) run on the machine's second core, beside the parent.
 
 A fork copies the parent's memory as it is, and only the thread that forks: a lock that

@@ -105,7 +105,7 @@ class Viewer:
         #: and swapped in (the same image; docs/viewer.md): True until that load starts.
         #: A shader that neither skips nor reads 4D data is the same kernel either way
         #: (`_swaps`): no swap
-        self._unskipped = workers and self._skips()
+        self._unskipped = workers and self._swappable()
         #: the shader shown came from a save, without skipping: its upgrade waits until
         #: its picture is done (so the upgrade's compile does not slow the refinement)
         self._upgrade_when_done = False
@@ -162,7 +162,7 @@ class Viewer:
         return load_reusing(self.path, self.cache, arch=self.arch, datasets=self.overrides,
                             max_memory=self.max_memory, skip=skip, quick=quick)
 
-    def _skips(self) -> bool:
+    def _swappable(self) -> bool:
         """Whether a kernel of the shader that compiles sooner exists (`_swaps`; its
         generated module, without Taichi: 20-70 ms for the shipped shaders)."""
         from ..pipeline import compile as front_end
@@ -173,16 +173,17 @@ class Viewer:
             return False
         return _swaps(table)
 
-    def _start_save(self, skips: bool | None = None) -> None:
-        """Load the saved file in the spare. Where its kernel skips and the last kernel
-        with skipping took `SLOW_COMPILE` seconds or more to compile, without skipping
-        first (a kernel that compiles sooner: the new picture comes sooner), then, once
-        that picture is done, with it (`_upgrade`: the same image); a shader that
-        compiles sooner loads with skipping at once (its pictures refine fastest so)."""
+    def _start_save(self, swaps: bool | None = None) -> None:
+        """Load the saved file in the spare. Where it has a kernel that compiles sooner
+        (`_swaps`) and the last full kernel took `SLOW_COMPILE` seconds or more to
+        compile, that one first (without skipping, quick: the new picture comes sooner),
+        then, once that picture is done, the full one (`_upgrade`: the same image); a
+        shader that compiles sooner loads in full at once (its pictures refine fastest
+        so)."""
         assert self.pool is not None
-        skips = self._skips() if skips is None else skips
+        swaps = self._swappable() if swaps is None else swaps
         slow = self._skip_compile is None or self._skip_compile >= SLOW_COMPILE
-        first_unskipped = skips and slow
+        first_unskipped = swaps and slow
         self.pool.start(self.path, self.shader, skip=not first_unskipped,
                         quick=first_unskipped)
         self._saved_unskipped = first_unskipped
