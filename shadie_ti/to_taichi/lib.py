@@ -655,36 +655,19 @@ def chunk_advance(faces, spacing, end):
 
 
 @ti.func
-def _table_range(table: ti.template(), frame, lo, hi):
-    """Minimum and maximum of `table` over the bricks lo..hi: one brick, the usual case,
-    or a few (at most 2 per axis; more proves nothing: unknown). An unknown brick makes
-    the union unknown."""
-    nb = ti.static(table.bricks)
-    base = frame * ti.static(nb[0] * nb[1] * nb[2])
-    r = vec2(0.0)
-    if all(lo == hi):
-        r = table.values[base + (lo[0] * nb[1] + lo[1]) * nb[2] + lo[2]]
-    elif (hi - lo).max() > 1:
-        r = iv_unknown()
-    else:
-        r = vec2(INF, -INF)
-        for a in range(lo[0], hi[0] + 1):
-            for b in range(lo[1], hi[1] + 1):
-                for c in range(lo[2], hi[2] + 1):
-                    r = iv_hull(r, table.values[base + (a * nb[1] + b) * nb[2] + c])
-    return r
-
-
-@ti.func
-def _one_brick_range(table: ti.template(), frame, lo, hi):
-    """`_table_range` of a macro table: one macro brick (the usual case), or unknown (a
-    chunk that rounding let reach into the next one proves nothing). No loops: cheaper
-    to compile, and a macro chunk almost always lies in one macro brick."""
+def _brick_range(table: ti.template(), frame, b0, b1):
+    """Minimum and maximum of `table` (of bricks or of macro bricks) over a chunk whose
+    first and last samples lie in the bricks b0 and b1: the brick's, where they are the
+    same (the usual case: `chunk_end` ends a chunk at its first brick face), else unknown
+    (rounding let the chunk's last sample reach into the next brick: such a chunk is
+    evaluated). No loop over bricks: a loop over up to 2 a side was most of what skipping
+    added to a kernel's compile (docs/compiled.md, "Bricks and chunks"), and saved 0.01 %
+    of the samples."""
     nb = ti.static(table.bricks)
     r = iv_unknown()
-    if all(lo == hi):
+    if all(b0 == b1):
         r = table.values[frame * ti.static(nb[0] * nb[1] * nb[2])
-                         + (lo[0] * nb[1] + lo[1]) * nb[2] + lo[2]]
+                         + (b0[0] * nb[1] + b0[1]) * nb[2] + b0[2]]
     return r
 
 
@@ -701,20 +684,20 @@ def chunk_range(vol: ti.template(), method: ti.template(), level, u0, du, inside
 @ti.func
 def _chunk_range(vol: ti.template(), table: ti.template(), macro: ti.template(), level, u0,
                  du, inside, k0, k1, pair):
-    """The range of `macro` (level 1) or `table` (level 0) over the (macro) bricks
-    between the chunk's two ends (each coordinate is monotone in k), joined with the
-    outside value unless both ends lie in the box."""
+    """The range of `macro` (level 1) or `table` (level 0) over the (macro) brick that
+    holds both of the chunk's ends, and so every sample between (each coordinate is
+    monotone in k; unknown where the ends lie in two), joined with the outside value
+    unless both ends lie in the box."""
     first = ray_point(u0, du, k0)
     last = ray_point(u0, du, k1 - 1)
     shift = BRICK_BITS + level * MACRO_BITS
     b0 = _brick_of(vol, first, shift)
     b1 = _brick_of(vol, last, shift)
-    lo, hi = ti.min(b0, b1), ti.max(b0, b1)
-    r = _level_table_range(table, macro, level, ti.cast(pair[0], ti.i32), lo, hi)
+    r = _level_range(table, macro, level, ti.cast(pair[0], ti.i32), b0, b1)
     if ti.static(vol.frames > 0):
         if pair[2] != 0.0:
-            r = iv_hull(r, _level_table_range(table, macro, level, ti.cast(pair[1], ti.i32),
-                                              lo, hi))
+            r = iv_hull(r, _level_range(table, macro, level, ti.cast(pair[1], ti.i32), b0,
+                                        b1))
     all_inside = inside
     if not all_inside:
         all_inside = inside_box(vol, first) and inside_box(vol, last)
@@ -724,12 +707,13 @@ def _chunk_range(vol: ti.template(), table: ti.template(), macro: ti.template(),
 
 
 @ti.func
-def _level_table_range(table: ti.template(), macro: ti.template(), level, frame, lo, hi):
+def _level_range(table: ti.template(), macro: ti.template(), level, frame, b0, b1):
+    """`_brick_range` of the level's table: macro bricks at level 1, bricks at 0."""
     r = vec2(0.0)
     if level != 0:
-        r = _one_brick_range(macro, frame, lo, hi)
+        r = _brick_range(macro, frame, b0, b1)
     else:
-        r = _table_range(table, frame, lo, hi)
+        r = _brick_range(table, frame, b0, b1)
     return r
 
 
