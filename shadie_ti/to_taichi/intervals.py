@@ -27,14 +27,23 @@ NAN = float("nan")
 # min and max return the operand that is not NaN) and every comparison of a skip
 # condition fails on, so a chunk with such a bound is always evaluated.
 
+# A NaN test is written out where it is made, as `ti.math.isnan` makes it (the f32 bits:
+# the exponent all ones, the mantissa not zero): `isnan` is a function of its own, which
+# Taichi's front end inlines at each call, and a skipping loop makes some hundred of them
+# (docs/compiled.md, "What skipping costs to compile").
+
 @ti.func
 def _nan_min(a, b):
-    return ti.select(ti.math.isnan(a) or ti.math.isnan(b), NAN, ti.min(a, b))
+    either = (((ti.bit_cast(ti.cast(a, ti.f32), ti.u32) & 0x7FFFFFFF) > 0x7F800000)
+              | ((ti.bit_cast(ti.cast(b, ti.f32), ti.u32) & 0x7FFFFFFF) > 0x7F800000))
+    return ti.select(either, NAN, ti.min(a, b))
 
 
 @ti.func
 def _nan_max(a, b):
-    return ti.select(ti.math.isnan(a) or ti.math.isnan(b), NAN, ti.max(a, b))
+    either = (((ti.bit_cast(ti.cast(a, ti.f32), ti.u32) & 0x7FFFFFFF) > 0x7F800000)
+              | ((ti.bit_cast(ti.cast(b, ti.f32), ti.u32) & 0x7FFFFFFF) > 0x7F800000))
+    return ti.select(either, NAN, ti.max(a, b))
 
 
 @ti.func
@@ -52,8 +61,9 @@ def iv_unknown():
 def iv_checked(r):
     """A NaN bound (inf - inf, 0 * inf) makes the interval unknown."""
     out = r
-    if ti.math.isnan(r[0]) or ti.math.isnan(r[1]):
-        out = iv_unknown()
+    if (((ti.bit_cast(ti.cast(r[0], ti.f32), ti.u32) & 0x7FFFFFFF) > 0x7F800000)
+            | ((ti.bit_cast(ti.cast(r[1], ti.f32), ti.u32) & 0x7FFFFFFF) > 0x7F800000)):
+        out = vec2(NAN, NAN)
     return out
 
 
@@ -81,7 +91,7 @@ def iv_mul(a, b):
 
 @ti.func
 def iv_div(a, b):
-    out = iv_unknown()
+    out = vec2(NAN, NAN)  # unknown
     if b[0] > 0.0 or b[1] < 0.0:
         p, q, r, s = a[0] / b[0], a[0] / b[1], a[1] / b[0], a[1] / b[1]
         out = iv_checked(vec2(_nan_min(_nan_min(p, q), _nan_min(r, s)),
@@ -116,7 +126,7 @@ def iv_clamp(x, lo, hi):
 
 @ti.func
 def iv_sqrt(a):
-    out = iv_unknown()
+    out = vec2(NAN, NAN)  # unknown
     if a[0] >= 0.0:
         out = vec2(ti.sqrt(a[0]), ti.sqrt(a[1]))
     return out

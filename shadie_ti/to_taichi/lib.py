@@ -664,7 +664,7 @@ def _brick_range(table: ti.template(), frame, b0, b1):
     added to a kernel's compile (docs/compiled.md, "Bricks and chunks"), and saved 0.01 %
     of the samples."""
     nb = ti.static(table.bricks)
-    r = iv_unknown()
+    r = vec2(NAN, NAN)  # unknown
     if all(b0 == b1):
         r = table.values[frame * ti.static(nb[0] * nb[1] * nb[2])
                          + (b0[0] * nb[1] + b0[1]) * nb[2] + b0[2]]
