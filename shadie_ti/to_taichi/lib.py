@@ -199,15 +199,10 @@ def voxel_ray(vol: ti.template(), base, slope, count):
 # ---------------------------------------------------------------------- 3D sampling
 
 
-@ti.func
-def _fetch(vol: ti.template(), index):
-    return ti.cast(vol.values[index], ti.f32)
-
-
-@ti.func
-def _lerp(a, b, t):
-    return a + t * (b - a)
-
+# A voxel is read as `ti.cast(vol.values[i], ti.f32)` where it is read, and a blend is
+# written out, not called: a function of their own, Taichi's front end would inline each
+# of a query's 8 or 64 reads at every query (docs/compiled.md, "What skipping costs to
+# compile").
 
 @ti.func
 def _base_index(vol: ti.template(), offset, b):
@@ -218,20 +213,28 @@ def _base_index(vol: ti.template(), offset, b):
 @ti.func
 def _nearest(vol: ti.template(), offset, up):
     b = ti.cast(up + 0.5, ti.i32)
-    return _fetch(vol, _base_index(vol, offset, b))
+    return ti.cast(vol.values[_base_index(vol, offset, b)], ti.f32)
 
 
 @ti.func
 def _linear(vol: ti.template(), offset, up):
+    """The trilinear blend a + f * (b - a) along z, then y, then x."""
     b = ti.cast(up, ti.i32)
     f = up - ti.cast(b, ti.f32)
     i = _base_index(vol, offset, b)
     sx, sy = ti.static(vol.strides[0]), ti.static(vol.strides[1])
-    c00 = _lerp(_fetch(vol, i), _fetch(vol, i + 1), f[2])
-    c01 = _lerp(_fetch(vol, i + sy), _fetch(vol, i + sy + 1), f[2])
-    c10 = _lerp(_fetch(vol, i + sx), _fetch(vol, i + sx + 1), f[2])
-    c11 = _lerp(_fetch(vol, i + sx + sy), _fetch(vol, i + sx + sy + 1), f[2])
-    return _lerp(_lerp(c00, c01, f[1]), _lerp(c10, c11, f[1]), f[0])
+    v000, v001 = ti.cast(vol.values[i], ti.f32), ti.cast(vol.values[i + 1], ti.f32)
+    v010, v011 = ti.cast(vol.values[i + sy], ti.f32), ti.cast(vol.values[i + sy + 1], ti.f32)
+    v100, v101 = ti.cast(vol.values[i + sx], ti.f32), ti.cast(vol.values[i + sx + 1], ti.f32)
+    v110 = ti.cast(vol.values[i + sx + sy], ti.f32)
+    v111 = ti.cast(vol.values[i + sx + sy + 1], ti.f32)
+    c00 = v000 + f[2] * (v001 - v000)
+    c01 = v010 + f[2] * (v011 - v010)
+    c10 = v100 + f[2] * (v101 - v100)
+    c11 = v110 + f[2] * (v111 - v110)
+    c0 = c00 + f[1] * (c01 - c00)
+    c1 = c10 + f[1] * (c11 - c10)
+    return c0 + f[0] * (c1 - c0)
 
 
 @ti.func
@@ -259,7 +262,8 @@ def _dot4(w, a, b, c, d):
 @ti.func
 def _row(vol: ti.template(), j, w):
     """The 4 taps along z (contiguous in memory) from index j, weighted by w."""
-    return _dot4(w, _fetch(vol, j), _fetch(vol, j + 1), _fetch(vol, j + 2), _fetch(vol, j + 3))
+    return _dot4(w, ti.cast(vol.values[j], ti.f32), ti.cast(vol.values[j + 1], ti.f32),
+                 ti.cast(vol.values[j + 2], ti.f32), ti.cast(vol.values[j + 3], ti.f32))
 
 
 #: False (the default): a cubic query's 4 planes of taps and a linear gradient's 3 axes
@@ -299,8 +303,8 @@ def _gradient_plane(vol: ti.template(), j0, sy: ti.template(), wy, wz, dy, dz):
     rows_dz = vec4(0.0)
     for c in ti.static(range(4)):
         j = j0 + c * sy
-        v0, v1 = _fetch(vol, j), _fetch(vol, j + 1)
-        v2, v3 = _fetch(vol, j + 2), _fetch(vol, j + 3)
+        v0, v1 = ti.cast(vol.values[j], ti.f32), ti.cast(vol.values[j + 1], ti.f32)
+        v2, v3 = ti.cast(vol.values[j + 2], ti.f32), ti.cast(vol.values[j + 3], ti.f32)
         rows[c] = _dot4(wz, v0, v1, v2, v3)
         rows_dz[c] = _dot4(dz, v0, v1, v2, v3)
     return (_dot4(wy, rows[0], rows[1], rows[2], rows[3]),
