@@ -255,16 +255,34 @@ def brick_ranges(volume: np.ndarray, footprint: tuple[int, int],
                  brick: int = lib.BRICK) -> np.ndarray:
     """(bx, by, bz, 2): min and max over voxels [b*brick + below, b*brick + brick - 1 +
     above] on each axis, clipped to the grid (edge values are what the clamp reads)."""
-    below, above = footprint
     lo = hi = volume.astype(np.float32, copy=False)
     for axis in range(3):
-        n = volume.shape[axis]
-        count = -(-n // brick)
-        index = np.arange(count)[:, None] * brick + np.arange(below, brick + above)[None]
-        index = np.clip(index, 0, n - 1)
-        lo = np.take(lo, index, axis=axis).min(axis=axis + 1)
-        hi = np.take(hi, index, axis=axis).max(axis=axis + 1)
+        lo = _window_extreme(lo, axis, footprint, brick, np.minimum)
+        hi = _window_extreme(hi, axis, footprint, brick, np.maximum)
     return finished_ranges(lo, hi)
+
+
+def _window_extreme(values: np.ndarray, axis: int, footprint: tuple[int, int], brick: int,
+                    extreme) -> np.ndarray:
+    """`extreme` (np.minimum or np.maximum) along `axis` over each brick's window of
+    `brick_ranges`: the brick's own voxels by a reshape (no copy of the values), then
+    each of the few voxels the footprint adds beyond it, clipped to the grid. NaN
+    propagates, as in a reduction over the window."""
+    below, above = footprint
+    n = values.shape[axis]
+    count, full = -(-n // brick), n // brick
+    moved = np.moveaxis(values, axis, 0)
+    parts = []
+    if full:
+        parts.append(extreme.reduce(moved[:full * brick].reshape(
+            (full, brick) + moved.shape[1:]), axis=1))
+    if full < count:  # a last brick cut short by the grid's edge
+        parts.append(extreme.reduce(moved[full * brick:], axis=0)[None])
+    out = np.concatenate(parts) if len(parts) > 1 else parts[0]
+    starts = np.arange(count) * brick
+    for offset in [*range(below, 0), *range(brick, brick + above)]:
+        extreme(out, moved[np.clip(starts + offset, 0, n - 1)], out=out)
+    return np.moveaxis(out, 0, axis)
 
 
 def finished_ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -688,12 +706,15 @@ class HostSink(FieldSink):
             view[:, :, pad + nz:] = view[:, :, pad + nz - 1:pad + nz]
 
     def brick_ranges(self, frame: int, footprint: tuple[int, int]) -> np.ndarray:
-        return brick_ranges(self.read_frame(frame), footprint)
+        return brick_ranges(self._inner(frame), footprint)  # float32: no copy
 
     def read_frame(self, frame: int) -> np.ndarray:
+        return self._inner(frame).astype(np.float32)
+
+    def _inner(self, frame: int) -> np.ndarray:
+        """The frame's voxels without the padding: a view of the array."""
         pad = lib.PAD
-        inner = self._frame(frame)[tuple(slice(pad, pad + n) for n in self.grid)]
-        return inner.astype(np.float32)
+        return self._frame(frame)[tuple(slice(pad, pad + n) for n in self.grid)]
 
     def _frame(self, frame: int) -> np.ndarray:
         shape = tuple(n + 2 * lib.PAD for n in self.grid)
