@@ -21,7 +21,8 @@ import pickle
 import signal
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -47,6 +48,35 @@ def fork_safe() -> bool:
         return False
 
 
+#: what the parent does once it has forked its next helper (`meanwhile`)
+_MEANWHILE: list[Callable[[], object]] = []
+
+
+@contextmanager
+def meanwhile(*work: Callable[[], object]) -> Iterator[None]:
+    """Within it, the first helper this process forks (`Forked`) has the parent do
+    `work` while the child starts, not before: a first load's imports (Taichi and the
+    query library, 0.3-0.5 s; pydicom, 0.3-0.4 s, for a structure set) then overlap the
+    headers' scan, whose child reads more of the folder meanwhile. What is still to do
+    at the end of the block is dropped: each step is something its callers do anyway
+    when they need it (an import), and an error in one is left for them to meet."""
+    _MEANWHILE[:] = work
+    try:
+        yield
+    finally:
+        _MEANWHILE.clear()
+
+
+def _do_meanwhile() -> None:
+    work = list(_MEANWHILE)
+    _MEANWHILE.clear()
+    for step in work:
+        try:
+            step()
+        except Exception:  # noqa: BLE001 - met again, and said, where it is needed
+            pass
+
+
 class Forked:
     """`function(*args)` in a forked child. `result()` waits for it; `close()` (or the
     end of a `with` block) kills the child if it still runs and reaps it."""
@@ -63,6 +93,11 @@ class Forked:
             _run(function, args, send)
         send.close()
         self._receive: Connection | None = receive
+        try:
+            _do_meanwhile()
+        except BaseException:  # Ctrl-C meanwhile: the child goes too
+            self.close()
+            raise
 
     def __enter__(self) -> Forked:
         return self

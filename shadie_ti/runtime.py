@@ -39,6 +39,7 @@ from .binding import (
 )
 from .camera import DEFAULT_DISTANCE, DEFAULT_FOV, Camera, camera_values, framing_distance
 from .errors import ShaderRuntimeError
+from .forking import meanwhile
 from .frames import Frame
 from .params import Param, ParamValue, param_values
 from .pieces import PIECE_SECONDS, Stopped, launch_in_pieces
@@ -431,7 +432,8 @@ def load(path: str | Path, arch: str = "cpu",
         assert compiled.generated is not None
         module_file = cached_module(compiled.generated, path.stem)
     return _bind(path, module_file, warnings, arch, datasets, path.parent, count_samples,
-                 max_memory=max_memory, reuse=reuse, quick=quick)
+                 max_memory=max_memory, reuse=reuse, quick=quick,
+                 table=None if path.name.endswith(".ti.py") else compiled.table)
 
 
 def compile_source(text: str, name: str = "shader.py", arch: str = "cpu",
@@ -458,7 +460,7 @@ def compile_source(text: str, name: str = "shader.py", arch: str = "cpu",
     base = Path(folder).resolve() if folder is not None else Path.cwd()
     shader = _bind(_source_file(text, name), module_file, compiled.warnings, arch, datasets,
                    base, count_samples, record_paths=True, max_memory=max_memory,
-                   quick=quick)
+                   quick=quick, table=compiled.table)
     shader.name = name
     return shader
 
@@ -480,27 +482,41 @@ def _source_file(text: str, name: str) -> Path:
 def _bind(path: Path, module_file: Path, warnings: list, arch: str,
           datasets: Given | None, folder: Path, count_samples: bool,
           record_paths: bool = False, max_memory: int | str | None = None,
-          reuse: Reuse | None = None, quick: bool = False) -> Shader:
+          reuse: Reuse | None = None, quick: bool = False,
+          table: ModuleTable | None = None) -> Shader:
     """Import the generated module, check its table, read and place its datasets
     (declared paths relative to `folder`), build the Shader. `record_paths`: list every
     dataset file read in `data_paths`, not only the overridden ones (a shader without a
-    folder)."""
+    folder). `table`: the module's table as the compiler made it, where there is one: the
+    declarations are then read first, and the imports the module needs (Taichi, the
+    query library) are made while a helper process reads headers (`forking.meanwhile`)."""
     from .to_taichi.loader import import_module
 
     aside = side_read.wanted(arch)  # before Taichi starts: a reader may be forked
-    if aside:
-        import_taichi()
-    else:
+    if not aside:
         init_taichi(arch)
+    early = aside and table is not None
+    if early:
+        assert table is not None
+        with meanwhile(*_imports_of(table)):
+            loaded, paths, files = read_declared(path, table, datasets, folder, record_paths,
+                                                 reuse)
+    import_taichi()  # (done already where it was done meanwhile, or Taichi started)
     module = import_module(module_file)
     if not hasattr(module, "SHADIE") or not hasattr(module, "build"):
         raise ShaderRuntimeError(f"{path}: error: a .ti.py module must define SHADIE and "
                                  "build(ctx), as `shadie compile` writes them")
     try:
-        table = ModuleTable.read(module.SHADIE)
+        read_table = ModuleTable.read(module.SHADIE)
     except ModuleTableError as err:
         raise ShaderRuntimeError(f"{path}: error: {err}") from None
-    loaded, paths, files = read_declared(path, table, datasets, folder, record_paths, reuse)
+    if not early:
+        loaded, paths, files = read_declared(path, read_table, datasets, folder, record_paths,
+                                             reuse)
+    elif read_table.datasets != table.datasets:  # the compiler's own module: never
+        raise ShaderRuntimeError(f"{path}: error: {module_file} declares other datasets "
+                                 "than its shader")
+    table = read_table
     scene = place(loaded)
     # the readers' warnings (what a file lacked and what was assumed), after the compiler's
     warnings = [*warnings, *(DataWarning(text) for data in loaded.values()
@@ -524,6 +540,18 @@ def _bind(path: Path, module_file: Path, warnings: list, arch: str,
                 raise
     shader.binding.overrides, shader.binding.files = paths, files
     return shader
+
+
+def _imports_of(table: ModuleTable) -> list:
+    """What a generated module and its declarations will import in this process: Taichi
+    and the query library, and pydicom for a structure set's ROI (`forking.meanwhile`)."""
+    import importlib
+
+    work: list = [import_taichi, lambda: importlib.import_module("shadie_ti.to_taichi.lib"),
+                  lambda: importlib.import_module("shadie_ti.to_taichi.footer")]
+    if any(d.options.get("roi") is not None for d in table.datasets):
+        work.append(lambda: importlib.import_module("pydicom"))
+    return work
 
 
 def _taichi_error_at_shader_line(err: Exception, shader_path: Path, module) -> str:

@@ -1,7 +1,8 @@
 """Work in a forked child (`shadie_ti/forking.py`): a large DICOM folder's headers read by
 two processes are the headers one process reads, in order, with the same first error;
 a child that dies leaves its work to the parent; a fork is refused while another thread
-runs or once Taichi has started.
+runs or once Taichi has started; work the parent does meanwhile (`forking.meanwhile`:
+a first load's imports) runs once, in the parent, after the first fork.
 
 Each case forks in a fresh process of its own (a pytest worker runs threads of its own,
 where `fork_safe` is false by design): a short script, no Taichi but in the last case.
@@ -144,3 +145,79 @@ def test_a_childs_exception_is_raised_and_a_killed_child_is_lost():
         print(json.dumps(said))
     """)
     assert got == ["'in the child'", "lost", 6]
+
+
+def test_meanwhile_work_runs_in_the_parent_once_the_first_child_is_forked():
+    """`forking.meanwhile`: each step once, in the parent, after the fork (the child is
+    already working: it finds the parent's pid file written only after its own start);
+    a step that fails leaves the others to run; what no fork ran is dropped at the end."""
+    got = run("""
+        import json, os, time
+        from shadie_ti import forking
+
+        done = []
+        def step(name):
+            def run():
+                if name == "fails":
+                    raise ImportError("no such module")
+                done.append((name, os.getpid()))
+            return run
+
+        def child_started():
+            return os.getpid() != parent
+
+        parent = os.getpid()
+        with forking.meanwhile(step("a"), step("fails"), step("b")):
+            before = list(done)
+            first = forking.Forked(child_started)
+            after_first = list(done)
+            second = forking.Forked(child_started)
+            in_child = [first.result(), second.result()]
+        with forking.meanwhile(step("never")):
+            pass
+        print(json.dumps({"before": before, "after": after_first, "end": done,
+                          "child": in_child, "parent": parent}))
+    """)
+    parent = got["parent"]
+    assert got["before"] == [] and got["child"] == [True, True]
+    assert got["after"] == [["a", parent], ["b", parent]] == got["end"]
+
+
+def test_a_first_load_imports_taichi_while_the_headers_are_read(folder, tmp_path):
+    """A shader of a large DICOM folder: when the parent starts on its part of the
+    headers, Taichi and the query library are imported (`runtime._bind`, meanwhile), and
+    the picture is the one a load that imported them first makes."""
+    shader = tmp_path / "mip.py"
+    shader.write_text(f"ct = data3d({str(folder)!r})\n"
+                      "m = 0.0\n"
+                      "for t in linspace(0.0, 1.0, 64):\n"
+                      "    m = max(m, linear_query_3d(ct, (1 - t) * S + t * E))\n"
+                      "return m / 97\n")
+    code = """
+        import json, sys
+        import numpy as np
+        from shadie_ti.volumes4d import dicom
+        seen = []
+        taking = dicom._scan_taking
+        def watched(files, take, front):
+            if front:
+                seen.append(sorted(m for m in ("taichi", "shadie_ti.to_taichi.lib")
+                                   if m in sys.modules))
+            return taking(files, take, front)
+        dicom._scan_taking = watched
+        if sys.argv[2] == "first":  # as the load did before: imported, then read
+            from shadie_ti.taichi_start import import_taichi
+            import_taichi()
+            import shadie_ti.to_taichi.lib
+        import shadie_ti
+        frame = shadie_ti.load(sys.argv[1]).render(24, 16, yaw=30)
+        np.save(sys.argv[3], frame.rgba)
+        print(json.dumps(seen))
+    """
+    # caches of their own: the second would find the first one's index of the headers
+    meanwhile = run(code, str(shader), "meanwhile", str(tmp_path / "a.npy"),
+                    SHADIE_CACHE_DIR=str(tmp_path / "a"))
+    first = run(code, str(shader), "first", str(tmp_path / "b.npy"),
+                SHADIE_CACHE_DIR=str(tmp_path / "b"))
+    assert meanwhile == first == [["shadie_ti.to_taichi.lib", "taichi"]]
+    np.testing.assert_array_equal(np.load(tmp_path / "a.npy"), np.load(tmp_path / "b.npy"))
