@@ -1,17 +1,23 @@
 """Taichi's advanced optimisations on and off: compile time and frame time of each shipped
 shader, side by side in one process; and Taichi's front end with its own functions and
-with `to_taichi/frontend_speedups.py`.
+with `to_taichi/frontend_speedups.py`. With `--skipping`: the kernel with empty-space
+skipping and without it (`load(..., skip=False)`), what skipping costs a compile and
+saves a frame.
 
     python -m benchmarks.compile_settings [--shaders mip tf ...] [--rounds 5] [--size 512]
+                                          [--skipping]
 
 The two kernels of a shader are built in this process, one with
 `advanced_optimization` on and one off (Taichi reads the setting when it compiles a
-kernel), with no offline cache, so each compile is a whole one: its time is the first
-launch (`Shader.warm_up`). Then frames of both at `--size` squared (yaw 30, T 0.3), in
-turn, round by round, and the ratio of their times each round. The pictures of the two
-are compared too. Last, the transform of each shader's kernel into Taichi's IR
-(`Kernel.ensure_compiled`), with Taichi's own front-end functions and with ours, in turn,
-3 rounds. Writes benchmarks/results/compile_settings.md.
+kernel; or one with skipping and one without), with no offline cache, so each compile
+is a whole one: its time is the first launch (`Shader.warm_up`), the mean of two, one
+first and one second (A B B A: a second compile of the same shader is helped by the
+front end's caches the first filled). Then frames of both at
+`--size` squared (yaw 30, T 0.3), in turn, round by round, and the ratio of their times
+each round. The pictures of the two are compared too. Last (not with `--skipping`), the
+transform of each shader's kernel into Taichi's IR (`Kernel.ensure_compiled`), with
+Taichi's own front-end functions and with ours, in turn, 3 rounds. Writes
+benchmarks/results/compile_settings.md (skipping_compile.md).
 """
 
 from __future__ import annotations
@@ -34,52 +40,62 @@ def main(argv: list[str] | None = None) -> int:
     from benchmarks.sample import frames_in_turn, shader_arguments, shipped_datasets, write_result
     from shadie_ti.runtime import init_taichi
 
-    args = shader_arguments(__doc__.splitlines()[0], argv, rounds=5)
+    args = shader_arguments(__doc__.splitlines()[0], argv, rounds=5, flags=[
+        ("--skipping", "compare the kernels with and without empty-space skipping")])
     ti.init(arch=ti.cpu, offline_cache=False, fast_math=False, log_level=ti.WARN)
     init_taichi("cpu")
     config = ti.lang.impl.current_cfg()
     stems = args.shaders or sorted(p.stem for p in (ROOT / "shaders").glob("*.py"))
     view = {"yaw": 30.0, "time": 0.3}
+    # (the default, the other): advanced optimisations off / on, or skipping / none
+    order = (True, False) if args.skipping else (False, True)
     rows = []
     for stem in stems:
         path = ROOT / "shaders" / f"{stem}.py"
-        shaders, compiles = {}, {}
-        for optimised in (False, True):
-            config.advanced_optimization = optimised
-            shader = shadie_ti.load(path, datasets=shipped_datasets(path, args.data))
+        shaders: dict = {}
+        compiles: dict = {variant: [] for variant in order}
+        # each kernel twice, A B B A: a process's second compile of a shader is helped by
+        # what its first left in the front end's caches (the source's texts)
+        for variant in order + order[::-1]:
+            skip = variant if args.skipping else True
+            config.advanced_optimization = False if args.skipping else variant
+            shader = shadie_ti.load(path, datasets=shipped_datasets(path, args.data),
+                                    skip=skip)
             start = time.perf_counter()
             shader.warm_up()
-            compiles[optimised] = time.perf_counter() - start
-            shaders[optimised] = shader
+            compiles[variant].append(time.perf_counter() - start)
+            if variant in shaders:
+                shaders[variant].close()
+            shaders[variant] = shader
         config.advanced_optimization = False
-        frames, ratios, same = frames_in_turn(shaders, (False, True), args.rounds, args.size,
-                                              view)
-        rows.append(f"| `{stem}.py` | {compiles[False]:.2f} / {compiles[True]:.2f} | "
-                    f"{statistics.median(frames[False]):.3f} / "
-                    f"{statistics.median(frames[True]):.3f} | "
+        compiles = {variant: statistics.mean(times) for variant, times in compiles.items()}
+        frames, ratios, same = frames_in_turn(shaders, order, args.rounds, args.size, view)
+        first, second = order
+        rows.append(f"| `{stem}.py` | {compiles[first]:.2f} / {compiles[second]:.2f} | "
+                    f"{statistics.median(frames[first]):.3f} / "
+                    f"{statistics.median(frames[second]):.3f} | "
                     f"{min(ratios):.2f}-{max(ratios):.2f} | {same} |")
         print(rows[-1], flush=True)
         for shader in shaders.values():
             shader.close()
-    front = front_end_rows(stems, args.data)
-    text = "\n".join([
-        "# Taichi's advanced optimisations: off (the default) / on",
-        "",
-        f"`python -m benchmarks.compile_settings --rounds {args.rounds} --size {args.size}` "
-        "on this machine's CPU; written by benchmarks/compile_settings.py. Seconds; frame "
-        f"times at {args.size}x{args.size} are medians of {args.rounds} rounds, the ratio "
-        "off/on taken round by round.",
-        "",
-        "| shader | compile, off / on | frame, off / on | frame off / on, by round | "
-        "pictures |",
-        "| --- | --- | --- | --- | --- |",
-        *rows, "",
-        "## The front end's transform: Taichi's functions / frontend_speedups.py",
-        "",
-        "| shader | transform, Taichi's / ours (median of 3) | ours / Taichi's, by round |",
-        "| --- | --- | --- |",
-        *front, ""])
-    write_result("compile_settings.md", text)
+    what = "skipping / none" if args.skipping else "off / on"
+    command = "python -m benchmarks.compile_settings" + (" --skipping" if args.skipping else "")
+    title = ("# Empty-space skipping: what it costs a compile, what it saves a frame"
+             if args.skipping else "# Taichi's advanced optimisations: off (the default) / on")
+    lines = [
+        title, "",
+        f"`{command} --rounds {args.rounds} --size {args.size}` on this machine's CPU; "
+        "written by benchmarks/compile_settings.py. Seconds; frame times at "
+        f"{args.size}x{args.size} are medians of {args.rounds} rounds, the ratio "
+        f"{what} taken round by round.", "",
+        f"| shader | compile, {what} | frame, {what} | frame {what}, by round | pictures |",
+        "| --- | --- | --- | --- | --- |", *rows, ""]
+    if not args.skipping:
+        lines += ["## The front end's transform: Taichi's functions / frontend_speedups.py", "",
+                  "| shader | transform, Taichi's / ours (median of 3) | ours / Taichi's, by "
+                  "round |", "| --- | --- | --- |", *front_end_rows(stems, args.data), ""]
+    write_result("skipping_compile.md" if args.skipping else "compile_settings.md",
+                 "\n".join(lines))
     return 0
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 STAMP = ".sample-data-complete"  # the Makefile's stamp too: a folder written whole
@@ -30,16 +31,19 @@ def shipped_datasets(shader: Path, data: Path) -> dict[str, str]:
             for d in compile(shader).module.datasets if d.path.startswith("../data/")}
 
 
-def shader_arguments(description: str, argv: list[str] | None, rounds: int
-                     ) -> argparse.Namespace:
+def shader_arguments(description: str, argv: list[str] | None, rounds: int,
+                     flags: Sequence[tuple[str, str]] = ()) -> argparse.Namespace:
     """The options of a benchmark over the shipped shaders (`--shaders`, `--rounds`,
-    `--size`, `--data`), parsed, with the sample data written into `--data` if need be."""
+    `--size`, `--data`, and each of `flags`, (name, help), a switch), parsed, with the
+    sample data written into `--data` if need be."""
     root = Path(__file__).resolve().parent.parent
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--shaders", nargs="+")
     parser.add_argument("--rounds", type=int, default=rounds)
     parser.add_argument("--size", type=int, default=512)
     parser.add_argument("--data", type=Path, default=root / "data")
+    for name, text in flags:
+        parser.add_argument(name, action="store_true", help=text)
     args = parser.parse_args(argv)
     ensure_sample_data(args.data)
     return args
