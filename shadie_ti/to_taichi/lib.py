@@ -665,8 +665,8 @@ def _brick_range(table: ti.template(), frame, b0, b1):
     same (the usual case: `chunk_end` ends a chunk at its first brick face), else unknown
     (rounding let the chunk's last sample reach into the next brick: such a chunk is
     evaluated). No loop over bricks: a loop over up to 2 a side was most of what skipping
-    added to a kernel's compile (docs/compiled.md, "Bricks and chunks"), and saved 0.01 %
-    of the samples."""
+    added to a kernel's compile (docs/compiled.md, "What skipping costs to compile"),
+    and saved at most 0.01 % of the samples."""
     nb = ti.static(table.bricks)
     r = vec2(NAN, NAN)  # unknown
     if all(b0 == b1):
