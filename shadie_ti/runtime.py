@@ -510,7 +510,7 @@ def _bind(path: Path, module_file: Path, warnings: list, arch: str,
         read_table = ModuleTable.read(module.SHADIE)
     except ModuleTableError as err:
         raise ShaderRuntimeError(f"{path}: error: {err}") from None
-    if not early:
+    if table is None or not early:  # (early: table is not None)
         loaded, paths, files = read_declared(path, read_table, datasets, folder, record_paths,
                                              reuse)
     elif read_table.datasets != table.datasets:  # the compiler's own module: never
