@@ -312,13 +312,20 @@ def test_a_windowed_mip_skips_what_it_cannot_show_and_stops_when_saturated(tmp_p
             m = max(m, linear_query_3d(ct, (1 - t) * S + t * E))
         return clamp((m - low) / (high - low), 0, 1)
         """))
-    shader = shadie_ti.load(tmp_path / "mip.py", count_samples=True)
-    frame = shader.render(8, 8, view="z")
-    np.testing.assert_array_equal(frame.rgba[..., 0], np.ones((8, 8), np.float32))
-    samples = frame.metadata["samples"]
-    assert samples["evaluated"] + samples["skipped"] == 8 * 8 * 64
-    # the air cannot show (it is below `low`), and once past `high` nothing can change
-    assert samples["evaluated"] < 0.3 * 8 * 8 * 64
+    # the same with a line after the return (never run: a warning): it stops the same
+    text = (tmp_path / "mip.py").read_text()
+    (tmp_path / "mip_dead.py").write_text(text + "unused = 1.5\n")
+    counts = []
+    for name in ("mip.py", "mip_dead.py"):
+        shader = shadie_ti.load(tmp_path / name, count_samples=True)
+        frame = shader.render(8, 8, view="z")
+        np.testing.assert_array_equal(frame.rgba[..., 0], np.ones((8, 8), np.float32))
+        samples = frame.metadata["samples"]
+        assert samples["evaluated"] + samples["skipped"] == 8 * 8 * 64
+        # the air cannot show (it is below `low`), and once past `high` nothing can change
+        assert samples["evaluated"] < 0.3 * 8 * 8 * 64
+        counts.append(samples)
+    assert counts[0] == counts[1]
 
 
 @pytest.mark.parametrize("dtype", ["float32", "float16", "int16"])

@@ -396,9 +396,11 @@ class _Emitter:
                 guard = _tagged(ast.If(not_done, [], []), guard_line)
                 target.append(guard)
                 target, guard_line = guard.body, None
-            if isinstance(stmt, n.ForLinspace) and loops == 0 and len(stmts) == i + 2 \
-                    and isinstance(stmts[-1], n.Return):
-                self.result_after = stmts[-1].value  # the loop's skip plan may read it
+            # the loop's skip plan may read what is returned right after it (what follows
+            # that return never runs: the compiler warns of it)
+            if isinstance(stmt, n.ForLinspace) and loops == 0 and i + 1 < len(stmts) \
+                    and isinstance(stmts[i + 1], n.Return):
+                self.result_after = stmts[i + 1].value
             target.extend(self.statement(stmt, loops))
             if isinstance(stmt, n.Return):
                 break  # what follows in this block never runs
