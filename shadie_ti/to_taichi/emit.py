@@ -398,9 +398,9 @@ class _Emitter:
                 target, guard_line = guard.body, None
             # the loop's skip plan may read what is returned right after it (what follows
             # that return never runs: the compiler warns of it)
-            if isinstance(stmt, n.ForLinspace) and loops == 0 and i + 1 < len(stmts) \
-                    and isinstance(stmts[i + 1], n.Return):
-                self.result_after = stmts[i + 1].value
+            after = stmts[i + 1] if i + 1 < len(stmts) else None
+            if isinstance(stmt, n.ForLinspace) and loops == 0 and isinstance(after, n.Return):
+                self.result_after = after.value
             target.extend(self.statement(stmt, loops))
             if isinstance(stmt, n.Return):
                 break  # what follows in this block never runs
