@@ -5,7 +5,7 @@ runs or once Taichi has started; work the parent does meanwhile (`forking.meanwh
 a first load's imports) runs once, in the parent, after the first fork.
 
 Each case forks in a fresh process of its own (a pytest worker runs threads of its own,
-where `fork_safe` is false by design): a short script, no Taichi but in the last case.
+where `fork_safe` is false by design): a short script, no Taichi but in two cases.
 The oracle is the same folder read by one process (`dicom._scan_part`).
 """
 
@@ -148,11 +148,12 @@ def test_a_childs_exception_is_raised_and_a_killed_child_is_lost():
 
 
 def test_meanwhile_work_runs_in_the_parent_once_the_first_child_is_forked():
-    """`forking.meanwhile`: each step once, in the parent, after the fork (the child is
-    already working: it finds the parent's pid file written only after its own start);
-    a step that fails leaves the others to run; what no fork ran is dropped at the end."""
+    """`forking.meanwhile`: nothing before the first fork, then each step once, in the
+    parent (its pid), while the children run their own function; a second fork runs
+    nothing again; a step that fails leaves the others to run; what no fork ran is
+    dropped at the end of its block."""
     got = run("""
-        import json, os, time
+        import json, os
         from shadie_ti import forking
 
         done = []
