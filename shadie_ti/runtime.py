@@ -327,8 +327,9 @@ class Shader:
                 name: self.datasets[name].metadata["transfer_function"].to_json()
                 for name in self.transfer_functions}
         if self.counts_samples:
-            evaluated, skipped = (int(v) for v in self.context.counters.to_numpy())
-            metadata["samples"] = {"evaluated": evaluated, "skipped": skipped}
+            evaluated, skipped, elided = (int(v) for v in self.context.counters.to_numpy())
+            metadata["samples"] = {"evaluated": evaluated, "skipped": skipped,
+                                   "queries_elided": elided}
         return Frame(out, metadata)
 
     def _write_uniforms(self, time: float, params: Mapping[str, object] | None) -> dict:
@@ -400,7 +401,8 @@ def load(path: str | Path, arch: str = "cpu",
     returning such a value, or None to read the declared file.
     `skip=False` compiles without empty-space skipping (the same image, every sample
     evaluated: for comparison); `count_samples=True` compiles loops that count the samples
-    they evaluate and skip, reported in `Frame.metadata["samples"]` (slower).
+    they evaluate and skip and the queries they do not make, reported in
+    `Frame.metadata["samples"]` (slower).
     `max_memory` (bytes, or '512M', '2G'; on CUDA the GPU's free memory by default) bounds
     the device memory of the datasets: 4D ones whose frames depend only on T and
     parameters then keep only the frames a render reads there (frames on demand,

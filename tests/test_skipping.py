@@ -123,7 +123,7 @@ def test_skipped_and_evaluated_samples_add_up(tmp_path):
     np.testing.assert_array_equal(frame.rgba[..., 0], np.full((16, 16), 5.0, np.float32))
     plain = shadie_ti.load(tmp_path / "mip.py", count_samples=True, skip=False)
     assert plain.render(16, 16, view="z").metadata["samples"] == {
-        "evaluated": 16 * 16 * 64, "skipped": 0}
+        "evaluated": 16 * 16 * 64, "skipped": 0, "queries_elided": 0}
 
 
 # ---------------------------------------------------------------------- random march loops
@@ -326,6 +326,105 @@ def test_a_windowed_mip_skips_what_it_cannot_show_and_stops_when_saturated(tmp_p
         assert samples["evaluated"] < 0.3 * 8 * 8 * 64
         counts.append(samples)
     assert counts[0] == counts[1]
+
+
+# ---------------------------------------------------------------------- queries not made
+
+def test_a_query_read_only_by_tests_is_made_only_where_its_bounds_leave_them_open(tmp_path):
+    """A MIP of a CT with a surface of a distance map (`dose_margin.py`'s loop): the
+    distance is read only by `if` tests, so a brick far from the surface (its bounds
+    decide both tests) is stepped for the MIP without querying the distance. The image
+    is the one without skipping, and the one NumPy computes; read by an expression too,
+    the distance is queried at every sample evaluated."""
+    ct = np.zeros((32, 32, 32), np.float32)
+    ct[4:28, 4:28, 4:28] = 1.0
+    ct[10:14, 16:20, :] = 3.0  # a rod along z, beside the sphere
+    np.save(tmp_path / "ct.npy", ct)
+    x = np.arange(32, dtype=np.float64)
+    distance = np.sqrt(sum(np.square(g - 20.0) for g in np.meshgrid(x, x, x, indexing="ij")))
+    np.save(tmp_path / "dist.npy", (distance - 5.0).astype(np.float32))  # a 5-voxel sphere
+    source = textwrap.dedent("""\
+        ct = data3d('ct.npy')
+        dist = data3d('dist.npy')
+        m = 0.0
+        hit = 0.0
+        near = False
+        for t in linspace(0.0, 1.0, 96):
+            P = (1 - t) * S + t * E
+            m = max(m, nearest_query_3d(ct, P))
+            d = linear_query_3d(dist, P)
+            if not near and d < 2:
+                near = True
+            if d < 0:
+                hit = 1.0
+                break
+        return float3(m, hit, 1.0 if near else 0.0)
+        """)
+    (tmp_path / "surface.py").write_text(source)
+    (tmp_path / "read.py").write_text(source.replace("hit = 1.0\n", "hit = d\n"))
+    counted = shadie_ti.load(tmp_path / "surface.py", count_samples=True)
+    frame = counted.render(16, 16, view="z")
+    samples = frame.metadata["samples"]
+    assert samples["queries_elided"] > 0.5 * samples["evaluated"]
+    np.testing.assert_array_equal(
+        frame.rgba, shadie_ti.load(tmp_path / "surface.py", skip=False).render(
+            16, 16, view="z").rgba)
+    # the oracle: rays along z through pixel centres; the sphere's disc hits, its 2-voxel
+    # ring is near; the MIP is 3 on the rod's pixels, 1 over the cube, 0 outside
+    centres = (np.arange(16) + 0.5) * 2.0 - 0.5  # voxel coordinates of the pixel centres
+    cx, cy = np.meshgrid(centres, centres, indexing="xy")  # columns x, rows y (camera.py)
+    off = np.hypot(cx - 20.0, cy - 20.0)
+    sure = (off < 4.5) | (off > 7.5)  # away from the discs' edges (sampling decides there)
+    np.testing.assert_array_equal(frame.rgba[..., 1][sure], (off < 5.0)[sure])
+    np.testing.assert_array_equal(frame.rgba[..., 2][sure], (off < 7.0)[sure])
+    assert frame.rgba[..., 0].max() == 3.0
+    read = shadie_ti.load(tmp_path / "read.py", count_samples=True).render(16, 16, view="z")
+    assert read.metadata["samples"]["queries_elided"] == 0
+    assert read.metadata["samples"]["evaluated"] > 0
+
+
+@st.composite
+def surface_shaders(draw) -> str:
+    """A MIP beside queries read only by `if` tests (of them, and of what the loop
+    changes): what the tests decide must be what they decide with every query made."""
+    mip = draw(st.sampled_from(QUERIES))
+    query = draw(st.sampled_from([q for q in QUERIES if "float3(0.5)" not in q]))
+    tests = st.sampled_from([
+        "d < a", "d > b", "not near and d < a", "d < b or t > 0.6", "d == 0", "d != 1",
+        "abs(d - a) < 0.5", "d * 2 < m", "near and d >= 1", "(d if d < a else b) > 0.25",
+        "clamp(d, 0, 1) <= b"])
+    effects = st.sampled_from([
+        "near = True", "acc += t", "acc *= 0.5", "m = max(m, 1.5)", "break", "continue",
+        "return float3(m, acc, 9)"])
+    ifs = draw(st.lists(st.tuples(tests, effects), min_size=1, max_size=3))
+    body = "\n    ".join(f"if {test}:\n        {effect}" for test, effect in ifs)
+    return HEADER + textwrap.dedent("""\
+        m = -2.0
+        acc = 1.0
+        near = False
+        for t in linspace(0.0, 1.0, length(E - S) / 0.03):
+            P = (1 - t) * S + t * E
+            m = max(m, {mip})
+            d = {query}
+            {body}
+        return float3(m, acc, 1 if near else 0)
+        """).format(mip=mip, query=query, body=body)
+
+
+@settings(max_examples=8, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(surface_shaders(), st.sampled_from([{"view": "z"}, {"yaw": 35, "pitch": 20},
+                                           {"yaw": 200, "pitch": -40}]),
+       st.sampled_from([{}, {"a": -1.0, "b": 0.2}, {"a": 3.5, "b": -3.0}]))
+def test_queries_read_only_by_tests_look_the_same_with_and_without_skipping(
+        march_folder, source, camera, params):
+    path = march_folder / f"surface{next(COUNTER)}.py"
+    path.write_text(source, encoding="utf-8")
+    skipping = shadie_ti.load(path)
+    plain = shadie_ti.load(path, skip=False)
+    np.testing.assert_array_equal(skipping.render(12, 10, params=params, **camera).rgba,
+                                  plain.render(12, 10, params=params, **camera).rgba,
+                                  err_msg=source)
 
 
 @pytest.mark.parametrize("dtype", ["float32", "float16", "int16"])

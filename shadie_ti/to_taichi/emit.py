@@ -181,6 +181,9 @@ class _Emitter:
         self.tables: set[tuple[str, str]] = set()
         #: lines of the loops that skip empty space
         self.skipping: list[int] = []
+        #: queries a chunk may not need (skipping.py, step 5): id(assign) -> the names of
+        #: the chunk's flag and of the value its samples take instead
+        self.elided: dict[int, tuple[str, str]] = {}
         #: the datasets whose whole-range bound (`lib.dataset_range`) a skip test reads
         self.whole_ranges: set[str] = set()
         #: parameters read by the function being emitted (its prologue loads them)
@@ -420,7 +423,12 @@ class _Emitter:
     def statement(self, stmt: n.Stmt, loops: int) -> list[ast.stmt]:
         line = stmt.span.line
         out: list[ast.stmt]
-        if isinstance(stmt, n.Assign):
+        if isinstance(stmt, n.Assign) and id(stmt) in self.elided:
+            flag, low = self.elided[id(stmt)]  # the chunk decided every test that reads it
+            out = self.assign(stmt.target, _name(low)) + [ast.If(
+                _name(flag), self.count(2, _const(1)) or [ast.Pass()],
+                self.assign(stmt.target, self.expr(stmt.value)))]
+        elif isinstance(stmt, n.Assign):
             out = self.assign(stmt.target, self.expr(stmt.value))
         elif isinstance(stmt, n.AugAssign):
             # x op= v is x = x op v: one path for the operators, int // and % included
@@ -488,7 +496,8 @@ class _Emitter:
         return ast.Assign([slot], _call("_sl.frame_position", _name(pair)), lineno=0)
 
     def count(self, which: int, amount: ast.expr) -> list[ast.stmt]:
-        """With `count_samples`: add `amount` to counter 0 (evaluated) or 1 (skipped)."""
+        """With `count_samples`: add `amount` to counter 0 (samples evaluated), 1 (skipped)
+        or 2 (queries not made: skipping.py, step 5)."""
         if not self.count_samples:
             return []
         slot = ast.Subscript(_name("_s_counts"), _const(which), ast.Load())
@@ -526,6 +535,10 @@ class _Emitter:
         if self.skip and rays.rays:
             plan = skipping.plan(self, stmt, facts, rays, (a, b, count, step), first, end,
                                  self.typed.instances, result, level=level)
+        elided = skipping.elisions(self, stmt, facts, rays, (a, b, count, step), first, end,
+                                   self.typed.instances, level) if plan else []
+        for elision in elided:
+            self.elided[id(elision.stmt)] = (self.fresh("elide"), self.fresh("low"))
         index = self.fresh("kk") if plan else self.fresh("k")
         for call_id, site in rays.sites.items():
             self.sites[call_id] = (site, index)
@@ -537,15 +550,18 @@ class _Emitter:
         if plan is None:
             plain = ast.For(_name(index, ast.Store()), _call("range", _name(total)), body, [])
             return [_tagged(s, line) for s in head] + [plain]
-        return self.chunked_loop(plan, line, head, body, index, first, end, level, total, flag)
+        return self.chunked_loop(plan, line, head, body, index, first, end, level, total, flag,
+                                 elided)
 
     def chunked_loop(self, plan: skipping.SkipPlan, line: int, head: list[ast.stmt],
                      body: list[ast.stmt], index: str, first: str, end: str, level: str,
-                     total: str, flag: str | None) -> list[ast.stmt]:
+                     total: str, flag: str | None, elided: list[skipping.Elision]
+                     ) -> list[ast.stmt]:
         """A linspace loop with a skip plan: chunk by chunk, a chunk skipped where the
-        plan's condition holds over it (`linspace`)."""
+        plan's condition holds over it (`linspace`); in a chunk that is stepped, the
+        queries it does not need (`elided`) are not made."""
         self.skipping.append(line)
-        for dataset, method in plan.tables:
+        for dataset, method in plan.tables | {t for e in elided for t in e.tables}:
             self.tables.add((dataset, method))
         # Two levels in one loop: a chunk is a macro brick's samples while `level` is 1,
         # a brick's while it is 0. A macro chunk the condition cannot skip is entered
@@ -581,6 +597,10 @@ class _Emitter:
             _tuple_assign((faces, spacing), _call("_sl.chunk_steps", *ray, _name(first),
                                                   _attr("_sl.BRICK_BITS"))),
             ast.Continue()], []))
+        for elision in elided:  # (level 0 here: the bounds of this brick's samples)
+            decided, low = self.elided[id(elision.stmt)]
+            chunk += elision.prelude + [_assign(decided, elision.condition),
+                                        _assign(low, elision.low)]
         chunk.append(ast.For(_name(index, ast.Store()), _call("range", _name(first), _name(end)),
                              body, []))
         if flag:

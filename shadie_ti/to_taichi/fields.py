@@ -793,7 +793,7 @@ class Context:
         self.int_uniforms = fields.scalar(ti.i32, max(int_slots, 1))
         self.camera = fields.scalar(ti.f32, CAMERA_SIZE)
         #: samples evaluated and skipped by the last render (modules built to count them)
-        self.counters = fields.scalar(ti.i32, 2)
+        self.counters = fields.scalar(ti.i32, 3)
         #: per dataset (in declaration order), the 4D frame the last render showed, where
         #: one frame served the whole image (NaN otherwise)
         self.frames = fields.scalar(ti.f32, max(len(declarations), 1))

@@ -42,9 +42,14 @@ here, from the loop body, by an abstract interpretation over intervals:
    the condition reads), the brick tables it needs, and the stopping condition. No
    plan when the condition is never provable, reads no voxel ray, or grows past a
    budget.
+5. In a chunk that is stepped, a query assigned once to a variable that only `if`
+   tests read is not made where the chunk's bounds of it decide all those tests
+   (with every other variable the loop assigns unknown): its samples take the lower
+   bound, which takes the same branches (`elisions`).
 
 What is proven is exact: a skipped chunk is one whose samples would not have
-changed any variable (or, by 3, the result), so the image is the same with or
+changed any variable (or, by 3, the result), and a query not made one whose value
+would not have changed a branch, so the image is the same with or
 without skipping (the tests render every shipped shader and random shaders both
 ways). No Taichi here.
 """
@@ -146,6 +151,83 @@ def plan(emitter: Emitter, loop: n.ForLinspace, facts: LoopFacts, rays: LoopRays
             found.stop = ast.Constant(True) if stop is True else stop
             found.stop_prelude = _needed(stopping.prelude, found.stop)
     return found
+
+
+@dataclass
+class Elision:
+    """Step 5 for one query: the statement `x = query(...)` (`stmt`), the interval
+    statements each brick's chunk computes (`prelude`), and the condition under which its
+    samples take `low` (the interval's lower bound) for x instead of querying."""
+
+    stmt: n.Assign
+    prelude: list[ast.stmt]
+    condition: ast.expr
+    low: ast.expr
+    tables: set[tuple[str, str]] = field(default_factory=set)
+
+
+def elisions(emitter: Emitter, loop: n.ForLinspace, facts: LoopFacts, rays: LoopRays,
+             linspace: tuple[str, str, str, str], first: str, end: str,
+             instances: dict[str, n.FunctionInstance], level: str) -> list[Elision]:
+    """Step 5: the queries of `loop` whose value no sample of a chunk needs, where the
+    chunk's bounds say so. A variable x assigned once in the body, by a scalar query of a
+    voxel ray, and read only by the tests of `if` statements: over a chunk where every
+    such test is decided by x's bounds alone (always true or never true, whatever every
+    other variable the loop assigns holds), any value within the bounds takes the same
+    branches, so the samples take the lower bound and the query is not made. A loop
+    that marches a CT for its MIP and a distance map for a surface queries the distance
+    only near the surface (`dose_margin.py`)."""
+    found: list[Elision] = []
+    for stmt in walk_statements(loop.body):
+        if not (isinstance(stmt, n.Assign) and isinstance(stmt.target, n.Name)
+                and isinstance(stmt.value, n.Call) and stmt.value.type == FLOAT):
+            continue
+        name, call = stmt.target.id, stmt.value
+        parsed = parse_query(call.func)
+        site = rays.sites.get(id(call))
+        if name not in facts.declared or facts.counts[name] != 1 or parsed is None \
+                or parsed[1] == "gradient" or site is None \
+                or (parsed[2] and site.pair is None):
+            continue
+        tests = _reading_tests(loop.body, stmt, name)
+        if not tests:
+            continue
+        analysis = _Analysis(emitter, facts, rays, linspace, first, end, instances)
+        analysis.level = level
+        try:
+            bounds = analysis.query(call, *parsed)
+            scope = _Scope()
+            for other in sorted(facts.assigned):
+                scope = scope.with_(other, None)  # whatever the loop makes of them
+            scope = scope.with_(name, bounds)
+            decided: Cond = True
+            for test in tests:
+                known = analysis.condition(test, scope)
+                decided = _and(decided, _or(*known) if known is not None else False)
+        except _GiveUp:
+            continue
+        if decided is False:
+            continue
+        condition = ast.Constant(True) if decided is True else decided
+        low = _bound(bounds, 0)
+        prelude = _needed(analysis.prelude, ast.Tuple([condition, low], ast.Load()))
+        found.append(Elision(stmt, prelude, condition, low, analysis.tables))
+    return found
+
+
+def _reading_tests(body: tuple[n.Stmt, ...], assign: n.Assign, name: str
+                   ) -> list[n.Expr] | None:
+    """The tests of the `if` statements of `body` that read `name`, or None when anything
+    else reads it (an expression, a `while` test, the query's own arguments)."""
+    tests: list[n.Expr] = []
+    for stmt in walk_statements(body):
+        exprs = [assign.value] if stmt is assign else _statement_exprs_shallow(stmt)
+        for e in exprs:
+            if any(isinstance(x, n.Name) and x.id == name for x in walk_expr(e)):
+                if not isinstance(stmt, n.If) or stmt is assign:
+                    return None
+                tests.append(e)
+    return tests
 
 
 def _needed(prelude: list[ast.stmt], condition: ast.expr) -> list[ast.stmt]:
