@@ -66,6 +66,9 @@ def import_taichi():
     imports it: `runtime.load` calls this first)."""
     os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")  # keep stdout for the user
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")  # no request to the network
+    from .to_taichi.frontend_speedups import before_import
+
+    before_import()
     import taichi as ti
 
     return ti

@@ -78,3 +78,28 @@ def test_inside_class_is_taichis():
     assert Probe.here[0] == Probe.here[1]
     assert _ask(fs.inside_class) is _ask(original) is False
     assert fs.inside_class(10_000) is False  # no such frame
+
+
+def test_inside_class_is_ours_while_taichi_is_imported():
+    """`taichi_start.import_taichi` puts the third in place as Taichi's import runs (its
+    own ninety functions ask it): in a fresh process, Taichi's `_inside_class` is ours
+    before `install`, and the one `ORIGINALS` keeps is Taichi's."""
+    import subprocess
+    import sys
+
+    probe = textwrap.dedent("""\
+        import sys
+        from shadie_ti.taichi_start import import_taichi
+        import_taichi()
+        from taichi.lang import kernel_impl
+        from shadie_ti.to_taichi import frontend_speedups as fs
+        assert kernel_impl._inside_class is fs.inside_class
+        assert not fs.ORIGINALS and not any(isinstance(f, fs._KernelImplFinder)
+                                            for f in sys.meta_path)
+        fs.install()
+        assert fs.ORIGINALS["inside_class"].__module__ == "taichi.lang.kernel_impl"
+        print("ok")
+        """)
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=120)
+    assert done.stdout.strip() == "ok", done.stderr

@@ -23,9 +23,11 @@ load from the offline cache, in the Python thread) went to two things:
    definition, 0.4 s to import the query library. Here the line is read with
    `linecache` from the frame's own file, the line `getframeinfo` reads.
 
-`install()` applies the three (idempotent), only to the Taichi minor version they were
-read from (pyproject.toml pins taichi < 1.8); tests/test_frontend_speedups.py holds the
-texts, the answers and the kernels equal to Taichi's own.
+`install()` applies the three (idempotent), and `before_import()` the third already while
+Taichi is imported (its own import defines some ninety functions), only to the Taichi
+minor version they were read from (pyproject.toml pins taichi < 1.8);
+tests/test_frontend_speedups.py holds the texts, the answers and the kernels equal to
+Taichi's own.
 """
 
 from __future__ import annotations
@@ -150,12 +152,61 @@ def inside_class(level_of_class_stackframe: int) -> bool:
     return any(pattern.match(line) for pattern in _KERNEL_CLASS_STACKFRAME_STMT_RES)
 
 
+#: Taichi's `_inside_class`, where `before_import` put the third in place while Taichi
+#: was being imported
+_EARLY: dict[str, object] = {}
+
+
+class _KernelImplFinder:
+    """Finds `taichi.lang.kernel_impl` as Python would, and puts the third in place the
+    moment that module has run: Taichi's own import defines some ninety `@ti.func` and
+    `@ti.kernel` after it (0.26-0.31 s to import Taichi, 0.11-0.18 s so)."""
+
+    NAME = "taichi.lang.kernel_impl"
+
+    def find_spec(self, name, path, target=None):
+        if name != self.NAME:
+            return None
+        import importlib.machinery
+
+        _remove_finder()
+        spec = importlib.machinery.PathFinder.find_spec(name, path)
+        if spec is None or spec.loader is None or not hasattr(spec.loader, "exec_module"):
+            return spec
+        run = spec.loader.exec_module
+
+        def exec_module(module):
+            run(module)
+            from taichi._lib import core  # (kernel_impl has imported it)
+
+            if (core.get_version_major(), core.get_version_minor()) == TAICHI_VERSION:
+                _EARLY["inside_class"] = module._inside_class
+                module._inside_class = inside_class
+
+        spec.loader.exec_module = exec_module  # type: ignore[method-assign]
+        return spec
+
+
+def _remove_finder() -> None:
+    sys.meta_path[:] = [f for f in sys.meta_path if not isinstance(f, _KernelImplFinder)]
+
+
+def before_import() -> None:
+    """Called before Taichi is imported (`taichi_start.import_taichi`): the third is put in
+    place as Taichi's import runs, for the functions it defines itself. Nothing where
+    Taichi is imported already."""
+    if "taichi" not in sys.modules and not any(
+            isinstance(f, _KernelImplFinder) for f in sys.meta_path):
+        sys.meta_path.insert(0, _KernelImplFinder())
+
+
 def install() -> bool:
     """Put the three in place in the Taichi this process imported; whether they are."""
     import taichi as ti
     from taichi.lang import kernel_impl
     from taichi.lang.ast import ast_transformer_utils
 
+    _remove_finder()
     if ORIGINALS:
         return True
     if tuple(ti.__version__[:2]) != TAICHI_VERSION:
@@ -163,7 +214,7 @@ def install() -> bool:
     context = ast_transformer_utils.ASTTransformerContext
     ORIGINALS.update(get_pos_info=context.get_pos_info,
                      get_tree_and_ctx=kernel_impl._get_tree_and_ctx,
-                     inside_class=kernel_impl._inside_class)
+                     inside_class=_EARLY.get("inside_class", kernel_impl._inside_class))
     context.get_pos_info = get_pos_info
     kernel_impl._get_tree_and_ctx = _get_tree_and_ctx
     kernel_impl._inside_class = inside_class
