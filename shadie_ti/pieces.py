@@ -5,13 +5,14 @@ and Ctrl-C, SIGTERM or a viewer's next event wait at most for the piece in fligh
 (`Shader.render_in_pieces`). The pieces are sized by what a pixel costs now:
 
 1. the kernel is compiled (or loaded from the offline cache) and made ready by a launch
-   over no pixels, which is not timed; a piece of no pixels gives the `overhead` of a
-   launch;
+   over no pixels, which is not timed; two pieces of no pixels give the `overhead` of a
+   launch (the lesser: a pause of the process is no cost of a launch);
 2. the centre of the image, whose rays are about the longest through the box, is timed
    in blocks of 1, 4x4, 16x16 and 64x64 pixels (`centre_blocks`), until a block takes
-   `PROBE_SECONDS`, well above the timer's noise, or covers the image: its cost per pixel
-   is the `floor` of the estimate. A first pixel of a second stops there: a dear shader
-   costs one pixel to measure, a cheap one a few milliseconds;
+   `PROBE_SECONDS`, well above the timer's noise (timed twice, the lesser counts), or
+   covers the image: its cost per pixel, less the overhead but at least half of it, is
+   the `floor` of the estimate. A first pixel of a second stops there: a dear shader
+   costs two pixels to measure, a cheap one a few milliseconds;
 3. each piece is as large as `budget` allows at the estimate, the measured cost per pixel
    of the piece before it (never below the floor), growing at most `GROWTH` times a
    piece: the estimate follows the measured cost down to the floor as well as up;
@@ -106,21 +107,30 @@ class Stopped(Exception):
 def launch_in_pieces(width: int, height: int, launch: Callable[[Piece], None],
                      budget: float = PIECE_SECONDS,
                      stop: Callable[[], bool] | None = None,
-                     restart: Callable[[], None] | None = None) -> None:
+                     restart: Callable[[], None] | None = None,
+                     clock: Callable[[], float] = time.perf_counter) -> None:
     """Every pixel of a width x height image, by `launch((rows, cols))` over pieces
     sized as the module says (the kernel already made ready): a piece of no pixels
     gives the overhead, the centre blocks the floor (`restart()` is then called: the
     centre's pixels count again with their pieces), then the pieces in row order.
     `stop()` is asked between pieces; True raises `Stopped`."""
-    began = time.perf_counter()
-    launch(((0, 0), (0, 0)))  # a piece of no pixels
-    overhead = time.perf_counter() - began
+    def timed(piece: Piece) -> float:
+        began = clock()
+        launch(piece)
+        return clock() - began
+
+    # A pause of this process (another one ran) is no cost of the shader, and either
+    # figure too high could undo the sizing: an overhead above a probe's time once made
+    # the floor 0 and the first piece the whole image (a minute, deaf to Ctrl-C), a
+    # probe too slow makes every piece small. So the least of two timings, and the
+    # floor at least half its probe's time whatever the overhead.
+    overhead = min(timed(((0, 0), (0, 0))) for _ in range(2))  # pieces of no pixels
     floor = 0.0
     for rows, cols in centre_blocks(width, height):
-        began = time.perf_counter()
-        launch((rows, cols))
-        spent = time.perf_counter() - began
-        floor = max(spent - overhead, 0.0) / ((rows[1] - rows[0]) * (cols[1] - cols[0]))
+        spent = timed((rows, cols))
+        if spent >= PROBE_SECONDS:
+            spent = min(spent, timed((rows, cols)))
+        floor = max(spent - overhead, spent / 2) / ((rows[1] - rows[0]) * (cols[1] - cols[0]))
         if spent >= PROBE_SECONDS:
             break
     if restart is not None:
@@ -130,9 +140,8 @@ def launch_in_pieces(width: int, height: int, launch: Callable[[Piece], None],
     for piece in pieces(width, height, sizer):
         if stop is not None and stop():
             raise Stopped(f"stopped after {done} of {width * height} pixels")
-        began = time.perf_counter()
-        launch(piece)
+        spent = timed(piece)
         (top, bottom), (left, right) = piece
         count = (bottom - top) * (right - left)
-        sizer.record(time.perf_counter() - began, count)
+        sizer.record(spent, count)
         done += count

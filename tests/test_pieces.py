@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from shadie_ti.pieces import GROWTH, PieceSizer, centre_blocks, pieces
+from shadie_ti.pieces import GROWTH, PieceSizer, centre_blocks, launch_in_pieces, pieces
 
 from .render_helpers import load_shader
 
@@ -63,3 +63,44 @@ def test_a_512_image_of_a_cheap_shader_takes_a_handful_of_launches(tmp_path):
     before = shader.launches
     shader.render_in_pieces(512, 512, yaw=40)
     assert shader.launches - before <= 20, shader.launches - before  # compiled: no warm-up
+
+
+def _simulated(width: int, height: int, pauses: dict[int, float], per_pixel: float = 1e-4,
+               budget: float = 0.25) -> list[float]:
+    """`launch_in_pieces` on a simulated clock: each launch costs 0.1 ms and `per_pixel`
+    a pixel, and launch number i (0 and 1: the empty ones, then the centre blocks) is
+    also paused `pauses[i]` seconds, as when another process takes the CPU. What each
+    launch really cost, pauses left out."""
+    now = [0.0]
+    costs: list[float] = []
+
+    def launch(piece):
+        (top, bottom), (left, right) = piece
+        cost = 1e-4 + (bottom - top) * (right - left) * per_pixel
+        now[0] += cost + pauses.get(len(costs), 0.0)
+        costs.append(cost)
+
+    launch_in_pieces(width, height, launch, budget=budget, clock=lambda: now[0])
+    return costs
+
+
+def test_a_pause_in_the_empty_launches_leaves_every_piece_within_its_budget():
+    """The bug this guards: both empty launches paused past the centre probe's time made
+    the overhead larger than the probe, the floor 0 and the first piece the whole image
+    (26 s of work here, deaf to Ctrl-C; seen once in `make test`, where another worker
+    shares the two cores)."""
+    for pause in (0.02, 0.3, 3.0):
+        costs = _simulated(512, 512, {0: pause, 1: pause})
+        assert max(costs) <= 2 * 0.25, (pause, max(costs))
+        costs = _simulated(512, 512, {0: pause})
+        assert max(costs) <= 2 * 0.25, (pause, max(costs))
+
+
+def test_a_pause_in_a_centre_probe_does_not_make_the_pieces_small():
+    """A probe paused once (0.5 s for one pixel of 0.1 ms) is timed again: the floor is the
+    pixel's cost, not the pause's, and 512x512 takes about 130 pieces of a quarter
+    second (26 s of work), not a pixel a launch."""
+    for probe in (2, 3, 4):
+        costs = _simulated(512, 512, {probe: 0.5})
+        assert len(costs) <= 150, (probe, len(costs))
+        assert max(costs) <= 2 * 0.25
