@@ -427,6 +427,94 @@ def test_queries_read_only_by_tests_look_the_same_with_and_without_skipping(
                                   err_msg=source)
 
 
+# ---------------------------------------------------------------------- nested sums
+
+def test_a_mean_over_the_frames_skips_where_every_frame_is_below_the_threshold(tmp_path):
+    """`dose_std.py`'s loop: a nested loop sums a 4D query over the frames, and a sample
+    whose mean is below a threshold does nothing. Where every frame of a brick is below
+    it, the chunk is skipped (the sum bounded turn by turn, every frame's range); the
+    image is the one without skipping and the one NumPy computes."""
+    frames = np.zeros((3, 32, 32, 32), np.float32)
+    frames[:, 8:16, 8:16, :] = [[[[5.0]]], [[[1.0]]], [[[3.0]]]]  # mean 3 in a rod along z
+    np.save(tmp_path / "dose.npy", frames)
+    (tmp_path / "mean.py").write_text(textwrap.dedent("""\
+        dose = data4d('dose.npy')
+        low = float_param(2, 0, 10)
+        n = frame_count(dose)
+        hits = 0.0
+        for t in linspace(0.0, 1.0, 64):
+            P = (1 - t) * S + t * E
+            total = 0.0
+            for f in range(n):
+                total += linear_query_4d(dose, P, f)
+            if total / n < low:
+                continue
+            hits += 1
+        return hits
+        """))
+    counted = shadie_ti.load(tmp_path / "mean.py", count_samples=True)
+    frame = counted.render(16, 16, view="z")
+    samples = frame.metadata["samples"]
+    assert samples["evaluated"] + samples["skipped"] == 16 * 16 * 64
+    assert samples["skipped"] > 0.6 * 16 * 16 * 64
+    plain = shadie_ti.load(tmp_path / "mean.py", skip=False).render(16, 16, view="z")
+    np.testing.assert_array_equal(frame.rgba, plain.rgba)
+    # the oracle: the rod's pixels (x and y in 8..15: columns and rows 4..7) see every
+    # sample, the others none
+    expected = np.zeros((16, 16), np.float32)
+    expected[4:8, 4:8] = 64.0
+    np.testing.assert_array_equal(frame.rgba[..., 0], expected)
+
+
+@st.composite
+def summing_shaders(draw) -> str:
+    """A nested loop of sums (of 4D queries over the frames, of 3D queries, of the loop
+    variable), then statements that read the sums."""
+    count = draw(st.sampled_from(["n", "2", "0", "n - 1", "1"]))
+    added = draw(st.sampled_from([
+        "linear_query_4d(lung, P, j)", "linear_query_4d(lung, P, j * 0.5)",
+        "cubic_query_4d(lung, P, j)", "linear_query_3d(vol, P)", "linear_query_3d(vol, P) * 2 - j",
+        "linear_query_4d(lung, P, j) * b"]))
+    second = draw(st.sampled_from(["q * q", "abs(q)", "1", "q - a"]))
+    op = draw(st.sampled_from(["+=", "-="]))
+    after = draw(st.lists(st.sampled_from([
+        "if s < a: continue", "if s / 3 > b: continue", "if s2 > a and s < b: continue",
+        "m = max(m, s)", "m = max(m, s2 - s)", "acc += s * 0", "if s > 4: break",
+        "if s < b:\n        continue\n    acc += 1"]), min_size=1, max_size=3))
+    body = "\n    ".join(after)
+    return HEADER + textwrap.dedent("""\
+        n = frame_count(lung)
+        m = -2.0
+        acc = 1.0
+        for t in linspace(0.0, 1.0, length(E - S) / 0.03):
+            P = (1 - t) * S + t * E
+            s = 0.0
+            s2 = a
+            for j in range({count}):
+                q = {added}
+                s {op} q
+                s2 += {second}
+            {body}
+        return float3(m, acc, 0)
+        """).format(count=count, added=added, op=op, second=second, body=body)
+
+
+@settings(max_examples=8, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(summing_shaders(), st.sampled_from([{"view": "z"}, {"yaw": 35, "pitch": 20},
+                                           {"yaw": 200, "pitch": -40}]),
+       st.sampled_from([{}, {"a": -1.0, "b": 0.2}, {"a": 3.5, "b": -3.0}]))
+def test_nested_sums_look_the_same_with_and_without_skipping(march_folder, source, camera,
+                                                             params):
+    path = march_folder / f"sums{next(COUNTER)}.py"
+    path.write_text(source, encoding="utf-8")
+    skipping = shadie_ti.load(path)
+    plain = shadie_ti.load(path, skip=False)
+    np.testing.assert_array_equal(skipping.render(12, 10, params=params, **camera).rgba,
+                                  plain.render(12, 10, params=params, **camera).rgba,
+                                  err_msg=source)
+
+
 @pytest.mark.parametrize("dtype", ["float32", "float16", "int16"])
 def test_brick_ranges_on_the_field_equal_numpys(dtype):
     """The kernel that makes the brick tables on the array (`FieldSink.brick_ranges`,

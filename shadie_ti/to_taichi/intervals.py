@@ -78,6 +78,26 @@ def iv_sub(a, b):
 
 
 @ti.func
+def iv_repeat_add(start, e, count):
+    """Bounds on x after `count` turns of `x += v` (v within e each turn), x within
+    `start` before: each turn's sum is monotone in both operands, so adding the bounds
+    turn by turn, in f32 as the samples do, bounds the sum."""
+    r = start
+    for _ in range(ti.max(count, 0)):
+        r = iv_add(r, e)
+    return r
+
+
+@ti.func
+def iv_repeat_sub(start, e, count):
+    """`iv_repeat_add` for `x -= v`."""
+    r = start
+    for _ in range(ti.max(count, 0)):
+        r = iv_sub(r, e)
+    return r
+
+
+@ti.func
 def iv_neg(a):
     return vec2(-a[1], -a[0])
 

@@ -67,6 +67,8 @@ from .intervals import (  # noqa: F401 - the generated code calls them as lib.iv
     iv_mul,
     iv_neg,
     iv_point,
+    iv_repeat_add,
+    iv_repeat_sub,
     iv_select,
     iv_sqrt,
     iv_sub,
@@ -702,6 +704,35 @@ def _chunk_range(vol: ti.template(), table: ti.template(), macro: ti.template(),
         if pair[2] != 0.0:
             r = iv_hull(r, _level_range(table, macro, level, ti.cast(pair[1], ti.i32), b0,
                                         b1))
+    all_inside = inside
+    if not all_inside:
+        all_inside = inside_box(vol, first) and inside_box(vol, last)
+    if not all_inside:
+        r = with_outside(vol, r)
+    return r
+
+
+@ti.func
+def chunk_range_any_frame(vol: ti.template(), method: ti.template(), level, u0, du, inside,
+                          k0, k1):
+    """`chunk_range` of a 4D query whose frame changes from sample to sample (a loop over
+    the frames inside the march): the hull of every frame's range, so whatever frames
+    the query blends."""
+    return _range_any_frame(vol, vol.tables[method], vol.tables[method].macro, level, u0, du,
+                            inside, k0, k1)
+
+
+@ti.func
+def _range_any_frame(vol: ti.template(), table: ti.template(), macro: ti.template(), level,
+                     u0, du, inside, k0, k1):
+    first = ray_point(u0, du, k0)
+    last = ray_point(u0, du, k1 - 1)
+    shift = BRICK_BITS + level * MACRO_BITS
+    b0 = _brick_of(vol, first, shift)
+    b1 = _brick_of(vol, last, shift)
+    r = _level_range(table, macro, level, 0, b0, b1)
+    for frame in range(1, vol.frames):
+        r = iv_hull(r, _level_range(table, macro, level, frame, b0, b1))
     all_inside = inside
     if not all_inside:
         all_inside = inside_box(vol, first) and inside_box(vol, last)

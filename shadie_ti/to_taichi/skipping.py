@@ -7,7 +7,8 @@ chunk would change nothing: then the chunk is skipped. The condition is derived
 here, from the loop body, by an abstract interpretation over intervals:
 
 1. Values: a query of a voxel ray is bounded over the chunk by its dataset's
-   brick table (`lib.chunk_range`); other queries by the dataset's whole range;
+   brick table (`lib.chunk_range`; a 4D query whose frame changes, by every frame's:
+   `lib.chunk_range_any_frame`); other queries by the dataset's whole range;
    invariant expressions (that read nothing the loop assigns) are points, as are
    the variables from outside the loop (while no sample has an effect they keep
    their value, so by induction the point holds for the whole chunk); the loop
@@ -27,7 +28,8 @@ here, from the loop body, by an abstract interpretation over intervals:
      (c never false, or B;R has none);
    - `continue`, or the end of the body: nothing happened; `break` and `return`
      are effects; a nested loop that assigns only iteration-local variables has
-     none (what it assigns is then unknown).
+     none (what it assigns is then unknown, unless it only sums: `_Analysis.sums`
+     bounds each sum turn by turn).
 3. When the loop is followed by nothing but `return R`, and a variable m is only
    ever updated by `m = max(m, e)` in the loop (or only by min), read nowhere else
    in it, and is the only thing R reads that the loop changes, the result decides:
@@ -423,12 +425,60 @@ class _Analysis:
         if isinstance(stmt, (n.ForLinspace, n.ForRange, n.While)):
             if not self.pure_loop(stmt):
                 return False
+            summed = self.sums(stmt, scope) if isinstance(stmt, n.ForRange) else None
+            if summed is not None:
+                return self.block(rest, summed)
             for inner in walk_statements(stmt.body):
                 if isinstance(inner, (n.Assign, n.AugAssign)):
                     scope = scope.with_(target_name(inner.target), None)
             return self.block(rest, scope)
         assert isinstance(stmt, (n.Pass, n.ExprStmt))
         return self.block(rest, scope)
+
+    def sums(self, loop: n.ForRange, scope: _Scope) -> _Scope | None:
+        """Step 2 for a nested `for i in range(...)` that only sums (`dose_std.py`'s loop
+        over the frames): its body assignments of its own variables and `x += e` or
+        `x -= e` of float variables of the iteration known before it, no e reading any of
+        those x. Each x after the loop is bounded by adding e's bounds once a turn, turn
+        by turn (`lib.iv_repeat_add`), with e's bounds those over every turn (the loop's
+        own variables unknown; a 4D query whose frame they give bounded over every
+        frame). None for any other loop (what it assigns is then unknown)."""
+        if not all(self.point(a, scope) for a in loop.args):
+            return None
+        sums = {target_name(s.target) for s in loop.body if isinstance(s, n.AugAssign)}
+        inner = scope.with_(loop.var.id, None)
+        added: dict[str, tuple[str, ast.expr, ast.expr]] = {}
+        for stmt in loop.body:
+            target = getattr(stmt, "target", None)
+            if any(isinstance(x, n.Name) and x.id in sums for e in _statement_exprs_shallow(stmt)
+                   if e is not target for x in walk_expr(e)):
+                return None  # a sum read in the loop: its bound per turn is not enough
+            if isinstance(stmt, n.Assign) and isinstance(stmt.target, n.Name) and stmt.declares:
+                inner = inner.with_(stmt.target.id, self.abstract(stmt.value, inner))
+                continue
+            if not (isinstance(stmt, n.AugAssign) and isinstance(stmt.target, n.Name)
+                    and stmt.op in ("+", "-") and stmt.target.type == FLOAT):
+                return None
+            name = stmt.target.id
+            known, before = scope.get(name)
+            each = self.number(stmt.value, inner)
+            if name in added or not known or not isinstance(before, ast.expr) or each is None:
+                return None
+            added[name] = (stmt.op, before, each)
+        args = [self.emitter.expr(a) for a in loop.args]
+        start, stop, stride = ((ast.Constant(0), args[0], ast.Constant(1)) if len(args) == 1
+                               else (args[0], args[1], ast.Constant(1)) if len(args) == 2
+                               else tuple(args))
+        turns = self.temp(_lib("range_count", start, stop, stride), "turns")
+        after = scope
+        for inner_stmt in walk_statements(loop.body):
+            if isinstance(inner_stmt, n.Assign):
+                after = after.with_(target_name(inner_stmt.target), None)
+        after = after.with_(loop.var.id, None)
+        for name, (op, before, each) in added.items():
+            helper = "iv_repeat_add" if op == "+" else "iv_repeat_sub"
+            after = after.with_(name, self.temp(_lib(helper, before, each, turns)))
+        return after
 
     def pure_loop(self, loop: n.Stmt) -> bool:
         """A nested loop that only assigns iteration-local variables and never returns."""
@@ -566,18 +616,23 @@ class _Analysis:
         assert isinstance(data, n.Name)
         dataset = ast.Name(f"_d_{data.id}", ast.Load())
         site = self.rays.sites.get(id(e))
-        if site is not None and (not is_4d or site.pair is not None):
+        if site is not None:
             ray = site.ray
             self.lead = self.lead or ray
             self.tables.add((data.id, method))
-            pair = ast.Name(site.pair, ast.Load()) if site.pair else \
-                ast.Call(ast.Attribute(ast.Attribute(ast.Name("ti", ast.Load()), "math",
-                                                     ast.Load()), "vec3", ast.Load()),
-                         [ast.Constant(0.0)], [])
             ends = [ast.Name(x, ast.Load()) for x in (ray.start, ray.step, ray.inside,
                                                      self.first, self.end)]
-            bounds = self.temp(_lib("chunk_range", dataset, ast.Constant(method),
-                                    ast.Name(self.level, ast.Load()), *ends, pair))
+            level = ast.Name(self.level, ast.Load())
+            if is_4d and site.pair is None:  # its frame changes: every frame's range
+                bounds = self.temp(_lib("chunk_range_any_frame", dataset,
+                                        ast.Constant(method), level, *ends))
+            else:
+                pair = ast.Name(site.pair, ast.Load()) if site.pair else \
+                    ast.Call(ast.Attribute(ast.Attribute(ast.Name("ti", ast.Load()), "math",
+                                                         ast.Load()), "vec3", ast.Load()),
+                             [ast.Constant(0.0)], [])
+                bounds = self.temp(_lib("chunk_range", dataset, ast.Constant(method), level,
+                                        *ends, pair))
         else:  # the module table lists the dataset ('whole_ranges'): a uniform of its own
             self.emitter.whole_ranges.add(data.id)
             bounds = self.temp(_lib("dataset_range", dataset))
