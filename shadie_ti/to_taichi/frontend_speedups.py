@@ -183,7 +183,7 @@ class _KernelImplFinder:
                 _EARLY["inside_class"] = module._inside_class
                 module._inside_class = inside_class
 
-        spec.loader.exec_module = exec_module  # type: ignore[method-assign]
+        spec.loader.exec_module = exec_module
         return spec
 
 
