@@ -57,7 +57,11 @@ def test_a_long_render_stops_within_a_second(slow, signum, status):
     # rendering, not compiling, when the signal comes
     shadie_ti.load(folder / "slow.py", skip=False).render(2, 2, params={"n": 10})
     # about a minute of work at 160x160 on this machine: far longer than the wait below
-    process = subprocess.Popen([sys.executable, "-m", "shadie_ti", "render",
+    # `shadie render` as `python -m shadie_ti` runs it, with every thread's stack dumped on
+    # SIGUSR1: where a signal was not answered, the failure says where the command was
+    command = ("import faulthandler, signal, sys; faulthandler.register(signal.SIGUSR1); "
+               "sys.argv[0] = 'shadie'; from shadie_ti.cli import entry; entry()")
+    process = subprocess.Popen([sys.executable, "-c", command, "render",
                                 str(folder / "slow.py"), "-o", str(out), "--size", "160x160",
                                 "--set", "n=300000", "--no-skip"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -65,7 +69,14 @@ def test_a_long_render_stops_within_a_second(slow, signum, status):
     assert process.poll() is None, process.communicate()
     sent = time.monotonic()
     process.send_signal(signum)
-    _, err = process.communicate(timeout=30)
+    try:
+        _, err = process.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        process.send_signal(signal.SIGUSR1)
+        time.sleep(2)
+        process.kill()
+        _, err = process.communicate()
+        raise AssertionError(f"no answer to {signum.name} in 30 s; its stacks:\n{err}") from None
     waited = time.monotonic() - sent
     assert process.returncode == status, err
     assert waited < 2.0, waited
