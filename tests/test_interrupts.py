@@ -68,20 +68,38 @@ def test_a_long_render_stops_within_a_second(slow, signum, status):
     time.sleep(5)  # started, loaded, rendering
     assert process.poll() is None, process.communicate()
     sent = time.monotonic()
+    before = _signal_state(process.pid)
     process.send_signal(signum)
     try:
         _, err = process.communicate(timeout=30)
     except subprocess.TimeoutExpired:
+        after = _signal_state(process.pid)
         process.send_signal(signal.SIGUSR1)
         time.sleep(2)
         process.kill()
         _, err = process.communicate()
-        raise AssertionError(f"no answer to {signum.name} in 30 s; its stacks:\n{err}") from None
+        raise AssertionError(f"no answer to {signum.name} in 30 s; its signal state before "
+                             f"{before} and after {after}; its stacks:\n{err}") from None
     waited = time.monotonic() - sent
     assert process.returncode == status, err
     assert waited < 2.0, waited
     assert "nothing was written" in err and "Traceback" not in err
     assert not out.exists() and not list(folder.glob(".long*"))
+
+
+def _signal_state(pid: int) -> dict[str, list[str]]:
+    """The Sig* lines of /proc for the process and each of its threads (masks in hex)."""
+    from pathlib import Path
+
+    state: dict[str, list[str]] = {}
+    for status in sorted(Path(f"/proc/{pid}/task").glob("*/status")):
+        try:
+            lines = status.read_text().splitlines()
+        except OSError:
+            continue
+        state[status.parent.name] = [line.replace("\t", " ") for line in lines
+                                     if line.startswith(("Sig", "Shd"))]
+    return state
 
 
 def test_check_warns_of_loops_that_can_run_too_long(tmp_path):
