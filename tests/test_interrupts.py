@@ -57,9 +57,14 @@ def test_a_long_render_stops_within_a_second(slow, signum, status):
     # rendering, not compiling, when the signal comes
     shadie_ti.load(folder / "slow.py", skip=False).render(2, 2, params={"n": 10})
     # about a minute of work at 160x160 on this machine: far longer than the wait below
-    # `shadie render` as `python -m shadie_ti` runs it, with every thread's stack dumped on
-    # SIGUSR1: where a signal was not answered, the failure says where the command was
+    # `shadie render` as `python -m shadie_ti` runs it from a terminal: with Python's
+    # Ctrl-C handler. A suite started in the background (`make test &`) has SIGINT and
+    # SIGQUIT ignored, as a shell does for background jobs, and a child inherits that:
+    # Python then installs no handler, and the command rightly ignores SIGINT (the masks of
+    # /proc said so when this test failed that way). And every thread's stack dumped on
+    # SIGUSR1: where a signal goes unanswered, the failure says where the command was.
     command = ("import faulthandler, signal, sys; faulthandler.register(signal.SIGUSR1); "
+               "signal.signal(signal.SIGINT, signal.default_int_handler); "
                "sys.argv[0] = 'shadie'; from shadie_ti.cli import entry; entry()")
     process = subprocess.Popen([sys.executable, "-c", command, "render",
                                 str(folder / "slow.py"), "-o", str(out), "--size", "160x160",

@@ -85,10 +85,10 @@ def _simulated(width: int, height: int, pauses: dict[int, float], per_pixel: flo
 
 
 def test_a_pause_in_the_empty_launches_leaves_every_piece_within_its_budget():
-    """The bug this guards: both empty launches paused past the centre probe's time made
-    the overhead larger than the probe, the floor 0 and the first piece the whole image
-    (26 s of work here, deaf to Ctrl-C; seen once in `make test`, where another worker
-    shares the two cores)."""
+    """The weakness this guards: both empty launches paused past the centre probe's time
+    made the overhead larger than the probe, the floor 0 and the first piece the whole
+    image (26 s of work here, deaf to Ctrl-C meanwhile), as a pause of the process
+    (another one took the CPU) could."""
     for pause in (0.02, 0.3, 3.0):
         costs = _simulated(512, 512, {0: pause, 1: pause})
         assert max(costs) <= 2 * 0.25, (pause, max(costs))
