@@ -120,8 +120,8 @@ def launch_in_pieces(width: int, height: int, launch: Callable[[Piece], None],
         return clock() - began
 
     # A pause of this process (another one ran) is no cost of the shader, and either
-    # figure too high could undo the sizing: an overhead above a probe's time once made
-    # the floor 0 and the first piece the whole image (a minute, deaf to Ctrl-C), a
+    # figure too high could undo the sizing: an overhead above a probe's time made the
+    # floor 0 and the first piece the whole image (deaf to Ctrl-C until it ends), a
     # probe too slow makes every piece small. So the least of two timings, and the
     # floor at least half its probe's time whatever the overhead.
     overhead = min(timed(((0, 0), (0, 0))) for _ in range(2))  # pieces of no pixels
