@@ -684,32 +684,7 @@ def chunk_range(vol: ti.template(), method: ti.template(), level, u0, du, inside
     ray (`_chunk_range`). Its brick table is found when the kernel compiles
     (`vol.tables`), so new data of the same shape (`Shader.set_data`) keep the kernel."""
     return _chunk_range(vol, vol.tables[method], vol.tables[method].macro, level, u0, du,
-                        inside, k0, k1, pair)
-
-
-@ti.func
-def _chunk_range(vol: ti.template(), table: ti.template(), macro: ti.template(), level, u0,
-                 du, inside, k0, k1, pair):
-    """The range of `macro` (level 1) or `table` (level 0) over the (macro) brick that
-    holds both of the chunk's ends, and so every sample between (each coordinate is
-    monotone in k; unknown where the ends lie in two), joined with the outside value
-    unless both ends lie in the box."""
-    first = ray_point(u0, du, k0)
-    last = ray_point(u0, du, k1 - 1)
-    shift = BRICK_BITS + level * MACRO_BITS
-    b0 = _brick_of(vol, first, shift)
-    b1 = _brick_of(vol, last, shift)
-    r = _level_range(table, macro, level, ti.cast(pair[0], ti.i32), b0, b1)
-    if ti.static(vol.frames > 0):
-        if pair[2] != 0.0:
-            r = iv_hull(r, _level_range(table, macro, level, ti.cast(pair[1], ti.i32), b0,
-                                        b1))
-    all_inside = inside
-    if not all_inside:
-        all_inside = inside_box(vol, first) and inside_box(vol, last)
-    if not all_inside:
-        r = with_outside(vol, r)
-    return r
+                        inside, k0, k1, pair, False)
 
 
 @ti.func
@@ -718,21 +693,31 @@ def chunk_range_any_frame(vol: ti.template(), method: ti.template(), level, u0, 
     """`chunk_range` of a 4D query whose frame changes from sample to sample (a loop over
     the frames inside the march): the hull of every frame's range, so whatever frames
     the query blends."""
-    return _range_any_frame(vol, vol.tables[method], vol.tables[method].macro, level, u0, du,
-                            inside, k0, k1)
+    return _chunk_range(vol, vol.tables[method], vol.tables[method].macro, level, u0, du,
+                        inside, k0, k1, vec3(0.0), True)
 
 
 @ti.func
-def _range_any_frame(vol: ti.template(), table: ti.template(), macro: ti.template(), level,
-                     u0, du, inside, k0, k1):
+def _chunk_range(vol: ti.template(), table: ti.template(), macro: ti.template(), level, u0,
+                 du, inside, k0, k1, pair, any_frame: ti.template()):
+    """The range of `macro` (level 1) or `table` (level 0) over the (macro) brick that
+    holds both of the chunk's ends, and so every sample between (each coordinate is
+    monotone in k; unknown where the ends lie in two), joined with the outside value
+    unless both ends lie in the box. Of a 4D dataset, the range of the frames `pair`
+    blends, or with `any_frame` the hull of every frame's (`pair` then (0, 0, 0))."""
     first = ray_point(u0, du, k0)
     last = ray_point(u0, du, k1 - 1)
     shift = BRICK_BITS + level * MACRO_BITS
     b0 = _brick_of(vol, first, shift)
     b1 = _brick_of(vol, last, shift)
-    r = _level_range(table, macro, level, 0, b0, b1)
-    for frame in range(1, vol.frames):
-        r = iv_hull(r, _level_range(table, macro, level, frame, b0, b1))
+    r = _level_range(table, macro, level, ti.cast(pair[0], ti.i32), b0, b1)
+    if ti.static(any_frame):
+        for frame in range(1, vol.frames):
+            r = iv_hull(r, _level_range(table, macro, level, frame, b0, b1))
+    elif ti.static(vol.frames > 0):
+        if pair[2] != 0.0:
+            r = iv_hull(r, _level_range(table, macro, level, ti.cast(pair[1], ti.i32), b0,
+                                        b1))
     all_inside = inside
     if not all_inside:
         all_inside = inside_box(vol, first) and inside_box(vol, last)
