@@ -247,18 +247,26 @@ def march_folder(tmp_path_factory):
 COUNTER = itertools.count()
 
 
+def assert_same_both_ways(folder, stem: str, source: str, camera: dict,
+                          params: dict | None = None) -> None:
+    """`source`, written to `folder` as a new shader, renders the same image bit for bit
+    with skipping and without (`skip=False`)."""
+    path = folder / f"{stem}{next(COUNTER)}.py"
+    path.write_text(source, encoding="utf-8")
+    skipping = shadie_ti.load(path)
+    plain = shadie_ti.load(path, skip=False)
+    np.testing.assert_array_equal(skipping.render(12, 10, params=params, **camera).rgba,
+                                  plain.render(12, 10, params=params, **camera).rgba,
+                                  err_msg=source)
+
+
 @settings(max_examples=8, deadline=None, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(march_shaders(), st.sampled_from([{"view": "z"}, {"view": "-x"},
                                          {"yaw": 35, "pitch": 20}, {"yaw": 200, "pitch": -40}]))
 def test_random_march_loops_look_the_same_with_and_without_skipping(march_folder, source,
                                                                    camera):
-    path = march_folder / f"march{next(COUNTER)}.py"
-    path.write_text(source, encoding="utf-8")
-    skipping = shadie_ti.load(path)
-    plain = shadie_ti.load(path, skip=False)
-    np.testing.assert_array_equal(skipping.render(12, 10, **camera).rgba,
-                                  plain.render(12, 10, **camera).rgba, err_msg=source)
+    assert_same_both_ways(march_folder, "march", source, camera)
 
 
 @st.composite
@@ -290,13 +298,7 @@ def windowed_mips(draw) -> str:
        st.sampled_from([{}, {"a": -1.0, "b": 0.2}, {"a": 5.0, "b": -3.0}]))
 def test_windowed_mips_look_the_same_with_and_without_skipping(march_folder, source, camera,
                                                                params):
-    path = march_folder / f"window{next(COUNTER)}.py"
-    path.write_text(source, encoding="utf-8")
-    skipping = shadie_ti.load(path)
-    plain = shadie_ti.load(path, skip=False)
-    np.testing.assert_array_equal(skipping.render(12, 10, params=params, **camera).rgba,
-                                  plain.render(12, 10, params=params, **camera).rgba,
-                                  err_msg=source)
+    assert_same_both_ways(march_folder, "window", source, camera, params)
 
 
 def test_a_windowed_mip_skips_what_it_cannot_show_and_stops_when_saturated(tmp_path):
@@ -418,13 +420,7 @@ def surface_shaders(draw) -> str:
        st.sampled_from([{}, {"a": -1.0, "b": 0.2}, {"a": 3.5, "b": -3.0}]))
 def test_queries_read_only_by_tests_look_the_same_with_and_without_skipping(
         march_folder, source, camera, params):
-    path = march_folder / f"surface{next(COUNTER)}.py"
-    path.write_text(source, encoding="utf-8")
-    skipping = shadie_ti.load(path)
-    plain = shadie_ti.load(path, skip=False)
-    np.testing.assert_array_equal(skipping.render(12, 10, params=params, **camera).rgba,
-                                  plain.render(12, 10, params=params, **camera).rgba,
-                                  err_msg=source)
+    assert_same_both_ways(march_folder, "surface", source, camera, params)
 
 
 # ---------------------------------------------------------------------- nested sums
@@ -506,13 +502,7 @@ def summing_shaders(draw) -> str:
        st.sampled_from([{}, {"a": -1.0, "b": 0.2}, {"a": 3.5, "b": -3.0}]))
 def test_nested_sums_look_the_same_with_and_without_skipping(march_folder, source, camera,
                                                              params):
-    path = march_folder / f"sums{next(COUNTER)}.py"
-    path.write_text(source, encoding="utf-8")
-    skipping = shadie_ti.load(path)
-    plain = shadie_ti.load(path, skip=False)
-    np.testing.assert_array_equal(skipping.render(12, 10, params=params, **camera).rgba,
-                                  plain.render(12, 10, params=params, **camera).rgba,
-                                  err_msg=source)
+    assert_same_both_ways(march_folder, "sums", source, camera, params)
 
 
 @pytest.mark.parametrize("dtype", ["float32", "float16", "int16"])
