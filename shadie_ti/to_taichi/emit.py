@@ -536,7 +536,7 @@ class _Emitter:
             plan = skipping.plan(self, stmt, facts, rays, (a, b, count, step), first, end,
                                  self.typed.instances, result, level=level)
         elided = skipping.elisions(self, stmt, facts, rays, (a, b, count, step), first, end,
-                                   self.typed.instances, level) if plan else []
+                                   self.typed.instances, level, plan.prelude) if plan else []
         for elision in elided:
             self.elided[id(elision.stmt)] = (self.fresh("elide"), self.fresh("low"))
         index = self.fresh("kk") if plan else self.fresh("k")

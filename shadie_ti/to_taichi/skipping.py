@@ -170,7 +170,8 @@ class Elision:
 
 def elisions(emitter: Emitter, loop: n.ForLinspace, facts: LoopFacts, rays: LoopRays,
              linspace: tuple[str, str, str, str], first: str, end: str,
-             instances: dict[str, n.FunctionInstance], level: str) -> list[Elision]:
+             instances: dict[str, n.FunctionInstance], level: str,
+             computed: list[ast.stmt] | None = None) -> list[Elision]:
     """Step 5: the queries of `loop` whose value no sample of a chunk needs, where the
     chunk's bounds say so. A variable x assigned once in the body, by a scalar query of a
     voxel ray, and read only by the tests of `if` statements: over a chunk where every
@@ -178,7 +179,8 @@ def elisions(emitter: Emitter, loop: n.ForLinspace, facts: LoopFacts, rays: Loop
     other variable the loop assigns holds), any value within the bounds takes the same
     branches, so the samples take the lower bound and the query is not made. A loop
     that marches a CT for its MIP and a distance map for a surface queries the distance
-    only near the surface (`dose_margin.py`)."""
+    only near the surface (`dose_margin.py`). `computed`: the skip plan's prelude, which
+    each chunk computes before: an interval it holds is read from it, not made again."""
     found: list[Elision] = []
     for stmt in walk_statements(loop.body):
         if not (isinstance(stmt, n.Assign) and isinstance(stmt.target, n.Name)
@@ -196,6 +198,9 @@ def elisions(emitter: Emitter, loop: n.ForLinspace, facts: LoopFacts, rays: Loop
             continue
         analysis = _Analysis(emitter, facts, rays, linspace, first, end, instances)
         analysis.level = level
+        for before in computed or ():
+            assert isinstance(before, ast.Assign) and isinstance(before.targets[0], ast.Name)
+            analysis.cache[ast.dump(before.value)] = ast.Name(before.targets[0].id, ast.Load())
         try:
             bounds = analysis.query(call, *parsed)
             scope = _Scope()
