@@ -43,6 +43,10 @@ RT_STRUCTURE_SET_STORAGE = "1.2.840.10008.5.1.4.1.1.481.3"
 SLICE_TOLERANCE = 0.05
 #: the margin of a grid made around an ROI (`own_grid`), mm
 MARGIN_MM = 10.0
+#: sub-points per voxel side of a fractional mask (`rasterise(fraction=True)`)
+FRACTION_SAMPLES = 8
+#: contours whose planes are closer than this (mm) lie on one plane (`contour_volume_cc`)
+PLANE_TOLERANCE_MM = 0.01
 
 
 class StructureError(ValueError):
@@ -182,15 +186,25 @@ def _read_contours(roi: Roi, item) -> None:
         roi.contours.append(data.reshape(-1, 3))
 
 
+def no_volume_text(roi: Roi) -> str:
+    """What an ROI without closed contours is, in one phrase (every command says it so)."""
+    what = f"only {roi.others} point or open contours" if roi.others else "no contours"
+    return f"ROI '{roi.name}' has no closed contours ({what}): it bounds no volume"
+
+
 def rasterise(roi: Roi, affine: np.ndarray, shape: tuple[int, int, int],
-              where: Path) -> np.ndarray:
-    """Steps 1-2: the ROI as a boolean mask (X, Y, Z) on the grid of `affine`."""
+              where: Path, fraction: bool = False, samples: int = FRACTION_SAMPLES
+              ) -> np.ndarray:
+    """Steps 1-2: the ROI as a boolean mask (X, Y, Z) on the grid of `affine`; with
+    `fraction`, the share of each voxel inside (float32): `samples` x `samples` points in
+    plane per voxel (`fill_fraction`), the voxel's slab of its contour plane whole along
+    the slices. A contour on a plane beyond the grid's slices, or reaching beyond its
+    rows and columns, is an error naming the ROI and the plane: dropping it would make a
+    smaller ROI without a word."""
     if not roi.contours:
-        what = f" (only {roi.others} point or open contours)" if roi.others else ""
-        raise StructureError(f"{where}: error: ROI '{roi.name}' has no closed contours{what}: "
-                             f"it bounds no volume")
+        raise StructureError(f"{where}: error: {no_volume_text(roi)}")
     to_voxel = np.linalg.inv(affine)
-    mask = np.zeros(shape, bool)
+    mask = np.zeros(shape, np.float32 if fraction else bool)
     on_slice: dict[int, list[np.ndarray]] = {}
     for points in roi.contours:
         voxels = (to_voxel @ np.column_stack([points, np.ones(len(points))]).T)[:3].T
@@ -204,12 +218,46 @@ def rasterise(roi: Roi, affine: np.ndarray, shape: tuple[int, int, int],
                 f"image: its point ({at[0]:.2f}, {at[1]:.2f}, {at[2]:.2f}) mm lies "
                 f"{abs(k - slice_index).max() * step:.3g} mm off slice {slice_index} "
                 f"(slices {step:.4g} mm apart)")
+        plane = f"the plane z = {float(np.mean(points[:, 2])):.2f} mm"
         if not 0 <= slice_index < shape[2]:
-            continue  # a contour beyond the image's slices: nothing of the grid to fill
+            raise StructureError(
+                f"{where}: error: a contour of ROI '{roi.name}' on {plane} lies beyond the "
+                f"grid's {shape[2]} slices (slice {slice_index}): the grid does not hold it")
+        low, high = voxels[:, :2].min(axis=0), voxels[:, :2].max(axis=0)
+        beyond = np.maximum(-0.5 - low, high - (np.array(shape[:2]) - 0.5))
+        if beyond.max() > SLICE_TOLERANCE:
+            raise StructureError(
+                f"{where}: error: a contour of ROI '{roi.name}' on {plane} reaches "
+                f"{float(beyond.max()):.3g} voxels beyond the grid's {shape[0]} x {shape[1]} "
+                f"voxels in plane: the grid does not hold it")
         on_slice.setdefault(slice_index, []).append(voxels[:, :2])
     for slice_index, polygons in on_slice.items():
-        mask[:, :, slice_index] = fill_slice(polygons, shape[:2])
+        mask[:, :, slice_index] = fill_fraction(polygons, shape[:2], samples) if fraction \
+            else fill_slice(polygons, shape[:2])
     return mask
+
+
+def fill_fraction(polygons: list[np.ndarray], shape: tuple[int, int], samples: int
+                  ) -> np.ndarray:
+    """The share of each voxel (i, j) inside an odd number of `polygons` (voxel
+    coordinates, as `fill_slice` takes them), float32: `fill_slice` on a grid `samples`
+    times finer over the polygons' box, each fine cell's centre counted. Voxel i spans
+    [i - 1/2, i + 1/2]; its fine centres lie at i - 1/2 + (b + 1/2) / samples, which the
+    finer grid numbers i * samples + b: a coordinate x is (x - lo + 1/2) samples - 1/2
+    there. Exact for any region whose boundary crosses no fine centre; else within one
+    fine cell's share (1 / samples^2) per crossing."""
+    out = np.zeros(shape, np.float32)
+    every = np.concatenate(polygons)
+    lo = np.maximum(np.floor(every.min(axis=0)).astype(int) - 1, 0)
+    hi = np.minimum(np.ceil(every.max(axis=0)).astype(int) + 2, np.array(shape))
+    box = hi - lo
+    if (box <= 0).any():
+        return out
+    fine = fill_slice([(np.asarray(p, np.float64) - lo + 0.5) * samples - 0.5
+                       for p in polygons], (int(box[0]) * samples, int(box[1]) * samples))
+    share = fine.reshape(box[0], samples, box[1], samples).mean(axis=(1, 3), dtype=np.float64)
+    out[lo[0]:hi[0], lo[1]:hi[1]] = share
+    return out
 
 
 def fill_slice(polygons: list[np.ndarray], shape: tuple[int, int]) -> np.ndarray:
@@ -385,7 +433,99 @@ def own_grid(rois: list[Roi], spacing: float, where: Path
     return affine, (int(count_xy[0]), int(count_xy[1]), count_z)
 
 
+@dataclass(frozen=True)
+class ContourVolume:
+    """An ROI's volume from its contours (`contour_volume`): what a planning system
+    reports, and how it was counted."""
+
+    cc: float
+    #: the even-odd area of each plane's contours, mm^2, by the plane's position (mm
+    #: along the planes' normal)
+    areas: dict[float, float]
+    #: the thickness each plane's slab stands for, mm
+    thickness_mm: float
+
+
+def _newell_normal(points: np.ndarray) -> np.ndarray:
+    """A closed polygon's normal times twice its area (Newell's method: exact for a
+    planar polygon, whatever its winding or shape)."""
+    a, b = points, np.roll(points, -1, axis=0)
+    return np.array([np.sum((a[:, 1] - b[:, 1]) * (a[:, 2] + b[:, 2])),
+                     np.sum((a[:, 2] - b[:, 2]) * (a[:, 0] + b[:, 0])),
+                     np.sum((a[:, 0] - b[:, 0]) * (a[:, 1] + b[:, 1]))])
+
+
+def _inside_polygon(point: np.ndarray, polygon: np.ndarray) -> bool:
+    """Whether a 2D point lies inside a closed 2D polygon (the crossing test)."""
+    a, b = polygon, np.roll(polygon, -1, axis=0)
+    spans = (a[:, 1] > point[1]) != (b[:, 1] > point[1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = a[:, 0] + (point[1] - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    return bool(np.count_nonzero(spans & (point[0] < x)) % 2)
+
+
+def contour_volume(roi: Roi, thickness_mm: float | None = None,
+                   where: Path | str = "") -> ContourVolume:
+    """The ROI's volume as planning systems (and dicompyler) report it from the contours:
+
+    1. the planes: the contours' common normal (Newell's, each contour's turned to agree
+       with the first), each contour's position along it; positions within
+       `PLANE_TOLERANCE_MM` are one plane;
+    2. each plane's area by the even-odd rule: every contour's shoelace area, added when
+       it lies inside an even number of the plane's other contours (an outline, an
+       island in a hole) and taken away when odd (a hole); a contour's depth is that of
+       its first point;
+    3. each plane stands for a slab one plane spacing thick centred on it: the smallest
+       step between the ROI's planes, or `thickness_mm` (the image's slice step) for an
+       ROI on one plane, which has no step of its own (an error without it).
+
+    Contours that cross each other are counted by step 2's depths, not by the even-odd
+    area of their overlap."""
+    if not roi.contours:
+        raise StructureError(f"{where}: error: {no_volume_text(roi)}")
+    normals = [_newell_normal(p) for p in roi.contours]
+    reference = max(normals, key=lambda n: float(np.linalg.norm(n)))
+    if not np.linalg.norm(reference) > 0:
+        raise StructureError(f"{where}: error: the contours of ROI '{roi.name}' enclose no "
+                             f"area")
+    normal = reference / np.linalg.norm(reference)
+    u = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    planes: dict[float, list[np.ndarray]] = {}
+    positions = sorted((float(np.mean(p @ normal)), n) for n, p in enumerate(roi.contours))
+    key = positions[0][0]
+    for position, n in positions:
+        if position - key > PLANE_TOLERANCE_MM:
+            key = position
+        planes.setdefault(key, []).append(roi.contours[n] @ np.column_stack([u, v]))
+    areas = {}
+    for key, polygons in planes.items():
+        total = 0.0
+        for n, polygon in enumerate(polygons):
+            a, b = polygon, np.roll(polygon, -1, axis=0)
+            area = abs(0.5 * float(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1])))
+            depth = sum(_inside_polygon(polygon[0], other)
+                        for m, other in enumerate(polygons) if m != n)
+            total += -area if depth % 2 else area
+        areas[key] = total
+    if len(areas) > 1:
+        thickness = float(np.diff(sorted(areas)).min())
+    elif thickness_mm is not None and thickness_mm > 0:
+        thickness = float(thickness_mm)
+    else:
+        raise StructureError(f"{where}: error: ROI '{roi.name}' lies on one plane: its volume "
+                             f"needs the slice step of the image it was drawn on")
+    return ContourVolume(sum(areas.values()) * thickness / 1000.0, areas, thickness)
+
+
 def volume_cc(mask: np.ndarray, affine: np.ndarray) -> float:
     """The mask's volume in cubic centimetres."""
     voxel = abs(float(np.linalg.det(affine[:3, :3])))
     return float(mask.sum()) * voxel / 1000.0
+
+
+def contour_volume_cc(roi: Roi, thickness_mm: float | None = None,
+                      where: Path | str = "") -> float:
+    """`contour_volume(...).cc`: the ROI's volume in cc from its contours."""
+    return contour_volume(roi, thickness_mm, where).cc
