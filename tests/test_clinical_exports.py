@@ -11,6 +11,7 @@ distance transform.
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -621,3 +622,90 @@ def test_a_seg_that_leaves_out_empty_slices(tmp_path):
     assert seg.grid_shape == (SHAPE[0], SHAPE[1], 6)  # k = 1 ... 6
     np.testing.assert_allclose(seg.affine[:3, 3], affine()[:3, :3] @ [0, 0, 1] + ORIGIN)
     np.testing.assert_array_equal(np.asarray(seg.values), mask[:, :, 1:7].astype(np.float32))
+
+
+# ------------------------------------------------- an export whose image series is incomplete
+
+@pytest.mark.parametrize("kept", [range(1, SHAPE[2]), range(SHAPE[2] - 1),
+                                  [k for k in range(SHAPE[2]) if k != 3], [4]],
+                         ids=["first", "last", "middle", "all-but-one"])
+def test_an_incomplete_series_fills_the_rois_on_their_own_grid(export, tmp_path, capsys,
+                                                               kept):
+    """Slices of the CT removed (the first, the last, one in the middle, all but one):
+    every ROI keeps its volume, on a grid of its own at the CT's in-plane spacing, with a
+    warning that counts the images and names the missing planes; `series=` naming the
+    incomplete series is an error naming them."""
+    folder = tmp_path / "partial"
+    shutil.copytree(export, folder)
+    missing = [k for k in range(SHAPE[2]) if k not in kept]
+    for k in missing:
+        (folder / f"CT{k + 1:04d}.dcm").unlink()
+    for name, contours, holes in (("Ring", RING, True), ("islands", ISLANDS, False),
+                                  ("ITV", TUMOUR, False)):
+        mask = read_dataset(folder / "RS.dcm", "data3d", {"roi": name, "mask": "fraction"})
+        assert mask.spacing[:2] == SPACING[:2] and mask.spacing[2] == pytest.approx(SPACING[2])
+        want = expected_cc(contours, holes)
+        assert mask.metadata["volume_cc"] == pytest.approx(want, rel=1e-6)  # decimal strings
+        voxel = float(np.prod(mask.spacing)) / 1000.0
+        assert float(np.asarray(mask.values).sum()) * voxel == pytest.approx(want, rel=0.01)
+        (warning,) = mask.metadata["warnings"]
+        assert f"{len(kept)} of the {SHAPE[2]} images it names" in warning
+        # the planes named: every missing slice a contour of the structure set lies on
+        spans = [(float(a), float(b or a)) for a, b in
+                 re.findall(r"z (-?[\d.]+)(?: to (-?[\d.]+))? mm", warning)]
+        planes = {int(round((c[0, 2] - ORIGIN[2]) / SPACING[2]))
+                  for c in RING + ISLANDS + TUMOUR}
+        named = {k for k in range(SHAPE[2])
+                 if any(a - 1e-6 <= slice_z(k) <= b + 1e-6 for a, b in spans)}
+        assert named == planes & set(missing)
+        unnamed = len(set(missing) - planes)
+        assert (f"{unnamed} image{'s' if unnamed > 1 else ''} no contour lies on" in warning) \
+            == (unnamed > 0)
+    with pytest.raises(DataError) as err:
+        read_dataset(folder / "RS.dcm", "data3d", {"roi": "ITV", "series": 2})
+    assert "incomplete" in str(err.value) and f"{len(kept)} of the {SHAPE[2]}" in str(err.value)
+    assert main(["info", str(folder / "RS.dcm")]) == 0
+    out = capsys.readouterr().out
+    assert f"{len(kept)} of the {SHAPE[2]} images it names (incomplete)" in out
+    assert "warning      its image series is incomplete" in out
+    assert f"{expected_cc(TUMOUR):.2f} cc" in out and f"{expected_cc(RING, True):.2f} cc" in out
+
+
+def test_a_contour_beyond_a_complete_series_is_an_error_naming_its_plane(export, tmp_path):
+    folder = tmp_path / "beyond"
+    shutil.copytree(export, folder)
+    beyond = [circle((0.0, 0.0), 8.0, slice_z(k)) for k in (SHAPE[2] - 1, SHAPE[2] + 1)]
+    write_rt_struct(folder / "RS.dcm", [RoiSpec("GTV", "GTV", (1, 2, 3), contours=beyond)],
+                    affine(), study=uid(9), series=uid(9, 2), frame_of_reference=uid(9, 99),
+                    image_series=uid(9, 1), slices=SHAPE[2] + 2)
+    # the series' list names two more images than the folder has: incomplete, own grid
+    roi = read_dataset(folder, "data3d", {"roi": "GTV", "mask": True})
+    assert "incomplete" in roi.metadata["warnings"][0]
+    write_rt_struct(folder / "RS.dcm", [RoiSpec("GTV", "GTV", (1, 2, 3), contours=beyond)],
+                    affine(), study=uid(9), series=uid(9, 2), frame_of_reference=uid(9, 99),
+                    image_series=uid(9, 1), slices=SHAPE[2])
+    # ... but a contour on a plane of no image it names, beyond the complete series: refused
+    import pydicom
+
+    ds = pydicom.dcmread(folder / "RS.dcm")
+    for item in ds.ROIContourSequence:
+        for contour in item.ContourSequence:
+            del contour.ContourImageSequence
+    ds.save_as(folder / "RS.dcm")
+    with pytest.raises(DataError) as err:
+        read_dataset(folder, "data3d", {"roi": "GTV", "mask": True})
+    assert f"ROI 'GTV' on the plane z = {slice_z(SHAPE[2] + 1):.2f} mm" in str(err.value)
+    assert "beyond the grid's 8 slices" in str(err.value)
+
+
+def test_a_structure_set_of_another_frame_of_reference_is_placed_with_a_warning(export,
+                                                                                 tmp_path):
+    folder = tmp_path / "other"
+    shutil.copytree(export, folder)
+    write_rt_struct(folder / "RS.dcm", [RoiSpec("ITV", "CTV", (1, 2, 3), contours=TUMOUR)],
+                    affine(), study=uid(9), series=uid(9, 2), frame_of_reference=uid(9, 77),
+                    image_series=uid(9, 1), slices=SHAPE[2])
+    roi = read_dataset(folder / "RS.dcm", "data3d", {"roi": "ITV", "mask": True})
+    assert roi.grid_shape == SHAPE
+    (warning,) = roi.metadata["warnings"]
+    assert uid(9, 77) in warning and uid(9, 99) in warning and "as if they were one" in warning

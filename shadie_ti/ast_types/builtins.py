@@ -229,13 +229,16 @@ DATASET_OPTIONS: dict[str, tuple[type | tuple[type, ...], str]] = {
                       "'MR', 'PT', 'RTDOSE': a planning export's dose)"),
     "roi": (str, "an RT Structure Set's ROI, by name or number (data3d): its signed "
                  "distance in mm, negative inside, on the grid of the image it was drawn on"),
-    "mask": (bool, "with roi=: the ROI as 0 outside and 1 inside, not a distance"),
+    "mask": ((bool, str), "with roi=: the ROI as 0 outside and 1 inside, not a distance; "
+                          "'fraction': the share of each voxel inside (8 x 8 points a "
+                          "voxel in plane), for smooth edges and dose statistics"),
     "segment": ((str, int), "a DICOM SEG's segment, by number or label (data3d): 1 inside "
                             "and 0 outside, or the fraction of a FRACTIONAL segmentation"),
     "spacing": ((int, float), "with roi= and no image the contours were drawn on: the "
                               "in-plane spacing (mm) of a grid made around the ROI"),
 }
-DATASET_OPTION_VALUES = {"units": ("raw", "normalized"), "dtype": ("float32", "float16", "int16")}
+DATASET_OPTION_VALUES = {"units": ("raw", "normalized"), "dtype": ("float32", "float16", "int16"),
+                         "mask": (True, False, "fraction")}
 PREDEFINED: dict[str, tuple[Type, str]] = {
     "S": (FLOAT3, "where the ray enters the scene box (scene units)"),
     "E": (FLOAT3, "where the ray leaves the scene box"),

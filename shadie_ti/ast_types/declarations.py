@@ -172,10 +172,11 @@ class Declarations:
                                  kind=kind)
                 continue
             want, _ = DATASET_OPTIONS[key]
-            bad_bool = isinstance(value, bool) and want is not bool
+            bad_bool = isinstance(value, bool) and not (want is bool or want == (bool, str))
             if bad_bool or not isinstance(value, want):
                 wanted = "True or False" if want is bool else "a string" if want is str \
-                    else "a string or a number" if want == (str, int) else "a number"
+                    else "a string or a number" if want == (str, int) \
+                    else "True, False or a string" if want == (bool, str) else "a number"
                 self.sink.report(m.DECL_OPTION_TYPE, self.span(kw.value), key=key,
                                  want=wanted, value=value)
                 continue

@@ -136,9 +136,10 @@ class Options:
     series: str | int | None = None
     #: DICOM: the modality to read from a folder that holds several ('CT', 'RTDOSE', ...)
     modality: str | None = None
-    #: an RT Structure Set's ROI, by name: its signed distance in mm (`mask`: 0/1)
+    #: an RT Structure Set's ROI, by name: its signed distance in mm (`mask`: 0/1, or
+    #: 'fraction': the share of each voxel inside)
     roi: str | None = None
-    mask: bool = False
+    mask: bool | str = False
     #: with `roi` and no image the structures reference: the grid's spacing, mm
     spacing: float | None = None
     #: DICOM SEG: the segment to read, by number or label (0/1, or the fraction, inside)

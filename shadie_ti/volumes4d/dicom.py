@@ -59,7 +59,7 @@ import contextlib
 import functools
 import os
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from itertools import islice
 from pathlib import Path
 
@@ -460,23 +460,24 @@ def _read_roi(structure_path: Path, images: list[DicomImage], folder: Path, opti
     try:
         structures = rtstruct.read(structure_path)
         roi = structures.find(options.roi)
-        affine, shape, on = structure_grid(structures, folder, images)
-        if affine is not None:
-            on = f"on the grid of {on}"
-        elif options.spacing is not None:
-            affine, shape = rtstruct.own_grid([roi], float(options.spacing), structure_path)
-            on = f"on a grid of its own, {options.spacing:g} mm"
-        else:
+        grid = structure_grid(structures, folder, images, options.series)
+        found = grid.for_roi(roi, structure_path, options.spacing)
+        if found is None:
             named = (f"series {structures.series_uid}" if structures.series_uid
                      else "no image series")
             raise DataError(f"{structure_path}: error: its contours were drawn on {named}, "
                             f"which is not in {folder}; put the structure set beside its "
                             f"images, or give spacing= (mm) for a grid of its own")
-        assert affine is not None
-        mask = rtstruct.rasterise(roi, affine, shape, structure_path)
+        affine, shape = found
         spacing = tuple(float(v) for v in np.linalg.norm(affine[:3, :3], axis=0))
+        on = f"on the grid of {grid.on}" if grid.affine is not None else \
+            f"on a grid of its own, {spacing[0]:g} x {spacing[1]:g} x {spacing[2]:g} mm"
+        mask = rtstruct.rasterise(roi, affine, shape, structure_path,
+                                  fraction=options.mask == "fraction")
         values: np.ndarray | FrameSource
-        if options.mask:
+        if options.mask == "fraction":
+            values, what, units = mask, "share of each voxel inside", ""
+        elif options.mask:
             values, what, units = mask.astype(np.float32), "0/1 mask", ""
         else:
             rtstruct.check_boundary(mask, structure_path, roi.name)
@@ -486,37 +487,146 @@ def _read_roi(structure_path: Path, images: list[DicomImage], folder: Path, opti
                 rtstruct.signed_distance, mask, spacing, structure_path, roi.name),  # type: ignore[arg-type]
                 structure_path)
             what, units = "signed distance, mm, negative inside", "mm"
+        contoured = rtstruct.contour_volume(roi, grid.slice_step, structure_path).cc
     except rtstruct.StructureError as err:
         raise DataError(str(err)) from None
     source = (f"RT Structure Set {structure_path.name} ROI {roi.number} '{roi.name}' ({what}) "
               f"{on}")
     metadata = {"modality": "RTSTRUCT", "roi": roi.name, "roi_number": roi.number,
-                "roi_type": roi.kind, "volume_cc": rtstruct.volume_cc(mask, affine),
-                "frame_of_reference_uid": structures.frame_of_reference}
+                "roi_type": roi.kind, "volume_cc": contoured,
+                "voxel_volume_cc": rtstruct.volume_cc(mask, affine),
+                "frame_of_reference_uid": structures.frame_of_reference,
+                "warnings": list(grid.warnings)}
     if not options.mask:  # beyond the grid is outside the ROI: the largest distance
         metadata["outside"] = "maximum"
     return Dataset(values=values, dims=3, spacing=spacing, affine=affine,
                    units=units, source=source, metadata=metadata), np.dtype(np.float32)
 
 
-def structure_grid(structures, folder: Path, images: list[DicomImage] | None = None):
-    """The grid of the image series a structure set's contours were drawn on, found among
-    the `images` of `folder` (read when not given): (affine, shape, its description), or
-    (None, None, what it names) when the series is not there."""
+@dataclass
+class StructureGrid:
+    """Where a structure set's ROIs are filled (`structure_grid`): the grid of the image
+    series its contours were drawn on, or, where that series is absent or incomplete,
+    a grid of each ROI's own (`rtstruct.own_grid`), and the warnings to say why."""
+
+    #: the image's grid; None: each ROI on a grid of its own
+    affine: np.ndarray | None
+    shape: tuple[int, int, int] | None
+    #: what the contours were drawn on, as `shadie info` says it
+    on: str
+    warnings: list[str] = field(default_factory=list)
+    #: a grid of its own: the in-plane spacing (x, y) mm and a voxel centre (mm) of the
+    #: present slices it keeps (None: no slices of the series here)
+    pitch: tuple[float, float] | None = None
+    align: np.ndarray | None = None
+    #: the image's slice step, mm (the slab of an ROI drawn on one plane)
+    slice_step: float | None = None
+
+    def for_roi(self, roi, where: Path, spacing: float | None = None
+                ) -> tuple[np.ndarray, tuple[int, int, int]] | None:
+        """The grid `roi` is filled on: the image's; else one of its own at the present
+        slices' spacing, else at `spacing` mm; None when neither is known."""
+        from . import rtstruct
+
+        if self.affine is not None:
+            assert self.shape is not None
+            return self.affine, self.shape
+        pitch = spacing if spacing is not None else self.pitch
+        if pitch is None:
+            return None
+        return rtstruct.own_grid([roi], pitch, where, self.align)
+
+
+def structure_grid(structures, folder: Path, images: list[DicomImage] | None = None,
+                   series: str | int | None = None) -> StructureGrid:
+    """The grid of the image series a structure set's contours were drawn on (or the one
+    `series=` names), found among the `images` of `folder` (read when not given).
+
+    The series is complete when every image the structure set names (its series' list
+    and its contours' images) is here; when some are missing, the ROIs are filled on a
+    grid of their own at the present slices' in-plane spacing, with a warning naming the
+    missing planes (`series=` naming that series is an error instead): the image's grid
+    lacks planes the contours lie on. A series of another frame of reference than the
+    structure set's is used with a warning naming both."""
     if images is None:
         images = _folder_images(folder)[0]
-    series_uid = _drawn_on(structures, images)
+    where = structures.path
+    if series is not None:
+        chosen = choose_units([i for i in images if (i.modality or "").upper() != "RTDOSE"],
+                              folder, Options(series=series, kind="data3d"))
+        series_uid = chosen[0][0].series_uid
+    else:
+        series_uid = _drawn_on(structures, images)
     referenced = [i for i in images if i.series_uid == series_uid]
     if not referenced:
-        return None, None, (f"series {structures.series_uid} (not in {folder})"
-                            if structures.series_uid else "no image series it names")
+        return StructureGrid(None, None, f"series {structures.series_uid} (not in {folder})"
+                             if structures.series_uid else "no image series it names")
+    unit = [u for u in series_units(referenced) if u[0].series_uid == series_uid][0]
+    label = unit_label(unit)
+    named = structures.named_images
+    present = {i.sop_uid for i in referenced}
+    missing = named - present if named & present or series_uid == structures.series_uid \
+        else set()
+    if missing:
+        count = f"{len(named) - len(missing)} of the {len(named)} images it names"
+        planes = _missing_planes(structures.image_planes(missing))
+        if series is not None:
+            raise DataError(f"{where}: error: series {series!r} is incomplete in {folder}: "
+                            f"{count} are here; missing: {planes}")
+        first = referenced[0].slices[0]
+        pitch = (first.pixel_spacing[1], first.pixel_spacing[0])
+        warning = (f"{where}: warning: its image series is incomplete in {folder} ({label}: "
+                   f"{count}; missing: {planes}): the ROIs are filled on grids of their own "
+                   f"from the contours, {pitch[0]:g} x {pitch[1]:g} mm in plane as the "
+                   f"present slices")
+        return StructureGrid(None, None, f"{label}, {count} (incomplete)", [warning],
+                             pitch, first.position, first.thickness)
     grid, _ = _assemble(referenced, folder, Options(series=series_uid, kind="data3d"),
                         "series")
     if grid.frames:
-        raise DataError(f"{structures.path}: error: the structure set's image series "
+        raise DataError(f"{where}: error: the structure set's image series "
                         f"{series_uid} has {grid.frames} frames; ROIs are 3D")
-    unit = [u for u in series_units(referenced) if u[0].series_uid == series_uid][0]
-    return grid.affine, grid.grid_shape, unit_label(unit)
+    warnings = []
+    theirs = str(grid.metadata.get("frame_of_reference_uid") or "")
+    if structures.frame_of_reference and theirs and theirs != structures.frame_of_reference:
+        warnings.append(f"{where}: warning: its frame of reference "
+                        f"{structures.frame_of_reference} is not that of {label} ({theirs}): "
+                        f"the ROIs are placed on that series as if they were one")
+    affine = grid.affine
+    assert affine is not None
+    return StructureGrid(affine, grid.grid_shape, label, warnings,
+                         slice_step=float(np.linalg.norm(affine[:3, 2])))
+
+
+#: planes `_missing_planes` names before it counts the rest
+PLANES_SHOWN = 4
+
+
+def _missing_planes(planes: dict[str, float | None]) -> str:
+    """The missing images' planes in a few words: runs of evenly spaced planes as
+    `z -150 to -3 mm`, single planes as `z 12 mm`, and how many images no contour names
+    (so their planes are not known)."""
+    known = sorted({round(z, 2) for z in planes.values() if z is not None})
+    unknown = sum(z is None for z in planes.values())
+    steps = np.diff(known)
+    step = float(np.median(steps)) if len(steps) else 0.0
+    runs: list[list[float]] = []
+    for z in known:
+        if runs and abs(z - runs[-1][-1] - step) <= 0.01 + 0.05 * step:
+            runs[-1].append(z)
+        else:
+            runs.append([z])
+    words = [f"z {r[0]:g} mm" if len(r) == 1 else f"z {r[0]:g} to {r[-1]:g} mm"
+             for r in runs[:PLANES_SHOWN]]
+    if len(runs) > PLANES_SHOWN:
+        words.append(f"{sum(len(r) for r in runs[PLANES_SHOWN:])} planes more")
+    text = f"the planes {', '.join(words)}" if words else ""
+    if any(len(r) > 1 for r in runs):
+        text += f" ({step:g} mm apart)"
+    if unknown:
+        text += (" and " if text else "") + \
+            f"{unknown} image{'s' if unknown != 1 else ''} no contour lies on"
+    return text
 
 
 def _drawn_on(structures, images: list[DicomImage]) -> str:

@@ -57,7 +57,7 @@ def unit_label(unit: list[DicomImage]) -> str:
     if head.series_number is not None:
         parts.append(f"series {head.series_number}")
     count = sum(len(image.slices) for image in unit)
-    parts.append(f"{count} {'frames' if head.multi_frame else 'slices'}"
+    parts.append(f"{count} {'frame' if head.multi_frame else 'slice'}{'s' if count != 1 else ''}"
                  + (f" in {head.path.name}" if head.multi_frame else ""))
     for key in PHASE_KEYS:
         if key in head.phase:

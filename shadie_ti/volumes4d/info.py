@@ -57,29 +57,41 @@ def read_any(path: str | Path) -> tuple[Dataset, str]:
     raise DataError(f"{resolved}: error: no reader for this file")
 
 
+#: `shadie info` shows an ROI's voxel count's volume beside its contours' where they
+#: differ by more than this share
+VOLUME_DIFFERENCE = 0.01
+
+
 def describe_structures(path: Path) -> str:
-    """An RT Structure Set: each ROI's number, name, type, colour and volume (cc, filled
-    on the grid of the image it was drawn on when it is beside it, else on 1 mm)."""
+    """An RT Structure Set: each ROI's number, name, type, colour and volume in cc from
+    its contours, as planning systems report it (`rtstruct.contour_volume`), and the
+    volume its voxels fill on the grid of the image it was drawn on (or, without that
+    image here, of its own at 1 mm) where the two differ by more than 1 %."""
     from . import rtstruct
     from .dicom import structure_grid
 
     try:
         structures = rtstruct.read(path)
-        affine, shape, on = structure_grid(structures, path.parent)
+        grid = structure_grid(structures, path.parent)
     except rtstruct.StructureError as err:
         raise DataError(str(err)) from None
     lines = [f"{path}", f"  format       DICOM RT Structure Set"
                         f"{f' {structures.label!r}' if structures.label else ''}, "
-                        f"{len(structures.rois)} ROIs, drawn on {on}",
-             "  ROIs         number  name  type  colour  volume"]
+                        f"{len(structures.rois)} ROIs, drawn on {grid.on}"]
+    lines += [f"  warning      {w.split(': warning: ', 1)[-1]}" for w in grid.warnings]
+    lines.append("  ROIs         number  name  type  colour  volume (contours; voxels where "
+                 "they differ by over 1 %)")
     for roi in structures.rois:
         colour = "-" if roi.colour is None else "/".join(map(str, roi.colour))
         try:
             roi = structures.with_contours(roi)
-            on_affine, on_shape = (affine, shape) if affine is not None else \
-                rtstruct.own_grid([roi], 1.0, path)
-            mask = rtstruct.rasterise(roi, on_affine, on_shape, path)
-            volume = f"{rtstruct.volume_cc(mask, on_affine):.2f} cc"
+            contoured = rtstruct.contour_volume(roi, grid.slice_step, path).cc
+            volume = f"{contoured:.2f} cc"
+            on = grid.for_roi(roi, path, 1.0)
+            assert on is not None
+            voxels = rtstruct.volume_cc(rtstruct.rasterise(roi, *on, path), on[0])
+            if abs(voxels - contoured) > VOLUME_DIFFERENCE * contoured:
+                volume += f" ({voxels:.2f} cc in voxels)"
         except rtstruct.StructureError as err:
             volume = str(err).split(": error: ", 1)[-1]
         lines.append(f"  roi          {roi.number}  {roi.name}  {roi.kind or '-'}  {colour}  "

@@ -32,7 +32,7 @@ of `MARGIN_MM` around the ROI. Imports NumPy, SciPy and pydicom only.
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -78,6 +78,9 @@ class StructureSet:
     #: the SeriesInstanceUID of the images the contours were drawn on ('' if none named)
     series_uid: str
     label: str
+    #: the SOPInstanceUIDs of that series' images the structure set lists
+    #: (RTReferencedSeriesSequence's ContourImageSequence: every plane it was drawn on)
+    series_images: frozenset[str] = frozenset()
 
     def find(self, name: str) -> Roi:
         """The ROI called `name` (then without case, then the ROI numbered `name`); an
@@ -105,6 +108,28 @@ class StructureSet:
                     for image in contour.get("ContourImageSequence", []):
                         sops.add(str(image.get("ReferencedSOPInstanceUID", "") or ""))
         return frozenset(sops - {""})
+
+    @property
+    def named_images(self) -> frozenset[str]:
+        """The images the structure set was drawn on, by SOPInstanceUID: the series' list,
+        and the images its contours name."""
+        return self.series_images | self.image_sops
+
+    def image_planes(self, sops: Iterable[str]) -> dict[str, float | None]:
+        """Where the images `sops` lay: the plane (patient z, mm) of a contour that names
+        each, None for an image no contour names (so its plane is not known here)."""
+        wanted = set(sops)
+        planes: dict[str, float | None] = dict.fromkeys(wanted)
+        for roi in self.rois:
+            for item in roi.items:
+                for contour in item.get("ContourSequence", []):
+                    for image in contour.get("ContourImageSequence", []):
+                        sop = str(image.get("ReferencedSOPInstanceUID", "") or "")
+                        if sop in wanted and planes[sop] is None:
+                            data = _contour_data(contour)
+                            if data.size >= 3 and np.isfinite(data[2]):
+                                planes[sop] = float(data[2])
+        return planes
 
     def with_contours(self, roi: Roi) -> Roi:
         """`roi` with its contours read from the file (once: a thorax's many ROIs are not
@@ -161,15 +186,20 @@ def _structures(ds, path: Path) -> StructureSet:
         roi.read = False
     series_uid = ""
     frame_of_reference = ""
+    listed: set[str] = set()
     for reference in ds.get("ReferencedFrameOfReferenceSequence", []):
         frame_of_reference = frame_of_reference or str(
             reference.get("FrameOfReferenceUID", "") or "")
         for study in reference.get("RTReferencedStudySequence", []):
             for series in study.get("RTReferencedSeriesSequence", []):
-                series_uid = series_uid or str(series.get("SeriesInstanceUID", "") or "")
+                uid = str(series.get("SeriesInstanceUID", "") or "")
+                series_uid = series_uid or uid
+                if uid == series_uid:
+                    listed.update(str(image.get("ReferencedSOPInstanceUID", "") or "")
+                                  for image in series.get("ContourImageSequence", []))
     label = str(ds.get("StructureSetLabel", "") or ds.get("SeriesDescription", "") or "")
     return StructureSet(path, sorted(rois.values(), key=lambda r: r.number),
-                        frame_of_reference, series_uid, label)
+                        frame_of_reference, series_uid, label, frozenset(listed - {""}))
 
 
 def _read_contours(roi: Roi, item) -> None:
@@ -188,8 +218,10 @@ def _read_contours(roi: Roi, item) -> None:
 
 def no_volume_text(roi: Roi) -> str:
     """What an ROI without closed contours is, in one phrase (every command says it so)."""
-    what = f"only {roi.others} point or open contours" if roi.others else "no contours"
-    return f"ROI '{roi.name}' has no closed contours ({what}): it bounds no volume"
+    if roi.others:
+        return (f"ROI '{roi.name}' has no closed contours (only {roi.others} point or open "
+                f"contours): it bounds no volume")
+    return f"ROI '{roi.name}' has no contours: it bounds no volume"
 
 
 def rasterise(roi: Roi, affine: np.ndarray, shape: tuple[int, int, int],
@@ -398,14 +430,19 @@ def outside_distance(mask: np.ndarray, spacing: Sequence[float]) -> np.ndarray:
     return np.transpose(out, np.argsort(order))
 
 
-def own_grid(rois: list[Roi], spacing: float, where: Path
+def own_grid(rois: list[Roi], spacing: float | tuple[float, float], where: Path,
+             align: Sequence[float] | None = None
              ) -> tuple[np.ndarray, tuple[int, int, int]]:
     """An axial grid around the ROIs' contours (their own slice step, `spacing` mm in
-    plane, `MARGIN_MM` around): its affine and shape."""
+    plane, or (x, y) mm, `MARGIN_MM` around): its affine and shape. With `align` (a
+    voxel centre of an image, mm), the grid's voxel centres lie on that image's in
+    plane: the ROI's voxels are the image's where both exist."""
     points = [p for roi in rois for p in roi.contours]
     if not points:
-        raise StructureError(f"{where}: error: no closed contours to make a grid around")
-    if not spacing > 0:
+        raise StructureError(f"{where}: error: " + (no_volume_text(rois[0]) if len(rois) == 1
+                                                     else "no closed contours in its ROIs"))
+    pitch = np.broadcast_to(np.asarray(spacing, np.float64), (2,))
+    if not (pitch > 0).all():
         raise StructureError(f"{where}: error: spacing= must be a positive number of mm, not "
                              f"{spacing!r}")
     every = np.concatenate(points)
@@ -416,7 +453,7 @@ def own_grid(rois: list[Roi], spacing: float, where: Path
                                  f"without the image it was drawn on, a grid of its own is "
                                  f"axial (give the folder with the image)")
     steps = np.diff(planes)
-    step = float(steps.min()) if len(planes) > 1 else spacing
+    step = float(steps.min()) if len(planes) > 1 else float(pitch.min())
     if len(planes) > 1 and np.abs(steps / step - np.round(steps / step)).max() > \
             SLICE_TOLERANCE:
         raise StructureError(f"{where}: error: the contours' planes are not on one slice "
@@ -424,11 +461,13 @@ def own_grid(rois: list[Roi], spacing: float, where: Path
                              f" mm): give the folder with the image they were drawn on")
     lo = every[:, :2].min(axis=0) - MARGIN_MM
     hi = every[:, :2].max(axis=0) + MARGIN_MM
+    if align is not None:
+        lo = np.asarray(align[:2], np.float64) + np.floor((lo - align[:2]) / pitch) * pitch
     extra = int(np.ceil(MARGIN_MM / step))
     z0 = planes[0] - extra * step
     count_z = int(round((planes[-1] - planes[0]) / step)) + 1 + 2 * extra
-    count_xy = np.ceil((hi - lo) / spacing).astype(int) + 1
-    affine = np.diag([spacing, spacing, step, 1.0])
+    count_xy = np.ceil((hi - lo) / pitch).astype(int) + 1
+    affine = np.diag([pitch[0], pitch[1], step, 1.0])
     affine[:3, 3] = (lo[0], lo[1], z0)
     return affine, (int(count_xy[0]), int(count_xy[1]), count_z)
 
