@@ -75,7 +75,6 @@ def frame_levels(dataset) -> list[float]:
 @pytest.mark.parametrize("attribute, percent, numbers, key", [
     (True, True, [4, 2, 3, 1], "NominalPercentageOfRespiratoryPhase"),
     (False, True, [4, 2, 3, 1], "SeriesDescription %"),
-    (False, False, [7, 5, 6, 9], "SeriesNumber"),
 ])
 def test_a_4d_ct_as_a_series_per_phase(tmp_path, capsys, attribute, percent, numbers, key):
     folder = tmp_path / "4dct"
@@ -101,6 +100,50 @@ def test_a_4d_ct_as_a_series_per_phase(tmp_path, capsys, attribute, percent, num
     out = capsys.readouterr().out
     assert f"phases       ordered by {key}" in out
     assert out.count("phase ") >= 4
+
+
+def test_series_of_one_folder_that_name_no_phase_are_never_phases(tmp_path, capsys):
+    """Four series of one folder, none naming its phase: not phases by their SeriesNumber
+    (nor by file name), an error listing them; one is read by series=."""
+    folder = tmp_path / "4dct"
+    write_phases(folder, attribute=False, percent=False, numbers=[7, 5, 6, 9])
+    with pytest.raises(DataError) as err:
+        read_dataset(folder, "data4d")
+    message = str(err.value)
+    assert "no phase attribute" in message and "tells them apart as phases" in message
+    assert all(f"series {n}" in message for n in (5, 6, 7, 9)) and "\n" not in message
+    with pytest.raises(DataError) as err:  # data3d's list offers no data4d
+        read_dataset(folder, "data3d")
+    assert "4 series here" in str(err.value) and "data4d" not in str(err.value)
+    assert float(np.asarray(read_dataset(folder, "data3d", {"series": 6}).values)[0, 0, 0]) \
+        == 300.0
+
+
+def test_doses_summed_differently_are_separate_doses(tmp_path, capsys):
+    """A plan's RT Dose beside a beam's, neither naming a phase (as planning systems export
+    them): two doses, listed with their DoseSummationType; data4d over them is an error
+    naming both, and each reads by its file or series."""
+    import pydicom
+
+    folder = tmp_path / "doses"
+    grid = affine((4.0, 4.0, 4.0), (-20.0, -20.0, -8.0))
+    for name, value, kind, number in (("RD_plan.dcm", 60.0, "PLAN", 30),
+                                      ("RD_beam1.dcm", 12.0, "BEAM", 31)):
+        path = write_rt_dose(folder / name, np.full((10, 10, 5), value, np.float32), grid,
+                             study=uid(7), series=uid(7, number), frame_of_reference=uid(7, 99),
+                             description=f"{kind.lower()} dose", series_number=number)
+        ds = pydicom.dcmread(path)
+        ds.DoseSummationType = kind
+        ds.save_as(path)
+    with pytest.raises(DataError) as err:
+        read_dataset(folder, "data4d")
+    message = str(err.value)
+    assert "DoseSummationType BEAM, PLAN" in message and "RD_plan.dcm, PLAN dose" in message
+    assert "RD_beam1.dcm, BEAM dose" in message and "\n" not in message
+    assert float(np.asarray(read_dataset(folder / "RD_beam1.dcm", "data3d").values).max()) == \
+        pytest.approx(12.0)
+    assert float(np.asarray(read_dataset(folder, "data3d", {"series": 30}).values).max()) == \
+        pytest.approx(60.0)
 
 
 def test_a_folder_per_phase_in_natural_order(tmp_path, capsys):
@@ -292,7 +335,7 @@ def test_an_export_opens_without_uids(export, capsys):
         read_dataset(export, "data3d", {"modality": "MR"})
     assert str(err.value) == (f"{export}: error: no MR here; what is here: CT 'Planning CT', "
                               f"series 2, {SHAPE[2]} slices ({uid(9, 1)}); RTDOSE 'Plan dose', "
-                              f"series 5, 4 frames in RD.dcm ({uid(9, 3)})")
+                              f"series 5, 4 frames in RD.dcm, PLAN dose ({uid(9, 3)})")
     with pytest.raises(DataError) as err:
         read_dataset(export, "data3d", {"roi": "PTV"})
     assert "no ROI 'PTV'" in str(err.value) and "3 'ITV'" in str(err.value)

@@ -110,7 +110,7 @@ def _assemble(images: list[DicomImage], where: Path, options: Options, kind: str
     left_out: list[list[DicomImage]] = []
     if len(units) > 1:
         units, left_out = only_phases(units)
-        units, phases = phase_order(units)
+        units, phases = phase_order(units, where)
     images = [image for unit in units for image in unit]
     seen: dict[str, Path] = {}
     for image in images:

@@ -59,6 +59,8 @@ def unit_label(unit: list[DicomImage]) -> str:
     count = sum(len(image.slices) for image in unit)
     parts.append(f"{count} {'frame' if head.multi_frame else 'slice'}{'s' if count != 1 else ''}"
                  + (f" in {head.path.name}" if head.multi_frame else ""))
+    if head.metadata.get("dose_summation"):
+        parts.append(f"{head.metadata['dose_summation']} dose")
     for key in PHASE_KEYS:
         if key in head.phase:
             parts.append(f"{key} {describe(key, head.phase[key])}")
@@ -152,7 +154,10 @@ def choose_units(images: list[DicomImage], where: Path, options: Options) -> lis
 
 
 def _phases_alike(units: list[list[DicomImage]]) -> bool:
-    """The volumes share a frame of reference and a slice count: phases of one 4D scan."""
+    """The volumes name their phases and share a frame of reference and a slice count:
+    phases of one 4D scan."""
+    if not all(_has_phase(u) for u in units):
+        return False
     heads = [u[0] for u in units]
     references = {h.metadata.get("frame_of_reference_uid") for h in heads}
     counts = {sum(len(i.slices) for i in u) for u in units}
@@ -194,12 +199,29 @@ def only_phases(units: list[list[DicomImage]]
     return phased, [u for u in units if not _has_phase(u)]
 
 
-def phase_order(units: list[list[DicomImage]]) -> tuple[list[list[DicomImage]], list[dict]]:
-    """The phases in order (`phases.order`), and what `shadie info` lists of each."""
+def phase_order(units: list[list[DicomImage]], where: Path
+                ) -> tuple[list[list[DicomImage]], list[dict]]:
+    """The phases in order (`phases.order`), and what `shadie info` lists of each. The
+    volumes of one folder are phases only when they say so: RT Doses summed differently
+    (DoseSummationType PLAN, BEAM, FRACTION, ...) are separate doses, and volumes that
+    no phase attribute or percentage tells apart are never phases by their SeriesNumber
+    or file names (an error naming them: folders of their own give phases a name order,
+    `frame_folders.py`)."""
+    summed = {u[0].metadata.get("dose_summation") for u in units} - {None}
+    if len(summed) > 1:
+        raise DataError(f"{where}: error: these RT Doses are summed differently "
+                        f"(DoseSummationType {', '.join(sorted(summed))}): separate doses, not "
+                        f"the phases of one: {units_listing(units)}; read one with series= "
+                        f"or its file")
     found = [Phase(name=u[0].path.name if u[0].multi_frame else unit_label(u),
                    description=u[0].description, attributes=u[0].phase,
                    number=u[0].series_number) for u in units]
     ranked, key, values = order(found)
+    if key in ("SeriesNumber", "name"):
+        raise DataError(f"{where}: error: {len(units)} volumes here, and no phase attribute "
+                        f"({', '.join(PHASE_KEYS)}) or percentage in their descriptions tells "
+                        f"them apart as phases: {units_listing(units)}; read one with series=, "
+                        f"or put each phase in a folder of its own (read in name order)")
     phases = [{"label": unit_label(units[i]), "key": key, "value": value}
               for i, value in zip(ranked, values)]
     return [units[i] for i in ranked], phases

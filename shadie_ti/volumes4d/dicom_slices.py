@@ -427,7 +427,12 @@ def _image_metadata(ds, sop_class, modality: str, is_seg: bool) -> dict:
             "frame_of_reference_uid": str(ds.get("FrameOfReferenceUID", "") or ""),
             "patient_position": str(ds.get("PatientPosition", "") or ""),
             "sop_class": sop_class.name,
-            **({"segments": segments} if is_seg else {})}
+            **({"segments": segments} if is_seg else {}),
+            # an RT Dose's PLAN, BEAM, FRACTION ...: doses summed differently are never
+            # the phases of one 4D dose (`dicom_series.phase_order`)
+            **({"dose_summation": str(ds.get("DoseSummationType", "") or "").upper(),
+                "dose_type": str(ds.get("DoseType", "") or "").upper()}
+               if modality.upper() == "RTDOSE" else {})}
 
 
 def _check_pixel_length(path: Path, offset: int, size: int, implicit: bool, little: bool,
