@@ -9,17 +9,21 @@ placement: `GpuDataset.compiled_facts`), and the values need no Taichi. So `runt
 forks a reader once the headers are read and before Taichi starts
 (`SideRead`): the child fills each volume's padded layout (`fields.fill_volume`,
 NumPy only) in memory shared with the parent, while the parent starts Taichi, makes the
-arrays and compiles; then the parent copies each volume into its array (`take`,
-`GpuDataset.arrive`). The image is the same, bit for bit: the same function fills the
-same layout either way (tests/test_side_read.py).
+arrays and compiles; then the parent moves each volume into its array (`take`,
+`GpuDataset.arrive`): a chunk at a time, each chunk's shared pages freed once copied
+(`move_into`), so this process holds the array and at most one chunk of the shared
+memory, never both whole (tests/test_memory.py, whole-process peak). The image is the
+same, bit for bit: the same function fills the same layout either way
+(tests/test_side_read.py).
 
 When it is used: on the CPU (the copy is NumPy's, into the array's host memory), where a
 fork is safe (`forking.fork_safe`: Linux, before Taichi starts in the process, while no
 other Python thread runs), for volumes read from files whose every frame is on the device
 (`binding.side_read_jobs`), while their stored bytes are at least `MIN_BYTES` and at
-most `MAX_BYTES` and a quarter of the memory available (they are held twice until
-copied). `SHADIE_SIDE_READ=0` turns it off (`SHADIE_FORK=0`: every helper process of a
-load). Anything that goes wrong in the child (it dies, is killed, or what it sends cannot
+most `MAX_BYTES` and a quarter of the memory available (the machine holds them twice
+while the kernel compiles: in the child's shared memory and in this process's arrays).
+`SHADIE_SIDE_READ=0` turns it off (`SHADIE_FORK=0`: every helper process of a load).
+Anything that goes wrong in the child (it dies, is killed, or what it sends cannot
 be read) leaves the volumes to the parent, which reads them as it always did; an error of
 the data (a `DataError`) is raised by the parent, as a read in the parent would raise it.
 """
@@ -30,6 +34,7 @@ import mmap
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 
@@ -39,6 +44,9 @@ from .forking import Forked, fork_safe
 MAX_BYTES = 1 << 30
 #: below this many stored bytes in all, the fork costs more than it saves
 MIN_BYTES = 1 << 20
+#: the bytes `move_into` copies before it frees what it copied (a whole number of pages):
+#: what this process holds of the shared memory at most, beside the arrays
+CHUNK_BYTES = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -70,6 +78,33 @@ class Job:
         return np.frombuffer(buffer, self.dtype, count=self.size)
 
 
+def move_into(buffer: mmap.mmap, job: Job, target: np.ndarray) -> None:
+    """`job`'s stored layout in `buffer` copied into `target` (the volume's array, flat,
+    in host memory), `CHUNK_BYTES` at a time, each chunk's pages freed as soon as it is
+    copied (MADV_REMOVE: shared memory is given back, not only unmapped; where it cannot
+    be, MADV_DONTNEED at least unmaps it). A copy in one go maps every page of the
+    buffer in this process beside the array: twice the volume at the peak. `buffer`
+    reads as zeros after it."""
+    source = job.flat(buffer)
+    itemsize = source.dtype.itemsize
+    step = max(CHUNK_BYTES // mmap.PAGESIZE, 1) * mmap.PAGESIZE // itemsize
+    for start in range(0, job.size, step):
+        stop = min(start + step, job.size)
+        target[start:stop] = source[start:stop]
+        _free(buffer, start * itemsize, (stop - start) * itemsize)
+
+
+def _free(buffer: mmap.mmap, start: int, length: int) -> None:
+    """The pages of `buffer[start:start + length]` given back (`start` page-aligned)."""
+    for advice in ("MADV_REMOVE", "MADV_DONTNEED"):
+        if hasattr(mmap, advice):
+            try:
+                buffer.madvise(getattr(mmap, advice), start, length)
+                return
+            except OSError:  # not on this kernel or this memory: the next, else kept
+                continue
+
+
 def wanted(arch: str) -> bool:
     """Whether a load on `arch` in this process may read aside (see the docstring)."""
     return os.environ.get("SHADIE_SIDE_READ", "1") != "0" and arch == "cpu" and fork_safe()
@@ -96,8 +131,8 @@ def available_memory() -> int:
 class SideRead:
     """The child reading the volumes of `jobs`, in their order, each into a shared
     buffer; `take(name)` waits for them and gives one (`fields.VolumeValues` with
-    `flat`), or None where the parent must read it itself. `close` ends the child and
-    frees the buffers: call it whatever happens (a `with` block)."""
+    `move_into`, to call once), or None where the parent must read it itself. `close`
+    ends the child and frees the buffers: call it whatever happens (a `with` block)."""
 
     def __init__(self, jobs: Mapping[str, Job]):
         self.jobs = dict(jobs)
@@ -124,7 +159,8 @@ class SideRead:
             raise value  # type: ignore[misc]
         if what != "ok":
             return None
-        return replace(value, flat=self.jobs[name].flat(self.buffers[name]))  # type: ignore[type-var]
+        return replace(value, move_into=partial(  # type: ignore[type-var]
+            move_into, self.buffers[name], self.jobs[name]))
 
     def close(self) -> None:
         """End the child (killed if it still reads) and free the buffers."""

@@ -318,15 +318,16 @@ class VolumeValues:
     readers' and the prefilter's warnings, the data's own range, the range of what is
     stored (the B-spline coefficients where prefiltered), whether a stored value is not
     finite, and the brick ranges per footprint (`table_footprints` order), each
-    (frames, bx, by, bz, 2). `flat`: the stored layout itself where it was filled
-    elsewhere (`side_read`), to be copied into the array."""
+    (frames, bx, by, bz, 2). `move_into`: where the stored layout was filled elsewhere
+    (`side_read`), what puts it into a flat host array of that layout, once (freeing
+    the memory it was filled in as it copies: `side_read.move_into`)."""
 
     warnings: list[str]
     data_range: tuple[float, float]
     value_range: tuple[float, float]
     non_finite: bool
     ranges: list[np.ndarray]
-    flat: np.ndarray | None = None
+    move_into: Callable[[np.ndarray], None] | None = None
 
 
 def fill_volume(name: str, source: FrameSource, sink: FieldSink, frames: int,
@@ -445,22 +446,28 @@ class GpuDataset:
 
     def arrive(self, values: VolumeValues | None = None) -> None:
         """A volume's values into its arrays: `values` filled elsewhere in the stored
-        layout (`side_read`: copied in), or, without them, streamed from the source here
+        layout (`side_read`: moved in), or, without them, streamed from the source here
         (`fill_volume`); then its brick tables and constants."""
         source, self._source = self._source, None
         assert source is not None, "the values arrived already"
         try:
-            sink = self._volume_sink()
             if values is None:
-                values = fill_volume(self.name, source, sink, self.frames,
+                values = fill_volume(self.name, source, self._volume_sink(), self.frames,
                                      bool(self.options.prefilter), self.footprints)
             else:
-                assert values.flat is not None
-                target = sink.field if isinstance(sink, HostSink) else None
+                assert values.move_into is not None
+                # straight into the array's host memory (the CPU, where a side read runs:
+                # whatever its size), never through a whole host copy of its own
+                target = self.host if self.slots else host_view(self.values.array)
                 if target is not None:
-                    target[:] = values.flat
-                else:
-                    self.values.from_numpy(values.flat)
+                    values.move_into(target)
+                else:  # (a device of its own: not where a side read runs)
+                    from taichi.lang.util import to_numpy_type
+
+                    flat = np.empty(self.frame_stride * max(self.frames, 1),
+                                    to_numpy_type(self.values.dtype))
+                    values.move_into(flat)
+                    self.values.from_numpy(flat)
         except BaseException:
             self._source = source  # still waiting: `release` frees the arrays
             raise
