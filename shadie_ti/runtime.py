@@ -48,7 +48,7 @@ from .taichi_start import ARCHS, import_taichi, init_taichi
 from .to_taichi.module_table import ModuleTable, ModuleTableError
 from .transfer import TransferFunction
 from .volumes4d.dataset import Dataset, DataWarning
-from .volumes4d.placement import Scene, place
+from .volumes4d.placement import Scene, frame_of_reference_warnings, place
 
 __all__ = ["ARCHS", "DEFAULT_DISTANCE", "DEFAULT_FOV", "Frame", "Shader",
            "ShaderRuntimeError", "Stopped", "compile_source", "init_taichi", "load",
@@ -522,7 +522,8 @@ def _bind(path: Path, module_file: Path, warnings: list, arch: str,
     scene = place(loaded)
     # the readers' warnings (what a file lacked and what was assumed), after the compiler's
     warnings = [*warnings, *(DataWarning(text) for data in loaded.values()
-                             for text in data.metadata.get("warnings", ()))]
+                             for text in data.metadata.get("warnings", ())),
+                *map(DataWarning, frame_of_reference_warnings(loaded, path))]
     budget = parse_size(max_memory) if max_memory is not None else None
     aside = aside and side_read.wanted(arch)  # (a hand-written module may start Taichi)
     jobs = side_read_jobs(table, loaded, frames_on_demand(path, table, loaded, arch, budget)

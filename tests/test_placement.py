@@ -79,3 +79,30 @@ def test_ct_and_dose_meet_at_the_same_patient_point(tmp_path, rotation):
         elif np.any(local < -0.6) or np.any(local > np.array((12, 10, 9)) - 0.4):
             assert got[1] == -1.0  # outside the dose grid: its `outside` value
     assert checked >= 5
+
+
+@pytest.mark.parametrize("same", [True, False])
+def test_a_dose_of_another_frame_of_reference_is_placed_with_a_warning(tmp_path, same):
+    """A CT and an RT Dose in DICOM: of one FrameOfReferenceUID, no warning; of two, one
+    warning naming both (placed by their coordinates all the same)."""
+    from shadie_ti.volumes4d.writers import uid, write_dicom_series, write_rt_dose
+
+    write_dicom_series(tmp_path / "ct", np.zeros((8, 8, 4), np.float32),
+                       affine((2.0, 2.0, 2.0), (0.0, 0.0, 0.0)), study=uid(8),
+                       series=uid(8, 1), frame_of_reference=uid(8, 10), description="CT")
+    write_rt_dose(tmp_path / "dose.dcm", np.ones((4, 4, 2), np.float32),
+                  affine((4.0, 4.0, 4.0), (0.0, 0.0, 0.0)), study=uid(8), series=uid(8, 2),
+                  frame_of_reference=uid(8, 10 if same else 11))
+    shader = load_shader(tmp_path, """
+        ct = data3d('ct')
+        dose = data3d('dose.dcm')
+        return linear_query_3d(ct, S) + linear_query_3d(dose, S)
+        """)
+    found = [w.message for w in shader.warnings if "frame of reference" in w.message]
+    shader.close()
+    if same:
+        assert found == []
+    else:
+        (text,) = found
+        assert f"'dose' is in frame of reference {uid(8, 11)}" in text
+        assert f"'ct' in {uid(8, 10)}" in text

@@ -61,3 +61,19 @@ def _fill_box(lo: np.ndarray, hi: np.ndarray, shape: tuple[int, ...]) -> np.ndar
     matrix[:, :3] = np.diag(n / (hi - lo))
     matrix[:, 3] = -lo * n / (hi - lo) - 0.5
     return matrix
+
+
+def frame_of_reference_warnings(datasets: dict[str, Dataset], where: object) -> list[str]:
+    """One warning per dataset whose FrameOfReferenceUID differs from the reference's
+    (the first 3D/4D dataset): placement puts both in one patient space by their
+    coordinates, which is right only when the two frames are one (a dose computed on
+    another CT, a structure set of another scan may not be)."""
+    frames = {name: str(d.metadata.get("frame_of_reference_uid") or "")
+              for name, d in datasets.items()}
+    reference = next((name for name, d in datasets.items() if d.dims == 3), None)
+    if reference is None or not frames[reference]:
+        return []
+    return [f"{where}: warning: dataset '{name}' is in frame of reference {uid}, the "
+            f"reference '{reference}' in {frames[reference]}: placed by their patient "
+            f"coordinates as if the two were one"
+            for name, uid in frames.items() if uid and uid != frames[reference]]
