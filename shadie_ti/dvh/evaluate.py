@@ -1,0 +1,159 @@
+"""`shadie_ti.dvh(dose, structures, roi=None)`: the DVH of each ROI, one pipeline:
+
+1. the inputs (`sources.gather`): structure set, plan dose and/or dose per phase,
+   prescription, and the warnings they raise;
+2. the ROIs asked for (by name, any case, or number; all with closed contours by
+   default), each on its planes with its slab thickness (`sampling.planes_of`);
+3. the samples (`sampling.roi_runs`): rows and pieces `step_mm` apart (by default half
+   the dose grid's finest spacing, at most 1 mm; finer for a small ROI), slabs in layers
+   as thin;
+4. one kernel launch per dose (`kernel.dose_histograms`): the plan dose; the dose per
+   phase, every phase at once (and, with no plan dose, the mean over the phases);
+5. the statistics (`statistics.DoseStatistics`) into the result (`result`), and a
+   warning for each ROI the dose grid does not cover.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DataError
+from ..volumes4d.dataset import Dataset
+from ..volumes4d.rtstruct import Roi, StructureError, StructureSet
+from . import kernel, sampling
+from .result import DEFAULT_D, DEFAULT_V, DoseVolumeHistograms, Phase, RoiDvh
+from .sources import DoseInput, Inputs, gather
+from .statistics import DoseStatistics
+
+#: the finest sample step (mm) by default: half the dose grid's spacing up to this
+MAX_STEP_MM = 1.0
+#: an ROI whose volume outside the dose grid is more than this share gets a warning
+OUTSIDE_WARNING = 1e-4
+
+
+def dvh(dose: str | Path | Dataset, structures: str | Path | StructureSet | None = None,
+        roi: str | int | Sequence[str | int] | None = None, *, plan: str | Path | None = None,
+        prescription_gy: float | None = None, d: Sequence[float] = DEFAULT_D,
+        v: Sequence[float] = DEFAULT_V, step_mm: float | None = None,
+        bin_width_gy: float | None = None, arch: str = "cpu") -> DoseVolumeHistograms:
+    """Steps 1-5: `dose` an RT Dose, an export folder, a dose per phase (a folder of RT
+    Doses, `data4d`'s layouts) or a `Dataset`; `structures` an RT Structure Set (found in
+    the folder when not given)."""
+    inputs = gather(dose, structures, plan, prescription_gy)
+    rois = _chosen(inputs.structures, roi)
+    doses = [given for given in (inputs.dose, inputs.phases) if given is not None]
+    step = step_mm if step_mm is not None else min(
+        MAX_STEP_MM, min(_finest_spacing(g.dataset) for g in doses) / 2)
+    if not step > 0:
+        raise DataError(f"{inputs.structures.path}: error: step_mm must be a positive "
+                        f"number of mm, not {step_mm!r}")
+    where = inputs.structures.path
+    planes = [_planes(where, r, inputs.structures) for r in rois]
+    runs = [sampling.roi_runs(p, sampling.rows_across(p, step), step) for p in planes]
+    volumes = [sampling.contour_volume_cc(p) for p in planes]
+    plan_hist = kernel.dose_histograms(inputs.dose.dataset, runs, arch) \
+        if inputs.dose is not None else None
+    phase_hist = kernel.dose_histograms(inputs.phases.dataset, runs, arch,
+                                        mean_frame=inputs.dose is None) \
+        if inputs.phases is not None else None
+    warnings = list(inputs.warnings)
+    results = []
+    for index, (r, volume) in enumerate(zip(rois, volumes)):
+        hist = plan_hist if plan_hist is not None else phase_hist
+        assert hist is not None
+        sampled = float(hist.sampled[index])
+        outside = float(hist.outside[index]) / sampled if sampled > 0 else 0.0
+        if outside > OUTSIDE_WARNING:
+            warnings.append(f"{where}: warning: {100 * outside:.3g} % of ROI '{r.name}' lies "
+                            f"outside the dose grid, read as 0 Gy there")
+        stats = None
+        if plan_hist is not None:
+            stats = _stats(plan_hist, 0, index, len(rois))
+        phases = []
+        if phase_hist is not None and inputs.phases is not None:
+            labels = inputs.phases.phase_labels or []
+            values = inputs.phases.phase_values or [None] * len(labels)
+            phases = [Phase(f, labels[f], values[f], _stats(phase_hist, f, index, len(rois)))
+                      for f in range(len(labels))]
+            if plan_hist is None:  # the mean over the phases, voxel by voxel
+                stats = _stats(phase_hist, len(labels), index, len(rois))
+        results.append(RoiDvh(r.number, r.name, r.colour, r.kind, volume,
+                              sampled / 1000.0, outside, stats, phases))
+    return DoseVolumeHistograms(results, _describe(inputs, step), inputs.prescription_gy,
+                                tuple(float(x) for x in d), tuple(float(x) for x in v),
+                                warnings, bin_width_gy)
+
+
+def _stats(hist: kernel.Histograms, frame: int, roi: int, rois: int) -> DoseStatistics:
+    slot = frame * rois + roi
+    return DoseStatistics(hist.counts[slot], hist.bin_width, float(hist.sums[slot]),
+                          float(hist.minima[slot]), float(hist.maxima[slot]))
+
+
+def _chosen(structures: StructureSet, roi) -> list[Roi]:
+    """Step 2: the ROIs asked for, with their contours read."""
+    try:
+        if roi is None:
+            every = [structures.with_contours(r) for r in structures.rois]
+            chosen = [r for r in every if r.contours]
+            if not chosen:
+                raise DataError(f"{structures.path}: error: no ROI here has closed contours")
+            return chosen
+        names = [roi] if isinstance(roi, (str, int)) else list(roi)
+        return [structures.find(str(name)) for name in names]
+    except StructureError as err:
+        raise DataError(str(err)) from None
+
+
+def _planes(where: Path, roi: Roi, structures: StructureSet) -> sampling.Planes:
+    one_plane = bool(roi.contours) and len(np.unique(np.round(
+        [float(np.mean(c[:, 2])) for c in roi.contours], 3))) == 1
+    try:
+        return sampling.planes_of(roi.contours, roi.name,
+                                  _common_step(structures) if one_plane else None)
+    except sampling.SamplingError as err:
+        raise DataError(f"{where}: error: {err}") from None
+
+
+def _common_step(structures: StructureSet) -> float | None:
+    """The smallest step between the planes of any ROI: the slab of an ROI drawn on one
+    plane only."""
+    steps = []
+    for r in structures.rois:
+        r = structures.with_contours(r)
+        planes = np.unique(np.round([float(np.mean(c[:, 2])) for c in r.contours], 3))
+        if len(planes) > 1:
+            steps.append(float(np.diff(planes).min()))
+    return min(steps) if steps else None
+
+
+def _finest_spacing(dataset: Dataset) -> float:
+    return float(np.linalg.norm(dataset.voxel_to_patient()[:3, :3], axis=0).min())
+
+
+def _describe(inputs: Inputs, step: float) -> dict:
+    """The JSON's `dose`: what was read, and how it was sampled."""
+    def one(given: DoseInput) -> dict:
+        data = given.dataset
+        spacing = np.linalg.norm(data.voxel_to_patient()[:3, :3], axis=0)
+        out = {"path": str(given.where), "description": given.description,
+               "summation": given.summation, "grid": list(data.grid_shape),
+               "spacing_mm": [float(s) for s in spacing]}
+        if given.phase_labels is not None:
+            out.update(phases=len(given.phase_labels), phase_order=given.phase_rule)
+        return out
+
+    main = inputs.dose if inputs.dose is not None else inputs.phases
+    assert main is not None
+    out = one(main)
+    if inputs.dose is None:
+        out["description"] = f"{main.description} (mean over the phases, voxel by voxel)"
+    if inputs.dose is not None and inputs.phases is not None:
+        out["per_phase"] = one(inputs.phases)
+    out.update(structures=str(inputs.structures.path), sample_step_mm=step,
+               plan=str(inputs.plan) if inputs.plan else None,
+               outside="0 Gy outside the dose grid")
+    return out

@@ -1,0 +1,208 @@
+"""Where a structure is, as the points a DVH samples the dose at (docs/data.md, "Plan
+evaluation"): an ROI's closed planar contours -> runs, straight pieces of its inside.
+
+The volume rule is the planning systems' (and dicompyler-core's): each contour's plane
+stands for a slab one plane step thick centred on it, and in the plane a point is inside
+when it is inside an odd number of that plane's contours (the even-odd rule: a contour
+inside another is a hole, one inside a hole an island). `roi_runs` samples that volume:
+
+1. the ROI's planes: the contours' common normal (Newell's method), each contour's
+   position along it (contours on one plane within `PLANE_TOLERANCE_MM`), the slab
+   thickness (the ROI's smallest step between planes, else the structure set's);
+2. in each plane, rows `step` mm apart (at their midpoints) cross the contours' edges,
+   half-open (an edge covers the rows from its lower end up to, not including, its upper
+   one), so every row crosses every closed contour an even number of times;
+3. the crossings of a row, sorted, pair up (first-second, third-fourth, ...): the runs
+   inside by the even-odd rule, their ends exact;
+4. each run is cut into pieces of at most `step` mm and each slab into `layers` layers:
+   a sample at each piece's and layer's centre stands for piece length x row step x
+   layer thickness of volume.
+
+So the inside is exact along each row; across the rows it is the midpoint rule, whose
+area error for a circle of radius r is about 0.05 (step / r)^1.5 (0.17 % at 32 rows
+across: `rows_across`). `contour_volume_cc` is the volume of the same rule from the
+contours' own areas (shoelace, signed by nesting depth). NumPy only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: contours whose positions along the normal differ by less than this are on one plane
+PLANE_TOLERANCE_MM = 1e-3
+#: a contour's points may leave its plane by this much (mm) before it is not planar
+PLANAR_TOLERANCE_MM = 0.05
+#: the least number of sample rows across an ROI's narrowest in-plane extent
+ROWS_ACROSS = 48
+
+
+class SamplingError(ValueError):
+    """Contours that bound no volume the rule can sample: one line for the user."""
+
+
+@dataclass(frozen=True)
+class Planes:
+    """An ROI's contours on their planes: the in-plane axes `u`, `v` and the normal `n`
+    (orthonormal, patient mm), each contour's 2D points and plane index, the planes'
+    positions along `n`, and the slab thickness."""
+
+    u: np.ndarray
+    v: np.ndarray
+    n: np.ndarray
+    polygons: list[np.ndarray]  # (N, 2): u, v
+    plane_of: np.ndarray  # contour -> plane index
+    positions: np.ndarray  # plane index -> position along n, mm
+    thickness: float
+
+
+@dataclass(frozen=True)
+class Runs:
+    """The samples of one ROI, run by run: each run starts at `start` (patient mm) and
+    runs `length` mm along `along`; `pieces` samples along it, `layers` across its slab
+    (`slab`, the slab's full thickness vector); `weight` mm^3 per sample."""
+
+    start: np.ndarray  # (R, 3)
+    length: np.ndarray  # (R,)
+    along: np.ndarray  # (3,)
+    slab: np.ndarray  # (3,)
+    pieces: np.ndarray  # (R,) int
+    layers: int
+    weight: np.ndarray  # (R,) mm^3 per sample
+    step: float  # the row step and the longest piece, mm
+    thickness: float  # the slab, mm
+
+    @property
+    def samples(self) -> int:
+        return int(self.pieces.sum()) * self.layers
+
+    @property
+    def volume_mm3(self) -> float:
+        """The volume the samples stand for (the rows' midpoint rule)."""
+        return float(np.sum(self.weight * self.pieces) * self.layers)
+
+
+def planes_of(contours: list[np.ndarray], name: str, default_thickness: float | None
+              ) -> Planes:
+    """Step 1: the ROI's contours on their planes."""
+    if not contours:
+        raise SamplingError(f"ROI '{name}' has no closed contours: it bounds no volume")
+    normals = [_newell(p) for p in contours]
+    sizes = [float(np.linalg.norm(m)) for m in normals]
+    big = int(np.argmax(sizes))
+    if sizes[big] == 0:
+        raise SamplingError(f"ROI '{name}': its contours enclose no area")
+    n = normals[big] / sizes[big]
+    n = n if n[int(np.argmax(np.abs(n)))] > 0 else -n
+    for points, normal, size in zip(contours, normals, sizes):
+        if size > 0 and abs(float(normal @ n)) < 0.999 * size:
+            raise SamplingError(f"ROI '{name}': its contours do not lie on parallel planes "
+                                f"(one near ({', '.join(f'{c:.1f}' for c in points[0])}) mm)")
+    u = np.eye(3)[0] - n[0] * n if abs(n[0]) < 0.9 else np.eye(3)[1] - n[1] * n
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    depth = [points @ n for points in contours]
+    for points, w in zip(contours, depth):
+        if np.ptp(w) > PLANAR_TOLERANCE_MM:
+            raise SamplingError(f"ROI '{name}': a contour is not planar (its points are "
+                                f"{np.ptp(w):.3g} mm apart along the planes' normal, near "
+                                f"({', '.join(f'{c:.1f}' for c in points[0])}) mm)")
+    position = np.array([float(np.mean(w)) for w in depth])
+    order = np.sort(position)
+    starts = np.concatenate([[True], np.diff(order) > PLANE_TOLERANCE_MM])
+    positions = order[starts]
+    plane_of = np.searchsorted(positions, position + PLANE_TOLERANCE_MM, side="right") - 1
+    steps = np.diff(positions)
+    thickness = float(steps.min()) if len(steps) else default_thickness
+    if not thickness or not thickness > 0:
+        raise SamplingError(f"ROI '{name}' has contours on one plane only, and nothing says "
+                            f"how thick its slab is (give thickness_mm=)")
+    polygons = [np.column_stack([p @ u, p @ v]) for p in contours]
+    return Planes(u, v, n, polygons, plane_of.astype(np.int64), positions, thickness)
+
+
+def _newell(points: np.ndarray) -> np.ndarray:
+    """A polygon's normal times twice its area (Newell's method)."""
+    p = np.asarray(points, np.float64)
+    q = np.roll(p, -1, axis=0)
+    return np.array([np.sum((p[:, 1] - q[:, 1]) * (p[:, 2] + q[:, 2])),
+                     np.sum((p[:, 2] - q[:, 2]) * (p[:, 0] + q[:, 0])),
+                     np.sum((p[:, 0] - q[:, 0]) * (p[:, 1] + q[:, 1]))])
+
+
+def rows_across(planes: Planes, step: float) -> float:
+    """The row step `roi_runs` uses for a wanted `step`: at most `step`, and at least
+    `ROWS_ACROSS` rows across the ROI's narrowest in-plane extent (a small ROI's
+    boundary needs the rows, and costs little)."""
+    every = np.concatenate(planes.polygons)
+    extent = float(min(np.ptp(every[:, 0]), np.ptp(every[:, 1])))
+    return min(step, extent / ROWS_ACROSS) if extent > 0 else step
+
+
+def roi_runs(planes: Planes, step: float, layer_step: float) -> Runs:
+    """Steps 2-4: the runs of samples of an ROI, rows `step` mm apart, its slabs in
+    layers at most `layer_step` mm thick."""
+    every = np.concatenate(planes.polygons)
+    v_lo = float(every[:, 1].min())
+    edges_a = np.concatenate(planes.polygons)
+    edges_b = np.concatenate([np.roll(p, -1, axis=0) for p in planes.polygons])
+    plane = np.repeat(planes.plane_of, [len(p) for p in planes.polygons])
+
+    def row_of(v: np.ndarray) -> np.ndarray:
+        """The first row at or above `v` (row r at v_lo + (r + 0.5) step)."""
+        return np.ceil((v - v_lo) / step - 0.5).astype(np.int64)
+
+    va, vb = edges_a[:, 1], edges_b[:, 1]
+    first, end = row_of(np.minimum(va, vb)), row_of(np.maximum(va, vb))
+    count = np.maximum(end - first, 0)
+    edge = np.repeat(np.arange(len(va)), count)
+    row = first[edge] + np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
+    v_row = v_lo + (row + 0.5) * step
+    a, b = edges_a[edge], edges_b[edge]
+    u_cross = a[:, 0] + (v_row - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    key = plane[edge] * (int(row.max(initial=0)) + 1) + row
+    order = np.lexsort((u_cross, key))
+    key, u_cross, v_row = key[order], u_cross[order], v_row[order]
+    row_plane = plane[edge][order]
+    assert len(key) % 2 == 0 and np.array_equal(key[0::2], key[1::2]), "unpaired crossings"
+    u0, u1 = u_cross[0::2], u_cross[1::2]
+    keep = u1 > u0
+    u0, u1, v_run, plane_run = u0[keep], u1[keep], v_row[0::2][keep], row_plane[0::2][keep]
+    length = u1 - u0
+    thickness = planes.thickness
+    layers = max(1, math.ceil(thickness / layer_step - 1e-9))
+    pieces = np.maximum(np.ceil(length / step - 1e-9), 1).astype(np.int64)
+    weight = length / pieces * step * thickness / layers
+    start = (planes.positions[plane_run][:, None] * planes.n + u0[:, None] * planes.u
+             + v_run[:, None] * planes.v)
+    return Runs(start, length, planes.u.copy(), thickness * planes.n, pieces, layers, weight,
+                step, thickness)
+
+
+def contour_volume_cc(planes: Planes) -> float:
+    """The volume of the rule from the contours themselves: each plane's area (each
+    contour's shoelace area, added at an even nesting depth and taken away at an odd
+    one: the even-odd rule for contours that do not cross) times the slab thickness."""
+    area = 0.0
+    for index, polygon in enumerate(planes.polygons):
+        same = [other for j, other in enumerate(planes.polygons)
+                if j != index and planes.plane_of[j] == planes.plane_of[index]]
+        depth = sum(bool(_inside(polygon[0], other)) for other in same)
+        area += (-1) ** depth * abs(_shoelace(polygon))
+    return area * planes.thickness / 1000.0
+
+
+def _shoelace(polygon: np.ndarray) -> float:
+    x, y = polygon[:, 0], polygon[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def _inside(point: np.ndarray, polygon: np.ndarray) -> bool:
+    """Whether `point` is inside `polygon` (the crossing test, half-open as in step 2)."""
+    a, b = polygon, np.roll(polygon, -1, axis=0)
+    crosses = (a[:, 1] <= point[1]) != (b[:, 1] <= point[1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = a[:, 0] + (point[1] - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    return bool(np.count_nonzero(crosses & (u > point[0])) % 2)
