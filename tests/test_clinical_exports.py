@@ -752,3 +752,51 @@ def test_a_structure_set_of_another_frame_of_reference_is_placed_with_a_warning(
     assert roi.grid_shape == SHAPE
     (warning,) = roi.metadata["warnings"]
     assert uid(9, 77) in warning and uid(9, 99) in warning and "as if they were one" in warning
+
+
+def test_shadie_info_lists_every_object_of_an_export(export, tmp_path, capsys):
+    """`shadie info FOLDER` as a DICOM browser lists it: the image series with its planes
+    against those the structure set names, the structure set, each RT Dose with its
+    summation type and maximum, the plan with its prescription and beams; then what
+    data3d reads. `shadie info RP.dcm` describes the plan."""
+    folder = tmp_path / "partial"
+    shutil.copytree(export, folder)
+    (folder / "CT0001.dcm").unlink()
+    assert main(["info", str(folder)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1] == "  format       a DICOM export: 4 objects"
+    assert lines[2].startswith("  series       CT 'Planning CT', series 2, 7 slices")
+    assert lines[2].endswith(f"; 7 of the {SHAPE[2]} planes RS.dcm names (incomplete)")
+    assert lines[3].startswith("  RT Struct    RS.dcm 'RS': 3 ROIs, drawn on CT 'Planning CT'")
+    assert lines[3].endswith(f"7 of its {SHAPE[2]} images here")
+    assert lines[4] == ("  RT Dose      RD.dcm 'Plan dose': PLAN PHYSICAL, 8 x 8 x 4 at "
+                        "5 x 5 x 5 mm, max 1.5 Gy")
+    assert lines[5] == "  RT Plan      RP.dcm 'lung SBRT': prescription 60 Gy in 8 fractions " \
+                       "(7.5 Gy each), 5 beams"
+    assert lines[6:11] == [f"    beam       {n + 1} 'G{a}', PHOTON, 6 MeV, gantry {a}"
+                           for n, a in enumerate((0, 72, 144, 216, 288))]
+    assert lines[11].startswith("  reads as     DICOM series: DICOM CT series")
+    assert main(["info", str(folder / "RP.dcm")]) == 0
+    plan = capsys.readouterr().out.splitlines()
+    assert plan[1] == "  format       DICOM RT Plan" and plan[2] == lines[5]
+
+
+def test_an_roi_without_contours_has_one_message(export, tmp_path, capsys):
+    folder = tmp_path / "empty"
+    shutil.copytree(export, folder)
+    rois = [RoiSpec("ITV", "CTV", (1, 2, 3), contours=TUMOUR),
+            RoiSpec("Heart", "ORGAN", (4, 5, 6), contours=[])]
+    write_rt_struct(folder / "RS.dcm", rois, affine(), study=uid(9), series=uid(9, 2),
+                    frame_of_reference=uid(9, 99), image_series=uid(9, 1), slices=SHAPE[2])
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    shutil.copy(folder / "RS.dcm", alone / "RS.dcm")
+    said = set()
+    for where in (folder, alone):
+        assert main(["info", str(where / "RS.dcm")]) == 0
+        (line,) = [t for t in capsys.readouterr().out.splitlines() if "Heart" in t]
+        said.add(line.split("ORGAN  4/5/6  ", 1)[1])
+        with pytest.raises(DataError) as err:
+            read_dataset(where / "RS.dcm", "data3d", {"roi": "Heart", "spacing": 1.0})
+        said.add(str(err.value).split(": error: ", 1)[1])
+    assert said == {"ROI 'Heart' has no contours: it bounds no volume"}

@@ -198,7 +198,7 @@ class DicomSeriesReader:
     def open(self, path: Path, options: Options) -> tuple[Dataset, np.dtype]:
         if path.is_file():
             return _read_file(path, options)
-        images, others, skipped = _folder_images(path)
+        images, others, skipped = folder_images(path)
         if options.roi is not None:
             return _read_roi(_structure_set_of(others, path, options.roi), images, path,
                              options)
@@ -212,7 +212,7 @@ class DicomSeriesReader:
         return _assemble(images, path, options, "series")
 
 
-#: inside `shared_folder_scans`: per folder, what `_folder_images` found and the files'
+#: inside `shared_folder_scans`: per folder, what `folder_images` found and the files'
 #: fingerprint (`_fingerprint`) it found it in; None outside
 _SCANS: dict[Path, tuple[tuple, tuple[list[DicomImage], list[Path], int]]] | None = None
 
@@ -235,7 +235,7 @@ def shared_folder_scans():
             _SCANS = None
 
 
-def _folder_images(folder: Path) -> tuple[list[DicomImage], list[Path], int]:
+def folder_images(folder: Path) -> tuple[list[DicomImage], list[Path], int]:
     """Steps 1-2 for a folder: its images' headers, its other DICOM objects (RT Structure
     Sets, RT Plans, ...), and how many files are not DICOM (within `shared_folder_scans`,
     a scan of the same files made before)."""
@@ -549,14 +549,14 @@ def structure_grid(structures, folder: Path, images: list[DicomImage] | None = N
     lacks planes the contours lie on. A series of another frame of reference than the
     structure set's is used with a warning naming both."""
     if images is None:
-        images = _folder_images(folder)[0]
+        images = folder_images(folder)[0]
     where = structures.path
     if series is not None:
         chosen = choose_units([i for i in images if (i.modality or "").upper() != "RTDOSE"],
                               folder, Options(series=series, kind="data3d"))
         series_uid = chosen[0][0].series_uid
     else:
-        series_uid = _drawn_on(structures, images)
+        series_uid = drawn_on(structures, images)
     referenced = [i for i in images if i.series_uid == series_uid]
     if not referenced:
         return StructureGrid(None, None, f"series {structures.series_uid} (not in {folder})"
@@ -594,7 +594,8 @@ def structure_grid(structures, folder: Path, images: list[DicomImage] | None = N
                         f"the ROIs are placed on that series as if they were one")
     affine = grid.affine
     assert affine is not None
-    return StructureGrid(affine, grid.grid_shape, label, warnings,
+    shape = grid.grid_shape
+    return StructureGrid(affine, (shape[0], shape[1], shape[2]), label, warnings,
                          slice_step=float(np.linalg.norm(affine[:3, 2])))
 
 
@@ -629,7 +630,7 @@ def _missing_planes(planes: dict[str, float | None]) -> str:
     return text
 
 
-def _drawn_on(structures, images: list[DicomImage]) -> str:
+def drawn_on(structures, images: list[DicomImage]) -> str:
     """The SeriesInstanceUID of the images a structure set was drawn on: the series it
     names (RTReferencedSeriesSequence); else the series holding the images its contours
     name (ContourImageSequence); else the one CT, MR or PT series of its frame of
@@ -660,7 +661,7 @@ def _sop_name(path: Path, force: bool = False) -> str:
 
 def _read_file(path: Path, options: Options) -> tuple[Dataset, np.dtype]:
     if options.roi is not None:  # an RT Structure Set: its images beside it
-        images, _, _ = _folder_images(path.parent)
+        images, _, _ = folder_images(path.parent)
         return _read_roi(path, images, path.parent, options)
     force = not has_preamble(path)
     image = read_image_header(path, force=force)

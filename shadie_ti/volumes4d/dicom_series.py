@@ -207,10 +207,11 @@ def phase_order(units: list[list[DicomImage]], where: Path
     no phase attribute or percentage tells apart are never phases by their SeriesNumber
     or file names (an error naming them: folders of their own give phases a name order,
     `frame_folders.py`)."""
-    summed = {u[0].metadata.get("dose_summation") for u in units} - {None}
+    summed = {str(u[0].metadata["dose_summation"]) for u in units
+              if "dose_summation" in u[0].metadata}
     if len(summed) > 1:
         raise DataError(f"{where}: error: these RT Doses are summed differently "
-                        f"(DoseSummationType {', '.join(sorted(summed))}): separate doses, not "
+                        f"(DoseSummationType {', '.join(sorted(t or 'none' for t in summed))}): separate doses, not "
                         f"the phases of one: {units_listing(units)}; read one with series= "
                         f"or its file")
     found = [Phase(name=u[0].path.name if u[0].multi_frame else unit_label(u),

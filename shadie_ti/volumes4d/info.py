@@ -12,12 +12,9 @@ from .registry import READERS, resolve_path
 
 
 def _is_structure_set(path: Path) -> bool:
-    from .dicom_slices import has_preamble, sop_class
     from .rtstruct import RT_STRUCTURE_SET_STORAGE
 
-    if not (has_preamble(path) or path.suffix.lower() == ".dcm"):
-        return False
-    return sop_class(path) == RT_STRUCTURE_SET_STORAGE
+    return _sop_class(path) == RT_STRUCTURE_SET_STORAGE
 
 
 def _segments(path: Path) -> dict[int, str]:
@@ -109,10 +106,52 @@ def orientation_code(affine: np.ndarray) -> str:
     return code
 
 
+def _export_lines(folder: Path) -> list[str]:
+    """A DICOM folder's objects, a count then one a line (`export.describe`), where it
+    holds more than one image volume: [] for a folder of one series, or of no DICOM."""
+    from . import export
+    from .dicom import DicomSeriesReader
+
+    if not DicomSeriesReader().sniff(folder):
+        return []
+    found = export.scan(folder)
+    if not found.is_export:
+        return []
+    objects = f"{found.count} object{'s' if found.count != 1 else ''}"
+    return [f"  format       a DICOM export: {objects}", *export.describe(found)]
+
+
 def describe(path: str | Path) -> str:
+    """What `shadie info PATH` prints: a dataset as the renderer reads it; a structure set's
+    ROIs; an RT Plan; a planning export's every object, then what data3d or data4d reads
+    of it (or why neither reads it without series= or modality=)."""
+    from . import export
+
     resolved = resolve_path(Path(path))
     if resolved.is_file() and _is_structure_set(resolved):
         return describe_structures(resolved)
+    if resolved.is_file() and _sop_class(resolved) in (export.RT_PLAN_STORAGE,
+                                                       export.RT_ION_PLAN_STORAGE):
+        return "\n".join([f"{path}", "  format       DICOM RT Plan",
+                          *export.plan_lines(export.plan(resolved))])
+    objects = _export_lines(resolved) if resolved.is_dir() else []
+    if not objects:
+        return _describe_dataset(path)
+    try:
+        described = _describe_dataset(path).split("\n")[1:]
+        described[0] = described[0].replace("  format       ", "  reads as     ", 1)
+    except DataError as err:  # several objects and no one volume: what to choose
+        described = [f"  reads as     no one volume: {str(err).split(': error: ', 1)[-1]}"]
+    return "\n".join([f"{path}", *objects, *described])
+
+
+def _sop_class(path: Path) -> str:
+    from .dicom_slices import has_preamble, sop_class
+
+    return sop_class(path) if has_preamble(path) or path.suffix.lower() == ".dcm" else ""
+
+
+def _describe_dataset(path: str | Path) -> str:
     dataset, reader = read_any(path)
     lines = [f"{path}", f"  format       {reader}: {dataset.source}"]
     segments = dataset.metadata.get("segments") or {}

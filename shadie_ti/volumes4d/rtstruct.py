@@ -431,7 +431,7 @@ def outside_distance(mask: np.ndarray, spacing: Sequence[float]) -> np.ndarray:
 
 
 def own_grid(rois: list[Roi], spacing: float | tuple[float, float], where: Path,
-             align: Sequence[float] | None = None
+             align: Sequence[float] | np.ndarray | None = None
              ) -> tuple[np.ndarray, tuple[int, int, int]]:
     """An axial grid around the ROIs' contours (their own slice step, `spacing` mm in
     plane, or (x, y) mm, `MARGIN_MM` around): its affine and shape. With `align` (a
@@ -462,7 +462,8 @@ def own_grid(rois: list[Roi], spacing: float | tuple[float, float], where: Path,
     lo = every[:, :2].min(axis=0) - MARGIN_MM
     hi = every[:, :2].max(axis=0) + MARGIN_MM
     if align is not None:
-        lo = np.asarray(align[:2], np.float64) + np.floor((lo - align[:2]) / pitch) * pitch
+        origin = np.asarray(align, np.float64)[:2]
+        lo = origin + np.floor((lo - origin) / pitch) * pitch
     extra = int(np.ceil(MARGIN_MM / step))
     z0 = planes[0] - extra * step
     count_z = int(round((planes[-1] - planes[0]) / step)) + 1 + 2 * extra
