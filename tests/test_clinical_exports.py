@@ -800,3 +800,82 @@ def test_an_roi_without_contours_has_one_message(export, tmp_path, capsys):
             read_dataset(where / "RS.dcm", "data3d", {"roi": "Heart", "spacing": 1.0})
         said.add(str(err.value).split(": error: ", 1)[1])
     assert said == {"ROI 'Heart' has no contours: it bounds no volume"}
+
+
+# --------------------------------------------- volumes from contours, fractions of voxels
+
+def star(rng, centre, radius, points) -> np.ndarray:
+    """A random star-shaped polygon around `centre`: radii within radius * [0.8, 1.0],
+    at least 8 points, no two more than 1.5 x 2 pi / points apart in angle (so its edges
+    stay beyond 0.8 cos(1.5 pi / 8) = 0.66 of its radius: a smaller star nests inside)."""
+    points = max(points, 8)
+    angles = (np.arange(points) + rng.uniform(0, 0.5, points)) * 2 * np.pi / points
+    radii = radius * rng.uniform(0.8, 1.0, points)
+    return np.column_stack([centre[0] + radii * np.cos(angles),
+                            centre[1] + radii * np.sin(angles)])
+
+
+def segment_distance(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Each point's distance to the polygon's edges."""
+    a, b = polygon, np.roll(polygon, -1, axis=0)
+    d = b - a
+    t = np.clip(((points[:, None, :] - a) * d).sum(-1) / (d * d).sum(-1), 0, 1)
+    nearest = a + t[..., None] * d
+    return np.sqrt(((points[:, None, :] - nearest) ** 2).sum(-1)).min(axis=1)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_volumes_from_contours_are_shoelace_areas_with_holes_and_islands(seed):
+    """Random outlines with a hole, an island in the hole and a second outline, on random
+    planes: `contour_volume` gives each plane the shoelace areas added and taken away by
+    nesting, times the planes' step; a fractional mask's voxels add up to that area
+    within its sampling bound, and voxels wholly inside or outside are 1 and 0."""
+    from matplotlib.path import Path as Polygon
+
+    from shadie_ti.volumes4d import rtstruct
+
+    rng = np.random.default_rng(seed)
+    step = float(rng.uniform(1.0, 4.0))
+    # planes 0 and 1 (so the smallest step is `step`) and up to three more, apart
+    count = int(rng.integers(1, 6))
+    others = rng.choice(np.arange(2, 12), size=max(count - 2, 0), replace=False)
+    planes = 3.0 + step * np.concatenate([[0, 1][:count], others])
+    contours, expected, shapes = [], {}, {}
+    for z in planes:
+        outer = star(rng, (0.0, 0.0), 20.0, int(rng.integers(5, 40)))
+        hole = star(rng, (0.0, 0.0), 0.65 * 20, int(rng.integers(5, 40)))
+        island = star(rng, (0.0, 0.0), 0.65 * 0.65 * 20, int(rng.integers(5, 40)))
+        second = star(rng, (45.0, 5.0), float(rng.uniform(2.0, 10.0)), int(rng.integers(3, 12)))
+        polygons = [outer, hole, island, second]
+        expected[z] = shoelace(outer) - shoelace(hole) + shoelace(island) + shoelace(second)
+        shapes[z] = polygons
+        order = rng.permutation(4)  # nesting is found, not read from the order
+        contours += [np.column_stack([polygons[i], np.full(len(polygons[i]), z)])
+                     for i in order]
+    roi = rtstruct.Roi(1, "random", contours=contours)
+    thickness = step if len(planes) > 1 else 2.5
+    found = rtstruct.contour_volume(roi, thickness_mm=2.5)
+    assert found.thickness_mm == pytest.approx(thickness)
+    assert sorted(found.areas) == pytest.approx(sorted(expected))
+    for z, area in zip(sorted(found.areas), [expected[z] for z in sorted(expected)]):
+        assert found.areas[z] == pytest.approx(area, rel=1e-9)
+    assert found.cc == pytest.approx(sum(expected.values()) * thickness / 1000, rel=1e-9)
+
+    pitch = float(rng.uniform(0.7, 2.0))
+    a, shape = rtstruct.own_grid([roi], pitch, Path("random"))
+    share = rtstruct.rasterise(roi, a, shape, Path("random"), fraction=True)
+    delta = pitch / rtstruct.FRACTION_SAMPLES
+    for z, polygons in shapes.items():
+        k = int(round((z - a[2, 3]) / a[2, 2]))
+        plane = share[:, :, k].astype(np.float64)
+        perimeter = sum(float(np.linalg.norm(np.diff(np.vstack([p, p[:1]]), axis=0),
+                                             axis=1).sum()) for p in polygons)
+        assert abs(plane.sum() * pitch * pitch - expected[z]) <= 1.5 * perimeter * delta
+        i, j = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
+        centres = np.column_stack([a[0, 3] + i.ravel() * pitch, a[1, 3] + j.ravel() * pitch])
+        inside = np.zeros(len(centres), bool)
+        for polygon in polygons:
+            inside ^= Polygon(polygon).contains_points(centres)
+        clear = np.min([segment_distance(centres, p) for p in polygons], axis=0) > \
+            pitch * 0.71
+        np.testing.assert_array_equal(plane.ravel()[clear], inside[clear].astype(float))
