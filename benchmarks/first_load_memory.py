@@ -1,10 +1,16 @@
 """Peak memory of a first load that reads its volumes aside (issue 32, point 6), as a
 user's process sees it: `shadie render` of a 4D shader on a big 4D DICOM series, in a
-fresh process, its whole-process peak RSS (`ru_maxrss`) against that of a fresh process
-rendering the same shader on a tiny series of the same format (the base: Python, Taichi,
-LLVM and the compile cost the same whatever the data). Nothing resets the peak between
-the phases, so a peak that spans two of them (the values read aside and copied into the
-arrays while the compile's memory is still held) counts.
+fresh process, its whole-process peak RSS against that of a fresh process rendering the
+same shader on a tiny series of the same format (the base: Python, Taichi, LLVM and the
+compile cost the same whatever the data). Nothing resets the peak between the phases,
+so a peak that spans two of them (the values read aside and copied into the arrays while
+the compile's memory is still held) counts.
+
+The peak is the process's VmHWM at its end, which is its `ru_maxrss` but for one thing:
+Linux carries `ru_maxrss` over `execve` from the process that started it (the old
+address space's peak), so a fresh process started by a large one (a pytest worker of
+250 MiB) reads at least its starter's peak. VmHWM counts the process's own address space
+from its start. Both are written; started from this small process they are the same.
 
     python -m benchmarks.first_load_memory [--phases 10] [--size 256] [--slices 64]
                                            [--rounds 2] [--image 512]
@@ -46,8 +52,8 @@ for t in linspace(0.0, 1.0, 64):
     brightest = max(brightest, linear_query_4d(ct, (1 - t) * S + t * E, T * frame_count(ct)))
 return brightest * 0.001
 """
-#: the user's process: `shadie render ARGS`, then its own peak RSS (KiB) and whether the
-#: load read aside, as one JSON line on stdout
+#: the user's process: `shadie render ARGS`, then its own peak RSS (KiB: VmHWM and
+#: ru_maxrss) and what the load read aside, as one JSON line on stdout
 CHILD = """import json, resource, sys
 from shadie_ti import cli, runtime
 aside = []
@@ -58,8 +64,10 @@ def recorded(*args, **kwargs):
     return shader
 runtime.load = recorded
 code = cli.main(sys.argv[1:])
-print(json.dumps({"code": code, "maxrss_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
-                  "aside": aside}))
+with open("/proc/self/status", encoding="ascii") as status:
+    hwm = next(int(line.split()[1]) for line in status if line.startswith("VmHWM:"))
+print(json.dumps({"code": code, "hwm_kib": hwm, "aside": aside,
+                  "maxrss_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}))
 """
 
 
@@ -108,8 +116,8 @@ def write_case(folder: Path, phases: int, size: int, slices: int) -> Case:
 
 
 def render_process(shader: Path, data: Path, image: int, side_read: bool = True) -> dict:
-    """`shadie render` in a fresh process with empty caches: its peak RSS (bytes), its
-    wall time and the volumes it read aside."""
+    """`shadie render` in a fresh process with empty caches: its peak RSS (bytes: VmHWM,
+    and `ru_maxrss`, see the docstring), its wall time and the volumes it read aside."""
     with tempfile.TemporaryDirectory(prefix="first-load-") as cache:
         env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=cache, SHADIE_CACHE_DIR=cache,
                    SHADIE_PROGRESS="0", PYTHONPATH=str(ROOT))
@@ -128,8 +136,8 @@ def render_process(shader: Path, data: Path, image: int, side_read: bool = True)
     found = json.loads(done.stdout.strip().splitlines()[-1])
     if found["code"] != 0:
         raise RuntimeError(f"shadie render exited {found['code']}:\n{done.stderr[-3000:]}")
-    return {"peak_bytes": found["maxrss_kib"] * 1024, "seconds": seconds,
-            "aside": found["aside"]}
+    return {"peak_bytes": found["hwm_kib"] * 1024, "maxrss_bytes": found["maxrss_kib"] * 1024,
+            "seconds": seconds, "aside": found["aside"]}
 
 
 def data_cost(case: Case, image: int, side_read: bool = True) -> dict:
@@ -144,6 +152,12 @@ def _mib(n: float) -> str:
     return f"{n / 2**20:.0f} MiB"
 
 
+def _maxrss_gap(rounds: list[dict]) -> int:
+    """The largest difference between a process's `ru_maxrss` and its VmHWM (bytes)."""
+    return max(abs(got[which]["maxrss_bytes"] - got[which]["peak_bytes"])
+               for figures in rounds for got in figures.values() for which in ("big", "tiny"))
+
+
 def report(case: Case, rounds: list[dict], command: str) -> str:
     files = sum(1 for _ in case.big.iterdir())
     lines = [
@@ -155,8 +169,9 @@ def report(case: Case, rounds: list[dict], command: str) -> str:
         f"Case: {case.phases} phases of {'x'.join(map(str, case.grid))} as one DICOM series "
         f"({files} files, int16 with temporal positions): {_mib(case.float32_bytes)} as "
         f"float32, {_mib(case.stored_bytes)} stored (padded). Base: the same shader on 2 "
-        "phases of 16x16x8, the same format. Each figure is `ru_maxrss` of a fresh "
-        "`shadie render` process with empty caches.",
+        "phases of 16x16x8, the same format. Each figure is the peak RSS of a fresh "
+        "`shadie render` process with empty caches (VmHWM at its end; its `ru_maxrss` "
+        f"differed by at most {_mib(_maxrss_gap(rounds))}).",
         "",
         "| round | read | peak RSS, big | peak RSS, tiny (base) | data's cost | x float32 | "
         "x stored | render's wall time |",

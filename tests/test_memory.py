@@ -20,9 +20,10 @@ Those phases start after Taichi, so their load reads in place. A process's first
 reads its values in a forked child while the kernel compiles (`side_read.py`), and its
 peak may span phases (the values copied in while the compile's memory is held): so
 `test_a_first_load_read_aside_peaks_within_1_2_of_the_float32_size` measures as a user's
-process sees it, the whole-process peak (`ru_maxrss`) of a fresh `shadie render` on a 4D
-DICOM series against the same on a tiny one (`benchmarks.first_load_memory`, which runs
-it at 160 MiB).
+process sees it, the whole-process peak of a fresh `shadie render` on a 4D DICOM series
+against the same on a tiny one (`benchmarks.first_load_memory`, which runs it at 160
+MiB): VmHWM at its end, which is its `ru_maxrss` without what Linux carries over exec
+from the process that started it (here a pytest worker, larger than either).
 """
 
 from __future__ import annotations
