@@ -7,12 +7,17 @@ once: fine histograms of volume over dose, and each ROI's exact sum, minimum and
 2. each run of samples (`sampling.Runs`) is mapped into the dose grid's voxel
    coordinates once, in NumPy (its start, its step along the run and across its slab),
    so the kernel only adds vectors;
-3. the kernel, parallel over the runs: at each sample, the dose of each frame by
-   trilinear interpolation (outside the dose box, the whole voxels of its grid: 0 Gy,
-   and the sample's volume counted as outside), added with the sample's volume into its
-   bin (float64 atomic adds), and into the run's own sum, minimum and maximum, which
-   are added to the ROI's once per run (no contention on one address per sample);
-   with `mean_frame`, one more frame: each sample's mean over the frames.
+3. the kernel, parallel over the runs: for each sample (a piece of a run across one
+   layer of its slab) the dose of each frame at the layer's two faces by trilinear
+   interpolation (outside the dose box, the whole voxels of its grid: 0 Gy, and the
+   sample's volume counted as outside), the sample's volume spread evenly over the bins
+   between the two doses (exact where the dose is linear across the layer, so a dose
+   that changes across the slab does not bunch at the layers' doses), by float64 atomic
+   adds of what falls in the two end bins and of the density's two steps (`spread`); the
+   run's own sum (the faces' mean times the volume), minimum and maximum, added to the
+   ROI's once per run (no contention on one address per sample); with `mean_frame`, one
+   more frame: each point's mean over the frames;
+4. each bin's volume: what fell in it plus the running sum of the density's steps.
 
 Taichi is imported here and started by `taichi_start.init_taichi` (one runtime per
 process); the kernel is made once per process and found in Taichi's offline cache. No
@@ -79,15 +84,16 @@ def dose_histograms(dose: Dataset, runs: list[Runs], arch: str = "cpu",
 
 
 def _run_table(runs: list[Runs], to_voxel: np.ndarray) -> dict[str, np.ndarray]:
-    """Step 2: every ROI's runs in voxel coordinates, as the kernel's arrays."""
+    """Step 2: every ROI's runs in voxel coordinates, as the kernel's arrays: the first
+    piece's centre on the slab's lower face, the step to the next piece, to the next
+    layer's face."""
     linear = to_voxel[:3, :3]
     geometry, counts, weights = [], [], []
     for roi, r in enumerate(runs):
         start = r.start @ linear.T + to_voxel[:3, 3]
-        # the first sample: half a piece along, half a layer above the slab's bottom
         piece = (r.length / r.pieces)[:, None] * (linear @ r.along)[None, :]
         layer = (linear @ r.slab) / r.layers
-        first = start + 0.5 * piece + (0.5 / r.layers - 0.5) * (linear @ r.slab)[None, :]
+        first = start + 0.5 * piece - 0.5 * (linear @ r.slab)[None, :]
         geometry.append(np.column_stack([first, piece, np.broadcast_to(layer, first.shape)]))
         counts.append(np.column_stack([r.pieces, np.full(len(r.pieces), r.layers),
                                        np.full(len(r.pieces), roi)]))
@@ -101,18 +107,16 @@ def _launch(table, values, shape, strides, frame_stride, pad, first_frame, frame
             mean_frame, rois, bin_width):
     ti = import_taichi()
     slots = (frames + mean_frame) * rois
-    counts = ti.ndarray(ti.f64, slots * BINS)
+    within = ti.ndarray(ti.f64, slots * BINS)
+    steps = ti.ndarray(ti.f64, slots * (BINS + 1))
     sums = ti.ndarray(ti.f64, slots)
     minima = ti.ndarray(ti.f32, slots)
     maxima = ti.ndarray(ti.f32, slots)
     outside = ti.ndarray(ti.f64, rois)
     sampled = ti.ndarray(ti.f64, rois)
-    counts.fill(0)
-    sums.fill(0)
-    minima.fill(np.inf)
-    maxima.fill(-np.inf)
-    outside.fill(0)
-    sampled.fill(0)
+    for array, value in ((within, 0), (steps, 0), (sums, 0), (minima, np.inf),
+                         (maxima, -np.inf), (outside, 0), (sampled, 0)):
+        array.fill(value)
     n = len(table["weights"])
     geometry = ti.ndarray(ti.f32, (max(n, 1), 9))
     run_counts = ti.ndarray(ti.i32, (max(n, 1), 3))
@@ -121,11 +125,14 @@ def _launch(table, values, shape, strides, frame_stride, pad, first_frame, frame
         geometry.from_numpy(table["geometry"])
         run_counts.from_numpy(table["counts"])
         weights.from_numpy(table["weights"])
-        _kernel()(geometry, run_counts, weights, values, counts, sums, minima, maxima,
+        _kernel()(geometry, run_counts, weights, values, within, steps, sums, minima, maxima,
                   outside, sampled, n, shape[0], shape[1], shape[2], strides[0], strides[1],
                   frame_stride, pad, first_frame, frames, mean_frame, rois, BINS,
                   1.0 / bin_width)
-    return (counts.to_numpy(), sums.to_numpy(), minima.to_numpy().astype(np.float64),
+    # a bin's volume: what began within it, plus the densities running through it
+    density = np.cumsum(steps.to_numpy().reshape(slots, BINS + 1), axis=1)[:, :BINS]
+    counts = np.maximum(within.to_numpy().reshape(slots, BINS) + density, 0.0)
+    return (counts, sums.to_numpy(), minima.to_numpy().astype(np.float64),
             maxima.to_numpy().astype(np.float64), outside.to_numpy(), sampled.to_numpy())
 
 
@@ -149,15 +156,53 @@ def _kernel():
         c11 = values[i + sx + sy] * (1 - tz) + values[i + sx + sy + 1] * tz
         return (c00 * (1 - ty) + c01 * ty) * (1 - tx) + (c10 * (1 - ty) + c11 * ty) * tx
 
+    @ti.func
+    def dose_at(values: ti.template(), x: ti.f32, y: ti.f32, z: ti.f32, nx: ti.i32,
+                ny: ti.i32, nz: ti.i32, sx: ti.i32, sy: ti.i32, frame_stride: ti.i32,
+                pad: ti.i32, first_frame: ti.i32, f: ti.i32, frames: ti.i32) -> ti.f32:
+        """Frame f's dose at (x, y, z) (the mean over the frames for f == frames), the
+        point moved onto the dose box where it lies outside (a layer whose centre is
+        inside reads the edge there); negative doses read as 0."""
+        x = ti.min(ti.max(x, -0.5), nx - 0.5)
+        y = ti.min(ti.max(y, -0.5), ny - 0.5)
+        z = ti.min(ti.max(z, -0.5), nz - 0.5)
+        d = ti.f32(0.0)
+        if f < frames:
+            d = fetch(values, x, y, z, sx, sy, (first_frame + f) * frame_stride, pad)
+        else:
+            for g in range(frames):
+                d += fetch(values, x, y, z, sx, sy, (first_frame + g) * frame_stride, pad)
+            d /= frames
+        return ti.max(d, 0.0)
+
+    @ti.func
+    def spread(within: ti.template(), steps: ti.template(), slot: ti.i32, bins: ti.i32,
+               a: ti.f64, b: ti.f64, w: ti.f64):
+        """Volume `w` spread evenly over the bins from `a` to `b` (in bins): what falls
+        in the two end bins into `within`, the density in between as its two steps."""
+        lo = ti.min(ti.max(ti.min(a, b), 0.0), bins - 0.5)
+        hi = ti.min(ti.max(ti.max(a, b), 0.0), bins - 0.5)
+        if hi - lo < 1.0:
+            ti.atomic_add(within[slot * bins + ti.cast(0.5 * (lo + hi), ti.i32)], w)
+        else:
+            rho = w / (hi - lo)
+            first = ti.cast(lo, ti.i32)
+            last = ti.cast(hi, ti.i32)
+            ti.atomic_add(within[slot * bins + first], rho * (first + 1 - lo))
+            ti.atomic_add(steps[slot * (bins + 1) + first + 1], rho)
+            ti.atomic_add(within[slot * bins + last], -rho * (last + 1 - hi))
+            ti.atomic_add(steps[slot * (bins + 1) + last + 1], -rho)
+
     @ti.kernel
     def accumulate(geometry: ti.types.ndarray(), run_counts: ti.types.ndarray(),
                    weights: ti.types.ndarray(), values: ti.types.ndarray(),
-                   counts: ti.types.ndarray(), sums: ti.types.ndarray(),
-                   minima: ti.types.ndarray(), maxima: ti.types.ndarray(),
-                   outside: ti.types.ndarray(), sampled: ti.types.ndarray(), n: ti.i32,
-                   nx: ti.i32, ny: ti.i32, nz: ti.i32, sx: ti.i32, sy: ti.i32,
-                   frame_stride: ti.i32, pad: ti.i32, first_frame: ti.i32, frames: ti.i32,
-                   mean_frame: ti.i32, rois: ti.i32, bins: ti.i32, per_gy: ti.f64):
+                   within: ti.types.ndarray(), steps: ti.types.ndarray(),
+                   sums: ti.types.ndarray(), minima: ti.types.ndarray(),
+                   maxima: ti.types.ndarray(), outside: ti.types.ndarray(),
+                   sampled: ti.types.ndarray(), n: ti.i32, nx: ti.i32, ny: ti.i32,
+                   nz: ti.i32, sx: ti.i32, sy: ti.i32, frame_stride: ti.i32, pad: ti.i32,
+                   first_frame: ti.i32, frames: ti.i32, mean_frame: ti.i32, rois: ti.i32,
+                   bins: ti.i32, per_gy: ti.f64):
         for r in range(n):
             pieces, layers, roi = run_counts[r, 0], run_counts[r, 1], run_counts[r, 2]
             w = weights[r]
@@ -168,29 +213,36 @@ def _kernel():
                 hi = -ti.math.inf
                 away = ti.f64(0.0)
                 for s in range(pieces):
-                    for q in range(layers):
-                        x = geometry[r, 0] + s * geometry[r, 3] + q * geometry[r, 6]
-                        y = geometry[r, 1] + s * geometry[r, 4] + q * geometry[r, 7]
-                        z = geometry[r, 2] + s * geometry[r, 5] + q * geometry[r, 8]
-                        d = ti.f32(0.0)
-                        if -0.5 <= x <= nx - 0.5 and -0.5 <= y <= ny - 0.5 and \
-                                -0.5 <= z <= nz - 0.5:
-                            if f < frames:
-                                d = fetch(values, x, y, z, sx, sy,
-                                          (first_frame + f) * frame_stride, pad)
-                            else:  # the mean frame: the sample's mean over the frames
-                                for g in range(frames):
-                                    d += fetch(values, x, y, z, sx, sy,
-                                               (first_frame + g) * frame_stride, pad)
-                                d /= frames
-                        else:
+                    x = geometry[r, 0] + s * geometry[r, 3]
+                    y = geometry[r, 1] + s * geometry[r, 4]
+                    z = geometry[r, 2] + s * geometry[r, 5]
+                    below = dose_at(values, x, y, z, nx, ny, nz, sx, sy, frame_stride, pad,
+                                    first_frame, f, frames)
+                    for _layer in range(layers):
+                        x += geometry[r, 6]
+                        y += geometry[r, 7]
+                        z += geometry[r, 8]
+                        above = dose_at(values, x, y, z, nx, ny, nz, sx, sy, frame_stride,
+                                        pad, first_frame, f, frames)
+                        # the layer's centre decides whether it is in the dose box:
+                        # outside, the whole sample reads 0 Gy
+                        cx = x - 0.5 * geometry[r, 6]
+                        cy = y - 0.5 * geometry[r, 7]
+                        cz = z - 0.5 * geometry[r, 8]
+                        a, b = below, above
+                        if not (-0.5 <= cx <= nx - 0.5 and -0.5 <= cy <= ny - 0.5 and
+                                -0.5 <= cz <= nz - 0.5):
                             away += w
-                        d = ti.max(d, 0.0)
-                        b = ti.min(ti.cast(d * per_gy, ti.i32), bins - 1)
-                        ti.atomic_add(counts[slot * bins + b], w)
-                        total += w * d
-                        lo = ti.min(lo, d)
-                        hi = ti.max(hi, d)
+                            a, b = ti.f32(0.0), ti.f32(0.0)
+                        spread(within, steps, slot, bins, a * per_gy, b * per_gy, w)
+                        # the sample's own dose: its centre's, for a dose linear across
+                        # the layer (the minimum and maximum are the samples', not the
+                        # slab's corners', which may lie outside the shape drawn)
+                        centre = 0.5 * (a + b)
+                        total += w * centre
+                        lo = ti.min(lo, centre)
+                        hi = ti.max(hi, centre)
+                        below = above
                 ti.atomic_add(sums[slot], total)
                 ti.atomic_min(minima[slot], lo)
                 ti.atomic_max(maxima[slot], hi)

@@ -9,14 +9,16 @@ inside another is a hole, one inside a hole an island). `roi_runs` samples that 
 1. the ROI's planes: the contours' common normal (Newell's method), each contour's
    position along it (contours on one plane within `PLANE_TOLERANCE_MM`), the slab
    thickness (the ROI's smallest step between planes, else the structure set's);
-2. in each plane, rows `step` mm apart (at their midpoints) cross the contours' edges,
-   half-open (an edge covers the rows from its lower end up to, not including, its upper
-   one), so every row crosses every closed contour an even number of times;
+2. in each plane, rows `step` mm apart (each plane's rows shifted within the step by
+   `row_shift`) cross the contours' edges, half-open (an edge covers
+   the rows from its lower end up to, not including, its upper one), so every row
+   crosses every closed contour an even number of times;
 3. the crossings of a row, sorted, pair up (first-second, third-fourth, ...): the runs
    inside by the even-odd rule, their ends exact;
 4. each run is cut into pieces of at most `step` mm and each slab into `layers` layers:
-   a sample at each piece's and layer's centre stands for piece length x row step x
-   layer thickness of volume.
+   a sample, a piece's centre across one layer (the kernel reads the dose at the layer's
+   two faces and spreads the volume evenly between the two doses), stands for piece
+   length x row step x layer thickness of volume.
 
 So the inside is exact along each row; across the rows it is the midpoint rule, whose
 area error for a circle of radius r is about 0.05 (step / r)^1.5 (0.17 % at 32 rows
@@ -150,16 +152,18 @@ def roi_runs(planes: Planes, step: float, layer_step: float) -> Runs:
     edges_b = np.concatenate([np.roll(p, -1, axis=0) for p in planes.polygons])
     plane = np.repeat(planes.plane_of, [len(p) for p in planes.polygons])
 
+    shift = row_shift(len(planes.positions))[plane]
+
     def row_of(v: np.ndarray) -> np.ndarray:
-        """The first row at or above `v` (row r at v_lo + (r + 0.5) step)."""
-        return np.ceil((v - v_lo) / step - 0.5).astype(np.int64)
+        """The first row at or above `v` (row r of a plane at v_lo + (r + shift) step)."""
+        return np.ceil((v - v_lo) / step - shift).astype(np.int64)
 
     va, vb = edges_a[:, 1], edges_b[:, 1]
     first, end = row_of(np.minimum(va, vb)), row_of(np.maximum(va, vb))
     count = np.maximum(end - first, 0)
     edge = np.repeat(np.arange(len(va)), count)
     row = first[edge] + np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
-    v_row = v_lo + (row + 0.5) * step
+    v_row = v_lo + (row + shift[edge]) * step
     a, b = edges_a[edge], edges_b[edge]
     u_cross = a[:, 0] + (v_row - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
     key = plane[edge] * (int(row.max(initial=0)) + 1) + row
@@ -179,6 +183,13 @@ def roi_runs(planes: Planes, step: float, layer_step: float) -> Runs:
              + v_run[:, None] * planes.v)
     return Runs(start, length, planes.u.copy(), thickness * planes.n, pieces, layers, weight,
                 step, thickness)
+
+
+def row_shift(planes: int) -> np.ndarray:
+    """Where each plane's rows lie within their step (0-1): 0.5 + p times the golden
+    ratio's fraction, so the rows of successive planes are staggered, not on one lattice:
+    the doses of a field that changes across the rows do not bunch at a few values."""
+    return np.mod(0.5 + np.arange(planes) * 0.6180339887498949, 1.0)
 
 
 def contour_volume_cc(planes: Planes) -> float:
