@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import DataError
 from ..volumes4d.dataset import Dataset
-from ..volumes4d.rtstruct import Roi, StructureError, StructureSet
+from ..volumes4d.rtstruct import Roi, StructureError, StructureSet, contour_volume_cc
 from . import kernel, sampling
 from .result import DEFAULT_D, DEFAULT_V, DoseVolumeHistograms, Phase, RoiDvh
 from .sources import DoseInput, Inputs, gather
@@ -53,7 +53,7 @@ def dvh(dose: str | Path | Dataset, structures: str | Path | StructureSet | None
     where = inputs.structures.path
     planes = [_planes(where, r, inputs.structures) for r in rois]
     runs = [sampling.roi_runs(p, sampling.rows_across(p, step), step) for p in planes]
-    volumes = [sampling.contour_volume_cc(p) for p in planes]
+    volumes = [_contour_volume(where, r, p.thickness) for r, p in zip(rois, planes)]
     plan_hist = kernel.dose_histograms(inputs.dose.dataset, runs, arch) \
         if inputs.dose is not None else None
     phase_hist = kernel.dose_histograms(inputs.phases.dataset, runs, arch,
@@ -116,6 +116,15 @@ def _planes(where: Path, roi: Roi, structures: StructureSet) -> sampling.Planes:
                                   _common_step(structures) if one_plane else None)
     except sampling.SamplingError as err:
         raise DataError(f"{where}: error: {err}") from None
+
+
+def _contour_volume(where: Path, roi: Roi, thickness: float) -> float:
+    """The volume planning systems report, from the contours (`rtstruct.contour_volume_cc`:
+    shoelace areas by the even-odd rule times the slab)."""
+    try:
+        return contour_volume_cc(roi, thickness, where)
+    except StructureError as err:
+        raise DataError(str(err)) from None
 
 
 def _common_step(structures: StructureSet) -> float | None:

@@ -22,8 +22,8 @@ inside another is a hole, one inside a hole an island). `roi_runs` samples that 
 
 So the inside is exact along each row; across the rows it is the midpoint rule, whose
 area error for a circle of radius r is about 0.05 (step / r)^1.5 (0.17 % at 32 rows
-across: `rows_across`). `contour_volume_cc` is the volume of the same rule from the
-contours' own areas (shoelace, signed by nesting depth). NumPy only.
+across: `rows_across`). The volume a user reads is the same rule's from the contours' own
+areas (`volumes4d.rtstruct.contour_volume_cc`). NumPy only.
 """
 
 from __future__ import annotations
@@ -190,30 +190,3 @@ def row_shift(planes: int) -> np.ndarray:
     ratio's fraction, so the rows of successive planes are staggered, not on one lattice:
     the doses of a field that changes across the rows do not bunch at a few values."""
     return np.mod(0.5 + np.arange(planes) * 0.6180339887498949, 1.0)
-
-
-def contour_volume_cc(planes: Planes) -> float:
-    """The volume of the rule from the contours themselves: each plane's area (each
-    contour's shoelace area, added at an even nesting depth and taken away at an odd
-    one: the even-odd rule for contours that do not cross) times the slab thickness."""
-    area = 0.0
-    for index, polygon in enumerate(planes.polygons):
-        same = [other for j, other in enumerate(planes.polygons)
-                if j != index and planes.plane_of[j] == planes.plane_of[index]]
-        depth = sum(bool(_inside(polygon[0], other)) for other in same)
-        area += (-1) ** depth * abs(_shoelace(polygon))
-    return area * planes.thickness / 1000.0
-
-
-def _shoelace(polygon: np.ndarray) -> float:
-    x, y = polygon[:, 0], polygon[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
-
-
-def _inside(point: np.ndarray, polygon: np.ndarray) -> bool:
-    """Whether `point` is inside `polygon` (the crossing test, half-open as in step 2)."""
-    a, b = polygon, np.roll(polygon, -1, axis=0)
-    crosses = (a[:, 1] <= point[1]) != (b[:, 1] <= point[1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = a[:, 0] + (point[1] - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
-    return bool(np.count_nonzero(crosses & (u > point[0])) % 2)

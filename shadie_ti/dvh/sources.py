@@ -2,8 +2,8 @@
 prescription, found in an export folder or given one by one (docs/data.md, "Plan
 evaluation").
 
-1. the objects of a folder, by SOP class (one tag read per file): RT Structure Sets, RT
-   Doses (each with its series, DoseSummationType and phase attributes), RT Plans;
+1. the objects of a folder (`volumes4d.export.scan`): RT Structure Sets, RT Doses (each
+   with its series, DoseSummationType and phase attributes), RT Plans;
 2. the doses' roles: an RT Dose of summation PLAN that names no phase is the plan
    dose, the DVH itself; RT Doses that name a phase (NominalPercentageOfRespiratoryPhase,
    ...: `volumes4d.phases.PHASE_KEYS`) form a dose per phase, read as one `data4d` by the
@@ -26,13 +26,11 @@ from pathlib import Path
 from ..errors import DataError
 from ..volumes4d import read_dataset
 from ..volumes4d.dataset import Dataset
-from ..volumes4d.dicom_slices import has_preamble, sop_class
 from ..volumes4d.phases import PHASE_KEYS
 from ..volumes4d.phases import describe as describe_phase
-from ..volumes4d.rtstruct import RT_STRUCTURE_SET_STORAGE, StructureError, StructureSet
+from ..volumes4d.rtstruct import StructureError, StructureSet
 from ..volumes4d.rtstruct import read as read_structures
 
-RT_DOSE_STORAGE = "1.2.840.10008.5.1.4.1.1.481.2"
 RT_PLAN_STORAGE = "1.2.840.10008.5.1.4.1.1.481.5"
 
 
@@ -85,31 +83,18 @@ class Inputs:
 
 
 def scan(folder: Path) -> Found:
-    """Step 1."""
-    import pydicom
+    """Step 1, from the export's listing (`volumes4d.export.scan`, as `shadie info
+    FOLDER` shows it)."""
+    from ..volumes4d.export import scan as scan_export
 
-    found = Found()
-    for path in sorted(p for p in folder.iterdir() if p.is_file()):
-        if not (path.suffix.lower() == ".dcm" or has_preamble(path)):
-            continue
-        kind = sop_class(path)
-        if kind == RT_STRUCTURE_SET_STORAGE:
-            found.structures.append(path)
-        elif kind == RT_PLAN_STORAGE:
-            found.plans.append(path)
-        elif kind == RT_DOSE_STORAGE:
-            try:
-                ds = pydicom.dcmread(path, stop_before_pixels=True, specific_tags=[
-                    "SeriesInstanceUID", "SeriesDescription", "DoseSummationType",
-                    "FrameOfReferenceUID", *PHASE_KEYS])
-            except Exception as err:  # noqa: BLE001 - pydicom's reasons: one line
-                raise DataError(f"{path}: error: not a readable RT Dose ({err})") from None
-            phase = next((f"{k} {ds.get(k)}" for k in PHASE_KEYS if ds.get(k) not in
-                          (None, "")), "")
-            found.doses.append(DoseFile(path, str(ds.get("SeriesInstanceUID", "") or ""),
-                                        str(ds.get("SeriesDescription", "") or ""),
-                                        str(ds.get("DoseSummationType", "") or "").upper(),
-                                        phase, str(ds.get("FrameOfReferenceUID", "") or "")))
+    export = scan_export(folder)
+    found = Found([s.path for s in export.structure_sets], [], [p.path for p in export.plans])
+    for d in export.doses:
+        phase = next((f"{k} {describe_phase(k, v)}" for k, v in d.phase.items()
+                      if k in PHASE_KEYS), "")
+        found.doses.append(DoseFile(d.path, d.series_uid, d.description,
+                                    str(d.summation or "").upper(), phase,
+                                    d.frame_of_reference))
     return found
 
 
