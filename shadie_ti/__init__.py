@@ -10,7 +10,7 @@ Importing the package is cheap: it does not import Taichi (or NumPy), so
 
 from .version import __version__
 
-__all__ = ["__version__", "compile_source", "load", "volume"]
+__all__ = ["__version__", "compile_source", "dvh", "load", "volume"]
 
 
 def load(path, arch="cpu", datasets=None, skip=True, count_samples=False, max_memory=None,
@@ -40,3 +40,12 @@ def volume(array, spacing=None, origin=None, affine=None):
     from .volumes4d.memory import volume as _volume
 
     return _volume(array, spacing=spacing, origin=origin, affine=affine)
+
+
+def dvh(dose, structures=None, roi=None, **options):
+    """Dose-volume histograms of the ROIs of `structures` (an RT Structure Set; found in an
+    export folder when not given) under `dose` (an RT Dose, an export folder, a dose per
+    phase); see `shadie_ti.dose_volume.evaluate.dvh` for the options."""
+    from .dose_volume import dvh as _dvh
+
+    return _dvh(dose, structures, roi, **options)

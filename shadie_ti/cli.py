@@ -20,7 +20,8 @@ from .version import __version__
 #: its frame costs 12-15 % more, which at 512x512 is 0.1-0.25 s here (docs/compiled.md)
 QUICK_PIXELS = 512 * 512
 
-COMMANDS = ("check", "render", "view", "movie", "gallery", "compile", "sample-data", "info")
+COMMANDS = ("check", "render", "view", "movie", "gallery", "compile", "sample-data", "info",
+            "dvh")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -140,6 +141,45 @@ def _more_commands(sub) -> None:
                           description="Format, shape, spacing, origin, orientation, frames, "
                                       "value range and memory of a dataset.")
     info.add_argument("paths", nargs="+", metavar="PATH")
+    _dvh_command(sub)
+
+
+def _dvh_command(sub) -> None:
+    """`shadie dvh PATH`: dose-volume histograms (docs/data.md, "Plan evaluation")."""
+    dvh = sub.add_parser("dvh", help="dose-volume histograms of a plan's structures",
+                         description="The DVH of each ROI of an RT Structure Set under an RT "
+                                     "Dose: volume, min, mean, max, D_x, V_d and the curves. "
+                                     "PATH is an export folder (its structure set, plan dose, "
+                                     "dose per phase and plan are found there) or an RT Dose "
+                                     "(or a dose per phase: a folder of RT Doses, a 4D file).")
+    dvh.add_argument("path", metavar="PATH", help="an export folder or an RT Dose")
+    dvh.add_argument("--structures", metavar="RS.dcm", help="the RT Structure Set")
+    dvh.add_argument("--roi", action="append", metavar="NAME",
+                     help="an ROI by name or number (repeatable; default: every ROI)")
+    out = dvh.add_mutually_exclusive_group()
+    out.add_argument("--json", action="store_true", help="print the JSON object (SPEC.md)")
+    out.add_argument("--csv", action="store_true", help="print a CSV row per ROI and phase")
+    dvh.add_argument("--plot", metavar="FILE", help="write the plot (PNG, SVG or PDF)")
+    dvh.add_argument("--plan", metavar="RP.dcm", help="the RT Plan with the prescription")
+    dvh.add_argument("--prescription", type=float, metavar="GY",
+                     help="the prescription in Gy (instead of the plan's)")
+    dvh.add_argument("--d", type=_numbers, default=None, metavar="X,...",
+                     help="the D_x to report, %% of the volume (default 98,95,50,2)")
+    dvh.add_argument("--v", type=_numbers, default=None, metavar="GY,...",
+                     help="the V_d to report, Gy (default 5,10,20,30,40,50,60)")
+    dvh.add_argument("--step", type=float, default=None, metavar="MM",
+                     help="the sample step in mm (default: half the dose grid's, at most 1)")
+    dvh.add_argument("--bin-width", type=float, default=None, metavar="GY",
+                     help="the curves' bin width in Gy (default: about the top dose / 500)")
+    dvh.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
+
+
+def _numbers(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers such as 98,95,50, not {text!r}"
+                                         ) from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -150,6 +190,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "info":
         return info_command(args.paths)
+    if args.command == "dvh":
+        return dvh_command(args)
     if args.command == "sample-data":
         from .volumes4d.sample_data import write_sample_data
 
@@ -518,6 +560,31 @@ def _print_warnings(warnings: list, path: str) -> None:
         from .pipeline import read_source
 
         print(render_all(warnings, read_source(path)), file=sys.stderr)
+
+
+def dvh_command(args: argparse.Namespace) -> int:
+    def run() -> int:
+        from .dose_volume import dvh
+        from .dose_volume.result import DEFAULT_D, DEFAULT_V
+
+        result = dvh(args.path, args.structures, args.roi, plan=args.plan,
+                     prescription_gy=args.prescription, d=args.d or DEFAULT_D,
+                     v=args.v or DEFAULT_V, step_mm=args.step, bin_width_gy=args.bin_width,
+                     arch=args.arch)
+        for warning in result.warnings:
+            print(warning, file=sys.stderr)
+        if args.plot:
+            result.plot(args.plot)
+        if args.json:
+            json.dump(result.to_json(), sys.stdout)
+            print()
+        elif args.csv:
+            sys.stdout.write(result.to_csv())
+        else:
+            print(result.text())
+        return 0
+
+    return _reporting_errors("dvh", run)
 
 
 def info_command(paths: list[str]) -> int:

@@ -26,6 +26,11 @@ RULES = {
     "volumes4d": ({"shadie_ti", "shadie_ti.volumes4d", "shadie_ti.atomic", "shadie_ti.caches",
                    "shadie_ti.errors", "shadie_ti.forking", "shadie_ti.version"},
                   {"numpy", "scipy", "pydicom", "nibabel", "SimpleITK", "tqdm", "PIL", "skimage"}),
+    # plan evaluation: a room at the level of the public API
+    "dose_volume": ({"shadie_ti", "shadie_ti.dose_volume", "shadie_ti.volumes4d",
+                     "shadie_ti.to_taichi", "shadie_ti.taichi_start", "shadie_ti.atomic",
+                     "shadie_ti.errors"},
+                    {"numpy", "taichi", "pydicom", "matplotlib"}),
 }
 CLIENTS = ("shadie_ti.ui", "shadie_ti.offline", "shadie_ti.notebook", "shadie_ti.cli",
            "shadie_ti.__main__")

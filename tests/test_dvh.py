@@ -116,7 +116,7 @@ def segment(radius: float, x0: float) -> float:
 
 
 def test_sphere_in_a_dose_linear_along_z(tmp_path):
-    from shadie_ti.dvh import dvh
+    from shadie_ti import dvh
 
     radius = 20.0
     rd, rs = write_case(tmp_path, [sphere_roi(radius, 2.0)], lambda x, y, z: 40.0 + z)
@@ -127,7 +127,7 @@ def test_sphere_in_a_dose_linear_along_z(tmp_path):
 
 
 def test_sphere_in_a_gaussian_dose_centred_on_it(tmp_path):
-    from shadie_ti.dvh import dvh
+    from shadie_ti import dvh
 
     radius, sigma, peak = 20.0, 15.0, 70.0
 
@@ -149,7 +149,7 @@ def test_sphere_in_a_gaussian_dose_centred_on_it(tmp_path):
 
 
 def test_annulus_in_a_dose_linear_along_x(tmp_path):
-    from shadie_ti.dvh import dvh
+    from shadie_ti import dvh
 
     outer, inner, z0, z1 = 20.0, 8.0, -15.0, 15.0
     rd, rs = write_case(tmp_path, [annulus_roi(outer, inner, z0, z1, 2.0)],
@@ -163,7 +163,7 @@ def test_annulus_in_a_dose_linear_along_x(tmp_path):
 
 
 def test_annulus_in_a_dose_linear_along_z(tmp_path):
-    from shadie_ti.dvh import dvh
+    from shadie_ti import dvh
 
     outer, inner, z0, z1 = 20.0, 8.0, -15.0, 15.0
     rd, rs = write_case(tmp_path, [annulus_roi(outer, inner, z0, z1, 3.0)],
@@ -182,7 +182,7 @@ def test_annulus_in_a_dose_linear_along_z(tmp_path):
 def test_a_dose_grid_that_covers_half_the_roi_says_so(tmp_path):
     """The dose grid ends at z = 0 (its last voxel's outer face): half the sphere lies
     outside, read as 0 Gy, and a warning gives the share."""
-    from shadie_ti.dvh import dvh
+    from shadie_ti import dvh
 
     rs = tmp_path / "RS.dcm"
     write_rt_struct(rs, [sphere_roi(20.0, 2.0)], CT_AFFINE, study=STUDY, series=uid(9, 300),
@@ -202,7 +202,7 @@ def test_a_dose_grid_that_covers_half_the_roi_says_so(tmp_path):
 
 
 def test_another_frame_of_reference_is_a_warning_naming_both(tmp_path):
-    from shadie_ti.dvh import dvh
+    from shadie_ti import dvh
 
     other = uid(9, 999)
     rd, rs = write_case(tmp_path, [sphere_roi(20.0, 2.0)], lambda x, y, z: 40.0 + z,
@@ -215,7 +215,7 @@ def test_a_dose_per_phase_gives_each_phase_and_the_spread(tmp_path):
     """Three RT Doses naming a respiratory phase, the dose 40 + z + 5 p Gy in phase p: the
     phases in order, each phase's mean exactly 40 + 5 p, the spread over them, and, with
     no plan dose, the mean over the phases (45 Gy)."""
-    from shadie_ti.dvh import dvh
+    from shadie_ti import dvh
 
     for p in (2, 0, 1):  # written out of order: the phase attribute orders them
         write_case(tmp_path, [sphere_roi(20.0, 2.0)],
@@ -236,7 +236,7 @@ def test_a_dose_per_phase_gives_each_phase_and_the_spread(tmp_path):
 
 
 def test_two_plan_doses_in_a_folder_are_an_error_naming_both(tmp_path):
-    from shadie_ti.dvh import dvh
+    from shadie_ti import dvh
 
     write_case(tmp_path, [sphere_roi(20.0, 2.0)], lambda x, y, z: 40.0 + z, name="RD1.dcm",
                series=301)
@@ -252,7 +252,7 @@ def test_two_plan_doses_in_a_folder_are_an_error_naming_both(tmp_path):
 def test_statistics_interpolate_the_cumulative_curve():
     """D_x and V_d on a histogram whose answer is known: a uniform share over [10, 20) Gy
     (a bin of 1 Gy each), so V(d) is linear and D_x = 20 - x / 10."""
-    from shadie_ti.dvh.statistics import DoseStatistics
+    from shadie_ti.dose_volume.statistics import DoseStatistics
 
     counts = np.zeros(40)
     counts[10:20] = 1.0

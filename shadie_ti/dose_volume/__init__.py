@@ -2,7 +2,7 @@
 Dose, or a dose per phase (docs/data.md, "Plan evaluation"; SPEC.md).
 
     import shadie_ti
-    result = shadie_ti.dvh("data/thorax_export")           # the export folder
+    result = shadie_ti.dvh("data/thorax_export")         # the export folder
     result.roi("ITV").D(95), result.roi("LUNGS").V(20)     # Gy; % of the ROI
     result.to_json(), result.to_csv(), result.plot("dvh.png")
 

@@ -50,8 +50,15 @@ def figure(result, width: float = 8.0, height: float = 5.0, dpi: int = 100):
     ax.grid(True, alpha=0.3)
     prescription = result.prescription_gy
     if prescription:
-        top_axis = ax.secondary_xaxis("top", functions=(lambda d: 100 * d / prescription,
-                                                         lambda p: p * prescription / 100))
+        scale = 100.0 / float(prescription)
+
+        def to_percent(dose):
+            return np.asarray(dose) * scale
+
+        def to_gy(percent):
+            return np.asarray(percent) / scale
+
+        top_axis = ax.secondary_xaxis("top", functions=(to_percent, to_gy))
         top_axis.set_xlabel(f"dose (% of the prescription, {prescription:g} Gy)")
     ax.legend(fontsize="small", loc="upper right" if not prescription else "lower left")
     title = result.dose.get("description", "")

@@ -1,3 +1,6 @@
+# mypy: disable-error-code="valid-type,name-defined"
+# (Taichi's annotations, `ti.types.ndarray()` and `ti.f32` of the Taichi imported at the
+# start, are calls and names mypy cannot read as types)
 """The dose where each ROI is, in one Taichi kernel over every ROI (and every phase) at
 once: fine histograms of volume over dose, and each ROI's exact sum, minimum and maximum.
 

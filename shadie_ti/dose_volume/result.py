@@ -186,7 +186,7 @@ class DoseVolumeHistograms:
         return "\n".join(lines)
 
     def plot(self, path=None, **options):
-        """The DVH plot (matplotlib; `dvh.plot.figure`): written to `path` when given, the
+        """The DVH plot (matplotlib; `plot.figure`): written to `path` when given, the
         figure returned."""
         from .plot import figure, save
 

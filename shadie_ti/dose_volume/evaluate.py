@@ -148,9 +148,9 @@ def _describe(inputs: Inputs, step: float) -> dict:
     def one(given: DoseInput) -> dict:
         data = given.dataset
         spacing = np.linalg.norm(data.voxel_to_patient()[:3, :3], axis=0)
-        out = {"path": str(given.where), "description": given.description,
-               "summation": given.summation, "grid": list(data.grid_shape),
-               "spacing_mm": [float(s) for s in spacing]}
+        out: dict = {"path": str(given.where), "description": given.description,
+                     "summation": given.summation, "grid": list(data.grid_shape),
+                     "spacing_mm": [float(s) for s in spacing]}
         if given.phase_labels is not None:
             out.update(phases=len(given.phase_labels), phase_order=given.phase_rule)
         return out
