@@ -57,9 +57,11 @@ def test_every_shader_is_on_the_page_with_its_picture(gallery):
                           if line and not line.startswith("#"))
         assert first_code.replace("'", "&#x27;") in text
     assert "images/dose4d_cut.gif" in page.images
+    assert "images/dvh_thorax_export.png" in page.images  # the sample export's DVH
     for src in page.images:  # relative links that resolve from disk, no server
         assert not src.startswith(("/", "http")) and (gallery / src).is_file(), src
-        assert iio.imread(gallery / src, index=0).shape[:2] in ((20, 20), (16, 16))
+        if not src.startswith("images/dvh_"):  # a plot of its own size
+            assert iio.imread(gallery / src, index=0).shape[:2] in ((20, 20), (16, 16))
     assert len(iio.imread(gallery / "images/dose4d_cut.gif", index=None)) == 4  # 0.5 s at 8 fps
     assert not (gallery / "images" / "dose4d_cut.gif.parts").exists()
 
@@ -69,9 +71,11 @@ def test_table1_comes_first_in_the_papers_order(gallery):
     page.feed((gallery / "index.html").read_text(encoding="utf-8"))
     labels = page.headings
     table1 = [label for _, label in TABLE1]
-    # the movie's card first, then Table 1 in order, then the radiation oncology ones
+    # the movie's card first, then Table 1 in order, then the radiation oncology ones,
+    # then the sample export's DVH
     assert labels[1:1 + len(table1)] == table1
-    assert set(labels[1 + len(table1):]) == {"dose_std", "lq_survival", "dose_margin"}
+    assert set(labels[1 + len(table1):-1]) == {"dose_std", "lq_survival", "dose_margin"}
+    assert labels[-1] == "DVH"
     assert [p.name for p, _, t in shaders_in_order(SHADERS) if t] == [n for n, _ in TABLE1]
 
 

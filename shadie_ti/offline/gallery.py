@@ -5,7 +5,8 @@ default) on the sample data into `OUT/images/NAME.png`, a 4D movie of the dose s
 into `OUT/images/dose4d_cut.gif`, and writes `OUT/index.html`: the paper's Table 1
 examples first, in its order, then the others by name; each with a one-line caption
 (the first sentence of the shader's opening comment), its source, and the `shadie
-render` command that makes the same picture. The page is one file with relative
+render` command that makes the same picture; last, the DVH of the sample planning export
+(`shadie dvh`) where the data has it. The page is one file with relative
 links: it opens from disk, with no server. Every file is written atomically.
 """
 
@@ -105,9 +106,31 @@ def make_gallery(out: Path, shaders: Path, data: Path | None = None, size: int =
         shader.close()
         entries.append(Entry(path, label, table1, caption(path.read_text(encoding="utf-8")),
                              f"images/{name}", command))
+    evaluation = plan_evaluation(out, data if data is not None else shaders.parent / "data",
+                                 arch, log)
     page = out / "index.html"
-    write_bytes(page, page_html(entries, movie_file).encode("utf-8"))
+    write_bytes(page, page_html(entries, movie_file, evaluation).encode("utf-8"))
     return page
+
+
+#: the planning export of the sample data whose DVH the gallery shows
+EXPORT = "thorax_export"
+
+
+def plan_evaluation(out: Path, data: Path, arch: str, log) -> tuple[str, str, str] | None:
+    """The sample export's DVH (`shadie_ti.dvh`): its plot in `OUT/images/dvh_EXPORT.png`,
+    and (image, table, command) for the page; None where the data has no export."""
+    from .. import dvh
+
+    folder = data / EXPORT
+    if not (folder / "RS.dcm").is_file():
+        return None
+    image = f"dvh_{EXPORT}.png"
+    command = f"shadie dvh data/{EXPORT} --plot {image}"
+    log(command)
+    result = dvh(folder, arch=arch)
+    result.plot(out / "images" / image)
+    return f"images/{image}", result.text().split("\n", 1)[1], command
 
 
 def _remove_stale(work: Path) -> None:
@@ -127,6 +150,7 @@ p.lead { color: #a9adb6; margin: 0 0 16px; max-width: 820px; }
         padding: 16px; margin: 16px 0; align-items: flex-start; }
 .card img { width: 384px; max-width: 45vw; height: auto; border-radius: 4px;
             background: #000; flex: none; image-rendering: auto; }
+.card img.wide { width: 560px; background: #fff; }
 .text { min-width: 0; flex: 1; }
 .text h3 { margin: 0 0 2px; font-weight: 600; } .tag { color: #7fb0ff; font-size: 13px; }
 .caption { color: #c3c6cc; margin: 4px 0 10px; }
@@ -138,7 +162,8 @@ footer { color: #80848c; font-size: 13px; margin-top: 40px; }
 """
 
 
-def page_html(entries: list[Entry], movie_file: str | None) -> str:
+def page_html(entries: list[Entry], movie_file: str | None,
+              evaluation: tuple[str, str, str] | None = None) -> str:
     def card(e: Entry, image: str, note: str = "") -> str:
         source = html.escape(e.path.read_text(encoding="utf-8"))
         tag = "Table 1 of the paper" if e.table1 else "radiation oncology"
@@ -169,6 +194,17 @@ def page_html(entries: list[Entry], movie_file: str | None) -> str:
     if others:
         parts.append("<h2>Radiation oncology</h2>")
         parts += [card(e, e.image) for e in others]
+    if evaluation is not None:
+        image, table, command = evaluation
+        parts.append("<h2>Plan evaluation</h2>")
+        parts.append(f'<div class="card"><img class="wide" src="{html.escape(image)}" '
+                     f'alt="DVH of the sample export"><div class="text"><h3>DVH '
+                     f'<span class="tag">{EXPORT} &middot; plan dose and dose per phase'
+                     f'</span></h3><div class="caption">Each ROI of the sample export\'s '
+                     "structure set under its planned dose, and the band of its dose per "
+                     "breathing phase (the mean of the phases dashed, their range shaded): "
+                     f"<code>shadie dvh</code>.</div><pre>{html.escape(table)}</pre>"
+                     f'<code class="cmd">{html.escape(command)}</code></div></div>')
     parts.append(f"<footer>Made by <code>shadie gallery</code>, Shadie-Ti {__version__}."
                  "</footer></body></html>")
     return "\n".join(parts) + "\n"
