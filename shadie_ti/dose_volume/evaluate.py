@@ -6,7 +6,7 @@
    default), each on its planes with its slab thickness (`sampling.planes_of`);
 3. the samples (`sampling.roi_runs`): rows and pieces `step_mm` apart (by default half
    the dose grid's finest spacing, at most 1 mm; finer for a small ROI), slabs in layers
-   as thin;
+   of half the dose grid's finest spacing (or `step_mm`, if larger);
 4. one kernel launch per dose (`kernel.dose_histograms`): the plan dose; the dose per
    phase, every phase at once (and, with no plan dose, the mean over the phases);
 5. the statistics (`statistics.DoseStatistics`) into the result (`result`), and a
@@ -52,7 +52,10 @@ def dvh(dose: str | Path | Dataset, structures: str | Path | StructureSet | None
                         f"number of mm, not {step_mm!r}")
     where = inputs.structures.path
     planes = [_planes(where, r, inputs.structures) for r in rois]
-    runs = [sampling.roi_runs(p, sampling.rows_across(p, step), step) for p in planes]
+    # layers as thin as half the dose grid's finest spacing: each layer's volume is spread
+    # between the doses at its faces, exact while the dose is linear across it
+    layer = max(step, min(_finest_spacing(g.dataset) for g in doses) / 2)
+    runs = [sampling.roi_runs(p, sampling.rows_across(p, step), layer) for p in planes]
     volumes = [_contour_volume(where, r, p.thickness) for r, p in zip(rois, planes)]
     plan_hist = kernel.dose_histograms(inputs.dose.dataset, runs, arch) \
         if inputs.dose is not None else None
