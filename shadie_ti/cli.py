@@ -171,7 +171,9 @@ def _dvh_command(sub) -> None:
                      help="the sample step in mm (default: half the dose grid's, at most 1)")
     dvh.add_argument("--bin-width", type=float, default=None, metavar="GY",
                      help="the curves' bin width in Gy (default: about the top dose / 500)")
-    dvh.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
+    dvh.add_argument("--arch", choices=("cpu", "cuda"), default="cpu",
+                     help="where the kernel runs (default cpu; it adds float64 atomically, "
+                          "which Vulkan cannot)")
 
 
 def _numbers(text: str) -> tuple[float, ...]:

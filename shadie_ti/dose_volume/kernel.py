@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import RunError
 from ..taichi_start import import_taichi, init_taichi
 from ..volumes4d.dataset import Dataset, Options
 from .sampling import Runs
@@ -62,7 +63,10 @@ def dose_histograms(dose: Dataset, runs: list[Runs], arch: str = "cpu",
                     mean_frame: bool = False, frame: int | None = None) -> Histograms:
     """Steps 1-3 for the ROIs' `runs` in `dose` (3D, or 4D: every frame, or only `frame`),
     bins from 0 to the dose's maximum."""
-    init_taichi(arch)
+    got = init_taichi(arch)
+    if got not in ("cpu", "cuda"):  # Vulkan has no float64 atomics
+        raise RunError(f"error: the DVH kernel adds float64 atomically, which Taichi runs on "
+                       f"cpu and cuda, not on {got} (this process runs Taichi on {got})")
     from ..to_taichi.fields import GpuDataset, padded_layout
     from ..to_taichi.lib import PAD
 
