@@ -211,23 +211,30 @@ def test_another_frame_of_reference_is_a_warning_naming_both(tmp_path):
     assert other in warning and FRAME in warning and "frame of reference" in warning
 
 
-def test_a_dose_per_phase_gives_each_phase_and_the_spread(tmp_path):
-    """Three RT Doses naming a respiratory phase, the dose 40 + z + 5 p Gy in phase p: the
-    phases in order, each phase's mean exactly 40 + 5 p, the spread over them, and, with
-    no plan dose, the mean over the phases (45 Gy)."""
+@pytest.mark.parametrize("own_series", [False, True], ids=["one-series", "series-each"])
+def test_a_dose_per_phase_gives_each_phase_and_the_spread(tmp_path, own_series):
+    """Three RT Doses naming a respiratory phase, the dose 40 + z + 5 p Gy in phase p, as
+    one series of three files or a series each (then beside a plan dose of 70 + z Gy):
+    the phases in order, each phase's mean exactly 40 + 5 p, the spread over them, and
+    the ROI's own numbers from the plan dose, or with none from the mean over the phases
+    (45 Gy)."""
     from shadie_ti import dvh
 
     for p in (2, 0, 1):  # written out of order: the phase attribute orders them
         write_case(tmp_path, [sphere_roi(20.0, 2.0)],
                    lambda x, y, z, p=p: 40.0 + z + 5.0 * p, name=f"RD_{p}.dcm",
                    attributes={"NominalPercentageOfRespiratoryPhase": float(30 * p)},
-                   instance=p + 1)
+                   instance=p + 1, series=310 + p if own_series else 302)
+    if own_series:
+        write_case(tmp_path, [sphere_roi(20.0, 2.0)], lambda x, y, z: 70.0 + z,
+                   name="RD_plan.dcm", series=301)
     result = dvh(tmp_path)
     roi = result.roi("SPHERE")
     assert [ph.value for ph in roi.phases] == [0.0, 30.0, 60.0]
     for p, phase in enumerate(roi.phases):
         assert phase.stats.mean == pytest.approx(40.0 + 5 * p, rel=1e-4)
-    assert roi.stats.mean == pytest.approx(45.0, rel=1e-4)
+    assert roi.stats.mean == pytest.approx(70.0 if own_series else 45.0, rel=1e-4)
+    assert not [w for w in result.warnings if "left out" in w], result.warnings
     blob = result.to_json()["rois"][0]
     assert blob["spread"]["mean"] == pytest.approx([40.0, 50.0], rel=1e-4)
     d95 = quantile(lambda d: cap(20.0, 20.0 - (d - 40.0)), 95, 20, 60, 4 / 3 * math.pi * 8000)

@@ -170,13 +170,15 @@ class DoseVolumeHistograms:
         if self.prescription_gy:
             head += f", prescription {self.prescription_gy:g} Gy"
         d_cols = [f"D{_key(x)}" for x in self.d_levels]
-        lines = [head, "  ROI              volume cc   min    mean   max   "
-                 + "  ".join(f"{c:>6}" for c in d_cols) + "  (Gy)"]
-        for row in self.rows():
-            name = row["name"] + (f" [{row['phase']}]" if row["phase"] else "")
-            lines.append(f"  {name[:16]:<16} {row['volume_cc']:9.2f} {row['min_gy']:6.2f} "
+        rows = self.rows()
+        names = [row["name"] + (f" [{row['phase']}]" if row["phase"] else "") for row in rows]
+        width = max([16, *map(len, names)])
+        lines = [head, f"  {'ROI':<{width}} {'volume cc':>9} {'min':>6} {'mean':>6} "
+                       f"{'max':>6} " + " ".join(f"{c:>6}" for c in d_cols) + "  (Gy)"]
+        for name, row in zip(names, rows):
+            lines.append(f"  {name:<{width}} {row['volume_cc']:9.2f} {row['min_gy']:6.2f} "
                          f"{row['mean_gy']:6.2f} {row['max_gy']:6.2f} "
-                         + "  ".join(f"{row[c + '_gy']:6.2f}" for c in d_cols))
+                         + " ".join(f"{row[c + '_gy']:6.2f}" for c in d_cols))
         for r in self.rois:
             if r.phases:
                 s = spread(r)

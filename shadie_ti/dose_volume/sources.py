@@ -20,12 +20,12 @@ Imports `volumes4d` (the readers) and pydicom.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ..errors import DataError
 from ..volumes4d import read_dataset
-from ..volumes4d.dataset import Dataset
+from ..volumes4d.dataset import Dataset, warnings_of
 from ..volumes4d.phases import PHASE_KEYS
 from ..volumes4d.phases import describe as describe_phase
 from ..volumes4d.rtstruct import StructureError, StructureSet
@@ -87,7 +87,7 @@ def scan(folder: Path) -> Found:
     FOLDER` shows it)."""
     from ..volumes4d.export import scan as scan_export
 
-    export = scan_export(folder)
+    export = scan_export(folder, maxima=False)
     found = Found([s.path for s in export.structure_sets], [], [p.path for p in export.plans])
     for d in export.doses:
         phase = next((f"{k} {describe_phase(k, v)}" for k, v in d.phase.items()
@@ -132,7 +132,9 @@ def gather(dose: str | Path | Dataset, structures: str | Path | StructureSet | N
 def _finish(structures: StructureSet, plan_dose: DoseInput | None,
             phases: DoseInput | None, plan: str | Path | None, prescription_gy: float | None,
             warnings: list[str]) -> Inputs:
-    """Steps 4 and 5."""
+    """Steps 4 and 5 (with what the dose readers assumed or changed: their warnings)."""
+    warnings = [*warnings, *(w for given in (plan_dose, phases) if given is not None
+                             for w in warnings_of(given.dataset))]
     if prescription_gy is None and plan is not None:
         prescription_gy = prescription_of(Path(plan))
     for given in (plan_dose, phases):
@@ -175,7 +177,10 @@ def _export_doses(folder: Path, found: Found) -> tuple[DoseInput | None, DoseInp
     for d in found.doses:
         if d.phase:
             by_series.setdefault(d.series, []).append(d)
-    phased = [files for files in by_series.values() if len(files) > 1]
+    groups = list(by_series.values())
+    if len(groups) > 1 and all(len(files) == 1 for files in groups):
+        groups = [[files[0] for files in groups]]  # a series per phase: one dose per phase
+    phased = [files for files in groups if len(files) > 1]
     how = "; pick one: shadie dvh RD.dcm --structures RS.dcm"
     if len(plan_doses) > 1:
         raise DataError(f"{folder}: error: {len(plan_doses)} plan doses here ("
@@ -194,7 +199,13 @@ def _export_doses(folder: Path, found: Found) -> tuple[DoseInput | None, DoseInp
         plan_dose, _ = _dose_at(plan_doses[0].path)
     phases = None
     if phased:
-        dataset = _read(folder, "data4d", {"series": phased[0][0].series})
+        series = {d.series for d in phased[0]}
+        if len(series) == 1:
+            dataset = _read(folder, "data4d", {"series": series.pop()})
+        else:  # every RT Dose naming a phase; the others (the plan's, beams') on their own
+            dataset = _read(folder, "data4d", {"modality": "RTDOSE"})
+            dataset = replace(dataset, metadata={**dataset.metadata, "warnings": [
+                w for w in warnings_of(dataset) if "left out of the 4D" not in w]})
         phases = DoseInput(dataset, folder, phased[0][0].description, phased[0][0].summation)
         _label_phases(phases)
     return plan_dose, phases

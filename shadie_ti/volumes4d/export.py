@@ -62,7 +62,7 @@ class DoseObject:
     series_uid: str
     grid: tuple[int, int, int]
     spacing: tuple[float, float, float]
-    maximum: float
+    maximum: float | None  # None: not read (`scan(maxima=False)`)
     units: str
     summation: str  # DoseSummationType: PLAN, BEAM, FRACTION, ...
     dose_type: str  # PHYSICAL, EFFECTIVE, ERROR
@@ -118,8 +118,10 @@ class Export:
         return bool(self.structure_sets or self.doses or self.plans or len(self.series) > 1)
 
 
-def scan(folder: Path) -> Export:
-    """Steps 1-5 for `folder` (its headers read once)."""
+def scan(folder: Path, maxima: bool = True) -> Export:
+    """Steps 1-5 for `folder` (its headers read once); without `maxima`, the RT Doses'
+    values are not read (their `maximum` is None: `shadie dvh` reads the doses it
+    evaluates itself)."""
     from . import rtstruct
     from .dicom import folder_images
 
@@ -129,7 +131,7 @@ def scan(folder: Path) -> Export:
     for unit in series_units(images):
         head = unit[0]
         if (head.modality or "").upper() == "RTDOSE":
-            doses.append(_dose(head))
+            doses.append(_dose(head, maxima))
         else:
             series.append(ImageSeries(head.series_uid, unit_label(unit), head.modality,
                                       sum(len(i.slices) for i in unit)))
@@ -152,16 +154,21 @@ def _sop_name(uid: str) -> str:
         return UID(uid).name if uid else "unknown SOP class"
 
 
-def _dose(head: DicomImage) -> DoseObject:
+def _dose(head: DicomImage, maximum: bool) -> DoseObject:
     from .dicom import DicomFileReader
+    from .stream import read_whole
 
-    dataset, _ = DicomFileReader().read(head.path, Options(kind="data3d"))
+    opened = DicomFileReader().open(head.path, Options(kind="data3d"))  # the header only
+    dataset = opened[0]
     affine = dataset.voxel_to_patient()
-    values = np.asarray(dataset.values)
+    top = None
+    if maximum:
+        values = np.asarray(read_whole(opened)[0].values)
+        top = float(values.max()) if values.size else 0.0
     return DoseObject(head.path, head.description, head.series_uid,
                       tuple(int(n) for n in dataset.grid_shape),  # type: ignore[arg-type]
                       tuple(float(v) for v in np.linalg.norm(affine[:3, :3], axis=0)),  # type: ignore[arg-type]
-                      float(values.max()) if values.size else 0.0, dataset.units,
+                      top, dataset.units,
                       head.metadata.get("dose_summation", ""), head.metadata.get("dose_type", ""),
                       str(head.metadata.get("frame_of_reference_uid") or ""), dict(head.phase))
 
@@ -274,8 +281,9 @@ def describe(export: Export) -> list[str]:
                      f"{d.summation or 'no DoseSummationType'}"
                      f"{f' {d.dose_type}' if d.dose_type else ''}, "
                      f"{' x '.join(map(str, d.grid))} at "
-                     f"{' x '.join(f'{s:g}' for s in d.spacing)} mm, max {d.maximum:.4g}"
-                     f"{f' {d.units}' if d.units else ''}"
+                     f"{' x '.join(f'{s:g}' for s in d.spacing)} mm"
+                     + (f", max {d.maximum:.4g}{f' {d.units}' if d.units else ''}"
+                        if d.maximum is not None else "")
                      + "".join(f", {k} {describe_phase(k, v)}" for k, v in d.phase.items()))
     for p in export.plans:
         lines += plan_lines(p)
