@@ -463,8 +463,8 @@ def test_ct_with_its_dose_in_one_folder(tmp_path):
         assert dose.metadata["modality"] == "RTDOSE"
     message = one_line_error(read_folder, folder, modality="MR")
     assert message == (f"{folder}: error: no MR here; what is here: RTDOSE, series 1, 15 frames "
-                       f"in RD.dcm, BEAM dose (1.2.777.777.77.7.7777.7777); CT 'Planning CT', 10 slices "
-                       f"(1.2.3.4.1)")
+                       f"in RD.dcm, BEAM dose (1.2.777.777.77.7.7777.7777); CT 'Planning CT', "
+                       f"10 slices (1.2.3.4.1)")
 
 
 # through the registry ------------------------------------------------------------------
@@ -658,7 +658,8 @@ def test_series_option_on_a_file():
     message = one_line_error(DicomFileReader().read, path, Options(series="1.2.3"))
     assert message.startswith(f"{path}: error: no series '1.2.3' here (by SeriesInstanceUID, "
                               f"SeriesNumber or SeriesDescription); what is here: RTDOSE, "
-                              f"series 1, 15 frames in rtdose.dcm, BEAM dose (1.2.777.777.77.7.7777.7777)")
+                              f"series 1, 15 frames in rtdose.dcm, BEAM dose "
+                              f"(1.2.777.777.77.7.7777.7777)")
 
 
 # the fast header reader (dicom_header.py) against pydicom -------------------------------

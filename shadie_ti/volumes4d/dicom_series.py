@@ -210,10 +210,10 @@ def phase_order(units: list[list[DicomImage]], where: Path
     summed = {str(u[0].metadata["dose_summation"]) for u in units
               if "dose_summation" in u[0].metadata}
     if len(summed) > 1:
+        kinds = ", ".join(sorted(t or "none" for t in summed))
         raise DataError(f"{where}: error: these RT Doses are summed differently "
-                        f"(DoseSummationType {', '.join(sorted(t or 'none' for t in summed))}): separate doses, not "
-                        f"the phases of one: {units_listing(units)}; read one with series= "
-                        f"or its file")
+                        f"(DoseSummationType {kinds}): separate doses, not the phases of one: "
+                        f"{units_listing(units)}; read one with series= or its file")
     found = [Phase(name=u[0].path.name if u[0].multi_frame else unit_label(u),
                    description=u[0].description, attributes=u[0].phase,
                    number=u[0].series_number) for u in units]
