@@ -272,3 +272,16 @@ def test_statistics_interpolate_the_cumulative_curve():
     assert stats.V(25.0) == 0.0 and stats.V(0.0) == 1.0
     doses, cumulative, differential = stats.curve(2.0)
     assert doses[0] == 0 and cumulative[0] == 1.0 and differential.sum() == pytest.approx(1.0)
+
+
+def test_an_roi_without_contours_is_left_out_with_a_warning(tmp_path):
+    """Every ROI by default: one with no contours has no DVH, and the result says so (a
+    structure a planning system left empty is never missing from the table unsaid)."""
+    from shadie_ti import dvh
+
+    empty = RoiSpec("Heart", "ORGAN", (1, 2, 3), contours=[])
+    write_case(tmp_path, [sphere_roi(20.0, 2.0), empty], lambda x, y, z: 40.0 + z)
+    result = dvh(tmp_path)
+    assert [r.name for r in result.rois] == ["SPHERE"]
+    assert any(w.endswith("ROI 'Heart' has no contours: it bounds no volume: no DVH")
+               for w in result.warnings), result.warnings

@@ -3,7 +3,8 @@
 1. the inputs (`sources.gather`): structure set, plan dose and/or dose per phase,
    prescription, and the warnings they raise;
 2. the ROIs asked for (by name, any case, or number; all with closed contours by
-   default), each on its planes with its slab thickness (`sampling.planes_of`);
+   default: an ROI without them is a warning), each on its planes with its slab
+   thickness (`volumes4d.rtstruct.contour_planes`) and its volume from its contours;
 3. the samples (`sampling.roi_runs`): rows and pieces `step_mm` apart (by default half
    the dose grid's finest spacing, at most 1 mm; finer for a small ROI), slabs in layers
    of half the dose grid's finest spacing (or `step_mm`, if larger);
@@ -22,7 +23,15 @@ import numpy as np
 
 from ..errors import DataError
 from ..volumes4d.dataset import Dataset
-from ..volumes4d.rtstruct import Roi, StructureError, StructureSet, contour_volume_cc
+from ..volumes4d.rtstruct import (
+    Planes,
+    Roi,
+    StructureError,
+    StructureSet,
+    contour_planes,
+    no_volume_text,
+    planes_volume,
+)
 from . import kernel, sampling
 from .result import DEFAULT_D, DEFAULT_V, DoseVolumeHistograms, Phase, RoiDvh
 from .sources import DoseInput, Inputs, gather
@@ -43,7 +52,7 @@ def dvh(dose: str | Path | Dataset, structures: str | Path | StructureSet | None
     Doses, `data4d`'s layouts) or a `Dataset`; `structures` an RT Structure Set (found in
     the folder when not given)."""
     inputs = gather(dose, structures, plan, prescription_gy)
-    rois = _chosen(inputs.structures, roi)
+    rois, empty = _chosen(inputs.structures, roi)
     doses = [given for given in (inputs.dose, inputs.phases) if given is not None]
     step = step_mm if step_mm is not None else min(
         MAX_STEP_MM, min(_finest_spacing(g.dataset) for g in doses) / 2)
@@ -56,13 +65,14 @@ def dvh(dose: str | Path | Dataset, structures: str | Path | StructureSet | None
     # between the doses at its faces, exact while the dose is linear across it
     layer = max(step, min(_finest_spacing(g.dataset) for g in doses) / 2)
     runs = [sampling.roi_runs(p, sampling.rows_across(p, step), layer) for p in planes]
-    volumes = [_contour_volume(where, r, p.thickness) for r, p in zip(rois, planes)]
+    volumes = [planes_volume(p).cc for p in planes]
     plan_hist = kernel.dose_histograms(inputs.dose.dataset, runs, arch) \
         if inputs.dose is not None else None
     phase_hist = kernel.dose_histograms(inputs.phases.dataset, runs, arch,
                                         mean_frame=inputs.dose is None) \
         if inputs.phases is not None else None
-    warnings = list(inputs.warnings)
+    warnings = [*inputs.warnings,
+                *(f"{where}: warning: {no_volume_text(r)}: no DVH" for r in empty)]
     results = []
     for index, (r, volume) in enumerate(zip(rois, volumes)):
         hist = plan_hist if plan_hist is not None else phase_hist
@@ -96,36 +106,27 @@ def _stats(hist: kernel.Histograms, frame: int, roi: int, rois: int) -> DoseStat
                           float(hist.minima[slot]), float(hist.maxima[slot]))
 
 
-def _chosen(structures: StructureSet, roi) -> list[Roi]:
-    """Step 2: the ROIs asked for, with their contours read."""
+def _chosen(structures: StructureSet, roi) -> tuple[list[Roi], list[Roi]]:
+    """Step 2: the ROIs asked for, with their contours read, and (all asked for) those
+    without closed contours, left out."""
     try:
         if roi is None:
             every = [structures.with_contours(r) for r in structures.rois]
             chosen = [r for r in every if r.contours]
             if not chosen:
                 raise DataError(f"{structures.path}: error: no ROI here has closed contours")
-            return chosen
+            return chosen, [r for r in every if not r.contours]
         names = [roi] if isinstance(roi, (str, int)) else list(roi)
-        return [structures.find(str(name)) for name in names]
+        return [structures.find(str(name)) for name in names], []
     except StructureError as err:
         raise DataError(str(err)) from None
 
 
-def _planes(where: Path, roi: Roi, structures: StructureSet) -> sampling.Planes:
+def _planes(where: Path, roi: Roi, structures: StructureSet) -> Planes:
     one_plane = bool(roi.contours) and len(np.unique(np.round(
         [float(np.mean(c[:, 2])) for c in roi.contours], 3))) == 1
     try:
-        return sampling.planes_of(roi.contours, roi.name,
-                                  _common_step(structures) if one_plane else None)
-    except sampling.SamplingError as err:
-        raise DataError(f"{where}: error: {err}") from None
-
-
-def _contour_volume(where: Path, roi: Roi, thickness: float) -> float:
-    """The volume planning systems report, from the contours (`rtstruct.contour_volume_cc`:
-    shoelace areas by the even-odd rule times the slab)."""
-    try:
-        return contour_volume_cc(roi, thickness, where)
+        return contour_planes(roi, _common_step(structures) if one_plane else None, where)
     except StructureError as err:
         raise DataError(str(err)) from None
 

@@ -6,9 +6,9 @@ stands for a slab one plane step thick centred on it, and in the plane a point i
 when it is inside an odd number of that plane's contours (the even-odd rule: a contour
 inside another is a hole, one inside a hole an island). `roi_runs` samples that volume:
 
-1. the ROI's planes: the contours' common normal (Newell's method), each contour's
-   position along it (contours on one plane within `PLANE_TOLERANCE_MM`), the slab
-   thickness (the ROI's smallest step between planes, else the structure set's);
+1. the ROI's planes (`volumes4d.rtstruct.contour_planes`): the contours' common
+   normal, each contour's position along it, the slab thickness (the ROI's smallest
+   step between planes, else the structure set's);
 2. in each plane, rows `step` mm apart (each plane's rows shifted within the step by
    `row_shift`) cross the contours' edges, half-open (an edge covers
    the rows from its lower end up to, not including, its upper one), so every row
@@ -23,7 +23,7 @@ inside another is a hole, one inside a hole an island). `roi_runs` samples that 
 So the inside is exact along each row; across the rows it is the midpoint rule, whose
 area error for a circle of radius r is about 0.05 (step / r)^1.5 (0.17 % at 32 rows
 across: `rows_across`). The volume a user reads is the same rule's from the contours' own
-areas (`volumes4d.rtstruct.contour_volume_cc`). NumPy only.
+areas and planes (`volumes4d.rtstruct.planes_volume`). NumPy only.
 """
 
 from __future__ import annotations
@@ -33,31 +33,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: contours whose positions along the normal differ by less than this are on one plane
-PLANE_TOLERANCE_MM = 1e-3
-#: a contour's points may leave its plane by this much (mm) before it is not planar
-PLANAR_TOLERANCE_MM = 0.05
+from ..volumes4d.rtstruct import Planes
+
 #: the least number of sample rows across an ROI's narrowest in-plane extent
 ROWS_ACROSS = 48
-
-
-class SamplingError(ValueError):
-    """Contours that bound no volume the rule can sample: one line for the user."""
-
-
-@dataclass(frozen=True)
-class Planes:
-    """An ROI's contours on their planes: the in-plane axes `u`, `v` and the normal `n`
-    (orthonormal, patient mm), each contour's 2D points and plane index, the planes'
-    positions along `n`, and the slab thickness."""
-
-    u: np.ndarray
-    v: np.ndarray
-    n: np.ndarray
-    polygons: list[np.ndarray]  # (N, 2): u, v
-    plane_of: np.ndarray  # contour -> plane index
-    positions: np.ndarray  # plane index -> position along n, mm
-    thickness: float
 
 
 @dataclass(frozen=True)
@@ -84,54 +63,6 @@ class Runs:
     def volume_mm3(self) -> float:
         """The volume the samples stand for (the rows' midpoint rule)."""
         return float(np.sum(self.weight * self.pieces) * self.layers)
-
-
-def planes_of(contours: list[np.ndarray], name: str, default_thickness: float | None
-              ) -> Planes:
-    """Step 1: the ROI's contours on their planes."""
-    if not contours:
-        raise SamplingError(f"ROI '{name}' has no closed contours: it bounds no volume")
-    normals = [_newell(p) for p in contours]
-    sizes = [float(np.linalg.norm(m)) for m in normals]
-    big = int(np.argmax(sizes))
-    if sizes[big] == 0:
-        raise SamplingError(f"ROI '{name}': its contours enclose no area")
-    n = normals[big] / sizes[big]
-    n = n if n[int(np.argmax(np.abs(n)))] > 0 else -n
-    for points, normal, size in zip(contours, normals, sizes):
-        if size > 0 and abs(float(normal @ n)) < 0.999 * size:
-            raise SamplingError(f"ROI '{name}': its contours do not lie on parallel planes "
-                                f"(one near ({', '.join(f'{c:.1f}' for c in points[0])}) mm)")
-    u = np.eye(3)[0] - n[0] * n if abs(n[0]) < 0.9 else np.eye(3)[1] - n[1] * n
-    u /= np.linalg.norm(u)
-    v = np.cross(n, u)
-    depth = [points @ n for points in contours]
-    for points, w in zip(contours, depth):
-        if np.ptp(w) > PLANAR_TOLERANCE_MM:
-            raise SamplingError(f"ROI '{name}': a contour is not planar (its points are "
-                                f"{np.ptp(w):.3g} mm apart along the planes' normal, near "
-                                f"({', '.join(f'{c:.1f}' for c in points[0])}) mm)")
-    position = np.array([float(np.mean(w)) for w in depth])
-    order = np.sort(position)
-    starts = np.concatenate([[True], np.diff(order) > PLANE_TOLERANCE_MM])
-    positions = order[starts]
-    plane_of = np.searchsorted(positions, position + PLANE_TOLERANCE_MM, side="right") - 1
-    steps = np.diff(positions)
-    thickness = float(steps.min()) if len(steps) else default_thickness
-    if not thickness or not thickness > 0:
-        raise SamplingError(f"ROI '{name}' has contours on one plane only, and nothing says "
-                            f"how thick its slab is (give thickness_mm=)")
-    polygons = [np.column_stack([p @ u, p @ v]) for p in contours]
-    return Planes(u, v, n, polygons, plane_of.astype(np.int64), positions, thickness)
-
-
-def _newell(points: np.ndarray) -> np.ndarray:
-    """A polygon's normal times twice its area (Newell's method)."""
-    p = np.asarray(points, np.float64)
-    q = np.roll(p, -1, axis=0)
-    return np.array([np.sum((p[:, 1] - q[:, 1]) * (p[:, 2] + q[:, 2])),
-                     np.sum((p[:, 2] - q[:, 2]) * (p[:, 0] + q[:, 0])),
-                     np.sum((p[:, 0] - q[:, 0]) * (p[:, 1] + q[:, 1]))])
 
 
 def rows_across(planes: Planes, step: float) -> float:

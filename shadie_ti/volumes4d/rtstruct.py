@@ -45,8 +45,11 @@ SLICE_TOLERANCE = 0.05
 MARGIN_MM = 10.0
 #: sub-points per voxel side of a fractional mask (`rasterise(fraction=True)`)
 FRACTION_SAMPLES = 8
-#: contours whose planes are closer than this (mm) lie on one plane (`contour_volume_cc`)
-PLANE_TOLERANCE_MM = 0.01
+#: contours whose positions along their normal differ by less than this (mm) lie on one
+#: plane (`contour_planes`)
+PLANE_TOLERANCE_MM = 1e-3
+#: a contour's points may leave its plane by this much (mm) before it is not planar
+PLANAR_TOLERANCE_MM = 0.05
 
 
 class StructureError(ValueError):
@@ -486,13 +489,83 @@ class ContourVolume:
     thickness_mm: float
 
 
+@dataclass(frozen=True)
+class Planes:
+    """An ROI's contours on their planes (`contour_planes`): the in-plane axes `u`, `v`
+    and the normal `n` (orthonormal, patient mm), each contour's 2D points and plane
+    index, the planes' positions along `n`, and the slab thickness each plane stands
+    for: what `contour_volume` counts and a DVH samples (`dose_volume.sampling`)."""
+
+    u: np.ndarray
+    v: np.ndarray
+    n: np.ndarray
+    polygons: list[np.ndarray]  # (N, 2): u, v
+    plane_of: np.ndarray  # contour -> plane index
+    positions: np.ndarray  # plane index -> position along n, mm
+    thickness: float
+
+
 def _newell_normal(points: np.ndarray) -> np.ndarray:
     """A closed polygon's normal times twice its area (Newell's method: exact for a
     planar polygon, whatever its winding or shape)."""
-    a, b = points, np.roll(points, -1, axis=0)
+    a = np.asarray(points, np.float64)
+    b = np.roll(a, -1, axis=0)
     return np.array([np.sum((a[:, 1] - b[:, 1]) * (a[:, 2] + b[:, 2])),
                      np.sum((a[:, 2] - b[:, 2]) * (a[:, 0] + b[:, 0])),
                      np.sum((a[:, 0] - b[:, 0]) * (a[:, 1] + b[:, 1]))])
+
+
+def contour_planes(roi: Roi, thickness_mm: float | None = None, where: Path | str = ""
+                   ) -> Planes:
+    """The ROI's contours on their planes:
+
+    1. the normal: the largest contour's (Newell's), turned so its largest component is
+       positive; every contour's must be parallel to it, and every contour planar within
+       `PLANAR_TOLERANCE_MM` (else an error naming a point of it);
+    2. each contour's position along the normal; positions within `PLANE_TOLERANCE_MM`
+       are one plane;
+    3. the slab each plane stands for: the smallest step between the ROI's planes, or
+       `thickness_mm` (the image's slice step) for an ROI on one plane, which has no
+       step of its own (an error without it)."""
+    name = roi.name
+    if not roi.contours:
+        raise StructureError(f"{where}: error: {no_volume_text(roi)}")
+    normals = [_newell_normal(p) for p in roi.contours]
+    sizes = [float(np.linalg.norm(m)) for m in normals]
+    big = int(np.argmax(sizes))
+    if not sizes[big] > 0:
+        raise StructureError(f"{where}: error: the contours of ROI '{name}' enclose no area")
+    n = normals[big] / sizes[big]
+    n = n if n[int(np.argmax(np.abs(n)))] > 0 else -n
+
+    def near(points: np.ndarray) -> str:
+        return f"near ({', '.join(f'{c:.1f}' for c in points[0])}) mm"
+
+    for points, normal, size in zip(roi.contours, normals, sizes):
+        if size > 0 and abs(float(normal @ n)) < 0.999 * size:
+            raise StructureError(f"{where}: error: the contours of ROI '{name}' do not lie on "
+                                 f"parallel planes (one {near(points)})")
+    depth = [np.asarray(points, np.float64) @ n for points in roi.contours]
+    for points, w in zip(roi.contours, depth):
+        if np.ptp(w) > PLANAR_TOLERANCE_MM:
+            raise StructureError(f"{where}: error: a contour of ROI '{name}' is not planar (its "
+                                 f"points are {np.ptp(w):.3g} mm apart along the planes' "
+                                 f"normal, {near(points)})")
+    u = np.eye(3)[0] - n[0] * n if abs(n[0]) < 0.9 else np.eye(3)[1] - n[1] * n
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    position = np.array([float(np.mean(w)) for w in depth])
+    order = np.sort(position)
+    starts = np.concatenate([[True], np.diff(order) > PLANE_TOLERANCE_MM])
+    positions = order[starts]
+    plane_of = np.searchsorted(positions, position + PLANE_TOLERANCE_MM, side="right") - 1
+    steps = np.diff(positions)
+    thickness = float(steps.min()) if len(steps) else thickness_mm
+    if thickness is None or not thickness > 0:
+        raise StructureError(f"{where}: error: ROI '{name}' lies on one plane: its volume "
+                             f"needs the slice step of the image it was drawn on")
+    polygons = [np.column_stack([p @ u, p @ v]) for p in roi.contours]
+    return Planes(u, v, n, polygons, plane_of.astype(np.int64), positions, float(thickness))
 
 
 def _inside_polygon(point: np.ndarray, polygon: np.ndarray) -> bool:
@@ -507,56 +580,28 @@ def _inside_polygon(point: np.ndarray, polygon: np.ndarray) -> bool:
 def contour_volume(roi: Roi, thickness_mm: float | None = None,
                    where: Path | str = "") -> ContourVolume:
     """The ROI's volume as planning systems (and dicompyler) report it from the contours:
+    its planes and slab (`contour_planes`); each plane's area by the even-odd rule, every
+    contour's shoelace area added when it lies inside an even number of the plane's other
+    contours (an outline, an island in a hole) and taken away when odd (a hole), a
+    contour's depth that of its first point; the volume the areas times the slab.
+    Contours that cross each other are counted by those depths, not by the even-odd area
+    of their overlap."""
+    return planes_volume(contour_planes(roi, thickness_mm, where))
 
-    1. the planes: the contours' common normal (Newell's, each contour's turned to agree
-       with the first), each contour's position along it; positions within
-       `PLANE_TOLERANCE_MM` are one plane;
-    2. each plane's area by the even-odd rule: every contour's shoelace area, added when
-       it lies inside an even number of the plane's other contours (an outline, an
-       island in a hole) and taken away when odd (a hole); a contour's depth is that of
-       its first point;
-    3. each plane stands for a slab one plane spacing thick centred on it: the smallest
-       step between the ROI's planes, or `thickness_mm` (the image's slice step) for an
-       ROI on one plane, which has no step of its own (an error without it).
 
-    Contours that cross each other are counted by step 2's depths, not by the even-odd
-    area of their overlap."""
-    if not roi.contours:
-        raise StructureError(f"{where}: error: {no_volume_text(roi)}")
-    normals = [_newell_normal(p) for p in roi.contours]
-    reference = max(normals, key=lambda n: float(np.linalg.norm(n)))
-    if not np.linalg.norm(reference) > 0:
-        raise StructureError(f"{where}: error: the contours of ROI '{roi.name}' enclose no "
-                             f"area")
-    normal = reference / np.linalg.norm(reference)
-    u = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
-    u /= np.linalg.norm(u)
-    v = np.cross(normal, u)
-    planes: dict[float, list[np.ndarray]] = {}
-    positions = sorted((float(np.mean(p @ normal)), n) for n, p in enumerate(roi.contours))
-    key = positions[0][0]
-    for position, n in positions:
-        if position - key > PLANE_TOLERANCE_MM:
-            key = position
-        planes.setdefault(key, []).append(roi.contours[n] @ np.column_stack([u, v]))
-    areas = {}
-    for key, polygons in planes.items():
-        total = 0.0
+def planes_volume(planes: Planes) -> ContourVolume:
+    """`contour_volume` of contours already on their planes."""
+    areas = dict.fromkeys(planes.positions.tolist(), 0.0)
+    for index, position in enumerate(planes.positions.tolist()):
+        polygons = [p for p, k in zip(planes.polygons, planes.plane_of) if k == index]
         for n, polygon in enumerate(polygons):
             a, b = polygon, np.roll(polygon, -1, axis=0)
             area = abs(0.5 * float(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1])))
             depth = sum(_inside_polygon(polygon[0], other)
                         for m, other in enumerate(polygons) if m != n)
-            total += -area if depth % 2 else area
-        areas[key] = total
-    if len(areas) > 1:
-        thickness = float(np.diff(sorted(areas)).min())
-    elif thickness_mm is not None and thickness_mm > 0:
-        thickness = float(thickness_mm)
-    else:
-        raise StructureError(f"{where}: error: ROI '{roi.name}' lies on one plane: its volume "
-                             f"needs the slice step of the image it was drawn on")
-    return ContourVolume(sum(areas.values()) * thickness / 1000.0, areas, thickness)
+            areas[position] += -area if depth % 2 else area
+    return ContourVolume(sum(areas.values()) * planes.thickness / 1000.0, areas,
+                         planes.thickness)
 
 
 def volume_cc(mask: np.ndarray, affine: np.ndarray) -> float:
