@@ -879,3 +879,26 @@ def test_volumes_from_contours_are_shoelace_areas_with_holes_and_islands(seed):
         clear = np.min([segment_distance(centres, p) for p in polygons], axis=0) > \
             pitch * 0.71
         np.testing.assert_array_equal(plane.ravel()[clear], inside[clear].astype(float))
+
+
+@pytest.mark.parametrize("damage", ["vr", "cut"])
+def test_a_damaged_plan_or_structure_set_is_one_error_line(export, tmp_path, capsys, damage):
+    """pydicom reads a sequence's elements when they are first used: a gantry angle or an
+    ROI number of an unknown VR raises then (NotImplementedError), long after the file
+    opened; a file cut inside its beams or contours reads, without a word, as the items
+    that are there (dicom_header.cut_short finds it). `shadie info` of the plan, of the
+    structure set and of the folder answer with one error line each, no traceback."""
+    folder = tmp_path / "damaged"
+    shutil.copytree(export, folder)
+    gantry, contour, number = b"\x0a\x30\x1e\x01DS", b"\x06\x30\x50\x00DS", b"\x06\x30\x22\x00IS"
+    for name, tag in (("RP.dcm", gantry), ("RS.dcm", number if damage == "vr" else contour)):
+        data = (folder / name).read_bytes()
+        at = data.index(tag)
+        damaged = data[:at + 4] + b"ZZ" + data[at + 6:] if damage == "vr" else data[:at + 7]
+        (folder / name).write_bytes(damaged)
+    for path in (folder / "RP.dcm", folder / "RS.dcm", folder):
+        status = main(["info", str(path)])
+        captured = capsys.readouterr()
+        assert "Traceback" not in captured.err
+        errors = [line for line in captured.err.splitlines() if ": error: " in line]
+        assert status == 1 and len(errors) == 1, captured.err

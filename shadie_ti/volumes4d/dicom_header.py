@@ -383,3 +383,42 @@ def _convert(raw: bytes, kind: str, count: int):
     if any(abs(number) == float("inf") for number in numbers):
         raise _Unusual
     return numbers[0] if count == 1 else numbers
+
+
+def cut_short(path) -> str | None:
+    """Why the file at `path` ends before its elements do (a file cut short), or None: a
+    walk of every top-level element to the end of the file (explicit or implicit VR
+    little endian; None, undecided, for any other syntax), sequences of undefined length
+    item by item. pydicom reads a sequence cut short as the items that are there, so an
+    RT Structure Set or Plan missing its last contours or beams reads without a word:
+    its readers ask this first."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+    except OSError:
+        return None
+    size = len(data)
+    try:
+        meta, offset = _meta_group(data, size)
+        syntax = meta.get("TransferSyntaxUID")
+        if syntax not in (EXPLICIT_VR_LE, IMPLICIT_VR_LE):
+            return None
+        explicit = syntax == EXPLICIT_VR_LE
+        while offset < size:
+            if offset + 8 > size:
+                raise _Short
+            tag = _HEADER.unpack_from(data, offset)
+            vr, length, start = _element_head(data, offset, explicit)
+            if length == _UNDEFINED:
+                offset = _skip_sequence(data, start, explicit, size)
+            elif start + length > size:
+                raise PastTheEnd(tag[0] << 16 | tag[1], length, offset, size)
+            else:
+                offset = start + length
+    except PastTheEnd as err:
+        return str(err)
+    except _Short:
+        return f"the file ends inside an element, {size} bytes"
+    except (_Unusual, struct.error, ValueError, RecursionError):
+        return None
+    return None

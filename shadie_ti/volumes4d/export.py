@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .dataset import DataError, Options
+from .dicom_header import cut_short
 from .dicom_series import series_units, unit_label
 from .dicom_slices import Caught, DicomImage, pydicom_errors, reason_of, sop_class
 from .phases import describe as describe_phase
@@ -201,21 +202,28 @@ def plan(path: Path) -> PlanObject:
             ds = pydicom.dcmread(path, stop_before_pixels=True)
     except pydicom_errors() as err:
         raise DataError(f"{path}: error: not a readable DICOM file ({reason_of(err)})") from None
+    if (why := cut_short(path)) is not None:  # pydicom reads the beams that are there
+        raise DataError(f"{path}: error: not a readable DICOM file, perhaps truncated ({why})")
+    try:  # pydicom parses an element when it is read: a damaged one raises here
+        with Caught():
+            return _plan(path, ds)
+    except pydicom_errors() as err:
+        raise DataError(f"{path}: error: cannot read the RT Plan ({reason_of(err)})") from None
+
+
+def _plan(path: Path, ds) -> PlanObject:
     if str(ds.get("SOPClassUID", "")) not in (RT_PLAN_STORAGE, RT_ION_PLAN_STORAGE):
-        kind = _sop_name(str(ds.get("SOPClassUID", "")))
-        raise DataError(f"{path}: error: not an RT Plan ({kind})")
-    try:
-        prescriptions = [float(item.TargetPrescriptionDose)
-                         for item in ds.get("DoseReferenceSequence", [])
-                         if item.get("TargetPrescriptionDose") not in (None, "")]
-        groups = ds.get("FractionGroupSequence", [])
-        fractions = next((int(g.NumberOfFractionsPlanned) for g in groups
-                          if g.get("NumberOfFractionsPlanned") not in (None, "")), None)
-        beams = [_beam(b) for b in ds.get("BeamSequence", ds.get("IonBeamSequence", []))]
-        structure_set = next((str(r.get("ReferencedSOPInstanceUID", "")) for r in
-                              ds.get("ReferencedStructureSetSequence", [])), "")
-    except (AttributeError, TypeError, ValueError, KeyError, IndexError, OverflowError) as err:
-        raise DataError(f"{path}: error: cannot read the RT Plan ({err})") from None
+        raise DataError(f"{path}: error: not an RT Plan "
+                        f"({_sop_name(str(ds.get('SOPClassUID', '')))})")
+    prescriptions = [float(item.TargetPrescriptionDose)
+                     for item in ds.get("DoseReferenceSequence", [])
+                     if item.get("TargetPrescriptionDose") not in (None, "")]
+    groups = ds.get("FractionGroupSequence", [])
+    fractions = next((int(g.NumberOfFractionsPlanned) for g in groups
+                      if g.get("NumberOfFractionsPlanned") not in (None, "")), None)
+    beams = [_beam(b) for b in ds.get("BeamSequence", ds.get("IonBeamSequence", []))]
+    structure_set = next((str(r.get("ReferencedSOPInstanceUID", "")) for r in
+                          ds.get("ReferencedStructureSetSequence", [])), "")
     label = str(ds.get("RTPlanLabel", "") or ds.get("RTPlanName", "") or "")
     return PlanObject(path, label, prescriptions, fractions, beams, structure_set)
 

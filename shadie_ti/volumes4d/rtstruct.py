@@ -26,7 +26,9 @@ image grid, and `signed_distance(mask, spacing)` into the signed distance in mm
 
 Without the image the contours were drawn on, `own_grid(rois, spacing)` makes an axial
 grid around the ROI: `spacing` mm in plane, the contours' own slice step, and a margin
-of `MARGIN_MM` around the ROI. Imports NumPy, SciPy and pydicom only.
+of `MARGIN_MM` around the ROI. Imports NumPy, SciPy and pydicom only (and, of this room,
+what pydicom raises on a damaged file, `dicom_slices.pydicom_errors`, and whether a file
+was cut short, `dicom_header.cut_short`).
 """
 
 from __future__ import annotations
@@ -105,11 +107,15 @@ class StructureSet:
     def image_sops(self) -> frozenset[str]:
         """The SOPInstanceUIDs of the images the contours name (ContourImageSequence)."""
         sops: set[str] = set()
-        for roi in self.rois:
-            for item in roi.items:
-                for contour in item.get("ContourSequence", []):
-                    for image in contour.get("ContourImageSequence", []):
-                        sops.add(str(image.get("ReferencedSOPInstanceUID", "") or ""))
+        try:
+            for roi in self.rois:
+                for item in roi.items:
+                    for contour in item.get("ContourSequence", []):
+                        for image in contour.get("ContourImageSequence", []):
+                            sops.add(str(image.get("ReferencedSOPInstanceUID", "") or ""))
+        except _unreadable() as err:
+            raise StructureError(f"{self.path}: error: cannot read the structure set "
+                                 f"({err})") from None
         return frozenset(sops - {""})
 
     @property
@@ -123,15 +129,19 @@ class StructureSet:
         each, None for an image no contour names (so its plane is not known here)."""
         wanted = set(sops)
         planes: dict[str, float | None] = dict.fromkeys(wanted)
-        for roi in self.rois:
-            for item in roi.items:
-                for contour in item.get("ContourSequence", []):
-                    for image in contour.get("ContourImageSequence", []):
-                        sop = str(image.get("ReferencedSOPInstanceUID", "") or "")
-                        if sop in wanted and planes[sop] is None:
-                            data = _contour_data(contour)
-                            if data.size >= 3 and np.isfinite(data[2]):
-                                planes[sop] = float(data[2])
+        try:
+            for roi in self.rois:
+                for item in roi.items:
+                    for contour in item.get("ContourSequence", []):
+                        for image in contour.get("ContourImageSequence", []):
+                            sop = str(image.get("ReferencedSOPInstanceUID", "") or "")
+                            if sop in wanted and planes[sop] is None:
+                                data = _contour_data(contour)
+                                if data.size >= 3 and np.isfinite(data[2]):
+                                    planes[sop] = float(data[2])
+        except _unreadable() as err:
+            raise StructureError(f"{self.path}: error: cannot read the structure set "
+                                 f"({err})") from None
         return planes
 
     def with_contours(self, roi: Roi) -> Roi:
@@ -142,7 +152,7 @@ class StructureSet:
             try:
                 for item in roi.items:
                     _read_contours(roi, item)
-            except (AttributeError, TypeError, ValueError, KeyError, IndexError) as err:
+            except _unreadable() as err:
                 raise StructureError(f"{self.path}: error: cannot read the structure set "
                                      f"({err})") from None
             roi.read = True
@@ -157,17 +167,30 @@ def read(path: Path) -> StructureSet:
     """The structure set in the file at `path`."""
     import pydicom
 
+    from .dicom_header import cut_short
+
     try:
         ds = pydicom.dcmread(path)
     except Exception as err:  # noqa: BLE001 - any reason pydicom gives: one line
         raise StructureError(f"{path}: error: not a readable DICOM file ({err})") from None
+    if (why := cut_short(path)) is not None:  # pydicom reads the contours that are there
+        raise StructureError(f"{path}: error: not a readable DICOM file, perhaps truncated "
+                             f"({why})")
     if not is_structure_set(ds):
         raise StructureError(f"{path}: error: not an RT Structure Set "
                              f"({ds.get('SOPClassUID', 'no SOPClassUID')})")
     try:
         return _structures(ds, path)
-    except (AttributeError, TypeError, ValueError, KeyError, IndexError) as err:
+    except _unreadable() as err:
         raise StructureError(f"{path}: error: cannot read the structure set ({err})") from None
+
+
+def _unreadable() -> tuple[type[BaseException], ...]:
+    """What pydicom raises on a damaged file, also while it parses an element it read
+    lazily (`dicom_slices.pydicom_errors`): a structure set's error, never a traceback."""
+    from .dicom_slices import pydicom_errors
+
+    return pydicom_errors()
 
 
 def _structures(ds, path: Path) -> StructureSet:
