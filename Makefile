@@ -53,6 +53,8 @@ docs: $(STAMP)
 # shaders on random data rendered with skipping and without, bit for bit (SKIP_FUZZ_EXAMPLES).
 # Then DICOM: every image of pydicom's test corpus against SimpleITK (tests/dicom_corpus.py),
 # and 600 mutants of its files through `shadie info` (tests/dicom_mutants.py; DICOM_FUZZ_COUNT).
+# Then 200 damaged RT Plans and Structure Sets through shadie info and shadie dvh
+# (tests/test_export_mutants.py; EXPORT_FUZZ_COUNT).
 # Then the memory test in all three storage formats (tests/test_memory.py; `make test`: one).
 .PHONY: fuzz
 fuzz: $(STAMP)
@@ -61,6 +63,8 @@ fuzz: $(STAMP)
 	SKIP_FUZZ_EXAMPLES=$${SKIP_FUZZ_EXAMPLES:-400} $(PY) -m pytest -q -s tests/test_skip_exact.py
 	DICOM_CORPUS_ALL=1 DICOM_FUZZ_ALL=1 DICOM_FUZZ_COUNT=$${DICOM_FUZZ_COUNT:-600} \
 		$(PY) -m pytest -q -n $(TEST_WORKERS) tests/test_dicom_corpus.py tests/test_dicom_mutants.py
+	EXPORT_FUZZ_COUNT=$${EXPORT_FUZZ_COUNT:-200} $(PY) -m pytest -q -n $(TEST_WORKERS) \
+		tests/test_export_mutants.py
 	MEMORY_FORMATS=all $(PY) -m pytest -q tests/test_memory.py
 
 clean:
