@@ -902,3 +902,50 @@ def test_a_damaged_plan_or_structure_set_is_one_error_line(export, tmp_path, cap
         assert "Traceback" not in captured.err
         errors = [line for line in captured.err.splitlines() if ": error: " in line]
         assert status == 1 and len(errors) == 1, captured.err
+
+
+@pytest.mark.parametrize("case", ["boost", "organ", "beams", "none"])
+def test_a_plans_prescription(tmp_path, capsys, case):
+    """The prescription `shadie info RP.dcm` shows and `shadie dvh` reads (one rule,
+    `export.plan`): the highest TARGET TargetPrescriptionDose (a boost names two); an
+    ORGAN_AT_RISK reference's dose is a constraint, not a prescription; without a target,
+    the first fraction group's BeamDose summed times its fractions; else none."""
+    import pydicom
+    from pydicom.dataset import Dataset
+    from pydicom.sequence import Sequence
+
+    from shadie_ti.dose_volume.sources import prescription_of
+
+    path = write_rt_plan(tmp_path / "RP.dcm", study=uid(9), series=uid(9, 4),
+                         frame_of_reference=uid(9, 99), structure_set=uid(4, 2),
+                         dose_gy=50.0, gantry_angles=(0.0, 90.0))
+    ds = pydicom.dcmread(path)
+    references = ds.DoseReferenceSequence
+    if case == "boost":
+        boost = Dataset()
+        boost.DoseReferenceNumber, boost.DoseReferenceStructureType = 2, "SITE"
+        boost.DoseReferenceType, boost.TargetPrescriptionDose = "TARGET", "66"
+        references.append(boost)
+    elif case == "none":
+        del ds.DoseReferenceSequence
+    else:
+        references[0].DoseReferenceType = "ORGAN_AT_RISK"
+        references[0].OrganAtRiskMaximumDose = "45"
+    if case == "beams":
+        beams = []
+        for number, dose in ((1, 1.2), (2, 0.8)):
+            item = Dataset()
+            item.ReferencedBeamNumber, item.BeamDose = number, f"{dose}"
+            beams.append(item)
+        ds.FractionGroupSequence[0].ReferencedBeamSequence = Sequence(beams)
+    ds.save_as(path)
+    want = {"boost": 66.0, "organ": None, "beams": 16.0, "none": None}[case]
+    assert prescription_of(path) == (pytest.approx(want) if want else None)
+    assert main(["info", str(path)]) == 0
+    line = capsys.readouterr().out.splitlines()[2]
+    assert line.startswith("  RT Plan      RP.dcm 'lung SBRT': ")
+    assert {"boost": "prescription 66 / 50 Gy in 8 fractions (8.25 Gy each), 2 beams",
+            "organ": "no prescription dose in 8 fractions, 2 beams",
+            "beams": "prescription 16 Gy (its beams' BeamDose, no target's) in 8 fractions "
+                     "(2 Gy each), 2 beams",
+            "none": "no prescription dose in 8 fractions, 2 beams"}[case] in line

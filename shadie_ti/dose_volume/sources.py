@@ -31,8 +31,6 @@ from ..volumes4d.phases import describe as describe_phase
 from ..volumes4d.rtstruct import StructureError, StructureSet
 from ..volumes4d.rtstruct import read as read_structures
 
-RT_PLAN_STORAGE = "1.2.840.10008.5.1.4.1.1.481.5"
-
 
 @dataclass
 class DoseFile:
@@ -248,24 +246,9 @@ def _label_phases(given: DoseInput) -> None:
 
 
 def prescription_of(path: Path) -> float | None:
-    """Step 4: the plan's prescription in Gy, or None."""
-    import pydicom
+    """Step 4: the plan's prescription in Gy, or None: as `shadie info RP.dcm` reads it
+    (`volumes4d.export.plan`: the highest TARGET TargetPrescriptionDose, else the first
+    fraction group's BeamDose summed times its fractions)."""
+    from ..volumes4d.export import plan as read_plan
 
-    try:
-        ds = pydicom.dcmread(path, stop_before_pixels=True)
-    except Exception as err:  # noqa: BLE001 - pydicom's reasons: one line
-        raise DataError(f"{path}: error: not a readable RT Plan ({err})") from None
-    if str(ds.get("SOPClassUID", "")) != RT_PLAN_STORAGE:
-        raise DataError(f"{path}: error: not an RT Plan ({ds.get('SOPClassUID', 'no class')})")
-    targets = [float(item.TargetPrescriptionDose) for item in ds.get("DoseReferenceSequence", [])
-               if str(item.get("DoseReferenceType", "")).upper() == "TARGET"
-               and item.get("TargetPrescriptionDose") not in (None, "")]
-    if targets:
-        return max(targets)
-    for group in ds.get("FractionGroupSequence", [])[:1]:
-        beams = [float(b.BeamDose) for b in group.get("ReferencedBeamSequence", [])
-                 if b.get("BeamDose") not in (None, "")]
-        fractions = group.get("NumberOfFractionsPlanned")
-        if beams and fractions:
-            return sum(beams) * int(fractions)
-    return None
+    return read_plan(Path(path)).prescription_gy

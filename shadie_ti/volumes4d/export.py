@@ -84,17 +84,21 @@ class Beam:
 class PlanObject:
     path: Path
     label: str
-    #: TargetPrescriptionDose of each dose reference that gives one, Gy
+    #: TargetPrescriptionDose of each TARGET dose reference that gives one, Gy
     prescriptions: list[float]
     fractions: int | None
     beams: list[Beam]
     structure_set_uid: str
+    #: the first fraction group's BeamDose summed over its beams, times its fractions, Gy
+    #: (None where it gives none)
+    beam_dose_gy: float | None = None
 
     @property
     def prescription_gy(self) -> float | None:
         """The plan's prescription: the highest target prescription it gives (a plan
-        with a boost names two), None when it gives none."""
-        return max(self.prescriptions) if self.prescriptions else None
+        with a boost names two); else the dose its beams deliver over its fractions;
+        None when it gives neither."""
+        return max(self.prescriptions) if self.prescriptions else self.beam_dose_gy
 
 
 @dataclass
@@ -217,15 +221,24 @@ def _plan(path: Path, ds) -> PlanObject:
                         f"({_sop_name(str(ds.get('SOPClassUID', '')))})")
     prescriptions = [float(item.TargetPrescriptionDose)
                      for item in ds.get("DoseReferenceSequence", [])
-                     if item.get("TargetPrescriptionDose") not in (None, "")]
+                     if item.get("TargetPrescriptionDose") not in (None, "")
+                     and str(item.get("DoseReferenceType", "TARGET") or "TARGET").upper()
+                     == "TARGET"]
     groups = ds.get("FractionGroupSequence", [])
     fractions = next((int(g.NumberOfFractionsPlanned) for g in groups
                       if g.get("NumberOfFractionsPlanned") not in (None, "")), None)
+    beam_dose = None
+    for group in groups[:1]:
+        doses = [float(b.BeamDose) for b in group.get("ReferencedBeamSequence", [])
+                 if b.get("BeamDose") not in (None, "")]
+        count = group.get("NumberOfFractionsPlanned")
+        if doses and count not in (None, ""):
+            beam_dose = sum(doses) * int(count)
     beams = [_beam(b) for b in ds.get("BeamSequence", ds.get("IonBeamSequence", []))]
     structure_set = next((str(r.get("ReferencedSOPInstanceUID", "")) for r in
                           ds.get("ReferencedStructureSetSequence", [])), "")
     label = str(ds.get("RTPlanLabel", "") or ds.get("RTPlanName", "") or "")
-    return PlanObject(path, label, prescriptions, fractions, beams, structure_set)
+    return PlanObject(path, label, prescriptions, fractions, beams, structure_set, beam_dose)
 
 
 def _beam(beam) -> Beam:
@@ -246,9 +259,13 @@ def _beam(beam) -> Beam:
 
 def plan_lines(entry: PlanObject, indent: str = "  ") -> list[str]:
     """An RT Plan in a few lines: label, prescription and fractions, then each beam."""
-    dose = "no prescription dose" if entry.prescription_gy is None else \
-        "prescription " + " / ".join(f"{d:g}" for d in sorted(set(entry.prescriptions),
-                                                               reverse=True)) + " Gy"
+    if entry.prescriptions:
+        dose = "prescription " + " / ".join(f"{d:g}" for d in sorted(set(entry.prescriptions),
+                                                                      reverse=True)) + " Gy"
+    elif entry.beam_dose_gy is not None:
+        dose = f"prescription {entry.beam_dose_gy:.4g} Gy (its beams' BeamDose, no target's)"
+    else:
+        dose = "no prescription dose"
     if entry.fractions:
         dose += f" in {entry.fractions} fractions"
         if entry.prescription_gy is not None:
