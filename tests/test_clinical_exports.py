@@ -741,16 +741,20 @@ def test_a_contour_beyond_a_complete_series_is_an_error_naming_its_plane(export,
     assert "beyond the grid's 8 slices" in str(err.value)
 
 
-def test_a_structure_set_of_another_frame_of_reference_is_placed_with_a_warning(export,
-                                                                                 tmp_path):
+@pytest.mark.parametrize("complete", [True, False])
+def test_a_structure_set_of_another_frame_of_reference_is_placed_with_a_warning(
+        export, tmp_path, complete):
     folder = tmp_path / "other"
     shutil.copytree(export, folder)
     write_rt_struct(folder / "RS.dcm", [RoiSpec("ITV", "CTV", (1, 2, 3), contours=TUMOUR)],
                     affine(), study=uid(9), series=uid(9, 2), frame_of_reference=uid(9, 77),
                     image_series=uid(9, 1), slices=SHAPE[2])
+    if not complete:
+        (folder / "CT0001.dcm").unlink()
     roi = read_dataset(folder / "RS.dcm", "data3d", {"roi": "ITV", "mask": True})
-    assert roi.grid_shape == SHAPE
-    (warning,) = roi.metadata["warnings"]
+    assert (roi.grid_shape == SHAPE) == complete
+    warning = roi.metadata["warnings"][0]
+    assert len(roi.metadata["warnings"]) == 1 + (not complete)
     assert uid(9, 77) in warning and uid(9, 99) in warning and "as if they were one" in warning
 
 

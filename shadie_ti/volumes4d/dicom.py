@@ -563,6 +563,12 @@ def structure_grid(structures, folder: Path, images: list[DicomImage] | None = N
                              if structures.series_uid else "no image series it names")
     unit = [u for u in series_units(referenced) if u[0].series_uid == series_uid][0]
     label = unit_label(unit)
+    warnings = []
+    theirs = str(referenced[0].metadata.get("frame_of_reference_uid") or "")
+    if structures.frame_of_reference and theirs and theirs != structures.frame_of_reference:
+        warnings.append(f"{where}: warning: its frame of reference "
+                        f"{structures.frame_of_reference} is not that of {label} ({theirs}): "
+                        f"the ROIs are placed on that series as if they were one")
     named = structures.named_images
     present = {i.sop_uid for i in referenced}
     missing = named - present if named & present or series_uid == structures.series_uid \
@@ -579,19 +585,13 @@ def structure_grid(structures, folder: Path, images: list[DicomImage] | None = N
                    f"{count}; missing: {planes}): the ROIs are filled on grids of their own "
                    f"from the contours, {pitch[0]:g} x {pitch[1]:g} mm in plane as the "
                    f"present slices")
-        return StructureGrid(None, None, f"{label}, {count} (incomplete)", [warning],
-                             pitch, first.position, first.thickness)
+        return StructureGrid(None, None, f"{label}, {count} (incomplete)",
+                             [*warnings, warning], pitch, first.position, first.thickness)
     grid, _ = _assemble(referenced, folder, Options(series=series_uid, kind="data3d"),
                         "series")
     if grid.frames:
         raise DataError(f"{where}: error: the structure set's image series "
                         f"{series_uid} has {grid.frames} frames; ROIs are 3D")
-    warnings = []
-    theirs = str(grid.metadata.get("frame_of_reference_uid") or "")
-    if structures.frame_of_reference and theirs and theirs != structures.frame_of_reference:
-        warnings.append(f"{where}: warning: its frame of reference "
-                        f"{structures.frame_of_reference} is not that of {label} ({theirs}): "
-                        f"the ROIs are placed on that series as if they were one")
     affine = grid.affine
     assert affine is not None
     shape = grid.grid_shape
