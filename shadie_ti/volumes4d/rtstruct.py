@@ -104,19 +104,27 @@ class StructureSet:
                              f"ROIs: {names})")
 
     @functools.cached_property
-    def image_sops(self) -> frozenset[str]:
-        """The SOPInstanceUIDs of the images the contours name (ContourImageSequence)."""
-        sops: set[str] = set()
+    def _contour_images(self) -> dict[str, object]:
+        """Each image the contours name (ContourImageSequence), by SOPInstanceUID: the
+        first contour that names it (its data not parsed yet)."""
+        found: dict[str, object] = {}
         try:
             for roi in self.rois:
                 for item in roi.items:
                     for contour in item.get("ContourSequence", []):
                         for image in contour.get("ContourImageSequence", []):
-                            sops.add(str(image.get("ReferencedSOPInstanceUID", "") or ""))
+                            found.setdefault(str(image.get("ReferencedSOPInstanceUID", "")
+                                                 or ""), contour)
         except _unreadable() as err:
             raise StructureError(f"{self.path}: error: cannot read the structure set "
                                  f"({err})") from None
-        return frozenset(sops - {""})
+        found.pop("", None)
+        return found
+
+    @property
+    def image_sops(self) -> frozenset[str]:
+        """The SOPInstanceUIDs of the images the contours name (ContourImageSequence)."""
+        return frozenset(self._contour_images)
 
     @property
     def named_images(self) -> frozenset[str]:
@@ -127,21 +135,15 @@ class StructureSet:
     def image_planes(self, sops: Iterable[str]) -> dict[str, float | None]:
         """Where the images `sops` lay: the plane (patient z, mm) of a contour that names
         each, None for an image no contour names (so its plane is not known here)."""
-        wanted = set(sops)
-        planes: dict[str, float | None] = dict.fromkeys(wanted)
-        try:
-            for roi in self.rois:
-                for item in roi.items:
-                    for contour in item.get("ContourSequence", []):
-                        for image in contour.get("ContourImageSequence", []):
-                            sop = str(image.get("ReferencedSOPInstanceUID", "") or "")
-                            if sop in wanted and planes[sop] is None:
-                                data = _contour_data(contour)
-                                if data.size >= 3 and np.isfinite(data[2]):
-                                    planes[sop] = float(data[2])
-        except _unreadable() as err:
-            raise StructureError(f"{self.path}: error: cannot read the structure set "
-                                 f"({err})") from None
+        planes: dict[str, float | None] = {}
+        for sop in sops:
+            contour = self._contour_images.get(sop)
+            try:
+                data = _contour_data(contour) if contour is not None else np.zeros(0)
+            except _unreadable() as err:
+                raise StructureError(f"{self.path}: error: cannot read the structure set "
+                                     f"({err})") from None
+            planes[sop] = float(data[2]) if data.size >= 3 and np.isfinite(data[2]) else None
         return planes
 
     def with_contours(self, roi: Roi) -> Roi:
