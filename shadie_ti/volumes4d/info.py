@@ -134,14 +134,18 @@ def describe(path: str | Path) -> str:
                                                        export.RT_ION_PLAN_STORAGE):
         return "\n".join([f"{path}", "  format       DICOM RT Plan",
                           *export.plan_lines(export.plan(resolved))])
-    objects = _export_lines(resolved) if resolved.is_dir() else []
-    if not objects:
-        return _describe_dataset(path)
-    try:
-        described = _describe_dataset(path).split("\n")[1:]
-        described[0] = described[0].replace("  format       ", "  reads as     ", 1)
-    except DataError as err:  # several objects and no one volume: what to choose
-        described = [f"  reads as     no one volume: {str(err).split(': error: ', 1)[-1]}"]
+    from .dicom import shared_folder_scans
+
+    with shared_folder_scans():  # the listing and the volume read one scan of the headers
+        objects = _export_lines(resolved) if resolved.is_dir() else []
+        if not objects:
+            return _describe_dataset(path)
+        try:
+            described = _describe_dataset(path).split("\n")[1:]
+            described[0] = described[0].replace("  format       ", "  reads as     ", 1)
+        except DataError as err:  # several objects and no one volume: what to choose
+            described = [f"  reads as     no one volume: "
+                         f"{str(err).split(': error: ', 1)[-1]}"]
     return "\n".join([f"{path}", *objects, *described])
 
 
