@@ -285,3 +285,49 @@ def test_an_roi_without_contours_is_left_out_with_a_warning(tmp_path):
     assert [r.name for r in result.rois] == ["SPHERE"]
     assert any(w.endswith("ROI 'Heart' has no contours: it bounds no volume: no DVH")
                for w in result.warnings), result.warnings
+
+
+def test_a_structure_set_per_phase(tmp_path):
+    """An export per phase (a folder each, its own contours and dose, named out of order):
+    each phase's DVH with its own structures, the phases in the order their doses'
+    phase attribute gives, and as the ROI's own numbers the mean of the phases' DVHs. A
+    sphere of 15 mm moving along z by 5 mm a phase in a dose of 40 + z Gy: each phase's
+    mean is the dose at its centre (40, 45, 50 Gy); the mean DVH's mean is 45 Gy, and its
+    D50 too (the three curves are one curve shifted, symmetric about their centres); an
+    ROI drawn in two of the phases is a warning naming the third."""
+    import json
+
+    from shadie_ti import dvh
+    from shadie_ti.cli import main
+
+    def moved(radius, dz, name):
+        return RoiSpec(name, "PTV", (255, 0, 0),
+                       contours=[circle(math.sqrt(radius**2 - z**2), z + dz)
+                                 for z in planes(-radius, radius, 1.0)])
+
+    for folder, p in (("b", 2), ("a", 0), ("c", 1)):
+        rois = [moved(15.0, 5.0 * p, "CTV")] + ([moved(6.0, 5.0 * p, "GTV")] if p < 2 else [])
+        (tmp_path / folder).mkdir()
+        write_case(tmp_path / folder, rois, lambda x, y, z: 40.0 + z,
+                   attributes={"NominalPercentageOfRespiratoryPhase": float(30 * p)})
+    result = dvh(tmp_path)
+    roi = result.roi("CTV")
+    assert [ph.value for ph in roi.phases] == [0.0, 30.0, 60.0]
+    assert [ph.label for ph in roi.phases] == ["0 %", "30 %", "60 %"]
+    for p, phase in enumerate(roi.phases):
+        assert phase.stats.mean == pytest.approx(40.0 + 5 * p, rel=1e-3)
+        assert phase.volume_cc == pytest.approx(4 / 3 * math.pi * 15**3 / 1000, rel=0.005)
+    assert roi.stats.mean == pytest.approx(45.0, rel=1e-3)
+    assert roi.D(50) == pytest.approx(45.0, rel=1e-3)
+    assert roi.stats.minimum == pytest.approx(25.0, abs=0.5)  # phase 0's coldest point
+    assert roi.stats.maximum == pytest.approx(65.0, abs=0.5)  # phase 60's hottest
+    gtv = result.roi("GTV")
+    assert [ph.value for ph in gtv.phases] == [0.0, 30.0]
+    assert any("ROI 'GTV' is in 2 of the 3 phases' structure sets (not in: 60 %)" in w
+               for w in result.warnings), result.warnings
+    assert main(["dvh", str(tmp_path), "--json"]) == 0
+    # the JSON: each phase's own volume beside its numbers
+    blob = result.to_json()
+    json.dumps(blob)
+    assert blob["dose"]["phases"] == 3 and len(blob["dose"]["per_phase"]) == 3
+    assert all("volume_cc" in ph for ph in blob["rois"][0]["phases"])

@@ -12,6 +12,10 @@
    phase, every phase at once (and, with no plan dose, the mean over the phases);
 5. the statistics (`statistics.DoseStatistics`) into the result (`result`), and a
    warning for each ROI the dose grid does not cover.
+
+An export per phase, each with its structure set and dose (`sources.phase_folders`),
+runs 1-5 for each phase and gives each ROI the mean of its phases' DVHs
+(`_structures_per_phase`).
 """
 
 from __future__ import annotations
@@ -34,8 +38,8 @@ from ..volumes4d.rtstruct import (
 )
 from . import kernel, sampling
 from .result import DEFAULT_D, DEFAULT_V, DoseVolumeHistograms, Phase, RoiDvh
-from .sources import DoseInput, Inputs, gather
-from .statistics import DoseStatistics
+from .sources import DoseInput, Inputs, PhaseFolder, gather, phase_folders
+from .statistics import DoseStatistics, mean_over
 
 #: the finest sample step (mm) by default: half the dose grid's spacing up to this
 MAX_STEP_MM = 1.0
@@ -51,6 +55,12 @@ def dvh(dose: str | Path | Dataset, structures: str | Path | StructureSet | None
     """Steps 1-5: `dose` an RT Dose, an export folder, a dose per phase (a folder of RT
     Doses, `data4d`'s layouts) or a `Dataset`; `structures` an RT Structure Set (found in
     the folder when not given)."""
+    if structures is None and not isinstance(dose, Dataset):
+        layout = phase_folders(Path(dose))
+        if layout is not None:  # a structure set per phase
+            return _structures_per_phase(Path(dose), *layout, roi=roi, plan=plan,
+                                         prescription_gy=prescription_gy, d=d, v=v,
+                                         step_mm=step_mm, bin_width_gy=bin_width_gy, arch=arch)
     inputs = gather(dose, structures, plan, prescription_gy)
     rois, empty = _chosen(inputs.structures, roi)
     doses = [given for given in (inputs.dose, inputs.phases) if given is not None]
@@ -96,6 +106,47 @@ def dvh(dose: str | Path | Dataset, structures: str | Path | StructureSet | None
         results.append(RoiDvh(r.number, r.name, r.colour, r.kind, volume,
                               sampled / 1000.0, outside, stats, phases))
     return DoseVolumeHistograms(results, _describe(inputs, step), inputs.prescription_gy,
+                                tuple(float(x) for x in d), tuple(float(x) for x in v),
+                                warnings, bin_width_gy)
+
+
+def _structures_per_phase(folder: Path, phases: list[PhaseFolder], rule: str, *,
+                          roi, plan, prescription_gy, d, v, step_mm, bin_width_gy, arch
+                          ) -> DoseVolumeHistograms:
+    """An export per phase: each phase's DVH with its own structure set and dose (steps
+    1-5 for each), then per ROI (by name) the phases and, as its own numbers, the mean of
+    the phases' DVHs (`statistics.mean_over`: each phase's curve in shares of its own
+    volume), with the mean of their volumes; an ROI missing from some phases is a
+    warning naming them."""
+    results = [dvh(p.dose, p.structures, roi, plan=plan or p.plan,
+                   prescription_gy=prescription_gy, d=d, v=v, step_mm=step_mm,
+                   bin_width_gy=bin_width_gy, arch=arch) for p in phases]
+    warnings = [w for result in results for w in result.warnings]
+    names = list(dict.fromkeys(r.name for result in results for r in result.rois))
+    rois = []
+    for name in names:
+        found = [(n, next(r for r in result.rois if r.name == name))
+                 for n, result in enumerate(results) if any(r.name == name for r in
+                                                           result.rois)]
+        if len(found) < len(phases):
+            lacking = ", ".join(phases[n].label for n in range(len(phases))
+                                if n not in dict(found))
+            warnings.append(f"{folder}: warning: ROI '{name}' is in {len(found)} of the "
+                            f"{len(phases)} phases' structure sets (not in: {lacking})")
+        each = [r for _, r in found]
+        assert all(r.stats is not None for r in each)  # a 3D dose each
+        rois.append(RoiDvh(each[0].number, name, each[0].colour, each[0].kind,
+                           float(np.mean([r.volume_cc for r in each])),
+                           float(np.mean([r.voxel_volume_cc for r in each])),
+                           max(r.outside_share for r in each),
+                           mean_over([r.stats for r in each]),  # type: ignore[misc]
+                           [Phase(n, phases[n].label, phases[n].value, r.stats,  # type: ignore[arg-type]
+                                  r.volume_cc) for n, r in found]))
+    described = {"path": str(folder), "description": "a structure set and a dose per phase "
+                 "(the ROI's own numbers: the mean of its phases' DVHs)",
+                 "phases": len(phases), "phase_order": rule,
+                 "per_phase": [result.dose for result in results]}
+    return DoseVolumeHistograms(rois, described, results[0].prescription_gy,
                                 tuple(float(x) for x in d), tuple(float(x) for x in v),
                                 warnings, bin_width_gy)
 

@@ -7,7 +7,8 @@ The JSON: `{"dose": {...}, "prescription_gy": float | null, "rois": [{"number", 
 "max", "D": {"98": Gy, ...}, "D_pct": {...} (with a prescription), "V": {"20": cc, ...},
 "V_pct": {...}, "curve": {"bin_width_gy", "dose_gy", "volume_pct", "differential_pct"},
 "phases": [...], "spread": {...}}], "warnings": [...]}`; `phases` and `spread` only for a
-dose per phase. Doses in Gy, volumes in cc and % of the ROI.
+dose per phase (each phase with its own `volume_cc` where each has a structure set of its
+own). Doses in Gy, volumes in cc and % of the ROI.
 """
 
 from __future__ import annotations
@@ -35,6 +36,8 @@ class Phase:
     label: str
     value: float | None
     stats: DoseStatistics
+    #: the ROI's volume in this phase, where each phase has a structure set of its own
+    volume_cc: float | None = None
 
 
 @dataclass
@@ -56,9 +59,15 @@ class RoiDvh:
         """D_x in Gy: the minimum dose to the hottest `percent` % of the ROI."""
         return self._stats(phase).D(percent)
 
+    def volume(self, phase: int | None = None) -> float:
+        """The ROI's volume in cc: in `phase` where each phase has a structure of its own."""
+        own = self.phases[phase].volume_cc if phase is not None else None
+        return own if own is not None else self.volume_cc
+
     def D_cc(self, cc: float, phase: int | None = None) -> float:
         """D_x for a volume in cc (D2cc): the minimum dose to the hottest `cc`."""
-        return self._stats(phase).D(100.0 * cc / self.volume_cc if self.volume_cc else 0)
+        volume = self.volume(phase)
+        return self._stats(phase).D(100.0 * cc / volume if volume else 0)
 
     def V(self, dose_gy: float, phase: int | None = None) -> float:
         """V_d in % of the ROI: the share that gets at least `dose_gy`."""
@@ -66,7 +75,7 @@ class RoiDvh:
 
     def V_cc(self, dose_gy: float, phase: int | None = None) -> float:
         """V_d in cc."""
-        return self.volume_cc * self._stats(phase).V(dose_gy)
+        return self.volume(phase) * self._stats(phase).V(dose_gy)
 
     def _stats(self, phase: int | None) -> DoseStatistics:
         stats = self.stats if phase is None else self.phases[phase].stats
@@ -100,13 +109,13 @@ class DoseVolumeHistograms:
         top = max([s.maximum for r in self.rois for s in _all_stats(r)] or [0.0])
         return report_width(top)
 
-    def _numbers(self, r: RoiDvh, stats: DoseStatistics) -> dict:
+    def _numbers(self, volume_cc: float, stats: DoseStatistics) -> dict:
         out: dict = {"min": stats.minimum, "mean": stats.mean, "max": stats.maximum,
                      "D": {_key(x): stats.D(x) for x in self.d_levels}}
         if self.prescription_gy:
             out["D_pct"] = {_key(x): 100.0 * stats.D(x) / self.prescription_gy
                             for x in self.d_levels}
-        out["V"] = {_key(d): r.volume_cc * stats.V(d) for d in self.v_levels}
+        out["V"] = {_key(d): volume_cc * stats.V(d) for d in self.v_levels}
         out["V_pct"] = {_key(d): 100.0 * stats.V(d) for d in self.v_levels}
         return out
 
@@ -119,15 +128,18 @@ class DoseVolumeHistograms:
                           "volume_cc": r.volume_cc, "voxel_volume_cc": r.voxel_volume_cc,
                           "outside_dose_pct": 100.0 * r.outside_share}
             if r.stats is not None:
-                item.update(self._numbers(r, r.stats))
+                item.update(self._numbers(r.volume_cc, r.stats))
                 doses, cumulative, differential = r.stats.curve(self.width)
                 item["curve"] = {"bin_width_gy": self.width, "dose_gy": doses.tolist(),
                                  "volume_pct": (100 * cumulative).tolist(),
                                  "differential_pct": (100 * differential).tolist()}
             if r.phases:
                 item["phases"] = [{"phase": p.value if p.value is not None else p.index,
-                                   "label": p.label, **self._numbers(r, p.stats)}
-                                  for p in r.phases]
+                                   "label": p.label,
+                                   **({"volume_cc": p.volume_cc} if p.volume_cc is not None
+                                      else {}),
+                                   **self._numbers(r.volume(n), p.stats)}
+                                  for n, p in enumerate(r.phases)]
                 item["spread"] = spread(r)
             rois.append(item)
         return {"dose": self.dose, "prescription_gy": self.prescription_gy, "rois": rois,
@@ -137,18 +149,17 @@ class DoseVolumeHistograms:
         """One row per ROI (and per ROI and phase): the numbers of the CSV and the table."""
         out = []
         for r in self.rois:
-            entries = ([("", r.stats)] if r.stats is not None else []) + \
-                [(p.label, p.stats) for p in r.phases]
-            for phase, stats in entries:
+            entries = ([("", r.stats, r.volume_cc)] if r.stats is not None else []) + \
+                [(p.label, p.stats, r.volume(n)) for n, p in enumerate(r.phases)]
+            for phase, stats, volume in entries:
                 row = {"number": r.number, "name": r.name, "phase": phase,
-                       "volume_cc": r.volume_cc, "outside_dose_pct": 100 * r.outside_share,
+                       "volume_cc": volume, "outside_dose_pct": 100 * r.outside_share,
                        "min_gy": stats.minimum, "mean_gy": stats.mean, "max_gy": stats.maximum}
                 row.update({f"D{_key(x)}_gy": stats.D(x) for x in self.d_levels})
                 if self.prescription_gy:
                     row.update({f"D{_key(x)}_pct": 100 * stats.D(x) / self.prescription_gy
                                 for x in self.d_levels})
-                row.update({f"V{_key(d)}Gy_cc": r.volume_cc * stats.V(d)
-                            for d in self.v_levels})
+                row.update({f"V{_key(d)}Gy_cc": volume * stats.V(d) for d in self.v_levels})
                 row.update({f"V{_key(d)}Gy_pct": 100 * stats.V(d) for d in self.v_levels})
                 out.append(row)
         return out

@@ -252,3 +252,62 @@ def prescription_of(path: Path) -> float | None:
     from ..volumes4d.export import plan as read_plan
 
     return read_plan(Path(path)).prescription_gy
+
+
+@dataclass
+class PhaseFolder:
+    """One phase of an export per phase: its folder, its structure set and dose, the plan
+    beside them (if one), and its name and value under the phase order."""
+
+    folder: Path
+    structures: Path
+    dose: Path
+    plan: Path | None
+    label: str
+    value: float | None
+
+
+def phase_folders(path: Path) -> tuple[list[PhaseFolder], str] | None:
+    """An export per phase (a folder of no DICOM files of its own whose subfolders each
+    hold a structure set and an RT Dose: the phase's contours and dose): its phases in
+    order (`phases.order`: a phase attribute or percentage of each dose, else the
+    folders' names) and the rule that ordered them; None for any other layout. A phase
+    folder of several structure sets, or of several doses none alone of PLAN summation,
+    is an error naming it."""
+    from ..volumes4d.dicom_slices import folder_files, has_preamble
+    from ..volumes4d.export import scan as scan_export
+    from ..volumes4d.phases import Phase, natural_key, order
+
+    if not path.is_dir() or any(has_preamble(f) for f in folder_files(path)):
+        return None
+    subfolders = sorted((p for p in path.iterdir() if p.is_dir() and not p.name.startswith(".")),
+                        key=lambda p: natural_key(p.name))
+    found = []
+    for sub in subfolders:
+        if not any(has_preamble(f) for f in folder_files(sub)):
+            return None
+        export = scan_export(sub, maxima=False)
+        if not export.structure_sets or not export.doses:
+            return None
+        if len(export.structure_sets) > 1:
+            names = ", ".join(s.path.name for s in export.structure_sets)
+            raise DataError(f"{sub}: error: {len(export.structure_sets)} RT Structure Sets in "
+                            f"one phase's folder ({names})")
+        doses = export.doses if len(export.doses) == 1 else \
+            [d for d in export.doses if d.summation in ("PLAN", "")]
+        if len(doses) != 1:
+            raise DataError(f"{sub}: error: {len(export.doses)} RT Doses in one phase's folder "
+                            f"({', '.join(d.path.name for d in export.doses)}): one dose a "
+                            f"phase")
+        found.append((sub, export.structure_sets[0].path, doses[0],
+                      export.plans[0].path if len(export.plans) == 1 else None))
+    if len(found) < 2:
+        return None
+    ranked, rule, values = order([Phase(name=sub.name, description=dose.description,
+                                        attributes=dose.phase) for sub, _, dose, _ in found])
+    phases = []
+    for index, value in zip(ranked, values):
+        sub, structures, dose, plan = found[index]
+        phases.append(PhaseFolder(sub, structures, dose.path, plan,
+                                  describe_phase(rule, value) or sub.name, value))
+    return phases, rule

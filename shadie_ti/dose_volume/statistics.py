@@ -96,3 +96,24 @@ def report_width(top_gy: float) -> float:
     target = top_gy / 500.0
     power = 10.0 ** math.floor(math.log10(target))
     return min((f * power for f in (1, 2, 5, 10)), key=lambda w: abs(math.log(w / target)))
+
+
+def mean_over(phases: list[DoseStatistics]) -> DoseStatistics:
+    """The phases' mean DVH, where each phase has a structure of its own: the mean of
+    their cumulative curves (each in shares of its own volume), on bins of the finest
+    phase's width up to the highest maximum (each phase's curve read linearly between its
+    own edges, as `V` reads it), for the mean of their volumes; the mean of their means,
+    the lowest minimum and the highest maximum."""
+    width = min(s.bin_width for s in phases)
+    top = max(s.maximum for s in phases)
+    edges = np.arange(math.ceil(top / width + 1e-9) + 2) * width
+    shares = []
+    for s in phases:
+        own = np.arange(len(s.cumulative)) * s.bin_width
+        shares.append(np.interp(edges, own, s.cumulative, right=0.0))
+    cumulative = np.mean(shares, axis=0)
+    total = float(np.mean([s.total for s in phases]))
+    counts = np.maximum(cumulative[:-1] - cumulative[1:], 0.0) * total
+    mean = float(np.mean([s.mean for s in phases]))
+    return DoseStatistics(counts, width, mean * float(counts.sum()),
+                          min(s.minimum for s in phases), max(s.maximum for s in phases))
