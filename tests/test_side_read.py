@@ -3,7 +3,8 @@
 process, a child that dies is read for, a data error is the same error.
 
 A load reads aside only before Taichi starts in its process, so each case is a fresh
-process (`shadie render --save-npy`... here a small script); the reference is this
+process (a small script that loads, renders and writes the image as `.npy`, as `shadie
+render` would load); the reference is this
 process's load of the same shader, which Taichi has started (so it reads in place:
 checked too). The data are written here: a DICOM CT and an RT Structure Set of a
 planning export (the CT streamed slice by slice, the ROI's signed distance computed
