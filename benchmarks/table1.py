@@ -365,12 +365,73 @@ def results_markdown(rows: list[Row], agreement: dict[str, float], machine: str,
             evaluated = f"{100 * row.evaluated:.0f} %" if row.evaluated is not None else ""
             lines.append(f"| {row.name} | {row.contender} | {row.median:.3f} | "
                          f"{_ratio(row, 'VTK')} | {_ratio(row, 'naive Taichi')} | {evaluated} |")
+    verdicts = targets(rows, args.size, describe_arch(machine))
+    if verdicts:
+        lines += ["", "**Against the targets** (each verdict computed from this run's "
+                  "medians):", "", "| target | measured | |", "| --- | --- | --- |"]
+        lines += [f"| {target} | {measured} | {verdict} |"
+                  for target, measured, verdict in verdicts]
     if agreement:
         lines += ["", "Largest differences between the images (values in [0, 1]; VTK's are "
                   "8-bit and its box is half a voxel smaller, so it is compared on average):",
                   ""]
         lines += [f"- {name}: {value:.2g}" for name, value in agreement.items()]
     return "\n".join(lines) + "\n"
+
+
+def describe_arch(machine: str) -> str:
+    """The arch `describe_machine` named ('cpu', 'cuda', ...)."""
+    return machine.split(", arch ", 1)[1].split(";", 1)[0] if ", arch " in machine else ""
+
+
+def _row(rows: list[Row], section: str, name: str, contender: str) -> Row | None:
+    return next((r for r in rows if (r.section, r.name, r.contender) ==
+                 (section, name, contender)), None)
+
+
+def targets(rows: list[Row], size: int, arch: str) -> list[tuple[str, str, str]]:
+    """The project's speed targets, each (target, what this run measured, 'met' or 'not
+    met'), from this run's rows: never typed into the docs. A target whose rows this run
+    did not make is left out; CUDA's is 'not measured' off a GPU."""
+    out: list[tuple[str, str, str]] = []
+
+    def median(row: Row | None, base: str) -> float | None:
+        return statistics.median(row.ratios[base]) if row and row.ratios.get(base) else None
+
+    def verdict(ok: bool) -> str:
+        return "met" if ok else "not met"
+
+    mip = _row(rows, "equal", "MIP", "Shadie-Ti")
+    composite = _row(rows, "equal", "composite", "Shadie-Ti")
+    naive = median(mip, "naive Taichi")
+    if naive is not None:
+        out.append(("generated MIP at most 0.8x the naive kernel's time",
+                    f"{_ratio(mip, 'naive Taichi')}x", verdict(naive <= 0.8)))  # type: ignore[arg-type]
+    for row, name, faster in ((mip, "MIP", 2.0), (composite, "compositing", 1.5)):
+        vtk = median(row, "VTK")
+        if vtk is not None:
+            out.append((f"{name} at least {faster:g}x faster than VTK",
+                        f"{_ratio(row, 'VTK')}x VTK's time: {1 / vtk:.1f} times faster",  # type: ignore[arg-type]
+                        verdict(vtk <= 1 / faster)))
+    for name, row in (("MIP", mip), ("compositing", composite)):
+        turned = _row(rows, "equal", row.name if row else "", "Shadie-Ti, yaw 30 pitch 15")
+        if row is not None and turned is not None:
+            ratio = turned.median / row.median
+            out.append((f"{name} off the axis (yaw 30, pitch 15) within 1.5x of the axis view",
+                        f"{ratio:.2f}x ({turned.median:.3f} / {row.median:.3f} s)",
+                        verdict(ratio <= 1.5)))
+    cubic = _row(rows, "table1", "MIP", "shaders/mip.py")
+    if cubic is not None and size == 512:
+        out.append(("`shaders/mip.py` (cubic) at 512x512 under 1 s a frame",
+                    f"{cubic.median:.3f} s", verdict(cubic.median < 1.0)))
+    table = [r for r in rows if r.section == "table1"]
+    if table:
+        slowest = max(table, key=lambda r: r.median)
+        out.append(("every Table 1 example at 60 fps on CUDA",
+                    f"slowest {slowest.name}: {slowest.fps:.1f} fps" if arch == "cuda"
+                    else f"not measured: arch {arch}",
+                    verdict(slowest.fps >= 60) if arch == "cuda" else "-"))
+    return out
 
 
 def write_atomic(path: Path, text: str) -> None:

@@ -76,6 +76,33 @@ def test_the_suite_writes_its_files_and_the_docs_section(results):
     assert "old" not in docs and "kept" in docs and "| MIP |" in docs
 
 
+def test_the_targets_verdicts_are_computed_from_the_run(results):
+    """The targets table is the run's own (docs/benchmarks.md types no verdict): a MIP at
+    0.70x VTK's time is 1.4 times faster, not the 2x the target asks; 0.38x meets it."""
+    _, _, docs = results
+    assert "**Against the targets**" in docs and "| generated MIP at most 0.8x" in docs
+    assert "every Table 1 example at 60 fps on CUDA | not measured: arch cpu | - |" in docs
+
+    def rows(mip_vs_vtk: float, turned: float):
+        made = [table1.Row("equal", "MIP", "Shadie-Ti", times=[1.0],
+                           ratios={"VTK": [mip_vs_vtk, mip_vs_vtk + 0.02],
+                                   "naive Taichi": [0.5, 0.6]}),
+                table1.Row("equal", "MIP", "Shadie-Ti, yaw 30 pitch 15", times=[turned]),
+                table1.Row("table1", "MIP", "shaders/mip.py", times=[0.66], paper=0.24)]
+        return {target: verdict for target, _, verdict in table1.targets(made, 512, "cpu")}
+
+    slow = rows(0.70, 1.6)
+    assert slow["MIP at least 2x faster than VTK"] == "not met"
+    assert slow["MIP off the axis (yaw 30, pitch 15) within 1.5x of the axis view"] == \
+        "not met"
+    assert slow["generated MIP at most 0.8x the naive kernel's time"] == "met"
+    assert slow["`shaders/mip.py` (cubic) at 512x512 under 1 s a frame"] == "met"
+    fast = rows(0.38, 1.2)
+    assert fast["MIP at least 2x faster than VTK"] == "met"
+    assert fast["MIP off the axis (yaw 30, pitch 15) within 1.5x of the axis view"] == "met"
+    assert "compositing at least 1.5x faster than VTK" not in fast  # no such rows: left out
+
+
 def test_movie_benchmark_runs_and_writes_its_table(results):
     """benchmarks/movies.py at a tiny size, on the small sample data the suite wrote."""
     from benchmarks import movies
