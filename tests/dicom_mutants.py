@@ -34,6 +34,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+import time
 import zlib
 from collections import Counter, defaultdict
 from concurrent.futures import ThreadPoolExecutor
@@ -718,12 +719,17 @@ def main(argv: list[str] | None = None) -> int:
                         help="only these mutant indices")
     parser.add_argument("--keep", metavar="DIR", help="write the mutants here and keep them")
     parser.add_argument("--verbose", action="store_true", help="a line per mutant")
+    parser.add_argument("--out", metavar="MD", type=Path,
+                        help="also write the summary here, with the date, the CPU and the "
+                             "commit (benchmarks/results/dicom_mutants.md, which the docs "
+                             "quote)")
     parser.add_argument("--pydicom", metavar="PATH", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.pydicom:
         print(json.dumps(pydicom_range(args.pydicom)))
         return 0
     indices = args.only or list(range(args.count))
+    started = time.monotonic()
     if args.keep:
         os.environ["DICOM_FUZZ_KEEP"] = "1"
         folder = Path(args.keep).resolve()
@@ -733,6 +739,15 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory(prefix="dicom_mutants_") as tmp:
             results = run(indices, args.seed, args.jobs, Path(tmp).resolve(), args.verbose)
     print(summary(results))
+    if args.out:
+        from benchmarks.provenance import stamp
+
+        command = "python -m tests.dicom_mutants " + " ".join(argv if argv is not None
+                                                              else sys.argv[1:])
+        minutes, seconds = divmod(round(time.monotonic() - started), 60)
+        text = (f"# DICOM mutants through `shadie info`\n\n{stamp(command)} It took "
+                f"{minutes} min {seconds} s.\n\n```\n{summary(results)}\n```\n")
+        args.out.write_text(text, encoding="utf-8")
     return 1 if any(r.klass == "finding" for r in results) else 0
 
 
