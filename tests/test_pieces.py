@@ -50,6 +50,18 @@ def test_centre_blocks_grow_around_the_centre_until_they_cover_the_image():
     assert list(centre_blocks(5, 3)) == [((1, 2), (2, 3)), ((0, 3), (0, 4)), ((0, 3), (0, 5))]
 
 
+#: launches of a 512x512 image of a cheap shader, at most, as docs/reliability.md says
+#: ("6-12"). Measured: 8 (the warm-up over no pixels, 2 empty launches, the 4 centre
+#: blocks, then the rest of the image in one piece), 7 (once 8) once compiled, on 2 cores,
+#: on one, and on one shared with a busy loop (half as fast): pieces are sized by time, and
+#: the whole image is less than one piece (one 512x512 launch: 0.07 s, 0.14 s half as fast)
+LAUNCHES = 12
+#: for a pause of the process (another one took the CPU): a paused block of the centre is
+#: timed again, and a paused piece makes the next ones smaller while they regrow, at most
+#: 4 times a piece; far below 262,144 (a pixel a launch, the bug below)
+LAUNCH_MARGIN = 4
+
+
 def test_a_512_image_of_a_cheap_shader_takes_a_handful_of_launches(tmp_path):
     """The bug this guards: the first piece timed the compile, and every later piece was
     one pixel (262,144 launches for 512x512)."""
@@ -57,12 +69,13 @@ def test_a_512_image_of_a_cheap_shader_takes_a_handful_of_launches(tmp_path):
     shader = load_shader(tmp_path, MIP, {"vol": rng.random((32, 32, 32), np.float32)})
     assert shader.launches == 0
     frame = shader.render_in_pieces(512, 512, yaw=20)
-    assert shader.launches <= 24, shader.launches
+    assert shader.launches <= LAUNCHES + LAUNCH_MARGIN, shader.launches
     # the pieces make the image one launch makes
     np.testing.assert_array_equal(frame.rgba, shader.render(512, 512, yaw=20).rgba)
     before = shader.launches
     shader.render_in_pieces(512, 512, yaw=40)
-    assert shader.launches - before <= 20, shader.launches - before  # compiled: no warm-up
+    # compiled: no warm-up launch over no pixels
+    assert shader.launches - before <= LAUNCHES + LAUNCH_MARGIN - 1, shader.launches - before
 
 
 def _simulated(width: int, height: int, pauses: dict[int, float], per_pixel: float = 1e-4,
@@ -89,6 +102,9 @@ def test_a_pause_in_the_empty_launches_leaves_every_piece_within_its_budget():
     made the overhead larger than the probe, the floor 0 and the first piece the whole
     image (26 s of work here, deaf to Ctrl-C meanwhile), as a pause of the process
     (another one took the CPU) could."""
+    # twice the budget, by design: the floor is at least half what the probe's pixels
+    # cost, so a piece is at most twice its budget (0.41 s with both empty launches paused
+    # 0.02 s; 0.205 s in the other cases)
     for pause in (0.02, 0.3, 3.0):
         costs = _simulated(512, 512, {0: pause, 1: pause})
         assert max(costs) <= 2 * 0.25, (pause, max(costs))
@@ -102,5 +118,7 @@ def test_a_pause_in_a_centre_probe_does_not_make_the_pieces_small():
     second (26 s of work), not a pixel a launch."""
     for probe in (2, 3, 4):
         costs = _simulated(512, 512, {probe: 0.5})
-        assert len(costs) <= 150, (probe, len(costs))
+        # 134 or 135 on this simulated clock (no noise: the figure is the sizer's); 140
+        # leaves room for a change in its rounding, none for a pixel a launch
+        assert len(costs) <= 140, (probe, len(costs))
         assert max(costs) <= 2 * 0.25
