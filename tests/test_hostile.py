@@ -7,7 +7,7 @@ OUT.png`, inside a subprocess (one per batch) that watches itself with an audit 
 
 - the outcome: exit status 1 with a `file:line:col: error[code]:` diagnostic of the
   expected code (or exit 0 and the right picture for the cases that are valid, or the
-  one line of a data or file error), never a traceback, in a few seconds;
+  one line of a data or file error), never a traceback, answered within a deadline;
 - the file system: nothing new under the temporary HOME, working folder and case
   folders but the expected picture (nothing at all on an error);
 - the audit events: no file opened for writing (but a clean render's picture and
@@ -476,6 +476,20 @@ def make_case(case: Case, folder: Path) -> Path:
     return path
 
 
+#: seconds a case may take before the runner's alarm stops it: a deadline for a case that
+#: hangs (a parser or a pass gone exponential), not a speed figure. The slowest case takes
+#: 1.6 s here (`names-10000`, rendered; 1.2 s checked), the slowest render that compiles a
+#: kernel 0.6 s (`returns-150`), most cases a few milliseconds: 12 and 200 times, so a
+#: machine half as fast passes. A compile gets more, as Taichi's compile time varies most
+#: between machines and settings (TI_ADVANCED_OPTIMIZATION)
+DEADLINE = 20
+COMPILE_DEADLINE = 120
+
+
+def _deadline(case: Case, command: str) -> int:
+    return COMPILE_DEADLINE if case.ok and command == "render" else DEADLINE
+
+
 @pytest.fixture(scope="module")
 def corpus_run(tmp_path_factory):
     """Both batches (check, then render) of the whole corpus, each in its own runner."""
@@ -509,7 +523,7 @@ def corpus_run(tmp_path_factory):
             if command == "render":
                 argv += ["-o", str(root / "work" / f"{case.id}.png"), "--size", "4x4",
                          "--view", "z"]
-            runs.append({"id": case.id, "argv": argv, "alarm": 120 if case.ok else 20})
+            runs.append({"id": case.id, "argv": argv, "alarm": _deadline(case, command)})
         manifest = root / f"{command}.json"
         manifest.write_text(json.dumps({"root": str(root), "cache": str(root / "cache"),
                                         "cases": str(root / "cases"), "read_ok": read_ok,
@@ -523,10 +537,21 @@ def corpus_run(tmp_path_factory):
     return root, paths, reports
 
 
-def test_the_corpus_is_large_and_varied():
-    assert len(CORPUS) >= 40
-    assert len({case.category for case in CORPUS}) == 8
-    assert sum(1 for case in CORPUS if case.codes) >= 40
+#: cases and valid cases of each category, as docs/reliability.md's table has them (121
+#: sources, 242 runs): exact, no margin, so that a case added or taken out changes the
+#: table too
+DOCUMENTED = {RUNS: (14, 0), ATTRS: (8, 0), CONSTRUCTS: (29, 0), NAMES: (4, 4), PATHS: (23, 2),
+              LITERALS: (10, 0), SIZE: (19, 6), BYTES: (14, 4)}
+
+
+def test_the_corpus_is_as_large_and_varied_as_documented():
+    found = {category: (sum(1 for case in CORPUS if case.category == category),
+                        sum(1 for case in CORPUS if case.category == category and case.ok))
+             for category in {case.category for case in CORPUS}}
+    assert found == DOCUMENTED
+    assert len(CORPUS) == 121
+    # the table's errors: all but the valid cases and the 8 file and data errors
+    assert sum(1 for case in CORPUS if case.codes) == 97
 
 
 def _diagnostic_lines(stderr: str, path: Path) -> list[re.Match]:
@@ -587,11 +612,9 @@ def test_hostile_case(corpus_run, case, command):
     root, paths, reports = corpus_run
     [result] = [r for r in reports[command]["results"] if r["id"] == case.id]
     picture = root / "work" / f"{case.id}.png"
+    deadline = _deadline(case, command)
+    assert result["seconds"] < deadline, f"no answer in {deadline} s (the runner's alarm)"
     _check_outcome(case, result, paths[case.id], picture)
-    # each case is done in a few seconds; a render that compiles a kernel takes longer, and
-    # the first case of a batch also pays for the imports
-    limit = 60 if case.ok and command == "render" else 15 if case is CORPUS[0] else 5
-    assert result["seconds"] < limit, result["seconds"]
     made, expected = _new_files(case, result, root)
     assert made == expected
     # a render of a shader that checks clean writes the generated module into the cache
