@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from shadie_ti.pieces import Stopped
+from shadie_ti.pieces import PIECE_SECONDS, Stopped
 
 from .render_helpers import load_shader
 
@@ -25,6 +25,17 @@ for t in linspace(0, 1, n):
     m = max(m, linear_query_3d(vol, (1 - t) * S + t * E) * (1 + 0 * t))
 return m
 """
+
+
+#: seconds from the signal to the exit, at most: the piece in flight, at most twice its
+#: budget (the floor of the estimate is half what the probe's pixels cost,
+#: tests/test_pieces.py), twice again for a machine that turns half as fast during it (a
+#: piece is sized by the one before), and 0.5 s for the handler, the message and the exit
+#: (under 0.06 s here: SIGTERM's shortest whole wait, on 2 shared cores and on one core shared
+#: with a busy loop). Measured: 0.19-0.24 s (SIGINT), 0.06-0.27 s (SIGTERM), as the signal
+#: lands early or late in its piece. The typical wait of a bigger render (0.16 s) is
+#: measured by hand, docs/reliability.md
+STOP_SECONDS = 2 * 2 * PIECE_SECONDS + 0.5
 
 
 @pytest.fixture
@@ -70,7 +81,9 @@ def test_a_long_render_stops_within_a_second(slow, signum, status):
                                 str(folder / "slow.py"), "-o", str(out), "--size", "160x160",
                                 "--set", "n=300000", "--no-skip"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(5)  # started, loaded, rendering
+    # started, loaded, rendering: the same command renders 2x2 and exits in 1.1-1.7 s here,
+    # also on one core shared with a busy loop
+    time.sleep(5)
     assert process.poll() is None, process.communicate()
     sent = time.monotonic()
     before = _signal_state(process.pid)
@@ -87,7 +100,7 @@ def test_a_long_render_stops_within_a_second(slow, signum, status):
                              f"{before} and after {after}; its stacks:\n{err}") from None
     waited = time.monotonic() - sent
     assert process.returncode == status, err
-    assert waited < 2.0, waited
+    assert waited < STOP_SECONDS, waited
     assert "nothing was written" in err and "Traceback" not in err
     assert not out.exists() and not list(folder.glob(".long*"))
 
