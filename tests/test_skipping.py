@@ -12,16 +12,25 @@
   random windowed MIPs render the same both ways too.
 - Skipping does skip: counted samples (`count_samples=True`) add up to every
   sample, and most of an empty volume is skipped.
+
+A comparison is only worth its time when the two sides run different kernels: a shader
+whose loops do not skip compiles to the same code either way. Each random search
+(`differential_search`) discards such a shader (hypothesis `assume`), counts the examples
+it really compared, prints the count and fails when too few were.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
 import textwrap
+import time
+from collections import Counter
+from collections.abc import Callable
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import shadie_ti
@@ -98,6 +107,8 @@ def test_shipped_shaders_look_the_same_with_and_without_skipping(path, sample_da
     plain = shadie_ti.load(path, datasets=datasets, skip=False)
     assert bool(skipping.skipping) == (path.stem in SKIPPING)
     assert plain.skipping == []
+    if not skipping.skipping:  # the same kernel both ways: nothing to compare
+        pytest.skip(f"{path.stem} has no loop that skips")
     for view in ({"yaw": 25, "pitch": 15, "time": 1.0}, {"view": "z", "time": 0.3}):
         np.testing.assert_array_equal(skipping.render(40, 32, **view).rgba,
                                       plain.render(40, 32, **view).rgba)
@@ -246,27 +257,68 @@ def march_folder(tmp_path_factory):
 
 COUNTER = itertools.count()
 
+#: of a search's examples, the share that must really be compared (with `assume`
+#: hypothesis draws until it has `examples` valid ones; a little slack for a run that
+#: ends early, as a small search space may)
+LEAST_COMPARED = 0.75
 
-def assert_same_both_ways(folder, stem: str, source: str, camera: dict,
-                          params: dict | None = None) -> None:
+
+def differential_search(compare: Callable[..., bool], *strategies, examples: int,
+                        what: str) -> Counter:
+    """Run `compare` on `examples` draws of `strategies` (hypothesis, shrinking a failure).
+    `compare` returns True when it compared two different kernels, False when the two
+    sides would have run the same code (and it compared nothing): that draw is discarded
+    (`assume`). Prints how many were compared and discarded, and fails when fewer than
+    `LEAST_COMPARED` of `examples` were compared."""
+    tally: Counter = Counter()
+    start = time.perf_counter()
+
+    @settings(max_examples=examples, deadline=None, database=None,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+    @given(st.tuples(*strategies))
+    def one(drawn: tuple):
+        compared = compare(*drawn)
+        tally["compared" if compared else "discarded"] += 1
+        assume(compared)
+
+    one()
+    print(f"\n{what}: {tally['compared']} compared both ways, {tally['discarded']} discarded "
+          f"(no loop that skips), {time.perf_counter() - start:.1f} s")
+    least = math.ceil(LEAST_COMPARED * examples)
+    assert tally["compared"] >= least, \
+        f"{what}: only {tally['compared']} of {examples} examples compared two kernels ({tally})"
+    return tally
+
+
+def same_both_ways(folder, stem: str, source: str, camera: dict,
+                   params: dict | None = None) -> bool:
     """`source`, written to `folder` as a new shader, renders the same image bit for bit
-    with skipping and without (`skip=False`)."""
+    with skipping and without (`skip=False`); False, comparing nothing, when none of its
+    loops skips (the two kernels would be the same)."""
     path = folder / f"{stem}{next(COUNTER)}.py"
     path.write_text(source, encoding="utf-8")
     skipping = shadie_ti.load(path)
+    if not skipping.skipping:
+        skipping.close()
+        return False
     plain = shadie_ti.load(path, skip=False)
-    np.testing.assert_array_equal(skipping.render(12, 10, params=params, **camera).rgba,
-                                  plain.render(12, 10, params=params, **camera).rgba,
-                                  err_msg=source)
+    assert plain.skipping == []
+    try:
+        np.testing.assert_array_equal(skipping.render(12, 10, params=params, **camera).rgba,
+                                      plain.render(12, 10, params=params, **camera).rgba,
+                                      err_msg=source)
+    finally:
+        skipping.close()
+        plain.close()
+    return True
 
 
-@settings(max_examples=8, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-@given(march_shaders(), st.sampled_from([{"view": "z"}, {"view": "-x"},
-                                         {"yaw": 35, "pitch": 20}, {"yaw": 200, "pitch": -40}]))
-def test_random_march_loops_look_the_same_with_and_without_skipping(march_folder, source,
-                                                                   camera):
-    assert_same_both_ways(march_folder, "march", source, camera)
+def test_random_march_loops_look_the_same_with_and_without_skipping(march_folder):
+    differential_search(
+        lambda source, camera: same_both_ways(march_folder, "march", source, camera),
+        march_shaders(), st.sampled_from([{"view": "z"}, {"view": "-x"},
+                                          {"yaw": 35, "pitch": 20}, {"yaw": 200, "pitch": -40}]),
+        examples=8, what="random march loops")
 
 
 @st.composite
@@ -292,13 +344,13 @@ def windowed_mips(draw) -> str:
                     result=result)
 
 
-@settings(max_examples=6, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-@given(windowed_mips(), st.sampled_from([{"view": "z"}, {"yaw": 35, "pitch": 20}]),
-       st.sampled_from([{}, {"a": -1.0, "b": 0.2}, {"a": 5.0, "b": -3.0}]))
-def test_windowed_mips_look_the_same_with_and_without_skipping(march_folder, source, camera,
-                                                               params):
-    assert_same_both_ways(march_folder, "window", source, camera, params)
+def test_windowed_mips_look_the_same_with_and_without_skipping(march_folder):
+    differential_search(
+        lambda source, camera, params: same_both_ways(march_folder, "window", source, camera,
+                                                      params),
+        windowed_mips(), st.sampled_from([{"view": "z"}, {"yaw": 35, "pitch": 20}]),
+        st.sampled_from([{}, {"a": -1.0, "b": 0.2}, {"a": 5.0, "b": -3.0}]),
+        examples=6, what="windowed MIPs")
 
 
 def test_a_windowed_mip_skips_what_it_cannot_show_and_stops_when_saturated(tmp_path):
@@ -413,14 +465,14 @@ def surface_shaders(draw) -> str:
         """).format(mip=mip, query=query, body=body)
 
 
-@settings(max_examples=8, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-@given(surface_shaders(), st.sampled_from([{"view": "z"}, {"yaw": 35, "pitch": 20},
-                                           {"yaw": 200, "pitch": -40}]),
-       st.sampled_from([{}, {"a": -1.0, "b": 0.2}, {"a": 3.5, "b": -3.0}]))
-def test_queries_read_only_by_tests_look_the_same_with_and_without_skipping(
-        march_folder, source, camera, params):
-    assert_same_both_ways(march_folder, "surface", source, camera, params)
+def test_queries_read_only_by_tests_look_the_same_with_and_without_skipping(march_folder):
+    differential_search(
+        lambda source, camera, params: same_both_ways(march_folder, "surface", source, camera,
+                                                      params),
+        surface_shaders(), st.sampled_from([{"view": "z"}, {"yaw": 35, "pitch": 20},
+                                            {"yaw": 200, "pitch": -40}]),
+        st.sampled_from([{}, {"a": -1.0, "b": 0.2}, {"a": 3.5, "b": -3.0}]),
+        examples=8, what="queries read only by tests")
 
 
 # ---------------------------------------------------------------------- nested sums
@@ -495,14 +547,14 @@ def summing_shaders(draw) -> str:
         """).format(count=count, added=added, op=op, second=second, body=body)
 
 
-@settings(max_examples=8, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-@given(summing_shaders(), st.sampled_from([{"view": "z"}, {"yaw": 35, "pitch": 20},
-                                           {"yaw": 200, "pitch": -40}]),
-       st.sampled_from([{}, {"a": -1.0, "b": 0.2}, {"a": 3.5, "b": -3.0}]))
-def test_nested_sums_look_the_same_with_and_without_skipping(march_folder, source, camera,
-                                                             params):
-    assert_same_both_ways(march_folder, "sums", source, camera, params)
+def test_nested_sums_look_the_same_with_and_without_skipping(march_folder):
+    differential_search(
+        lambda source, camera, params: same_both_ways(march_folder, "sums", source, camera,
+                                                      params),
+        summing_shaders(), st.sampled_from([{"view": "z"}, {"yaw": 35, "pitch": 20},
+                                            {"yaw": 200, "pitch": -40}]),
+        st.sampled_from([{}, {"a": -1.0, "b": 0.2}, {"a": 3.5, "b": -3.0}]),
+        examples=8, what="nested sums")
 
 
 @pytest.mark.parametrize("dtype", ["float32", "float16", "int16"])
