@@ -1,8 +1,12 @@
-"""The code generator's output, compared exactly with reviewed golden files.
+"""Change detectors for the code generator: its output, compared exactly with files a
+person reviewed once.
 
-`tests/golden/<case>.py -> <case>.ti.py`. After a deliberate change to the
-generator, refresh them with `pytest tests/test_golden.py --update-golden` and
-review the diff like any other change.
+`tests/golden/<case>.py -> <case>.ti.py`. A failure says the generated code changed, not
+that it is wrong, and a pass says it did not change, not that it is right: whether the
+code computes what the language means is tested by rendering against independent
+references (tests/test_shaders_render.py, test_render.py, test_queries.py). After a
+deliberate change to the generator, refresh the files with `pytest tests/test_golden.py
+--update-golden` and review the diff like any other change.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ CASES = sorted(p for p in GOLDEN.glob("*.py") if not p.name.endswith(".ti.py"))
 
 
 @pytest.mark.parametrize("case", CASES, ids=lambda p: p.stem)
-def test_generated_module_matches_golden(case, request):
+def test_generated_code_unchanged_since_reviewed(case, request):
     generated = emit(compile(case).typed)
     expected_path = case.with_suffix(".ti.py")
     if request.config.getoption("--update-golden"):
@@ -72,7 +76,8 @@ def test_user_names_are_mangled():
 
 @pytest.mark.parametrize("case", CASES, ids=lambda p: p.stem)
 def test_golden_case_runs(case, tmp_path):
-    """The generated modules are not only text: each one compiles in Taichi and renders."""
+    """The generated modules are not only text: each one compiles in Taichi and renders
+    (finite pixels of the right shape; what they show is tested elsewhere)."""
     import numpy as np
 
     import shadie_ti

@@ -1,4 +1,7 @@
-"""Every shipped shader renders, on the small sample data, to a non-empty image."""
+"""Every shipped shader renders, on the small sample data, to a non-empty image; and each
+against what it computes: a float64 NumPy reference of the same shader where one exists
+(mip, position, implicit_phong, tf, tf_phong, lq_survival), otherwise a property only the
+intended picture has."""
 
 from __future__ import annotations
 
@@ -67,6 +70,155 @@ def test_mip_equals_the_numpy_projection(sample_data):
     want = np.clip((np.maximum(samples.max(axis=-1), -1000) - low) / (high - low), 0, 1)
     np.testing.assert_allclose(got, want, atol=3e-3)
     assert want.std() > 0.05  # the head is there, not a uniform image
+
+
+# ------------------------------------------------- the four basic shaders against float64
+#
+# position.py, implicit_phong.py, tf.py and tf_phong.py on a volume made here (Gaussian
+# blobs over -1000 HU with some smoothed noise, 40 x 36 x 33 so that the box is not a cube
+# and each axis has its own size) seen along +z at one pixel per voxel column, against
+# tests/shader_references.py: the same march written in float64 NumPy from the language's
+# definitions. Where the reference finds a decision that float32 could take the other way
+# (a sample within UNSURE_HU of a threshold, a see-through within 1e-6 of 0.01), that pixel
+# is left out; there are few, and the test says how few.
+
+BLOB_SHAPE = (40, 36, 33)  # steps = 0.825 / 0.004 = 206.25: floor(steps) is not on a knife edge
+
+
+@pytest.fixture(scope="module")
+def blobs(tmp_path_factory):
+    """(path of the .npy, its reference Volume)."""
+    from scipy.ndimage import gaussian_filter
+
+    from .shader_references import Volume
+
+    ijk = np.indices(BLOB_SHAPE, dtype=np.float64)
+    values = np.full(BLOB_SHAPE, -1000.0)
+    for centre, sigma, height in [((14, 12, 13), 6.0, 2600), ((27, 22, 18), 4.5, 2200),
+                                  ((20, 26, 9), 3.5, 1800), ((10, 28, 24), 5.0, 1600)]:
+        r2 = sum((ijk[axis] - centre[axis]) ** 2 for axis in range(3))
+        values += height * np.exp(-r2 / (2 * sigma * sigma))
+    values += 450 * gaussian_filter(np.random.default_rng(7).normal(size=BLOB_SHAPE), 1.5)
+    values = values.astype(np.float32)
+    path = tmp_path_factory.mktemp("blobs") / "ct.npy"
+    np.save(path, values)
+    return path, Volume(values)
+
+
+def render_z(name: str, ct_path: Path, **params):
+    """The shipped shader on the blobs, seen along +z at one pixel per voxel column, with
+    its declared defaults (and `params`): (image, defaults)."""
+    shader = shadie_ti.load(SHADER_DIR / name, datasets={"ct": ct_path})
+    defaults = {key: param.default for key, param in shader.params.items()}
+    nx, ny, _ = BLOB_SHAPE
+    frame = shader.render(nx, ny, view="z", params=params)
+    shader.close()
+    return frame.rgba, {**defaults, **params}
+
+
+def mostly_sure(sure: np.ndarray) -> np.ndarray:
+    assert sure.mean() > 0.99, f"{(~sure).sum()} pixels too close to call"
+    return sure
+
+
+def test_position_equals_the_float64_first_hit(blobs):
+    """position.py: the first sample above thr, refined by bisection, as RGB = its point."""
+    from .shader_references import first_hit, z_view_rays
+
+    path, volume = blobs
+    got, p = render_z("position.py", path)
+    S, E = z_view_rays(volume, *BLOB_SHAPE[:2])
+    hit, Q, sure = first_hit(volume, S, E, p["thr"], p["step"])
+    sure = mostly_sure(sure)
+    assert 0.1 < hit.mean() < 0.9  # blobs and background, not one of them
+    assert np.all(got[..., 3] == 1)
+    want = np.where(hit[..., None], Q, 0.0)
+    # x and y are the ray's own (float32 rounding, 6e-8). Along z the two bisections end in
+    # intervals of step / 1024 (x n / (n - 1)) scene units; where the spline at a midpoint
+    # is within float32 rounding of thr the kernel may keep the other half, and then its
+    # point lies up to one such interval from ours (never more: the midpoint it kept was
+    # itself within rounding of the surface). So z: 1.5 intervals, and such pixels are rare
+    # (measured: 1 of 322 hits), where one bisection less would move half of them.
+    np.testing.assert_allclose(got[sure][:, :2], want[sure][:, :2], rtol=0, atol=1e-6)
+    interval = p["step"] / 1024
+    dz = np.abs(got[sure][:, 2] - want[sure][:, 2])
+    np.testing.assert_allclose(dz, 0, rtol=0, atol=1.5 * interval)
+    assert (dz[hit[sure]] > interval / 4).mean() < 0.02, "not float32 rounding alone"
+
+
+def test_implicit_phong_equals_the_float64_lit_surface(blobs):
+    """implicit_phong.py: phong at the refined first hit, the normal from the spline's
+    gradient, the light at `light`, seen from -z; black where the ray misses."""
+    from .shader_references import first_hit, normalize, phong, z_view_rays
+
+    path, volume = blobs
+    got, p = render_z("implicit_phong.py", path)
+    S, E = z_view_rays(volume, *BLOB_SHAPE[:2])
+    hit, Q, sure = first_hit(volume, S, E, p["thr"], p["step"])
+    sure = mostly_sure(sure)
+    Q = np.where(hit[..., None], Q, 0.5)  # any point where it misses: not shown
+    N = -normalize(volume.cubic_gradient(Q))
+    lit = phong(normalize(np.array(p["light"]) - Q), N, normalize(S - E), p["color"],
+                1, 20, 0.2)
+    want = np.where(hit[..., None], lit, 0.0)
+    assert want[hit].std() > 0.05  # shading, not a flat colour
+    # Q may differ by one final bisection interval (test above: 4e-6 scene units = 1.6e-4
+    # voxels); over that the normal turns by at most ~1e-4 rad (the blobs' surfaces curve
+    # over voxels, not 1e-4 voxels), and phong changes by at most (kd + ks n) x that
+    # = (1 + 0.2 x 20) x 1e-4 = 5e-4. Measured: 1e-6.
+    np.testing.assert_allclose(got[..., :3][sure], want[sure], rtol=0, atol=5e-4)
+
+
+#: a transfer function for the composites: its points at table cell centres (lo + (i + 0.5)
+#: x 3000 / 256), so the table holds the curve exactly, with opacity below tf.py's
+#: threshold (150 HU) that only the threshold keeps out, and one above 0.9 that ends
+#: marches early
+TF_POINTS = [[-1000 + (i + 0.5) * 3000 / 256, *rgba] for i, rgba in [
+    (70, (0.2, 0.4, 0.9, 0.0)), (90, (0.3, 0.8, 0.5, 0.35)), (97, (0.9, 0.5, 0.2, 0.1)),
+    (120, (1.0, 0.9, 0.6, 0.5)), (180, (1.0, 1.0, 1.0, 0.95))]]
+
+
+def test_tf_equals_the_float64_composite(blobs):
+    """tf.py: front-to-back compositing of the transfer function's colours from a jittered
+    start, skipping samples below the threshold, stopping below 1 % see-through."""
+    from .shader_references import composite, z_view_rays
+
+    path, volume = blobs
+    got, p = render_z("tf.py", path, tf=TF_POINTS)
+    S, E = z_view_rays(volume, *BLOB_SHAPE[:2])
+    want, sure = composite(volume, S, E, p["step"], p["threshold"], TF_POINTS, -1000, 2000)
+    sure = mostly_sure(sure)
+    assert want.std() > 0.05 and want.max() > 0.5
+    # ~200 samples, each adding a few float32 roundings (relative 6e-8) of terms <= 1 and
+    # a query error (~5e-3 HU) times the curve's slope (<= 3e-3 per HU): a worst case of
+    # ~5e-5. Measured: 2e-6. A table read half a cell off moves colours by ~1e-2.
+    np.testing.assert_allclose(got[..., :3][sure], want[sure], rtol=0, atol=5e-5)
+
+
+def test_tf_phong_equals_the_float64_lit_composite(blobs):
+    """tf_phong.py: tf.py's march with each sample's colour lit by phong (the normal from
+    the spline's gradient there) and its opacity scaled by `opacity`."""
+    from .shader_references import composite, normalize, phong, z_view_rays
+
+    path, volume = blobs
+    got, p = render_z("tf_phong.py", path, tf=TF_POINTS)
+    S, E = z_view_rays(volume, *BLOB_SHAPE[:2])
+    V = normalize(S - E)[..., None, :]  # one per ray, against its samples (..., K, 3)
+
+    def shade(rgba, P):
+        N = -normalize(volume.cubic_gradient(P))
+        return phong(normalize(np.array(p["light"]) - P), N, V, rgba[..., :3], 1, 50, 0.5)
+
+    want, sure = composite(volume, S, E, p["step"], p["threshold"], TF_POINTS, -1000, 2000,
+                           opacity=p["opacity"], shade=shade)
+    sure = mostly_sure(sure)
+    assert want.std() > 0.02
+    # as tf.py (5e-5), the lit colour <= 1.5 in place of <= 1, and the normal: the weakest
+    # gradient of a sample shown is ~360 HU per scene unit, float32's error in it ~5e-2, so
+    # a normal turns by <= 1.5e-4 rad and a sample's specular (ks n = 25 per rad) by
+    # <= 4e-3 at worst, times its weight alpha x see-through. Measured: 1e-6 over the
+    # image; 1e-4 lies between, 100 times below what a one-sided phong makes.
+    np.testing.assert_allclose(got[..., :3][sure], want[sure], rtol=0, atol=1e-4)
 
 
 def test_cut_plane_removes_the_near_half(sample_data):
