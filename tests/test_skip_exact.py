@@ -5,7 +5,9 @@ to each other and -0.0 apart from +0.0 (`same_bits`). First the five ways a boun
 found wrong (issue 19), each a shader that differed before its fix; then a differential
 search (hypothesis) over random shaders and random data, which shrinks a failure to a
 small case: `SKIP_FUZZ_EXAMPLES` (8 by default, `make fuzz` runs 400) shaders, each on
-data of several kinds.
+data of several kinds. A shader with no loop that skips compiles to the same kernel both
+ways: it is discarded, and the search fails when too few were compared
+(`test_skipping.differential_search`).
 """
 
 from __future__ import annotations
@@ -15,10 +17,11 @@ import textwrap
 from pathlib import Path
 
 import numpy as np
-from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import shadie_ti
+
+from .test_skipping import differential_search
 
 F32_MAX = float(np.finfo(np.float32).max)
 
@@ -335,31 +338,33 @@ PARAMS = [{}, {"a": -10.0, "b": 10.0, "z": 0.0, "f": 3.0, "cut": -1.0},
           {"a": 0.5, "b": 0.5, "cut": 0.0}]
 
 
-@settings(max_examples=EXAMPLES, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
-                                 HealthCheck.filter_too_much])
-@given(source=skipping_shaders(), kind=st.sampled_from(KINDS))
-def test_random_shaders_on_random_data_render_the_same_bits(tmp_path_factory, source, kind):
-    folder = tmp_path_factory.mktemp("exact")
-    path = folder / "shader.py"
-    path.write_text(source, encoding="utf-8")
-    for name in ("vol", "lung", "small"):  # what `shadie check` reads (the shapes)
-        np.save(folder / f"{name}.npy", np.zeros((3, 4, 4, 4) if name == "lung"
-                                                  else (4, 4, 4), np.float32))
-    data = datasets_of(kind)
-    skipping = shadie_ti.load(path, datasets=data)
-    if not skipping.skipping:
-        skipping.close()
-    assume(skipping.skipping)  # a loop that skips, or nothing is tested
-    plain = shadie_ti.load(path, datasets=data, skip=False)
-    try:
-        for camera, params in zip(CAMERAS, PARAMS):
-            got = skipping.render(10, 8, params=params, **camera).rgba
-            want = plain.render(10, 8, params=params, **camera).rgba
-            assert same_bits(got, want), (kind, camera, params, source)
-    finally:
-        skipping.close()
-        plain.close()
+def test_random_shaders_on_random_data_render_the_same_bits(tmp_path_factory):
+    def compare(source: str, kind: str) -> bool:
+        folder = tmp_path_factory.mktemp("exact")
+        path = folder / "shader.py"
+        path.write_text(source, encoding="utf-8")
+        for name in ("vol", "lung", "small"):  # what `shadie check` reads (the shapes)
+            np.save(folder / f"{name}.npy", np.zeros((3, 4, 4, 4) if name == "lung"
+                                                      else (4, 4, 4), np.float32))
+        data = datasets_of(kind)
+        skipping = shadie_ti.load(path, datasets=data)
+        if not skipping.skipping:  # no loop that skips: the same kernel both ways
+            skipping.close()
+            return False
+        plain = shadie_ti.load(path, datasets=data, skip=False)
+        assert plain.skipping == []
+        try:
+            for camera, params in zip(CAMERAS, PARAMS):
+                got = skipping.render(10, 8, params=params, **camera).rgba
+                want = plain.render(10, 8, params=params, **camera).rgba
+                assert same_bits(got, want), (kind, camera, params, source)
+        finally:
+            skipping.close()
+            plain.close()
+        return True
+
+    differential_search(compare, skipping_shaders(), st.sampled_from(KINDS),
+                        examples=EXAMPLES, what="random shaders on random data")
 
 
 def test_float16_beyond_its_range_is_said_once_not_warned_by_numpy(tmp_path, recwarn):
@@ -379,6 +384,7 @@ def test_float16_beyond_its_range_is_said_once_not_warned_by_numpy(tmp_path, rec
     assert len(said) == 1 and "9 of 4,096 values" in said[0] and "big.npy" in said[0]
     assert "dtype='float32'" in said[0]
     assert not [w for w in recwarn if "overflow" in str(w.message)]
+    assert shader.skipping, "the MIP must skip, or the comparison below tests nothing"
     got = shader.render(8, 8, view="z").rgba
     plain = shadie_ti.load(tmp_path / "s.py", skip=False).render(8, 8, view="z").rgba
     assert np.isinf(got).any() and same_bits(got, plain)
