@@ -15,15 +15,17 @@ Two sources of cases:
    characters inserted; the text truncated at a random point.
 
 The property: every case either checks clean, and then its generated module is valid
-Python and (for the rendered share) renders a 4x4 image without an exception other
-than the documented ones, or fails with `CompileError` diagnostics of registered codes
-that point into the file. Any other exception, a diagnostic of an unknown code (or
-"internal"), or a Taichi error on a shader the front end accepted fails the test, which
-prints the reproducing source.
+Python and (for the rendered share) renders a 4x4 image or is refused with one of the
+errors documented for such an input (`documented_refusal`: a one-line DataError, a
+ShaderRuntimeError that is no Taichi error; never a ValueError), or fails with
+`CompileError` diagnostics of registered codes that point into the file. Any other
+exception, a diagnostic of an unknown code (or "internal"), or a Taichi error on a shader
+the front end accepted fails the test, which prints the reproducing source.
 
 `FUZZ_CASES` (default 1000) cases go through the front end and the code generator,
 `FUZZ_RENDERS` (default 60) of the clean ones are rendered, half here and half in
-tests/test_fuzz_renders.py (so the two pytest workers share them); `FUZZ_SEED`
+tests/test_fuzz_renders.py (so the two pytest workers share them), each half's outcomes
+counted and printed, and at least `LEAST_RENDERED` of them rendered; `FUZZ_SEED`
 (default 11) picks another sequence. `make fuzz` runs 100,000 cases and 500 renders.
 """
 
@@ -35,6 +37,7 @@ import random
 import re
 import time
 import traceback
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -551,13 +554,39 @@ def fuzz_data(tmp_path_factory):
     return folder
 
 
-def render_case(folder: Path, k: int, name: str, compiled, rng: random.Random,
-                failures: list[Failure]) -> bool:
-    """Render a clean case at 4x4 on the small data; False (with a failure) on an
-    exception other than the documented ones."""
-    import shadie_ti
+#: what `shadie_ti.load` and `Shader.render` document for a shader that checked clean, its
+#: datasets given as files of their kinds and a valid camera (runtime.py `load`): a
+#: DataError (data that does not fit its declaration) and a ShaderRuntimeError that is no
+#: Taichi error (a limit of the binding, such as too many arrays), each one line
+#: `PATH: error: why`. The ValueError `load` documents is for a dataset value of no
+#: accepted type or an undeclared name, which these inputs never give: a ValueError here
+#: is internal (a NumPy shape error, say), as is any other exception.
+ONE_LINE_ERROR = re.compile(r"\S[^\n]*: error: [^\n]+")
+RENDERED = "rendered"
+
+
+def documented_refusal(err: Exception) -> str | None:
+    """The outcome `err` is (its class's name) when it is documented for a fuzz render,
+    else None."""
     from shadie_ti.runtime import ShaderRuntimeError
     from shadie_ti.volumes4d import DataError
+
+    text = str(err)
+    if type(err) is DataError and ONE_LINE_ERROR.fullmatch(text):
+        return "DataError"
+    if (type(err) is ShaderRuntimeError and ONE_LINE_ERROR.fullmatch(text)
+            and "error[taichi]" not in text  # the front end accepted what Taichi rejects
+            and "build() failed" not in text):  # a hand-written module's: ours never fails
+        return "ShaderRuntimeError"
+    return None
+
+
+def render_case(folder: Path, k: int, name: str, compiled, rng: random.Random,
+                failures: list[Failure]) -> str:
+    """Render a clean case at 4x4 on the small data: its outcome, `RENDERED` or the
+    documented error's class (`documented_refusal`); any other exception is a failure,
+    recorded, and the outcome "failed"."""
+    import shadie_ti
 
     path = folder / f"case{k}_{Path(name).stem}.py"
     path.write_text(compiled.source, encoding="utf-8")
@@ -568,28 +597,32 @@ def render_case(folder: Path, k: int, name: str, compiled, rng: random.Random,
         frame = shader.render(4, 4, view=rng.choice((None, "z", "-x")), yaw=rng.uniform(0, 360),
                               time=rng.uniform(0, 4))
         assert frame.rgba.shape == (4, 4, 4)
-    except (DataError, ValueError):  # documented: data that does not fit, a bad value
-        return True
-    except ShaderRuntimeError as err:
-        if "error[taichi]" in str(err):  # the front end accepted what Taichi rejects
-            failures.append(Failure(name, compiled.source, f"Taichi: {err}"))
-            return False
-        return True
-    except Exception:  # noqa: BLE001
-        failures.append(Failure(name, compiled.source, "render: " + traceback.format_exc()))
-        return False
+    except Exception as err:  # noqa: BLE001 - sorted: documented, or the internal error looked for
+        refusal = documented_refusal(err)
+        if refusal is None:
+            failures.append(Failure(name, compiled.source, "render: " + traceback.format_exc()))
+            return "failed"
+        return refusal
     finally:
         if shader is not None:
             shader.close()
-    return True
+    return RENDERED
 
 
-def render_clean_cases(folder: Path, part: int, parts: int = RENDER_PARTS) -> None:
+#: of the clean cases rendered, the share that must render (not be refused): 60 of 60 with
+#: seed 11 and 100 of 100 with seed 12 did, measured; fewer means the cases or the data
+#: stopped fitting, and the renders test little
+LEAST_RENDERED = 0.9
+
+
+def render_clean_cases(folder: Path, part: int, parts: int = RENDER_PARTS) -> Counter:
     """Part `part` of the FUZZ_RENDERS clean cases (from their own sequence; every
-    `parts`-th of them), rendered at 4x4: no exception but DataError, ValueError and a
-    ShaderRuntimeError that is no Taichi error."""
+    `parts`-th of them), rendered at 4x4: each renders or is refused with a documented
+    error (`documented_refusal`), and at least `LEAST_RENDERED` of them render. Prints
+    the outcomes and returns their counts."""
     wanted = RENDERS // parts + (1 if part < RENDERS % parts else 0)
     failures: list[Failure] = []
+    outcomes: Counter = Counter()
     rng = random.Random(SEED + 1 + part)
     rendered = shipped = eligible = 0
     start = time.perf_counter()
@@ -609,12 +642,15 @@ def render_clean_cases(folder: Path, part: int, parts: int = RENDER_PARTS) -> No
             continue  # the other part's
         rendered += 1
         shipped += is_shipped
-        render_case(folder, k, name, compiled, rng, failures)
+        outcomes[render_case(folder, k, name, compiled, rng, failures)] += 1
     seconds = time.perf_counter() - start
-    print(f"\nfuzz: rendered {rendered} cases (part {part + 1} of {parts}) in {seconds:.1f} s, "
-          f"{len(failures)} failures")
+    print(f"\nfuzz: {rendered} clean cases (part {part + 1} of {parts}) in {seconds:.1f} s: "
+          + ", ".join(f"{n} {what}" for what, n in outcomes.most_common()))
     assert rendered == wanted
     assert not failures, report(failures, rendered)
+    assert outcomes[RENDERED] >= LEAST_RENDERED * rendered, \
+        f"only {outcomes[RENDERED]} of {rendered} clean cases rendered: {dict(outcomes)}"
+    return outcomes
 
 
 def test_clean_cases_render(fuzz_data):
