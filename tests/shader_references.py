@@ -1,14 +1,16 @@
 """Float64 NumPy references of the shipped shaders, written from the documents, not from
-the code: what position.py, implicit_phong.py, tf.py and tf_phong.py compute for the
-rays of a `view='z'` image (tests/test_shaders_render.py compares them per pixel).
+the code: what position.py, implicit_phong.py, tf.py, tf_phong.py and mip_tumour.py
+compute for the rays of a `view='z'` image (tests/test_shaders_render.py compares them
+per pixel).
 
 Each one follows its shader line by line, with the semantics of docs/language.md and
 docs/rendering.md: the scene box (longest side 1, centred), the z view's rays (pixel
 (r, c) at face point ((c + 0.5) / W, (r + 0.5) / H), along +z), `linspace`'s K = floor(n)
 samples at a + k (b - a) / (n - 1), `jitter`'s interleaved gradient noise, the cubic
 query as SciPy's B-spline without prefilter (`map_coordinates(order=3, mode='nearest',
-prefilter=False)`), its gradient as a central difference of that spline, `phong` as the
-language defines it, and a transfer function's table of 256 entries at cell centres.
+prefilter=False)`; the linear query as order=1), its gradient as a central difference
+of that spline, `phong` as the language defines it, and a transfer function's table of
+256 entries at cell centres.
 Nothing here imports shadie_ti (nor tests/render_helpers, which does).
 """
 
@@ -193,3 +195,44 @@ def composite(volume: Volume, S: np.ndarray, E: np.ndarray, step: float, thresho
         sure &= ~(used & (np.abs(see_through - 0.01) < UNSURE_SEE_THROUGH))
         going &= ~(used & (see_through < 0.01))
     return result, sure
+
+
+def linear(values: np.ndarray, volume: Volume, P: np.ndarray) -> np.ndarray:
+    """`linear_query_3d` of a grid `values` that fills `volume`'s box (an .npy beside the
+    reference): trilinear between voxel centres, the edge voxels repeated."""
+    n = np.array(values.shape, dtype=np.float64)
+    u = np.moveaxis((np.asarray(P, np.float64) - volume.lo) / (volume.hi - volume.lo) * n
+                    - 0.5, -1, 0)
+    flat = map_coordinates(np.asarray(values, np.float64), u.reshape(3, -1), order=1,
+                           mode="nearest")
+    return flat.reshape(u.shape[1:])
+
+
+def mip_and_tumour(volume: Volume, itv: np.ndarray, S: np.ndarray, E: np.ndarray,
+                   step: float, points: list[list[float]], lo: float, hi: float,
+                   opacity: float, exposure: float) -> tuple[np.ndarray, np.ndarray]:
+    """mip_tumour.py's march: samples at linspace(jitter / steps, 1, steps); outside the
+    ITV (its distance > 0) a MIP of (density + 1000) / 3000 from 0; inside, the transfer
+    function composited front to back with alpha = opacity * a, to the end of the ray.
+    The pixel: the MIP times 2^exposure where nothing was composited, else the composite
+    plus the see-through times that. Returns (rgb, sure: no sample's distance within
+    1e-4 of 0)."""
+    n = _steps(S, E, step)
+    t = linspace(jitter(*S.shape[:2]) / n, 1.0, n)
+    P = along(S, E, t)
+    density = volume.cubic(P)
+    distance = linear(itv, volume, P)
+    outside = distance > 0
+    # m = 0.0 before the loop, so a ray of values below -1000 HU shows 0
+    m = np.maximum(np.where(outside, (density + 1000) / 3000, 0.0).max(axis=-1), 0.0)
+    rgba = table_query(points, lo, hi, density)
+    alpha = np.where(outside, 0.0, opacity * rgba[..., 3])
+    # see-through in front of sample k: the product of (1 - alpha) before it
+    before = np.cumprod(np.concatenate([np.ones(alpha.shape[:-1] + (1,)), 1 - alpha[..., :-1]],
+                                       -1), -1)
+    result = np.sum((before * alpha)[..., None] * rgba[..., :3], axis=-2)
+    see_through = before[..., -1] * (1 - alpha[..., -1])
+    glow = m * 2.0 ** exposure
+    rgb = np.where(np.all(result == 0, axis=-1)[..., None], glow[..., None],
+                   result + (see_through * glow)[..., None])
+    return rgb, ~(np.abs(distance) < 1e-4).any(axis=-1)

@@ -1,7 +1,7 @@
 """Every shipped shader renders, on the small sample data, to a non-empty image; and each
 against what it computes: a float64 NumPy reference of the same shader where one exists
-(mip, position, implicit_phong, tf, tf_phong, lq_survival), otherwise a property only the
-intended picture has."""
+(mip, position, implicit_phong, tf, tf_phong, mip_tumour, lq_survival), otherwise a
+property only the intended picture has."""
 
 from __future__ import annotations
 
@@ -72,15 +72,15 @@ def test_mip_equals_the_numpy_projection(sample_data):
     assert want.std() > 0.05  # the head is there, not a uniform image
 
 
-# ------------------------------------------------- the four basic shaders against float64
+# ------------------------------------------------------------- shaders against float64
 #
-# position.py, implicit_phong.py, tf.py and tf_phong.py on a volume made here (Gaussian
-# blobs over -1000 HU with some smoothed noise, 40 x 36 x 33 so that the box is not a cube
-# and each axis has its own size) seen along +z at one pixel per voxel column, against
-# tests/shader_references.py: the same march written in float64 NumPy from the language's
-# definitions. Where the reference finds a decision that float32 could take the other way
-# (a sample within UNSURE_HU of a threshold, a see-through within 1e-6 of 0.01), that pixel
-# is left out; there are few, and the test says how few.
+# position.py, implicit_phong.py, tf.py, tf_phong.py and mip_tumour.py on a volume made
+# here (Gaussian blobs over -1000 HU with some smoothed noise, 40 x 36 x 33 so that the
+# box is not a cube and each axis has its own size) seen along +z at one pixel per voxel
+# column, against tests/shader_references.py: the same march written in float64 NumPy from
+# the language's definitions. Where the reference finds a decision that float32 could take
+# the other way (a sample within UNSURE_HU of a threshold, a see-through within 1e-6 of
+# 0.01), that pixel is left out; there are few, and the test says how few.
 
 BLOB_SHAPE = (40, 36, 33)  # steps = 0.825 / 0.004 = 206.25: floor(steps) is not on a knife edge
 
@@ -219,6 +219,34 @@ def test_tf_phong_equals_the_float64_lit_composite(blobs):
     # <= 4e-3 at worst, times its weight alpha x see-through. Measured: 1e-6 over the
     # image; 1e-4 lies between, 100 times below what a one-sided phong makes.
     np.testing.assert_allclose(got[..., :3][sure], want[sure], rtol=0, atol=1e-4)
+
+
+def test_mip_tumour_equals_the_float64_composite_and_mip(blobs, sample_data, tmp_path):
+    """mip_tumour.py with an ITV of its own (a sphere's signed distance, radius 10 voxels,
+    around the largest blob): the transfer function composited inside it, a MIP of the
+    rest behind, scaled by 2^exposure; the MIP alone where nothing was composited."""
+    from .shader_references import mip_and_tumour, z_view_rays
+
+    path, volume = blobs
+    ijk = np.indices(BLOB_SHAPE, dtype=np.float64)
+    itv = np.sqrt(sum((ijk[axis] - c) ** 2 for axis, c in enumerate((14, 12, 13)))) - 10
+    np.save(tmp_path / "itv.npy", itv.astype(np.float32))
+    shader = shipped("mip_tumour.py", sample_data, ct=path, itv=tmp_path / "itv.npy")
+    p = {key: param.default for key, param in shader.params.items()}
+    # points at the table's cell centres over the declared -200..200 HU, as TF_POINTS
+    points = [[-200 + (i + 0.5) * 400 / 256, *rgba] for i, rgba in [
+        (40, (0.1, 0.2, 0.9, 0.0)), (100, (0.9, 0.3, 0.1, 0.6)), (200, (1.0, 1.0, 0.4, 0.3))]]
+    got = shader.render(*BLOB_SHAPE[:2], view="z", params={"tf": points}).rgba
+    shader.close()
+    S, E = z_view_rays(volume, *BLOB_SHAPE[:2])
+    want, sure = mip_and_tumour(volume, itv.astype(np.float32), S, E, p["step"], points,
+                                -200, 200, p["tumour_opacity"], p["exposure"])
+    sure = mostly_sure(sure)
+    tinted = np.ptp(want, axis=-1) > 1e-3  # composited: not grey
+    assert 0.05 < tinted.mean() < 0.5 and want[~tinted].std() > 0.02
+    # no early stop and a decision on the ITV only (left out where within 1e-4 of it):
+    # float32 rounding over ~200 samples as in tf.py, 5e-5. Measured: 4e-6.
+    np.testing.assert_allclose(got[..., :3][sure], want[sure], rtol=0, atol=5e-5)
 
 
 def test_cut_plane_removes_the_near_half(sample_data):
