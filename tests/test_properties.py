@@ -30,6 +30,7 @@ from __future__ import annotations
 import ast
 import re
 import warnings
+from collections import Counter
 from dataclasses import dataclass, replace
 from itertools import product
 from pathlib import Path
@@ -539,8 +540,9 @@ def mutated(draw, node: Node) -> Node:
 
 # ====================================================================== 1. expression typing
 
-def check_expression(node: Node) -> None:
-    """Compile `x = <node>` and compare with the reference: the type, or an error there."""
+def check_expression(node: Node) -> str:
+    """Compile `x = <node>` and compare with the reference: the type, or an error there.
+    Returns which the reference said: "well-typed" or "ill-typed"."""
     expected = reference_type(node)
     if isinstance(expected, DataType):
         expected = None  # `x = ct`: a dataset is no value a variable can hold
@@ -556,7 +558,7 @@ def check_expression(node: Node) -> None:
         inferred = dict(compiled.typed.variables)["x"]
         assert inferred == expected, \
             f"x = {expr}\ninferred {inferred}, docs/language.md gives {expected}"
-        return
+        return "well-typed"
     try:
         compiled = compile_source(source)
     except CompileError as err:
@@ -580,6 +582,7 @@ def check_expression(node: Node) -> None:
         assert EXPR_COL <= s.col < s.end_col <= line_end, \
             f"x = {expr}: error span {s.col}..{s.end_col} outside the expression: " \
             + render_all([d], source)
+    return "ill-typed"
 
 
 def test_prelude_types():
@@ -599,11 +602,37 @@ def test_well_typed_expressions(case):
     check_expression(node)
 
 
-@settings(max_examples=400, deadline=None)
-@given(st.sampled_from(VALUE_TYPES).flatmap(typed_expr).flatmap(mutated))
-def test_mutated_expressions(node):
-    """One mutation of a well-typed tree: well- or ill-typed as the reference decides."""
-    check_expression(node)
+def counted_search(check, strategy, examples: int, least: dict[str, float],
+                   what: str) -> Counter:
+    """Run `check` on `examples` draws of `strategy` (hypothesis, shrinking a failure); it
+    returns the example's outcome. Prints the outcomes' counts, and fails when an outcome
+    of `least` is a smaller share of the examples than it gives (the generator must make
+    every kind, or the property says little)."""
+    outcomes: Counter = Counter()
+
+    @settings(max_examples=examples, deadline=None, database=None)
+    @given(strategy)
+    def one(drawn):
+        outcome = check(drawn)
+        event(outcome)
+        outcomes[outcome] += 1
+
+    one()
+    total = sum(outcomes.values())
+    print(f"\n{what}: {total} examples: "
+          + ", ".join(f"{n} {outcome}" for outcome, n in outcomes.most_common()))
+    for outcome, share in least.items():
+        assert outcomes[outcome] >= share * total, \
+            f"{what}: {outcomes[outcome]} of {total} {outcome}, under {share:.0%}: {outcomes}"
+    return outcomes
+
+
+def test_mutated_expressions():
+    """One mutation of a well-typed tree: well- or ill-typed as the reference decides.
+    Both kinds are made (about half each, measured: at least a quarter each)."""
+    counted_search(check_expression,
+                   st.sampled_from(VALUE_TYPES).flatmap(typed_expr).flatmap(mutated), 400,
+                   {"well-typed": 0.25, "ill-typed": 0.25}, "mutated expressions")
 
 
 @pytest.mark.parametrize("expr, expected", [
@@ -851,9 +880,9 @@ def check_nothing_dropped(compiled) -> None:
         f"{body - len(compiled.typed.body)} top-level statement(s) dropped without an error"
 
 
-@settings(max_examples=600, deadline=None)
-@given(mutated_shader())
-def test_mutated_shaders_never_crash(case):
+def check_mutated_shader(case: tuple[str, str]) -> str:
+    """A mutated seed is rejected with a CompileError of proper diagnostics, or accepted
+    whole: which, as the outcome. Any other exception is the internal error looked for."""
     name, source = case
     # Python's own SyntaxWarnings are kept out of the test log here; that they
     # escape at all is test_python_warnings_do_not_leak's business
@@ -862,14 +891,20 @@ def test_mutated_shaders_never_crash(case):
         try:
             compiled = compile(f"shaders/{name}", source=source, stop_after="infer")
         except CompileError as err:
-            event("rejected")
             assert any(d.severity == "error" for d in err.diagnostics), \
                 "CompileError without an error"
             check_diagnostics(err.diagnostics, source)
-        else:
-            event("accepted")
-            check_diagnostics(compiled.diagnostics, source)
-            check_nothing_dropped(compiled)
+            return "rejected"
+        check_diagnostics(compiled.diagnostics, source)
+        check_nothing_dropped(compiled)
+        return "accepted"
+
+
+def test_mutated_shaders_never_crash():
+    """About a third of the mutants are accepted and two thirds rejected (measured): at
+    least a sixth of each."""
+    counted_search(check_mutated_shader, mutated_shader(), 600,
+                   {"accepted": 1 / 6, "rejected": 1 / 6}, "mutated shaders")
 
 
 @pytest.mark.parametrize("name", sorted(SEEDS))
