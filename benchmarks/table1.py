@@ -330,12 +330,12 @@ def describe_machine(arch: str) -> str:
     return f"{cpu}, {os.cpu_count()} cores, arch {arch}; " + ", ".join(versions)
 
 
-def _ratio(row: Row, base: str) -> str:
+def _ratio(row: Row, base: str, unit: str = "") -> str:
     ratios = row.ratios.get(base)
     if not ratios:
         return ""
     low, mid, high = min(ratios), statistics.median(ratios), max(ratios)
-    return f"{mid:.2f} ({low:.2f}-{high:.2f})"
+    return f"{mid:.2f}{unit} ({low:.2f}-{high:.2f})"
 
 
 def results_markdown(rows: list[Row], agreement: dict[str, float], machine: str, command: str,
@@ -406,12 +406,12 @@ def targets(rows: list[Row], size: int, arch: str) -> list[tuple[str, str, str]]
     naive = median(mip, "naive Taichi")
     if naive is not None:
         out.append(("generated MIP at most 0.8x the naive kernel's time",
-                    f"{_ratio(mip, 'naive Taichi')}x", verdict(naive <= 0.8)))  # type: ignore[arg-type]
+                    _ratio(mip, "naive Taichi", "x"), verdict(naive <= 0.8)))  # type: ignore[arg-type]
     for row, name, faster in ((mip, "MIP", 2.0), (composite, "compositing", 1.5)):
         vtk = median(row, "VTK")
         if vtk is not None:
             out.append((f"{name} at least {faster:g}x faster than VTK",
-                        f"{_ratio(row, 'VTK')}x VTK's time: {1 / vtk:.1f} times faster",  # type: ignore[arg-type]
+                        f"{_ratio(row, 'VTK', 'x')} VTK's time: {1 / vtk:.1f} times faster",  # type: ignore[arg-type]
                         verdict(vtk <= 1 / faster)))
     for name, row in (("MIP", mip), ("compositing", composite)):
         turned = _row(rows, "equal", row.name if row else "", "Shadie-Ti, yaw 30 pitch 15")
