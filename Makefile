@@ -59,6 +59,7 @@ docs: $(STAMP)
 .PHONY: fuzz
 fuzz: $(STAMP)
 	FUZZ_CASES=$${FUZZ_CASES:-100000} FUZZ_RENDERS=$${FUZZ_RENDERS:-500} \
+		FUZZ_REPORT=$${FUZZ_REPORT:-benchmarks/results/fuzz.md} \
 		$(PY) -m pytest -q -s tests/test_fuzz.py tests/test_fuzz_renders.py
 	SKIP_FUZZ_EXAMPLES=$${SKIP_FUZZ_EXAMPLES:-400} $(PY) -m pytest -q -s tests/test_skip_exact.py
 	DICOM_CORPUS_ALL=1 DICOM_FUZZ_ALL=1 DICOM_FUZZ_COUNT=$${DICOM_FUZZ_COUNT:-600} \

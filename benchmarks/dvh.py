@@ -110,7 +110,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--folder", type=Path, default=Path("/tmp/shadie_dvh_export"))
     parser.add_argument("--small", action="store_true")
+    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "dvh.md",
+                        help="the results file the docs quote (with the date, CPU, commit)")
     args = parser.parse_args(argv)
+    lines: list[str] = []
+
+    def say(text: str) -> None:
+        print(text)
+        lines.append(text)
+
     sys.path.insert(0, str(ROOT))
     from benchmarks.dicompyler_peer import peer_dvh, roi_numbers
     from shadie_ti import dvh
@@ -132,22 +140,30 @@ def main(argv: list[str] | None = None) -> int:
         peer = {name: peer_dvh(rs, rd, number) for name, number in numbers.items()}
         peer_s.append(time.perf_counter() - start)
     assert ours is not None and peer is not None
-    print("round  ours s  dicompyler-core s  ratio")
+    say("round  ours s  dicompyler-core s  ratio")
     for n, (a, b) in enumerate(zip(ours_s, peer_s)):
-        print(f"{n:5d}  {a:6.2f}  {b:17.2f}  {b / a:5.1f}")
+        say(f"{n:5d}  {a:6.2f}  {b:17.2f}  {b / a:5.1f}")
     start = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "shadie_ti", "dvh", str(args.folder),
                            "--json"], capture_output=True, text=True, cwd=ROOT)
     cli = time.perf_counter() - start
     assert done.returncode == 0, done.stderr
     json.loads(done.stdout)
-    print(f"shadie dvh FOLDER --json in a fresh process: {cli:.2f} s")
-    print("ROI          volume cc (ours, peer)   mean Gy        D95 Gy         max Gy")
+    say(f"shadie dvh FOLDER --json in a fresh process: {cli:.2f} s")
+    say("ROI          volume cc (ours, peer)   mean Gy        D95 Gy         max Gy")
     for r in ours.rois:
         p = peer[r.name]
-        print(f"{r.name:12s} {r.volume_cc:9.2f} {p['volume_cc']:9.2f}   "
-              f"{r.stats.mean:6.2f} {p['mean']:6.2f}  {r.D(95):6.2f} {p['D']['95']:6.2f}  "
-              f"{r.stats.maximum:6.2f} {p['max']:6.2f}")
+        say(f"{r.name:12s} {r.volume_cc:9.2f} {p['volume_cc']:9.2f}   "
+            f"{r.stats.mean:6.2f} {p['mean']:6.2f}  {r.D(95):6.2f} {p['D']['95']:6.2f}  "
+            f"{r.stats.maximum:6.2f} {p['max']:6.2f}")
+    if args.out:
+        from benchmarks.provenance import stamp
+
+        command = "python -m benchmarks.dvh " + " ".join(argv if argv is not None
+                                                         else sys.argv[1:])
+        body = "\n".join(lines)
+        args.out.write_text(f"# DVHs: ours against dicompyler-core\n\n{stamp(command.strip())}"
+                            f"\n\n```\n{body}\n```\n", encoding="utf-8")
     return 0
 
 

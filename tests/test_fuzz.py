@@ -27,6 +27,7 @@ the front end accepted fails the test, which prints the reproducing source.
 tests/test_fuzz_renders.py (so the two pytest workers share them), each half's outcomes
 counted and printed, and at least `LEAST_RENDERED` of them rendered; `FUZZ_SEED`
 (default 11) picks another sequence. `make fuzz` runs 100,000 cases and 500 renders.
+`FUZZ_REPORT=FILE` adds each run's counts to FILE (benchmarks/results/fuzz.md).
 """
 
 from __future__ import annotations
@@ -61,6 +62,27 @@ RENDERS = int(os.environ.get("FUZZ_RENDERS", "60"))
 RENDER_PARTS = 2
 SHIPPED = {p.name: p.read_text(encoding="utf-8")
            for p in sorted((Path(__file__).resolve().parent.parent / "shaders").glob("*.py"))}
+#: a results file each run adds its counts to, with the date, the CPU and the commit
+#: (`FUZZ_REPORT=benchmarks/results/fuzz.md`, which docs/reliability.md quotes)
+REPORT = os.environ.get("FUZZ_REPORT")
+
+
+def record(run: str, cases: int, outcome: str, seconds: float, failures: int) -> None:
+    """One row of `REPORT` (its header first, when the file is new)."""
+    if not REPORT:
+        return
+    from benchmarks.provenance import commit, cpu
+
+    path = Path(REPORT)
+    if not path.exists():
+        path.write_text("# The compiler's fuzzer (tests/test_fuzz.py, tests/test_fuzz_renders.py)"
+                        "\n\nEach row written by the run it describes (`FUZZ_REPORT=` this "
+                        "file).\n\n| date | CPU | commit | run | cases | outcome | time | "
+                        "failures |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
+                        encoding="utf-8")
+    with path.open("a", encoding="utf-8") as f:
+        f.write(f"| {time.strftime('%Y-%m-%d')} | {cpu()} | {commit()} | {run} | {cases:,} | "
+                f"{outcome} | {seconds:.0f} s | {failures} |\n")
 
 # ====================================================================== random expressions
 
@@ -525,6 +547,8 @@ def test_front_end_and_code_generator_never_fail_internally():
         clean += check_case(name, source, failures) is not None
     seconds = time.perf_counter() - start
     print(f"\nfuzz: {total} cases in {seconds:.1f} s, {clean} clean, {len(failures)} failures")
+    record(f"check part, FUZZ_CASES={CASES} FUZZ_SEED={SEED}", total, f"{clean:,} clean",
+           seconds, len(failures))
     assert not failures, report(failures, total)
     # the generator must make both kinds, or the property says little
     assert 0.2 * total < clean < 0.9 * total, (clean, total)
@@ -644,8 +668,11 @@ def render_clean_cases(folder: Path, part: int, parts: int = RENDER_PARTS) -> Co
         shipped += is_shipped
         outcomes[render_case(folder, k, name, compiled, rng, failures)] += 1
     seconds = time.perf_counter() - start
+    said = ", ".join(f"{n} {what}" for what, n in outcomes.most_common())
     print(f"\nfuzz: {rendered} clean cases (part {part + 1} of {parts}) in {seconds:.1f} s: "
-          + ", ".join(f"{n} {what}" for what, n in outcomes.most_common()))
+          + said)
+    record(f"render part {part + 1} of {parts}, FUZZ_RENDERS={RENDERS} FUZZ_SEED={SEED}",
+           rendered, said, seconds, len(failures))
     assert rendered == wanted
     assert not failures, report(failures, rendered)
     assert outcomes[RENDERED] >= LEAST_RENDERED * rendered, \
