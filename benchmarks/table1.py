@@ -308,15 +308,9 @@ def compare_images(mip, composite, naive_mip, naive_composite, vtk_mip, vtk_comp
 
 
 def describe_machine(arch: str) -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
     import taichi
+
+    from benchmarks.provenance import cpu
 
     version = taichi.__version__
     version = ".".join(map(str, version)) if isinstance(version, tuple) else version
@@ -327,7 +321,7 @@ def describe_machine(arch: str) -> str:
         versions.append(f"VTK {vtk.vtkVersion.GetVTKVersion()}")
     except ImportError:
         pass
-    return f"{cpu}, {os.cpu_count()} cores, arch {arch}; " + ", ".join(versions)
+    return f"{cpu()}, arch {arch}; " + ", ".join(versions)
 
 
 def _ratio(row: Row, base: str, unit: str = "") -> str:

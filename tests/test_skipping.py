@@ -465,14 +465,16 @@ def surface_shaders(draw) -> str:
         """).format(mip=mip, query=query, body=body)
 
 
+#: the views and parameter values (a, b) the surface and sum shaders are drawn under
+CAMERAS = st.sampled_from([{"view": "z"}, {"yaw": 35, "pitch": 20}, {"yaw": 200, "pitch": -40}])
+PARAMETERS = st.sampled_from([{}, {"a": -1.0, "b": 0.2}, {"a": 3.5, "b": -3.0}])
+
+
 def test_queries_read_only_by_tests_look_the_same_with_and_without_skipping(march_folder):
     differential_search(
         lambda source, camera, params: same_both_ways(march_folder, "surface", source, camera,
                                                       params),
-        surface_shaders(), st.sampled_from([{"view": "z"}, {"yaw": 35, "pitch": 20},
-                                            {"yaw": 200, "pitch": -40}]),
-        st.sampled_from([{}, {"a": -1.0, "b": 0.2}, {"a": 3.5, "b": -3.0}]),
-        examples=8, what="queries read only by tests")
+        surface_shaders(), CAMERAS, PARAMETERS, examples=8, what="queries read only by tests")
 
 
 # ---------------------------------------------------------------------- nested sums
@@ -551,10 +553,7 @@ def test_nested_sums_look_the_same_with_and_without_skipping(march_folder):
     differential_search(
         lambda source, camera, params: same_both_ways(march_folder, "sums", source, camera,
                                                       params),
-        summing_shaders(), st.sampled_from([{"view": "z"}, {"yaw": 35, "pitch": 20},
-                                            {"yaw": 200, "pitch": -40}]),
-        st.sampled_from([{}, {"a": -1.0, "b": 0.2}, {"a": 3.5, "b": -3.0}]),
-        examples=8, what="nested sums")
+        summing_shaders(), CAMERAS, PARAMETERS, examples=8, what="nested sums")
 
 
 @pytest.mark.parametrize("dtype", ["float32", "float16", "int16"])
