@@ -26,26 +26,19 @@ from pathlib import Path
 from ..errors import DataError
 from ..volumes4d import read_dataset
 from ..volumes4d.dataset import Dataset, warnings_of
+from ..volumes4d.export import DoseObject
+from ..volumes4d.export import scan as scan_export
 from ..volumes4d.phases import PHASE_KEYS
 from ..volumes4d.phases import describe as describe_phase
 from ..volumes4d.rtstruct import StructureError, StructureSet
 from ..volumes4d.rtstruct import read as read_structures
 
 
-@dataclass
-class DoseFile:
-    """An RT Dose's header, as step 2 sorts it."""
-
-    path: Path
-    series: str
-    description: str
-    summation: str
-    phase: str  # the first phase attribute it names, '' if none
-    frame_of_reference: str
-
-    def __str__(self) -> str:
-        phase = f", {self.phase}" if self.phase else ""
-        return f"{self.path.name} ('{self.description}', {self.summation or 'no'} dose{phase})"
+def _label(dose: DoseObject) -> str:
+    """An RT Dose as the errors of step 3 name it."""
+    phase = next((f", {k} {describe_phase(k, v)}" for k, v in dose.phase.items()
+                  if k in PHASE_KEYS), "")
+    return f"{dose.path.name} ('{dose.description}', {dose.summation or 'no'} dose{phase})"
 
 
 @dataclass
@@ -53,7 +46,7 @@ class Found:
     """Step 1: the objects of a folder."""
 
     structures: list[Path] = field(default_factory=list)
-    doses: list[DoseFile] = field(default_factory=list)
+    doses: list[DoseObject] = field(default_factory=list)
     plans: list[Path] = field(default_factory=list)
 
 
@@ -83,17 +76,9 @@ class Inputs:
 def scan(folder: Path) -> Found:
     """Step 1, from the export's listing (`volumes4d.export.scan`, as `shadie info
     FOLDER` shows it)."""
-    from ..volumes4d.export import scan as scan_export
-
     export = scan_export(folder, maxima=False)
-    found = Found([s.path for s in export.structure_sets], [], [p.path for p in export.plans])
-    for d in export.doses:
-        phase = next((f"{k} {describe_phase(k, v)}" for k, v in d.phase.items()
-                      if k in PHASE_KEYS), "")
-        found.doses.append(DoseFile(d.path, d.series_uid, d.description,
-                                    str(d.summation or "").upper(), phase,
-                                    d.frame_of_reference))
-    return found
+    return Found([s.path for s in export.structure_sets], export.doses,
+                 [p.path for p in export.plans])
 
 
 def gather(dose: str | Path | Dataset, structures: str | Path | StructureSet | None = None,
@@ -171,10 +156,10 @@ def _one_structure_set(folder: Path, found: Found) -> Path:
 def _export_doses(folder: Path, found: Found) -> tuple[DoseInput | None, DoseInput | None]:
     """Steps 2 and 3 for a folder."""
     plan_doses = [d for d in found.doses if d.summation in ("PLAN", "") and not d.phase]
-    by_series: dict[str, list[DoseFile]] = {}
+    by_series: dict[str, list[DoseObject]] = {}
     for d in found.doses:
         if d.phase:
-            by_series.setdefault(d.series, []).append(d)
+            by_series.setdefault(d.series_uid, []).append(d)
     groups = list(by_series.values())
     if len(groups) > 1 and all(len(files) == 1 for files in groups):
         groups = [[files[0] for files in groups]]  # a series per phase: one dose per phase
@@ -182,14 +167,14 @@ def _export_doses(folder: Path, found: Found) -> tuple[DoseInput | None, DoseInp
     how = "; pick one: shadie dvh RD.dcm --structures RS.dcm"
     if len(plan_doses) > 1:
         raise DataError(f"{folder}: error: {len(plan_doses)} plan doses here ("
-                        + ", ".join(map(str, plan_doses)) + f"){how}")
+                        + ", ".join(map(_label, plan_doses)) + f"){how}")
     if len(phased) > 1:
         raise DataError(f"{folder}: error: {len(phased)} doses per phase here ("
-                        + "; ".join(f"series {files[0].series}: "
-                                    + ", ".join(str(f) for f in files) for files in phased)
+                        + "; ".join(f"series {files[0].series_uid}: "
+                                    + ", ".join(map(_label, files)) for files in phased)
                         + f"){how}, or a folder of one dose per phase")
     if not plan_doses and not phased:
-        others = ", ".join(map(str, found.doses)) or "none"
+        others = ", ".join(map(_label, found.doses)) or "none"
         raise DataError(f"{folder}: error: no plan dose (DoseSummationType PLAN) and no dose "
                         f"per phase here (RT Doses: {others}){how}")
     plan_dose = None
@@ -197,7 +182,7 @@ def _export_doses(folder: Path, found: Found) -> tuple[DoseInput | None, DoseInp
         plan_dose, _ = _dose_at(plan_doses[0].path)
     phases = None
     if phased:
-        series = {d.series for d in phased[0]}
+        series = {d.series_uid for d in phased[0]}
         if len(series) == 1:
             dataset = _read(folder, "data4d", {"series": series.pop()})
         else:  # every RT Dose naming a phase; the others (the plan's, beams') on their own
@@ -275,7 +260,6 @@ def phase_folders(path: Path) -> tuple[list[PhaseFolder], str] | None:
     folder of several structure sets, or of several doses none alone of PLAN summation,
     is an error naming it."""
     from ..volumes4d.dicom_slices import folder_files, has_preamble
-    from ..volumes4d.export import scan as scan_export
     from ..volumes4d.phases import Phase, natural_key, order
 
     if not path.is_dir() or any(has_preamble(f) for f in folder_files(path)):
