@@ -100,15 +100,25 @@ def test_macro_ranges_bound_every_macro_bricks_footprint(method):
         assert (frame[..., 0] >= lo - slack).all() and (frame[..., 1] <= hi + slack).all()
 
 
-@pytest.mark.parametrize("path", SHADERS, ids=lambda p: p.stem)
+def test_the_shipped_shaders_that_skip(sample_data):
+    """Which shipped shaders have a loop that skips: those the test below compares both
+    ways (the others, dose4d_cut, compile one and the same kernel either way)."""
+    found = set()
+    for path in SHADERS:
+        shader = shadie_ti.load(path, datasets=shipped_datasets(path, sample_data))
+        if shader.skipping:
+            found.add(path.stem)
+        shader.close()
+    assert found == SKIPPING
+
+
+@pytest.mark.parametrize("path", [p for p in SHADERS if p.stem in SKIPPING],
+                         ids=lambda p: p.stem)
 def test_shipped_shaders_look_the_same_with_and_without_skipping(path, sample_data):
     datasets = shipped_datasets(path, sample_data)
     skipping = shadie_ti.load(path, datasets=datasets)
     plain = shadie_ti.load(path, datasets=datasets, skip=False)
-    assert bool(skipping.skipping) == (path.stem in SKIPPING)
-    assert plain.skipping == []
-    if not skipping.skipping:  # the same kernel both ways: nothing to compare
-        pytest.skip(f"{path.stem} has no loop that skips")
+    assert skipping.skipping and plain.skipping == []  # two different kernels
     for view in ({"yaw": 25, "pitch": 15, "time": 1.0}, {"view": "z", "time": 0.3}):
         np.testing.assert_array_equal(skipping.render(40, 32, **view).rgba,
                                       plain.render(40, 32, **view).rgba)
